@@ -1,0 +1,103 @@
+cmake_minimum_required(VERSION 3.25)
+project(maorl VERSION 0.1.0 LANGUAGES C CXX)
+
+# A Release build is the default: experiments are run, not debugged, and the
+# golden hashes are pinned for the Release flags below.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+# The instruction-set level is a pinned build setting: Eigen's vector code,
+# and therefore every golden state hash, depends on it. x86-64-v3 (AVX2, FMA,
+# BMI2; Haswell and later) is the default; "native" is allowed on request but
+# its hashes are not the pinned ones. See docs/architecture.md.
+set(MAORL_ISA "x86-64-v3" CACHE STRING "Target ISA level passed to -march (x86-64, x86-64-v2, x86-64-v3, x86-64-v4, native)")
+set_property(CACHE MAORL_ISA PROPERTY STRINGS x86-64 x86-64-v2 x86-64-v3 x86-64-v4 native)
+option(MAORL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(MAORL_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+# ---- dependencies (Debian packages only) ------------------------------------
+find_package(Eigen3 3.4 NO_MODULE QUIET)
+if(NOT Eigen3_FOUND)
+  message(FATAL_ERROR "Eigen 3.4 not found. Install it with: apt-get install libeigen3-dev")
+endif()
+
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
+find_library(CHOLMOD_LIBRARY cholmod)
+find_library(SUITESPARSECONFIG_LIBRARY suitesparseconfig)
+if(NOT CHOLMOD_INCLUDE_DIR OR NOT CHOLMOD_LIBRARY OR NOT SUITESPARSECONFIG_LIBRARY)
+  message(FATAL_ERROR "SuiteSparse (CHOLMOD) not found. Install it with: apt-get install libsuitesparse-dev")
+endif()
+add_library(maorl_suitesparse INTERFACE)
+target_include_directories(maorl_suitesparse SYSTEM INTERFACE ${CHOLMOD_INCLUDE_DIR})
+target_link_libraries(maorl_suitesparse INTERFACE ${CHOLMOD_LIBRARY} ${SUITESPARSECONFIG_LIBRARY})
+
+find_path(XXHASH_INCLUDE_DIR xxhash.h)
+find_library(XXHASH_LIBRARY NAMES libxxhash.a xxhash)
+if(NOT XXHASH_INCLUDE_DIR OR NOT XXHASH_LIBRARY)
+  message(FATAL_ERROR "xxHash not found. Install it with: apt-get install libxxhash-dev")
+endif()
+
+find_path(TOMLPP_INCLUDE_DIR toml++/toml.h)
+if(NOT TOMLPP_INCLUDE_DIR)
+  message(FATAL_ERROR "toml++ not found. Install it with: apt-get install libtomlplusplus-dev")
+endif()
+
+find_package(GTest QUIET)
+if(NOT GTest_FOUND)
+  message(FATAL_ERROR "GoogleTest not found. Install it with: apt-get install libgtest-dev")
+endif()
+if(MAORL_BUILD_BENCHMARKS)
+  find_package(benchmark QUIET)
+  if(NOT benchmark_FOUND)
+    message(FATAL_ERROR "Google Benchmark not found. Install it with: apt-get install libbenchmark-dev (or configure with -DMAORL_BUILD_BENCHMARKS=OFF)")
+  endif()
+endif()
+
+# ---- flags -------------------------------------------------------------------
+# Determinism: no fused multiply-add contraction by the compiler, no fast-math,
+# a pinned -march. Eigen's explicit FMA intrinsics are governed by MAORL_ISA.
+add_library(maorl_flags INTERFACE)
+target_compile_options(maorl_flags INTERFACE
+  -march=${MAORL_ISA} -ffp-contract=off -fno-fast-math
+  -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align -Wunused -Wnull-dereference
+  -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough -Werror)
+target_include_directories(maorl_flags INTERFACE ${PROJECT_SOURCE_DIR})
+if(MAORL_SANITIZE)
+  target_compile_options(maorl_flags INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  target_link_options(maorl_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+# The engine libraries: no exceptions, no RTTI.
+add_library(maorl_engine_flags INTERFACE)
+target_link_libraries(maorl_engine_flags INTERFACE maorl_flags)
+target_compile_options(maorl_engine_flags INTERFACE -fno-exceptions -fno-rtti)
+target_compile_definitions(maorl_engine_flags INTERFACE EIGEN_NO_EXCEPTIONS)
+
+# Adds a component library from every .cpp in the current directory.
+function(maorl_component name)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+  if(sources)
+    add_library(${name} STATIC ${sources})
+    target_link_libraries(${name} PUBLIC maorl_engine_flags ${ARGN})
+  else()
+    # A component with headers only (or not yet written) is an interface library.
+    add_library(${name} INTERFACE)
+    target_link_libraries(${name} INTERFACE maorl_engine_flags ${ARGN})
+  endif()
+endfunction()
+
+add_subdirectory(alloc)
+add_subdirectory(core)
+add_subdirectory(env)
+add_subdirectory(models)
+add_subdirectory(align)
+add_subdirectory(harness)
+
+enable_testing()
+add_subdirectory(tests)

@@ -1,0 +1,1 @@
+maorl_component(maorl_align maorl_core Eigen3::Eigen maorl_suitesparse)

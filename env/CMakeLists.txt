@@ -1,0 +1,1 @@
+maorl_component(maorl_env maorl_core)

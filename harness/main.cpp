@@ -1,0 +1,2 @@
+#include <cstdio>
+int main() { std::puts("maorl: not yet built"); return 1; }

@@ -1,0 +1,1 @@
+maorl_component(maorl_models maorl_core Eigen3::Eigen)
