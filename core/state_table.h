@@ -12,9 +12,9 @@
 //     by visit(), so a field cannot be snapshotted but not hashed, or
 //     allocated but not restored.
 //
-// Example:
-//   #define MAORL_GRIDWORLD_STATE(X) \
-//     X(int32_t, agent_x, 1)         \
+// Example (each line of the #define ends with a backslash continuation):
+//   #define MAORL_GRIDWORLD_STATE(X)
+//     X(int32_t, agent_x, 1)
 //     X(float, q_values, cfg.actions)
 //   MAORL_DECLARE_STATE(GridWorldState, GridWorldConfig, MAORL_GRIDWORLD_STATE)
 #pragma once

@@ -45,8 +45,15 @@ class Status {
     va_start(args, fmt);
     std::vsnprintf(prefix, kMessageCapacity, fmt, args);
     va_end(args);
+    // Join as "prefix: message", cutting the tail if it does not fit.
     char joined[kMessageCapacity];
-    std::snprintf(joined, kMessageCapacity, "%s: %s", prefix, message_);
+    const size_t prefix_length = std::strlen(prefix);
+    size_t used = 0;
+    for (size_t i = 0; i < prefix_length && used + 1 < (size_t)kMessageCapacity; ++i) joined[used++] = prefix[i];
+    const char separator[] = ": ";
+    for (size_t i = 0; i < 2 && used + 1 < (size_t)kMessageCapacity; ++i) joined[used++] = separator[i];
+    for (size_t i = 0; message_[i] != '\0' && used + 1 < (size_t)kMessageCapacity; ++i) joined[used++] = message_[i];
+    joined[used] = '\0';
     std::memcpy(message_, joined, kMessageCapacity);
     return *this;
   }

@@ -1,2 +1,51 @@
+// maorl: the harness binary. Dispatches to the subcommands; every error is
+// one line "maorl: error: ..." on stderr and a non-zero exit status.
 #include <cstdio>
-int main() { std::puts("maorl: not yet built"); return 1; }
+#include <cstring>
+
+#include "harness/commands.h"
+
+namespace {
+
+void print_help() {
+  std::puts(
+      "maorl - Model Aligned Offline Reinforcement Learning engine\n"
+      "\n"
+      "usage: maorl <command> [options]\n"
+      "\n"
+      "  run      [--env v0|v1|FILE] [--agent online|offline|gradalign|nsa|mborl] [--seed N] [--episodes N]\n"
+      "           [--config FILE] [--out DIR] [--snapshot-every STEPS] [--rollout-mdp learned|true]\n"
+      "           [--set table.key=value ...]     run an experiment (default: v0, gradalign, seed 0)\n"
+      "  resume   SNAPSHOT [--out DIR]            continue a run from a snapshot to its configured end\n"
+      "  verify   RUN_DIR                         replay every snapshot interval and compare state hashes\n"
+      "  plan     [run options]                   print the memory plan (bytes per component)\n"
+      "  env      show|transitions --env ...      print a layout or its one-step transition table\n"
+      "  dataset  export|info ...                 write or inspect the offline dataset\n"
+      "  model    train --env ... --out DIR       train the SNGP dynamics model and report HALT quality\n"
+      "  align    --dataset F --rollout F ...     run PGD alignment on files and print the MMD\n"
+      "  profile  [run options] [--steps N]       per-phase cost of the alignment step\n"
+      "  help                                     this text\n"
+      "\n"
+      "See README.md and docs/ for details.");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    // No arguments: the embedded default experiment (README quick start).
+    char program[] = "run";
+    char* run_argv[] = {program, nullptr};
+    return maorl::cmd_run(1, run_argv);
+  }
+  const char* command = argv[1];
+  if (std::strcmp(command, "help") == 0 || std::strcmp(command, "--help") == 0 || std::strcmp(command, "-h") == 0) {
+    print_help();
+    return 0;
+  }
+  for (const maorl::Command& c : maorl::kCommands) {
+    if (c.name != nullptr && std::strcmp(c.name, command) == 0) return c.run(argc - 1, argv + 1);
+  }
+  std::fprintf(stderr, "maorl: error: unknown command '%s' (try 'maorl help')\n", command);
+  return 2;
+}

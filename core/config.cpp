@@ -1,0 +1,320 @@
+#include "core/config.h"
+
+#include <cerrno>
+#include <cstdarg>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+
+#define TOML_EXCEPTIONS 0
+#define TOML_HEADER_ONLY 1
+#define TOML_ENABLE_FORMATTERS 0
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wshadow"
+#pragma GCC diagnostic ignored "-Wnull-dereference"
+#pragma GCC diagnostic ignored "-Wdouble-promotion"
+#include <toml++/toml.h>
+#pragma GCC diagnostic pop
+
+#include "core/hash.h"
+
+namespace maorl {
+namespace {
+
+const ConfigBinding* find_binding(const ConfigBinding* bindings, int count, const char* table, const char* key) {
+  for (int i = 0; i < count; ++i) {
+    if (std::strcmp(bindings[i].table, table) == 0 && std::strcmp(bindings[i].key, key) == 0) return &bindings[i];
+  }
+  return nullptr;
+}
+
+bool table_known(const ConfigBinding* bindings, int count, const char* table) {
+  for (int i = 0; i < count; ++i) {
+    if (std::strcmp(bindings[i].table, table) == 0) return true;
+  }
+  return false;
+}
+
+const char* type_name(ConfigType type) {
+  switch (type) {
+    case ConfigType::Int32:
+    case ConfigType::Int64: return "an integer";
+    case ConfigType::Double:
+    case ConfigType::Float: return "a number";
+    case ConfigType::Bool: return "true or false";
+    case ConfigType::String: return "a string";
+    case ConfigType::Choice: return "one of the listed names";
+  }
+  return "?";
+}
+
+Status check_range(const ConfigBinding& b, double value, const char* where) {
+  if (!(value >= b.min_value && value <= b.max_value)) {
+    return Status::error("%s%s.%s = %.17g is out of range [%.17g, %.17g]", where, b.table, b.key, value, b.min_value,
+                         b.max_value);
+  }
+  return Status::ok();
+}
+
+Status set_string(const ConfigBinding& b, const char* text, const char* where) {
+  const size_t length = std::strlen(text);
+  if ((int)length >= b.string_capacity) {
+    return Status::error("%s%s.%s is too long (%zu characters, at most %d)", where, b.table, b.key, length,
+                         b.string_capacity - 1);
+  }
+  if (b.type == ConfigType::Choice) {
+    bool found = false;
+    char allowed[256] = {0};
+    size_t used = 0;
+    for (const char* const* c = b.choices; *c != nullptr; ++c) {
+      if (std::strcmp(*c, text) == 0) found = true;
+      used += (size_t)std::snprintf(allowed + used, sizeof(allowed) - used, "%s%s", c == b.choices ? "" : ", ", *c);
+      if (used >= sizeof(allowed)) used = sizeof(allowed) - 1;
+    }
+    if (!found) return Status::error("%s%s.%s = \"%s\" is not one of: %s", where, b.table, b.key, text, allowed);
+  }
+  std::memcpy(b.target, text, length + 1);
+  return Status::ok();
+}
+
+Status set_number(const ConfigBinding& b, double value, bool is_integer, const char* where) {
+  switch (b.type) {
+    case ConfigType::Int32:
+    case ConfigType::Int64: {
+      if (!is_integer) return Status::error("%s%s.%s must be an integer", where, b.table, b.key);
+      MAORL_TRY(check_range(b, value, where));
+      if (b.type == ConfigType::Int32) {
+        *static_cast<int32_t*>(b.target) = (int32_t)value;
+      } else {
+        *static_cast<int64_t*>(b.target) = (int64_t)value;
+      }
+      return Status::ok();
+    }
+    case ConfigType::Double:
+    case ConfigType::Float:
+      if (!std::isfinite(value)) return Status::error("%s%s.%s must be a finite number", where, b.table, b.key);
+      MAORL_TRY(check_range(b, value, where));
+      if (b.type == ConfigType::Double) {
+        *static_cast<double*>(b.target) = value;
+      } else {
+        *static_cast<float*>(b.target) = (float)value;
+      }
+      return Status::ok();
+    default: return Status::error("%s%s.%s must be %s", where, b.table, b.key, type_name(b.type));
+  }
+}
+
+Status apply_node(const ConfigBinding& b, const toml::node& node, const char* where) {
+  switch (b.type) {
+    case ConfigType::Int32:
+    case ConfigType::Int64:
+      if (!node.is_integer()) return Status::error("%s%s.%s must be %s", where, b.table, b.key, type_name(b.type));
+      {
+        const int64_t v = node.as_integer()->get();
+        if ((double)v < b.min_value || (double)v > b.max_value) {
+          return Status::error("%s%s.%s = %lld is out of range [%.17g, %.17g]", where, b.table, b.key, (long long)v,
+                               b.min_value, b.max_value);
+        }
+        if (b.type == ConfigType::Int32) {
+          *static_cast<int32_t*>(b.target) = (int32_t)v;
+        } else {
+          *static_cast<int64_t*>(b.target) = v;
+        }
+      }
+      return Status::ok();
+    case ConfigType::Double:
+    case ConfigType::Float:
+      if (node.is_integer()) return set_number(b, (double)node.as_integer()->get(), true, where);
+      if (!node.is_floating_point()) return Status::error("%s%s.%s must be %s", where, b.table, b.key, type_name(b.type));
+      return set_number(b, node.as_floating_point()->get(), false, where);
+    case ConfigType::Bool:
+      if (!node.is_boolean()) return Status::error("%s%s.%s must be %s", where, b.table, b.key, type_name(b.type));
+      *static_cast<bool*>(b.target) = node.as_boolean()->get();
+      return Status::ok();
+    case ConfigType::String:
+    case ConfigType::Choice: {
+      if (!node.is_string()) return Status::error("%s%s.%s must be a string", where, b.table, b.key);
+      const std::string& text = node.as_string()->get();
+      if (std::memchr(text.data(), '\0', text.size()) != nullptr) {
+        return Status::error("%s%s.%s contains a NUL character", where, b.table, b.key);
+      }
+      return set_string(b, text.c_str(), where);
+    }
+  }
+  return Status::error("internal: unknown config type");
+}
+
+void format_where(char* out, size_t capacity, const char* source, const toml::source_region& region) {
+  std::snprintf(out, capacity, "%s: line %u, column %u: ", source, (unsigned)region.begin.line,
+                (unsigned)region.begin.column);
+}
+
+// Appends printf-formatted text to a fixed buffer, remembering overflow.
+struct TextSink {
+  char* out;
+  size_t capacity;
+  size_t used;
+  [[gnu::format(printf, 2, 3)]] void append(const char* fmt, ...) {
+    if (used >= capacity) return;
+    va_list args;
+    va_start(args, fmt);
+    const int n = std::vsnprintf(out + used, capacity - used, fmt, args);
+    va_end(args);
+    used += (n < 0) ? capacity : (size_t)n;
+  }
+};
+
+}  // namespace
+
+Status config_apply_toml(const char* text, size_t length, const char* source_name, const ConfigBinding* bindings,
+                         int binding_count) {
+  toml::parse_result result = toml::parse(std::string_view(text, length), std::string_view(source_name));
+  if (!result) {
+    const toml::parse_error& error = result.error();
+    char where[512];
+    format_where(where, sizeof(where), source_name, error.source());
+    std::string_view description = error.description();
+    return Status::error("%sinvalid TOML: %.*s", where, (int)description.size(), description.data());
+  }
+  const toml::table& root = result.table();
+  for (auto&& [table_key, table_node] : root) {
+    char where[512];
+    format_where(where, sizeof(where), source_name, table_node.source());
+    const std::string table_name(table_key.str());
+    if (!table_node.is_table()) {
+      return Status::error("%s'%s' must be a table like [%s]; every setting lives in a table", where, table_name.c_str(),
+                           table_name.c_str());
+    }
+    if (!table_known(bindings, binding_count, table_name.c_str())) {
+      return Status::error("%sunknown table [%s]", where, table_name.c_str());
+    }
+    for (auto&& [key, node] : *table_node.as_table()) {
+      format_where(where, sizeof(where), source_name, node.source());
+      const std::string key_name(key.str());
+      const ConfigBinding* b = find_binding(bindings, binding_count, table_name.c_str(), key_name.c_str());
+      if (b == nullptr) return Status::error("%sunknown key %s.%s", where, table_name.c_str(), key_name.c_str());
+      MAORL_TRY(apply_node(*b, node, where));
+    }
+  }
+  return Status::ok();
+}
+
+Status config_apply_file(const char* path, const ConfigBinding* bindings, int binding_count) {
+  FILE* file = std::fopen(path, "rb");
+  if (file == nullptr) return Status::error("cannot open configuration file '%s': %s", path, std::strerror(errno));
+  std::string text;
+  char chunk[4096];
+  size_t n = 0;
+  while ((n = std::fread(chunk, 1, sizeof(chunk), file)) > 0) {
+    text.append(chunk, n);
+    if (text.size() > (1u << 20)) {
+      std::fclose(file);
+      return Status::error("configuration file '%s' is larger than 1 MiB", path);
+    }
+  }
+  const bool failed = std::ferror(file) != 0;
+  std::fclose(file);
+  if (failed) return Status::error("cannot read configuration file '%s'", path);
+  return config_apply_toml(text.data(), text.size(), path, bindings, binding_count);
+}
+
+Status config_set_from_string(const ConfigBinding* bindings, int binding_count, const char* table, const char* key,
+                              const char* value) {
+  const ConfigBinding* b = find_binding(bindings, binding_count, table, key);
+  if (b == nullptr) return Status::error("unknown setting %s.%s", table, key);
+  const char* where = "";
+  switch (b->type) {
+    case ConfigType::Int32:
+    case ConfigType::Int64: {
+      errno = 0;
+      char* end = nullptr;
+      const long long v = std::strtoll(value, &end, 10);
+      if (errno != 0 || end == value || *end != '\0') return Status::error("%s.%s expects an integer, got '%s'", table, key, value);
+      return set_number(*b, (double)v, true, where);
+    }
+    case ConfigType::Double:
+    case ConfigType::Float: {
+      errno = 0;
+      char* end = nullptr;
+      const double v = std::strtod(value, &end);
+      if (errno != 0 || end == value || *end != '\0') return Status::error("%s.%s expects a number, got '%s'", table, key, value);
+      return set_number(*b, v, false, where);
+    }
+    case ConfigType::Bool:
+      if (std::strcmp(value, "true") == 0) {
+        *static_cast<bool*>(b->target) = true;
+      } else if (std::strcmp(value, "false") == 0) {
+        *static_cast<bool*>(b->target) = false;
+      } else {
+        return Status::error("%s.%s expects true or false, got '%s'", table, key, value);
+      }
+      return Status::ok();
+    case ConfigType::String:
+    case ConfigType::Choice: return set_string(*b, value, where);
+  }
+  return Status::error("internal: unknown config type");
+}
+
+int64_t config_write_toml(const ConfigBinding* bindings, int binding_count, char* out, size_t capacity) {
+  TextSink sink{out, capacity, 0};
+  auto& used = sink.used;
+
+  // Tables appear in the order of their first binding; keys in binding order.
+  int tables_written = 0;
+  for (int first = 0; first < binding_count; ++first) {
+    bool seen_before = false;
+    for (int j = 0; j < first; ++j) seen_before = seen_before || std::strcmp(bindings[j].table, bindings[first].table) == 0;
+    if (seen_before) continue;
+    sink.append("%s[%s]\n", tables_written == 0 ? "" : "\n", bindings[first].table);
+    ++tables_written;
+  for (int i = first; i < binding_count; ++i) {
+    const ConfigBinding& b = bindings[i];
+    if (std::strcmp(b.table, bindings[first].table) != 0) continue;
+    switch (b.type) {
+      case ConfigType::Int32: sink.append("%s = %d\n", b.key, *static_cast<const int32_t*>(b.target)); break;
+      case ConfigType::Int64: sink.append("%s = %lld\n", b.key, (long long)*static_cast<const int64_t*>(b.target)); break;
+      case ConfigType::Double: {
+        // %.17g round-trips a double; a trailing ".0" keeps TOML's type a float.
+        char number[64];
+        std::snprintf(number, sizeof(number), "%.17g", *static_cast<const double*>(b.target));
+        const bool integral = std::strpbrk(number, ".eEn") == nullptr;
+        sink.append("%s = %s%s\n", b.key, number, integral ? ".0" : "");
+        break;
+      }
+      case ConfigType::Float: {
+        char number[64];
+        std::snprintf(number, sizeof(number), "%.9g", (double)*static_cast<const float*>(b.target));
+        const bool integral = std::strpbrk(number, ".eEn") == nullptr;
+        sink.append("%s = %s%s\n", b.key, number, integral ? ".0" : "");
+        break;
+      }
+      case ConfigType::Bool: sink.append("%s = %s\n", b.key, *static_cast<const bool*>(b.target) ? "true" : "false"); break;
+      case ConfigType::String:
+      case ConfigType::Choice: {
+        sink.append("%s = \"", b.key);
+        for (const char* c = static_cast<const char*>(b.target); *c != '\0'; ++c) {
+          if (*c == '"' || *c == '\\') {
+            sink.append("\\%c", *c);
+          } else {
+            sink.append("%c", *c);
+          }
+        }
+        sink.append("\"\n");
+        break;
+      }
+    }
+  }
+  }
+  if (used >= capacity) return -1;
+  return (int64_t)used;
+}
+
+uint64_t config_hash(const ConfigBinding* bindings, int binding_count) {
+  char text[1 << 16];
+  const int64_t n = config_write_toml(bindings, binding_count, text, sizeof(text));
+  MAORL_ASSERT(n >= 0);
+  return hash_bytes(text, (size_t)n);
+}
+
+}  // namespace maorl

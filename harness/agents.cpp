@@ -1,0 +1,171 @@
+#include "harness/agents.h"
+
+#include <cstring>
+
+#include "core/rng.h"
+#include "harness/agents_maorl.h"
+
+namespace maorl {
+
+// ---- shared pieces ----------------------------------------------------------------
+
+// Steps the true GridWorld (online, offline pacing, and the true-MDP variants).
+static RolloutStep true_env_step(Engine& e, int32_t action) {
+  const StepResult s = gridworld_step(e.env_cfg, e.train_env, action);
+  RolloutStep out;
+  std::memcpy(out.next_state, s.obs, sizeof(out.next_state));
+  out.reward = s.reward;
+  out.terminal = s.terminal;
+  out.halt = false;
+  out.reason = s.reason;
+  return out;
+}
+
+static void replay_push(ReplayState& replay, int64_t capacity, const TransitionRecord& t) {
+  const int64_t slot = (replay.head[0] + replay.size[0]) % capacity;
+  std::memcpy(replay.state + 3 * slot, t.state, 3 * sizeof(float));
+  replay.action[slot] = t.action;
+  replay.reward[slot] = t.reward;
+  std::memcpy(replay.next_state + 3 * slot, t.next_state, 3 * sizeof(float));
+  replay.done[slot] = t.done ? 1 : 0;
+  replay.discount[slot] = t.discount;
+  if (replay.size[0] < capacity) {
+    replay.size[0] += 1;
+  } else {
+    replay.head[0] = (replay.head[0] + 1) % capacity;  // FIFO: the oldest transition is overwritten
+  }
+}
+
+static void copy_replay_row(const ReplayState& replay, int64_t slot, MinibatchBuffers& b, int32_t i) {
+  std::memcpy(b.state + 3 * i, replay.state + 3 * slot, 3 * sizeof(float));
+  b.action[i] = replay.action[slot];
+  b.reward[i] = replay.reward[slot];
+  std::memcpy(b.next_state + 3 * i, replay.next_state + 3 * slot, 3 * sizeof(float));
+  b.done[i] = replay.done[slot];
+  b.discount[i] = replay.discount[slot];
+}
+
+void copy_dataset_row(const Engine& e, int64_t row, MinibatchBuffers& b, int32_t i) {
+  const Dataset& d = e.dataset;
+  std::memcpy(b.state + 3 * i, d.state + 3 * row, 3 * sizeof(float));
+  b.action[i] = d.action[row];
+  b.reward[i] = d.reward[row];
+  std::memcpy(b.next_state + 3 * i, d.next_state + 3 * row, 3 * sizeof(float));
+  b.done[i] = d.done[row];
+  // A k-step dataset row bootstraps with gamma^k (k < n only when it terminated).
+  float discount = 1.0f;
+  for (int32_t s = 0; s < d.steps[row]; ++s) discount *= (float)e.dqn_cfg.gamma;
+  b.discount[i] = discount;
+  b.index[i] = row;
+}
+
+// Uniform replay sampling (DQN): each of the batch draws is independent.
+static bool sample_replay_uniform(Engine& e) {
+  const int64_t size = e.replay.size[0];
+  if (size < e.config.dqn.learning_starts || size < e.dqn_cfg.batch_size) return false;
+  Rng rng;
+  std::memcpy(rng.s, e.run.rng_minibatch, sizeof(rng.s));
+  for (int32_t i = 0; i < e.dqn_cfg.batch_size; ++i) {
+    const int64_t slot = (e.replay.head[0] + (int64_t)rng.uniform_u64((uint64_t)size)) % e.replay_cfg.capacity;
+    copy_replay_row(e.replay, slot, e.batch, i);
+    e.batch.index[i] = slot;
+  }
+  std::memcpy(e.run.rng_minibatch, rng.s, sizeof(rng.s));
+  return true;
+}
+
+// Naive offline DQN (§3.1, §6.1.1): uniform over the static dataset.
+static bool sample_dataset_uniform(Engine& e) {
+  Rng rng;
+  std::memcpy(rng.s, e.run.rng_minibatch, sizeof(rng.s));
+  for (int32_t i = 0; i < e.dqn_cfg.batch_size; ++i) {
+    copy_dataset_row(e, (int64_t)rng.uniform_u64((uint64_t)e.dataset.count), e.batch, i);
+  }
+  std::memcpy(e.run.rng_minibatch, rng.s, sizeof(rng.s));
+  return true;
+}
+
+// ---- hooks --------------------------------------------------------------------------
+
+static bool is_maorl_family(AgentKind kind) {
+  return kind == AgentKind::GradAlign || kind == AgentKind::Nsa || kind == AgentKind::Mborl;
+}
+
+Status agents_plan(const Engine& e, MemoryPlan* plan) {
+  if (is_maorl_family(e.agent)) return maorl_agents_plan(e, plan);
+  plan->add("model", 0);
+  plan->add("align", 0);
+  return Status::ok();
+}
+
+Status agents_init(Engine& e, bool fresh) {
+  if (is_maorl_family(e.agent)) return maorl_agents_init(e, fresh);
+  return Status::ok();
+}
+
+void agents_hash(const Engine& e, Hasher& hasher) {
+  if (is_maorl_family(e.agent)) maorl_agents_hash(e, hasher);
+}
+
+int agents_section_count(const Engine& e) { return is_maorl_family(e.agent) ? maorl_agents_section_count(e) : 0; }
+
+Status agents_write_sections(const Engine& e, SnapshotWriter& writer) {
+  return is_maorl_family(e.agent) ? maorl_agents_write_sections(e, writer) : Status::ok();
+}
+
+Status agents_read_sections(Engine& e, const SnapshotReader& reader) {
+  return is_maorl_family(e.agent) ? maorl_agents_read_sections(e, reader) : Status::ok();
+}
+
+Status agents_after_restore(Engine& e) { return is_maorl_family(e.agent) ? maorl_agents_after_restore(e) : Status::ok(); }
+
+void agent_begin_episode(Engine& e, float obs_out[3]) {
+  // Every agent's episode starts at the true start state with a random
+  // direction (the start distribution is known, §3.5 v_pi(s_0)).
+  gridworld_reset(e.env_cfg, e.train_env, obs_out);
+  if (is_maorl_family(e.agent)) maorl_begin_episode(e, obs_out);
+}
+
+RolloutStep agent_rollout_step(Engine& e, const float obs[3], int32_t action) {
+  if (e.uses_learned_mdp) return maorl_learned_step(e, obs, action);
+  return true_env_step(e, action);
+}
+
+void agent_store_transition(Engine& e, const TransitionRecord& t) {
+  switch (e.agent) {
+    case AgentKind::Online:
+    case AgentKind::Mborl: replay_push(e.replay, e.replay_cfg.capacity, t); break;
+    case AgentKind::Offline: break;  // paced by the true environment, never learns from it (SPEC §3)
+    case AgentKind::GradAlign:
+    case AgentKind::Nsa: maorl_store_transition(e, t); break;
+  }
+}
+
+void agent_note_halt(Engine& e, const float state[3], int32_t action, const float next_state[3]) {
+  if (is_maorl_family(e.agent)) maorl_note_halt(e, state, action, next_state);
+}
+
+bool agent_sample_minibatch(Engine& e) {
+  switch (e.agent) {
+    case AgentKind::Online:
+    case AgentKind::Mborl: return sample_replay_uniform(e);
+    case AgentKind::Offline: return sample_dataset_uniform(e);
+    case AgentKind::GradAlign:
+    case AgentKind::Nsa: return maorl_sample_minibatch(e);
+  }
+  return false;
+}
+
+AgentDiagnostics agent_end_episode(Engine& e) {
+  AgentDiagnostics d{};
+  if (is_maorl_family(e.agent)) d = maorl_end_episode(e);
+  if (e.agent == AgentKind::Offline) {
+    // Uniform sampling: the goal mass is the dataset's share of goal rows.
+    int64_t goal_rows = 0;
+    for (int64_t i = 0; i < e.dataset.count; ++i) goal_rows += e.dataset.end_reason[i] == (uint8_t)TerminalReason::Goal;
+    d.goal_mass = e.dataset.count > 0 ? (double)goal_rows / (double)e.dataset.count : 0.0;
+  }
+  return d;
+}
+
+}  // namespace maorl

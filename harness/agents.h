@@ -1,0 +1,47 @@
+// The agents: what differs between online, offline, gradalign, nsa and mborl
+// is only (1) the MDP the rollout steps in and (2) where the minibatch comes
+// from (SPEC §3). engine_step() calls these hooks in the order of
+// Algorithm 2; each agent's implementation reads like its algorithm box.
+#pragma once
+
+#include "core/hash.h"
+#include "core/snapshot.h"
+#include "harness/engine.h"
+
+namespace maorl {
+
+struct RolloutStep {
+  float next_state[3];
+  float reward;
+  bool terminal;  // no bootstrap past this transition
+  bool halt;      // the learned MDP's OOD detector fired (Eq. 5.2)
+  TerminalReason reason;
+};
+
+// An n-step transition assembled from the rollout (s, a, R, s', done, gamma^k).
+struct TransitionRecord {
+  float state[3];
+  int32_t action;
+  float reward;
+  float next_state[3];
+  bool done;
+  float discount;
+  int32_t steps;
+};
+
+Status agents_plan(const Engine& engine, MemoryPlan* plan);
+Status agents_init(Engine& engine, bool fresh);
+void agents_hash(const Engine& engine, Hasher& hasher);
+int agents_section_count(const Engine& engine);
+Status agents_write_sections(const Engine& engine, SnapshotWriter& writer);
+Status agents_read_sections(Engine& engine, const SnapshotReader& reader);
+Status agents_after_restore(Engine& engine);
+
+void agent_begin_episode(Engine& engine, float obs_out[3]);
+RolloutStep agent_rollout_step(Engine& engine, const float obs[3], int32_t action);
+void agent_store_transition(Engine& engine, const TransitionRecord& transition);
+void agent_note_halt(Engine& engine, const float state[3], int32_t action, const float next_state[3]);
+bool agent_sample_minibatch(Engine& engine);
+AgentDiagnostics agent_end_episode(Engine& engine);
+
+}  // namespace maorl

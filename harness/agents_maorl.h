@@ -1,0 +1,26 @@
+// The model-aligned agents (gradalign, nsa) and the model-based baseline
+// (mborl): the learned uncertainty-penalised MDP (Chapter 5), gradient-based
+// alignment (Algorithm 2 + 4 + 5) and NSA queue alignment (Algorithm 3).
+#pragma once
+
+#include "harness/agents.h"
+
+namespace maorl {
+
+void copy_dataset_row(const Engine& e, int64_t row, MinibatchBuffers& b, int32_t i);
+
+Status maorl_agents_plan(const Engine& e, MemoryPlan* plan);
+Status maorl_agents_init(Engine& e, bool fresh);
+void maorl_agents_hash(const Engine& e, Hasher& hasher);
+int maorl_agents_section_count(const Engine& e);
+Status maorl_agents_write_sections(const Engine& e, SnapshotWriter& writer);
+Status maorl_agents_read_sections(Engine& e, const SnapshotReader& reader);
+Status maorl_agents_after_restore(Engine& e);
+void maorl_begin_episode(Engine& e, float obs[3]);
+RolloutStep maorl_learned_step(Engine& e, const float obs[3], int32_t action);
+void maorl_store_transition(Engine& e, const TransitionRecord& t);
+void maorl_note_halt(Engine& e, const float state[3], int32_t action, const float next_state[3]);
+bool maorl_sample_minibatch(Engine& e);
+AgentDiagnostics maorl_end_episode(Engine& e);
+
+}  // namespace maorl

@@ -1,0 +1,458 @@
+// maorl run / resume / verify / plan: the run folder, metrics.csv,
+// summary.json, snapshots and their replay. This is the only place that
+// reads the wall clock, and only for the progress line and the wall-time
+// column: neither feeds back into the engine.
+#include "harness/cmd_run.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cinttypes>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <dirent.h>
+#include <string>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <vector>
+
+#include "harness/engine.h"
+#include "harness/run_config.h"
+
+namespace maorl {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+int fail(const Status& status) {
+  std::fprintf(stderr, "maorl: error: %s\n", status.message());
+  return 1;
+}
+
+bool path_exists(const std::string& path) {
+  struct stat info;
+  return ::stat(path.c_str(), &info) == 0;
+}
+
+Status make_dirs(const std::string& path) {
+  std::string partial;
+  size_t start = 0;
+  while (start <= path.size()) {
+    size_t slash = path.find('/', start);
+    if (slash == std::string::npos) slash = path.size();
+    partial = path.substr(0, slash);
+    if (!partial.empty() && !path_exists(partial)) {
+      if (::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST) {
+        return Status::error("cannot create folder '%s': %s", partial.c_str(), std::strerror(errno));
+      }
+    }
+    start = slash + 1;
+  }
+  return Status::ok();
+}
+
+// Writes a whole file atomically (temp + rename) so a crash never leaves a
+// half-written file under the real name.
+Status write_file_atomic(const std::string& path, const std::string& text) {
+  const std::string temp = path + ".tmp";
+  FILE* f = std::fopen(temp.c_str(), "wb");
+  if (f == nullptr) return Status::error("cannot write '%s': %s", temp.c_str(), std::strerror(errno));
+  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  const bool flushed = std::fflush(f) == 0 && ::fsync(fileno(f)) == 0;
+  std::fclose(f);
+  if (!ok || !flushed) {
+    ::unlink(temp.c_str());
+    return Status::error("cannot write '%s' (disk full?)", path.c_str());
+  }
+  if (::rename(temp.c_str(), path.c_str()) != 0) {
+    ::unlink(temp.c_str());
+    return Status::error("cannot move '%s' into place: %s", path.c_str(), std::strerror(errno));
+  }
+  return Status::ok();
+}
+
+const char* kMetricsHeader =
+    "episode,steps,global_step,train_return,train_reason,greedy_return,greedy_length,greedy_reason,"
+    "greedy_distance,explore_return,explore_reason,explore_distance,epsilon,mean_loss,mmd,nonzero_priorities,"
+    "max_priority,goal_mass,ood_rows,halts,state_hash,wall_seconds\n";
+
+std::string format_metrics_row(const EpisodeMetrics& m, double wall_seconds) {
+  char line[1024];
+  std::snprintf(line, sizeof(line),
+                "%" PRId64 ",%" PRId64 ",%" PRId64 ",%.6f,%s,%.6f,%" PRId64 ",%s,%d,%.6f,%s,%d,%.6f,%.8g,%.8g,%" PRId64
+                ",%.8g,%.8g,%" PRId64 ",%" PRId64 ",0x%016" PRIx64 ",%.3f\n",
+                m.episode, m.steps, m.global_step, m.train_return, terminal_reason_name(m.train_reason),
+                m.greedy.episode_return, m.greedy.length, terminal_reason_name(m.greedy.reason),
+                m.greedy.distance_to_goal, m.explore.episode_return, terminal_reason_name(m.explore.reason),
+                m.explore.distance_to_goal, m.epsilon, m.mean_loss, m.diagnostics.mmd, m.diagnostics.nonzero_priorities,
+                m.diagnostics.max_priority, m.diagnostics.goal_mass, m.diagnostics.ood_rows, m.diagnostics.halts,
+                m.state_hash, wall_seconds);
+  return line;
+}
+
+std::string snapshot_path(const std::string& dir, int64_t step) {
+  char name[64];
+  std::snprintf(name, sizeof(name), "/snapshots/step_%012" PRId64 ".snap", step);
+  return dir + name;
+}
+
+struct RunTotals {
+  double final_greedy_return = 0.0;
+  int64_t greedy_successes_last50 = 0;
+  int64_t explore_successes_last50 = 0;
+  int64_t train_successes_last50 = 0;
+  int64_t evaluations_last50 = 0;
+  int64_t first_success_episode = -1;
+};
+
+// Drives an engine to the end of its run, writing metrics rows, snapshots,
+// the progress line and the summary. `metrics` is the open metrics.csv.
+Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_point started,
+             double wall_offset_seconds, RunTotals* totals, std::vector<EpisodeMetrics>* history) {
+  const int64_t snapshot_every = engine.config.run.snapshot_every;
+  Clock::time_point last_progress = Clock::now();
+  int64_t last_progress_steps = engine.run.global_step[0];
+  EpisodeMetrics m{};
+  while (!engine_finished(engine)) {
+    const bool episode_ended = engine_step(engine, &m);
+    if (episode_ended) {
+      const double wall = wall_offset_seconds + std::chrono::duration<double>(Clock::now() - started).count();
+      const std::string row = format_metrics_row(m, wall);
+      if (std::fputs(row.c_str(), metrics) < 0 || std::fflush(metrics) != 0) {
+        return Status::error("cannot append to '%s/metrics.csv' (disk full?)", dir.c_str());
+      }
+      if (history != nullptr) history->push_back(m);
+      const Clock::time_point now = Clock::now();
+      const double since = std::chrono::duration<double>(now - last_progress).count();
+      if (since >= 2.0 || engine_finished(engine)) {
+        const double rate = (double)(engine.run.global_step[0] - last_progress_steps) / (since > 0 ? since : 1.0);
+        std::fprintf(stderr, "episode %" PRId64 "/%d  steps/s %.0f  last greedy return %.3f (%s)\n", m.episode,
+                     engine.config.run.episodes, rate, m.greedy.episode_return, terminal_reason_name(m.greedy.reason));
+        last_progress = now;
+        last_progress_steps = engine.run.global_step[0];
+      }
+    }
+    const int64_t step = engine.run.global_step[0];
+    if (snapshot_every > 0 && step % snapshot_every == 0 && !engine_finished(engine)) {
+      MAORL_TRY(engine_write_snapshot(engine, snapshot_path(dir, step).c_str()));
+    }
+  }
+  MAORL_TRY(engine_write_snapshot(engine, snapshot_path(dir, engine.run.global_step[0]).c_str()));
+  (void)totals;
+  return Status::ok();
+}
+
+// Reads metrics.csv back for the summary (works for resumed runs too).
+Status summarise_metrics(const std::string& path, RunTotals* totals, int64_t* rows_out) {
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return Status::error("cannot read '%s': %s", path.c_str(), std::strerror(errno));
+  char line[2048];
+  std::vector<std::string> rows;
+  bool header = true;
+  while (std::fgets(line, sizeof(line), f) != nullptr) {
+    if (header) {
+      header = false;
+      continue;
+    }
+    rows.push_back(line);
+  }
+  std::fclose(f);
+  *rows_out = (int64_t)rows.size();
+  const size_t first_window = rows.size() > 50 ? rows.size() - 50 : 0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    // Columns: 0 episode, 4 train_reason, 5 greedy_return, 7 greedy_reason, 10 explore_reason.
+    std::vector<std::string> cols;
+    std::string cell;
+    for (char c : rows[i]) {
+      if (c == ',' || c == '\n') {
+        cols.push_back(cell);
+        cell.clear();
+      } else {
+        cell.push_back(c);
+      }
+    }
+    if (cols.size() < 11) return Status::error("'%s' row %zu is malformed", path.c_str(), i + 2);
+    const bool greedy_goal = cols[7] == "goal";
+    if (greedy_goal && totals->first_success_episode < 0) totals->first_success_episode = std::atoll(cols[0].c_str());
+    if (i + 1 == rows.size()) totals->final_greedy_return = std::atof(cols[5].c_str());
+    if (i >= first_window) {
+      totals->evaluations_last50 += 1;
+      totals->greedy_successes_last50 += greedy_goal ? 1 : 0;
+      totals->explore_successes_last50 += cols[10] == "goal" ? 1 : 0;
+      totals->train_successes_last50 += cols[4] == "goal" ? 1 : 0;
+    }
+  }
+  return Status::ok();
+}
+
+Status write_summary(const std::string& dir, const Engine& engine, double wall_seconds) {
+  RunTotals totals;
+  int64_t rows = 0;
+  MAORL_TRY(summarise_metrics(dir + "/metrics.csv", &totals, &rows));
+  const double n = totals.evaluations_last50 > 0 ? (double)totals.evaluations_last50 : 1.0;
+  char text[2048];
+  std::snprintf(text, sizeof(text),
+                "{\n  \"env\": \"%s\",\n  \"agent\": \"%s\",\n  \"seed\": %" PRId64 ",\n  \"episodes\": %" PRId64
+                ",\n  \"steps\": %" PRId64 ",\n  \"state_hash\": \"0x%016" PRIx64 "\",\n  \"final_greedy_return\": %.6f,\n"
+                "  \"greedy_success_rate_last50\": %.4f,\n  \"explore_success_rate_last50\": %.4f,\n"
+                "  \"train_success_rate_last50\": %.4f,\n  \"first_greedy_success_episode\": %" PRId64 ",\n"
+                "  \"metrics_rows\": %" PRId64 ",\n  \"wall_seconds\": %.3f\n}\n",
+                engine.config.run.env, engine.config.run.agent, engine.config.run.seed, engine.run.episode[0],
+                engine.run.global_step[0], engine_state_hash(engine), totals.final_greedy_return,
+                (double)totals.greedy_successes_last50 / n, (double)totals.explore_successes_last50 / n,
+                (double)totals.train_successes_last50 / n, totals.first_success_episode, rows, wall_seconds);
+  return write_file_atomic(dir + "/summary.json", text);
+}
+
+Status write_config_file(const std::string& dir, const RunConfig& config) {
+  static char text[1 << 16];
+  const int64_t n = write_run_config_toml(config, text, sizeof(text));
+  if (n < 0) return Status::error("resolved configuration does not fit the output buffer");
+  return write_file_atomic(dir + "/config.toml", std::string(text, (size_t)n));
+}
+
+std::string default_out_dir(const RunConfig& config) {
+  std::string env = config.run.env;
+  const size_t slash = env.find_last_of('/');
+  if (slash != std::string::npos) env = env.substr(slash + 1);
+  char name[256];
+  std::snprintf(name, sizeof(name), "runs/%s-%s-seed%" PRId64, env.c_str(), config.run.agent, config.run.seed);
+  return name;
+}
+
+std::string parent_dir(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  if (slash == std::string::npos) return ".";
+  if (slash == 0) return "/";
+  return path.substr(0, slash);
+}
+
+double read_wall_offset(const std::string& metrics_path, int64_t keep_rows, std::string* kept_text) {
+  // Keeps the header and the first keep_rows rows (the episodes before the
+  // snapshot); rows after it are regenerated identically by the resume.
+  FILE* f = std::fopen(metrics_path.c_str(), "rb");
+  if (f == nullptr) return 0.0;
+  char line[2048];
+  int64_t index = -1;
+  double wall = 0.0;
+  while (std::fgets(line, sizeof(line), f) != nullptr) {
+    if (index < keep_rows) {
+      *kept_text += line;
+      if (index >= 0) {
+        const char* last = std::strrchr(line, ',');
+        if (last != nullptr) wall = std::atof(last + 1);
+      }
+    }
+    ++index;
+  }
+  std::fclose(f);
+  return wall;
+}
+
+}  // namespace
+
+int cmd_run(int argc, char** argv) {
+  RunCommandLine cl;
+  Status status = parse_run_command_line(argc, argv, "run", &cl);
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 2;
+  }
+  const std::string dir = cl.out_dir[0] != '\0' ? std::string(cl.out_dir) : default_out_dir(cl.config);
+  if (path_exists(dir + "/metrics.csv") || path_exists(dir + "/summary.json")) {
+    std::fprintf(stderr, "maorl: error: run folder '%s' already holds a run; choose another --out, or continue it with 'maorl resume %s/snapshots/<latest>.snap'\n",
+                 dir.c_str(), dir.c_str());
+    return 1;
+  }
+  Engine* engine = new (std::nothrow) Engine();
+  if (engine == nullptr) return fail(Status::error("out of memory"));
+  const Clock::time_point started = Clock::now();
+  status = engine_init(cl.config, true, engine);
+  if (!status.is_ok()) {
+    delete engine;
+    return fail(status);
+  }
+  status = make_dirs(dir + "/snapshots");
+  if (status.is_ok()) status = write_config_file(dir, engine->config);
+  FILE* metrics = nullptr;
+  if (status.is_ok()) {
+    metrics = std::fopen((dir + "/metrics.csv").c_str(), "wb");
+    if (metrics == nullptr) status = Status::error("cannot create '%s/metrics.csv': %s", dir.c_str(), std::strerror(errno));
+  }
+  if (status.is_ok() && std::fputs(kMetricsHeader, metrics) < 0) status = Status::error("cannot write metrics.csv");
+  std::fprintf(stderr, "maorl run: env %s, agent %s, seed %" PRId64 ", %d episodes -> %s\n", engine->config.run.env,
+               engine->config.run.agent, engine->config.run.seed, engine->config.run.episodes, dir.c_str());
+  if (status.is_ok()) status = drive(*engine, dir, metrics, started, 0.0, nullptr, nullptr);
+  if (metrics != nullptr) std::fclose(metrics);
+  const double wall = std::chrono::duration<double>(Clock::now() - started).count();
+  if (status.is_ok()) status = write_summary(dir, *engine, wall);
+  if (!status.is_ok()) {
+    delete engine;
+    return fail(status);
+  }
+  std::printf("run_dir=%s\nwall_seconds=%.3f\nstate_hash=0x%016" PRIx64 "\n", dir.c_str(), wall, engine_state_hash(*engine));
+  delete engine;
+  return 0;
+}
+
+int cmd_resume(int argc, char** argv) {
+  const char* snapshot = nullptr;
+  std::string out;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--out") == 0 && i + 1 < argc) {
+      out = argv[++i];
+    } else if (argv[i][0] == '-') {
+      std::fprintf(stderr, "maorl: error: 'maorl resume' does not know the option '%s'\n", argv[i]);
+      return 2;
+    } else if (snapshot == nullptr) {
+      snapshot = argv[i];
+    } else {
+      std::fprintf(stderr, "maorl: error: 'maorl resume' takes one snapshot, got also '%s'\n", argv[i]);
+      return 2;
+    }
+  }
+  if (snapshot == nullptr) {
+    std::fprintf(stderr, "maorl: error: usage: maorl resume SNAPSHOT [--out DIR]\n");
+    return 2;
+  }
+  RunConfig config;
+  Status status = snapshot_read_config(snapshot, &config);
+  if (!status.is_ok()) return fail(status);
+  Engine* engine = new (std::nothrow) Engine();
+  if (engine == nullptr) return fail(Status::error("out of memory"));
+  const Clock::time_point started = Clock::now();
+  status = engine_init(config, false, engine);
+  if (status.is_ok()) status = engine_restore_snapshot(*engine, snapshot);
+  if (!status.is_ok()) {
+    delete engine;
+    return fail(status);
+  }
+  const std::string run_dir = parent_dir(parent_dir(snapshot));
+  const bool in_place = out.empty() || out == run_dir;
+  const std::string dir = in_place ? run_dir : out;
+  if (!in_place && (path_exists(dir + "/metrics.csv") || path_exists(dir + "/summary.json"))) {
+    delete engine;
+    return fail(Status::error("run folder '%s' already holds a run; choose another --out", dir.c_str()));
+  }
+  std::string kept = kMetricsHeader;
+  double wall_offset = 0.0;
+  if (in_place) {
+    kept.clear();
+    wall_offset = read_wall_offset(dir + "/metrics.csv", engine->run.episode[0], &kept);
+    if (kept.empty()) kept = kMetricsHeader;
+  }
+  status = make_dirs(dir + "/snapshots");
+  if (status.is_ok()) status = write_config_file(dir, engine->config);
+  if (status.is_ok()) status = write_file_atomic(dir + "/metrics.csv", kept);
+  FILE* metrics = nullptr;
+  if (status.is_ok()) {
+    metrics = std::fopen((dir + "/metrics.csv").c_str(), "ab");
+    if (metrics == nullptr) status = Status::error("cannot append to '%s/metrics.csv'", dir.c_str());
+  }
+  std::fprintf(stderr, "maorl resume: %s at step %" PRId64 " (episode %" PRId64 ") -> %s\n", snapshot,
+               engine->run.global_step[0], engine->run.episode[0], dir.c_str());
+  if (status.is_ok()) status = drive(*engine, dir, metrics, started, wall_offset, nullptr, nullptr);
+  if (metrics != nullptr) std::fclose(metrics);
+  const double wall = wall_offset + std::chrono::duration<double>(Clock::now() - started).count();
+  if (status.is_ok()) status = write_summary(dir, *engine, wall);
+  if (!status.is_ok()) {
+    delete engine;
+    return fail(status);
+  }
+  std::printf("run_dir=%s\nstate_hash=0x%016" PRIx64 "\n", dir.c_str(), engine_state_hash(*engine));
+  delete engine;
+  return 0;
+}
+
+int cmd_verify(int argc, char** argv) {
+  if (argc != 2 || argv[1][0] == '-') {
+    std::fprintf(stderr, "maorl: error: usage: maorl verify RUN_DIR\n");
+    return 2;
+  }
+  const std::string dir = argv[1];
+  DIR* listing = ::opendir((dir + "/snapshots").c_str());
+  if (listing == nullptr) return fail(Status::error("'%s' has no snapshots folder: is it a run folder?", dir.c_str()));
+  std::vector<std::string> names;
+  while (dirent* entry = ::readdir(listing)) {
+    const std::string name = entry->d_name;
+    if (name.size() > 5 && name.compare(name.size() - 5, 5, ".snap") == 0) names.push_back(name);
+  }
+  ::closedir(listing);
+  std::sort(names.begin(), names.end());  // zero-padded step numbers sort by step
+  if (names.empty()) return fail(Status::error("'%s/snapshots' holds no snapshots", dir.c_str()));
+
+  // Segment 0 replays from the seed (config.toml) to the first snapshot;
+  // each later segment from one snapshot to the next.
+  RunConfig config;
+  FILE* f = std::fopen((dir + "/config.toml").c_str(), "rb");
+  if (f == nullptr) return fail(Status::error("cannot read '%s/config.toml'", dir.c_str()));
+  std::string text;
+  char chunk[4096];
+  size_t n;
+  while ((n = std::fread(chunk, 1, sizeof(chunk), f)) > 0) text.append(chunk, n);
+  std::fclose(f);
+  Status status = parse_run_config_toml(text.data(), text.size(), (dir + "/config.toml").c_str(), &config);
+  if (!status.is_ok()) return fail(status);
+
+  int mismatches = 0;
+  for (size_t i = 0; i < names.size(); ++i) {
+    const std::string target = dir + "/snapshots/" + names[i];
+    SnapshotReader target_reader;
+    status = target_reader.open(target.c_str());
+    if (!status.is_ok()) return fail(status);
+    Engine* engine = new (std::nothrow) Engine();
+    if (engine == nullptr) return fail(Status::error("out of memory"));
+    std::string from = "seed";
+    if (i == 0) {
+      status = engine_init(config, true, engine);
+    } else {
+      from = dir + "/snapshots/" + names[i - 1];
+      RunConfig snapshot_config;
+      status = snapshot_read_config(from.c_str(), &snapshot_config);
+      if (status.is_ok()) status = engine_init(snapshot_config, false, engine);
+      if (status.is_ok()) status = engine_restore_snapshot(*engine, from.c_str());
+    }
+    if (status.is_ok() && engine->config_hash != target_reader.config_hash()) {
+      status = Status::error("snapshot '%s' belongs to a different configuration than '%s/config.toml'", target.c_str(), dir.c_str());
+    }
+    if (!status.is_ok()) {
+      delete engine;
+      return fail(status);
+    }
+    while (!engine_finished(*engine) && (uint64_t)engine->run.global_step[0] < target_reader.step()) {
+      engine_step(*engine, nullptr);
+    }
+    const uint64_t replayed = engine_state_hash(*engine);
+    const bool ok = (uint64_t)engine->run.global_step[0] == target_reader.step() && replayed == target_reader.state_hash();
+    std::printf("%s %s -> %s (step %" PRIu64 "): replayed 0x%016" PRIx64 ", recorded 0x%016" PRIx64 "\n",
+                ok ? "ok" : "MISMATCH", i == 0 ? "seed" : names[i - 1].c_str(), names[i].c_str(), target_reader.step(),
+                replayed, target_reader.state_hash());
+    mismatches += ok ? 0 : 1;
+    delete engine;
+  }
+  std::printf("verified=%zu mismatches=%d\n", names.size(), mismatches);
+  return mismatches == 0 ? 0 : 1;
+}
+
+int cmd_plan(int argc, char** argv) {
+  RunCommandLine cl;
+  Status status = parse_run_command_line(argc, argv, "plan", &cl);
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 2;
+  }
+  MemoryPlan plan;
+  status = engine_plan(cl.config, &plan);
+  if (!status.is_ok()) return fail(status);
+  std::printf("memory plan: env %s, agent %s\n", cl.config.run.env, cl.config.run.agent);
+  std::printf("%-12s %14s\n", "component", "bytes");
+  for (int i = 0; i < plan.count(); ++i) {
+    std::printf("%-12s %14" PRId64 "\n", plan.entry(i).component, plan.entry(i).bytes);
+  }
+  std::printf("%-12s %14" PRId64 "\n", "total", plan.total_bytes());
+  std::printf("total_bytes=%" PRId64 "\n", plan.total_bytes());
+  return 0;
+}
+
+}  // namespace maorl

@@ -1,0 +1,20 @@
+// The table of maorl subcommands.
+#pragma once
+
+#include "harness/cmd_run.h"
+
+namespace maorl {
+
+struct Command {
+  const char* name;
+  int (*run)(int argc, char** argv);
+};
+
+inline constexpr Command kCommands[] = {
+    {"run", cmd_run},
+    {"resume", cmd_resume},
+    {"verify", cmd_verify},
+    {"plan", cmd_plan},
+};
+
+}  // namespace maorl

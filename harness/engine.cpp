@@ -1,0 +1,382 @@
+#include "harness/engine.h"
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "core/rng.h"
+#include "harness/agents.h"
+
+namespace maorl {
+
+const char* agent_name(AgentKind kind) {
+  switch (kind) {
+    case AgentKind::Online: return "online";
+    case AgentKind::Offline: return "offline";
+    case AgentKind::GradAlign: return "gradalign";
+    case AgentKind::Nsa: return "nsa";
+    case AgentKind::Mborl: return "mborl";
+  }
+  return "?";
+}
+
+const char* terminal_reason_name(TerminalReason reason) {
+  switch (reason) {
+    case TerminalReason::None: return "none";
+    case TerminalReason::Goal: return "goal";
+    case TerminalReason::Lava: return "lava";
+    case TerminalReason::Truncated: return "truncated";
+    case TerminalReason::Halt: return "halt";
+  }
+  return "?";
+}
+
+static AgentKind parse_agent(const char* name) {
+  if (std::strcmp(name, "offline") == 0) return AgentKind::Offline;
+  if (std::strcmp(name, "gradalign") == 0) return AgentKind::GradAlign;
+  if (std::strcmp(name, "nsa") == 0) return AgentKind::Nsa;
+  if (std::strcmp(name, "mborl") == 0) return AgentKind::Mborl;
+  return AgentKind::Online;
+}
+
+// ---- configuration -> component configurations ---------------------------------
+
+static Status derive_component_configs(const RunConfig& config, Engine* e) {
+  e->config = config;
+  e->agent = parse_agent(config.run.agent);
+  e->config_hash = run_config_hash(config);
+  MAORL_TRY(load_layout(config.run.env, &e->env_cfg.layout).with_context("--env %s", config.run.env));
+  e->env_cfg.reward.large_mode = std::strcmp(config.env.reward_mode, "large") == 0;
+  e->env_cfg.reward.step_penalty = config.env.step_penalty;
+  e->env_cfg.reward.wall_penalty = config.env.wall_penalty;
+  e->env_cfg.max_steps = config.env.max_steps;
+
+  e->dataset_cfg.n_step = config.dataset.n_step;
+  e->dataset_cfg.deduplicate = config.dataset.deduplicate;
+  e->dataset_cfg.exclude_lava_neighbours = config.dataset.exclude_lava_neighbours;
+  e->dataset_cfg.gamma = config.dqn.gamma;
+  // The naive offline baseline has the penalised lava transitions (§6.1.1);
+  // the MAORL agents must discover OOD moves themselves (§5.2.2).
+  e->dataset_cfg.include_lava_actions = e->agent == AgentKind::Offline;
+
+  DqnConfig& d = e->dqn_cfg;
+  d.net.input = kStateDim;
+  d.net.output = kNumActions;
+  d.net.hidden_layers = config.dqn.hidden_layers;
+  for (int i = 0; i < 4; ++i) d.net.hidden[i] = i < config.dqn.hidden_layers ? config.dqn.hidden : 0;
+  d.adam.lr = (float)config.dqn.lr;
+  d.batch_size = config.dqn.batch_size;
+  d.gamma = config.dqn.gamma;
+  d.n_step = config.dataset.n_step;
+  d.grad_clip_norm = (float)config.dqn.grad_clip_norm;
+  d.target_sync_every = config.dqn.target_sync_every;
+  MAORL_TRY(dqn_validate(d));
+
+  e->run_cfg.n_step = config.dataset.n_step;
+  e->run_cfg.batch_size = config.dqn.batch_size;
+  e->replay_cfg.capacity = config.dqn.replay_capacity;
+  e->uses_learned_mdp = agent_uses_learned_model(config);
+  return Status::ok();
+}
+
+static int64_t minibatch_bytes(int32_t batch) {
+  const int64_t b = batch;
+  return 7 * kArenaAlignment + b * (3 * 4 + 4 + 4 + 3 * 4 + 1 + 4 + 8);
+}
+
+Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
+  Engine* e = new (std::nothrow) Engine();
+  if (e == nullptr) return Status::error("out of memory planning the engine");
+  Status status = derive_component_configs(config, e);
+  if (status.is_ok()) {
+    *plan = MemoryPlan();
+    const bool needs_replay = e->agent == AgentKind::Online || e->agent == AgentKind::Mborl;
+    plan->add("run", RunState::plan_bytes(e->run_cfg) + minibatch_bytes(e->dqn_cfg.batch_size));
+    plan->add("env", 2 * GridWorldState::plan_bytes(e->env_cfg));
+    plan->add("dataset", e->agent == AgentKind::Online ? 0 : dataset_plan_bytes(e->env_cfg.layout, e->dataset_cfg));
+    plan->add("dqn", DqnState::plan_bytes(e->dqn_cfg) + dqn_workspace_bytes(e->dqn_cfg));
+    plan->add("replay", needs_replay ? ReplayState::plan_bytes(e->replay_cfg) : 0);
+    status = agents_plan(*e, plan);
+  }
+  delete e;
+  return status;
+}
+
+static Status init_arena(Arena& arena, const char* name, const MemoryPlan& plan) {
+  // A small fixed slack per arena covers alignment padding of the last field.
+  return arena.init(name, plan.bytes_for(name) + 16 * kArenaAlignment);
+}
+
+Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
+  MAORL_TRY(derive_component_configs(config, e));
+  MAORL_TRY(engine_plan(config, &e->plan));
+  ArenaSet& a = e->arenas;
+  MAORL_TRY(init_arena(a.run, "run", e->plan));
+  MAORL_TRY(init_arena(a.env, "env", e->plan));
+  MAORL_TRY(init_arena(a.dataset, "dataset", e->plan));
+  MAORL_TRY(init_arena(a.dqn, "dqn", e->plan));
+  MAORL_TRY(init_arena(a.replay, "replay", e->plan));
+  MAORL_TRY(init_arena(a.model, "model", e->plan));
+  MAORL_TRY(init_arena(a.align, "align", e->plan));
+
+  MAORL_TRY(e->run.allocate(a.run, e->run_cfg));
+  const int32_t b = e->dqn_cfg.batch_size;
+  MinibatchBuffers& mb = e->batch;
+  MAORL_TRY(a.run.allocate(3 * b, &mb.state));
+  MAORL_TRY(a.run.allocate(b, &mb.action));
+  MAORL_TRY(a.run.allocate(b, &mb.reward));
+  MAORL_TRY(a.run.allocate(3 * b, &mb.next_state));
+  MAORL_TRY(a.run.allocate(b, &mb.done));
+  MAORL_TRY(a.run.allocate(b, &mb.discount));
+  MAORL_TRY(a.run.allocate(b, &mb.index));
+  MAORL_TRY(e->train_env.allocate(a.env, e->env_cfg));
+  MAORL_TRY(e->eval_env.allocate(a.env, e->env_cfg));
+  MAORL_TRY(e->dqn.allocate(a.dqn, e->dqn_cfg));
+  MAORL_TRY(dqn_workspace_init(e->dqn_cfg, a.dqn, &e->dqn_ws));
+  const bool needs_replay = e->agent == AgentKind::Online || e->agent == AgentKind::Mborl;
+  if (needs_replay) MAORL_TRY(e->replay.allocate(a.replay, e->replay_cfg));
+  if (e->agent != AgentKind::Online) MAORL_TRY(generate_dataset(e->env_cfg, e->dataset_cfg, a.dataset, &e->dataset));
+
+  if (fresh) {
+    const uint64_t seed = (uint64_t)e->config.run.seed;
+    gridworld_seed(e->train_env, seed, "env.train");
+    gridworld_seed(e->eval_env, seed, "env.eval");
+    Rng init = Rng::from_stream(seed, "dqn.init");
+    dqn_init(e->dqn_cfg, e->dqn, init);
+    const Rng explore = Rng::from_stream(seed, "explore");
+    const Rng minibatch = Rng::from_stream(seed, "minibatch");
+    const Rng eval_explore = Rng::from_stream(seed, "eval.explore");
+    std::memcpy(e->run.rng_explore, explore.s, sizeof(explore.s));
+    std::memcpy(e->run.rng_minibatch, minibatch.s, sizeof(minibatch.s));
+    std::memcpy(e->run.rng_eval_explore, eval_explore.s, sizeof(eval_explore.s));
+  }
+  return agents_init(*e, fresh);
+}
+
+bool engine_finished(const Engine& e) { return e.run.episode[0] >= e.config.run.episodes; }
+
+// ---- the state hash and snapshots ------------------------------------------------
+
+uint64_t engine_state_hash(const Engine& e) {
+  Hasher hasher;
+  hasher.update_value(e.config_hash);
+  hash_state(hasher, e.run);
+  hash_state(hasher, e.train_env, "TrainEnv");
+  hash_state(hasher, e.eval_env, "EvalEnv");
+  hash_state(hasher, e.dqn);
+  if (e.replay.head != nullptr) hash_state(hasher, e.replay);
+  agents_hash(e, hasher);
+  return hasher.digest();
+}
+
+Status engine_write_snapshot(const Engine& e, const char* path) {
+  static char config_text[1 << 16];
+  const int64_t config_bytes = write_run_config_toml(e.config, config_text, sizeof(config_text));
+  MAORL_ASSERT(config_bytes > 0);
+  const uint32_t sections = 5 + (e.replay.head != nullptr ? 1u : 0u) + (uint32_t)agents_section_count(e);
+  SnapshotWriter writer;
+  MAORL_TRY(writer.open(path, sections, e.config_hash, (uint64_t)e.run.global_step[0], engine_state_hash(e)));
+  MAORL_TRY(writer.begin_section("config", (uint64_t)config_bytes));
+  MAORL_TRY(writer.write(config_text, (uint64_t)config_bytes));
+  MAORL_TRY(writer.end_section());
+  MAORL_TRY(write_state_section(writer, e.run));
+  MAORL_TRY(write_state_section(writer, e.train_env, "TrainEnv"));
+  MAORL_TRY(write_state_section(writer, e.eval_env, "EvalEnv"));
+  MAORL_TRY(write_state_section(writer, e.dqn));
+  if (e.replay.head != nullptr) MAORL_TRY(write_state_section(writer, e.replay));
+  MAORL_TRY(agents_write_sections(e, writer));
+  return writer.commit();
+}
+
+Status snapshot_read_config(const char* path, RunConfig* config) {
+  SnapshotReader reader;
+  MAORL_TRY(reader.open(path));
+  const SnapshotSectionView* view = nullptr;
+  MAORL_TRY(reader.find_section("config", &view));
+  *config = RunConfig();
+  MAORL_TRY(parse_run_config_toml((const char*)view->payload, view->payload_bytes, path, config)
+                .with_context("snapshot '%s' carries an unreadable configuration", path));
+  if (run_config_hash(*config) != reader.config_hash()) {
+    return Status::error("snapshot '%s' is inconsistent: its configuration does not match its config hash", path);
+  }
+  return Status::ok();
+}
+
+Status engine_restore_snapshot(Engine& e, const char* path) {
+  SnapshotReader reader;
+  MAORL_TRY(reader.open(path));
+  if (reader.config_hash() != e.config_hash) {
+    return Status::error("snapshot '%s' was written by a run with a different configuration (config hash %016llx, expected %016llx)",
+                         path, (unsigned long long)reader.config_hash(), (unsigned long long)e.config_hash);
+  }
+  MAORL_TRY(read_state_section(reader, e.run));
+  MAORL_TRY(read_state_section(reader, e.train_env, "TrainEnv"));
+  MAORL_TRY(read_state_section(reader, e.eval_env, "EvalEnv"));
+  MAORL_TRY(read_state_section(reader, e.dqn));
+  if (e.replay.head != nullptr) MAORL_TRY(read_state_section(reader, e.replay));
+  MAORL_TRY(agents_read_sections(e, reader));
+  MAORL_TRY(agents_after_restore(e));
+  if (engine_state_hash(e) != reader.state_hash()) {
+    return Status::error("snapshot '%s' restored to a state whose hash differs from the one it records", path);
+  }
+  return Status::ok();
+}
+
+// ---- evaluation (SPEC §2) ---------------------------------------------------------
+
+EvalResult engine_evaluate(Engine& e, double epsilon) {
+  EvalResult result{0.0, 0, TerminalReason::Truncated, 0};
+  float obs[kStateDim];
+  gridworld_reset(e.env_cfg, e.eval_env, obs);
+  Rng rng;
+  std::memcpy(rng.s, e.run.rng_eval_explore, sizeof(rng.s));
+  float q[kNumActions];
+  for (int64_t t = 0; t < e.env_cfg.max_steps; ++t) {
+    int32_t action;
+    if (epsilon > 0.0 && rng.uniform_double() < epsilon) {
+      action = rng.uniform_int(kNumActions);
+    } else {
+      dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, obs, q);
+      action = argmax_action(q, kNumActions);
+    }
+    const StepResult step = gridworld_step(e.env_cfg, e.eval_env, action);
+    result.episode_return += (double)step.reward;
+    result.length = t + 1;
+    std::memcpy(obs, step.obs, sizeof(obs));
+    if (step.terminal || step.truncated) {
+      result.reason = step.reason;
+      break;
+    }
+  }
+  result.distance_to_goal = manhattan_distance_to_goal(e.env_cfg.layout, e.eval_env.x[0], e.eval_env.y[0]);
+  std::memcpy(e.run.rng_eval_explore, rng.s, sizeof(rng.s));
+  return result;
+}
+
+// ---- the step loop ----------------------------------------------------------------
+
+// Emits the n-step transition that starts at pending slot 0 and ends in
+// `end_state` (§4.2.3: the target sums gamma^i r over the intermediate steps).
+static void emit_oldest_pending(Engine& e, const float* end_state, bool done) {
+  RunState& r = e.run;
+  const int32_t k = r.pending_count[0];
+  MAORL_ASSERT(k > 0);
+  double reward = 0.0;
+  double discount = 1.0;
+  for (int32_t i = 0; i < k; ++i) {
+    reward += discount * (double)r.pending_reward[i];
+    discount *= e.dqn_cfg.gamma;
+  }
+  TransitionRecord t;
+  std::memcpy(t.state, r.pending_state, sizeof(t.state));
+  t.action = r.pending_action[0];
+  t.reward = (float)reward;
+  std::memcpy(t.next_state, end_state, sizeof(t.next_state));
+  t.done = done;
+  t.discount = (float)discount;
+  t.steps = k;
+  agent_store_transition(e, t);
+  // Shift the window left by one.
+  for (int32_t i = 1; i < k; ++i) {
+    std::memcpy(r.pending_state + 3 * (i - 1), r.pending_state + 3 * i, 3 * sizeof(float));
+    r.pending_action[i - 1] = r.pending_action[i];
+    r.pending_reward[i - 1] = r.pending_reward[i];
+  }
+  r.pending_count[0] = k - 1;
+}
+
+bool engine_step(Engine& e, EpisodeMetrics* metrics) {
+  RunState& r = e.run;
+  MAORL_ASSERT(!engine_finished(e));
+  if (r.in_episode[0] == 0) {
+    agent_begin_episode(e, r.obs);
+    r.in_episode[0] = 1;
+    r.episode_steps[0] = 0;
+    r.episode_return[0] = 0.0;
+    r.episode_reason[0] = (int32_t)TerminalReason::None;
+    r.loss_sum[0] = 0.0;
+    r.loss_count[0] = 0;
+    r.pending_count[0] = 0;
+  }
+
+  // Act: epsilon-greedy on the online network, epsilon linear over episodes (Appendix A.1).
+  const double epsilon = linear_epsilon(e.config.dqn.epsilon_start, e.config.dqn.epsilon_end, r.episode[0],
+                                        e.config.run.episodes);
+  Rng explore;
+  std::memcpy(explore.s, r.rng_explore, sizeof(explore.s));
+  int32_t action;
+  if (explore.uniform_double() < epsilon) {
+    action = explore.uniform_int(kNumActions);
+  } else {
+    float q[kNumActions];
+    dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, r.obs, q);
+    action = argmax_action(q, kNumActions);
+  }
+  std::memcpy(r.rng_explore, explore.s, sizeof(explore.s));
+
+  // Step the rollout MDP (true or learned, per agent).
+  const RolloutStep step = agent_rollout_step(e, r.obs, action);
+  r.episode_steps[0] += 1;
+  r.global_step[0] += 1;
+  r.episode_return[0] += (double)step.reward;
+  const bool truncated = !step.terminal && r.episode_steps[0] >= e.env_cfg.max_steps;
+
+  // Store / select transitions: n-step windows over the rollout.
+  const int32_t k = r.pending_count[0];
+  std::memcpy(r.pending_state + 3 * k, r.obs, 3 * sizeof(float));
+  r.pending_action[k] = action;
+  r.pending_reward[k] = step.reward;
+  r.pending_count[0] = k + 1;
+  if (step.terminal) {
+    while (r.pending_count[0] > 0) emit_oldest_pending(e, step.next_state, true);
+  } else if (truncated) {
+    while (r.pending_count[0] > 0) emit_oldest_pending(e, step.next_state, false);
+  } else if (r.pending_count[0] == e.run_cfg.n_step) {
+    emit_oldest_pending(e, step.next_state, false);
+  }
+  if (step.halt) agent_note_halt(e, r.obs, action, step.next_state);
+  std::memcpy(r.obs, step.next_state, 3 * sizeof(float));
+
+  // Sample a minibatch under the agent's sampling regime and take one gradient step.
+  if (agent_sample_minibatch(e)) {
+    DqnBatch batch;
+    batch.state = e.batch.state;
+    batch.action = e.batch.action;
+    batch.reward = e.batch.reward;
+    batch.next_state = e.batch.next_state;
+    batch.done = e.batch.done;
+    batch.bootstrap_discount = e.batch.discount;
+    batch.size = e.dqn_cfg.batch_size;
+    const DqnStepStats stats = dqn_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, batch);  // syncs the target every 1000 steps
+    r.loss_sum[0] += (double)stats.loss;
+    r.loss_count[0] += 1;
+  }
+
+  if (!step.terminal && !truncated) return false;
+
+  // The training episode ended: evaluate in the true environment and log.
+  r.in_episode[0] = 0;
+  r.episode_reason[0] = (int32_t)(step.terminal ? step.reason : TerminalReason::Truncated);
+  r.episode[0] += 1;
+  if (metrics != nullptr) {
+    metrics->episode = r.episode[0];
+    metrics->steps = r.episode_steps[0];
+    metrics->global_step = r.global_step[0];
+    metrics->train_return = r.episode_return[0];
+    metrics->train_reason = (TerminalReason)r.episode_reason[0];
+    metrics->epsilon = epsilon;
+    metrics->mean_loss = r.loss_count[0] > 0 ? r.loss_sum[0] / (double)r.loss_count[0] : 0.0;
+  }
+  EvalResult greedy = engine_evaluate(e, 0.0);
+  EvalResult explore_eval = engine_evaluate(e, e.config.run.eval_epsilon);
+  AgentDiagnostics diagnostics = agent_end_episode(e);
+  if (metrics != nullptr) {
+    metrics->greedy = greedy;
+    metrics->explore = explore_eval;
+    metrics->diagnostics = diagnostics;
+    metrics->state_hash = engine_state_hash(e);
+  }
+  return true;
+}
+
+}  // namespace maorl

@@ -1,0 +1,115 @@
+// The engine: everything one run needs, split the MuJoCo way into a constant
+// part (configuration, layout, dataset, trained model) and the mutable state
+// tables that a snapshot holds and the state hash covers. A step is
+// engine_step(Engine&): act -> step the rollout MDP -> store / select
+// transitions -> sample a minibatch -> gradient step -> target sync. Agents
+// differ only in their rollout MDP and their sampling regime (SPEC §3).
+#pragma once
+
+#include <cstdint>
+
+#include "alloc/arena.h"
+#include "core/hash.h"
+#include "core/snapshot.h"
+#include "core/state_table.h"
+#include "env/dataset.h"
+#include "env/gridworld.h"
+#include "harness/agent_state.h"
+#include "harness/run_config.h"
+#include "models/dqn.h"
+
+namespace maorl {
+
+enum class AgentKind : int32_t { Online = 0, Offline = 1, GradAlign = 2, Nsa = 3, Mborl = 4 };
+const char* agent_name(AgentKind kind);
+const char* terminal_reason_name(TerminalReason reason);
+
+// What one evaluation rollout in the true environment measured (SPEC §2).
+struct EvalResult {
+  double episode_return;
+  int64_t length;
+  TerminalReason reason;
+  int32_t distance_to_goal;
+};
+
+// One row of metrics.csv (written after every training episode).
+struct EpisodeMetrics {
+  int64_t episode;  // 1-based: the number of training episodes completed
+  int64_t steps;    // training steps in this episode
+  int64_t global_step;
+  double train_return;
+  TerminalReason train_reason;
+  EvalResult greedy;
+  EvalResult explore;  // one rollout with epsilon = run.eval_epsilon
+  double epsilon;
+  double mean_loss;
+  uint64_t state_hash;
+  AgentDiagnostics diagnostics;
+};
+
+struct ArenaSet {
+  Arena run;      // run state, minibatch buffers, rollout bookkeeping
+  Arena env;      // both environments
+  Arena dataset;  // the static dataset
+  Arena dqn;      // networks, Adam moments, workspaces
+  Arena replay;   // FIFO replay / NSA queue
+  Arena model;    // SNGP dynamics (and reward) model
+  Arena align;    // the gradient aligner
+};
+
+struct Engine {
+  // ---- constant for the whole run ----
+  RunConfig config;
+  AgentKind agent = AgentKind::Online;
+  uint64_t config_hash = 0;
+  GridWorldConfig env_cfg;
+  DatasetConfig dataset_cfg;
+  DqnConfig dqn_cfg;
+  RunStateConfig run_cfg;
+  ReplayConfig replay_cfg;
+  Dataset dataset;  // what the offline-family agents learn from
+  bool uses_learned_mdp = false;
+  AgentExtras extras;  // learned model and aligners (agent_state.h)
+
+  // ---- mutable state: each a state table, all in the snapshot and hash ----
+  RunState run;
+  GridWorldState train_env;
+  GridWorldState eval_env;
+  DqnState dqn;
+  ReplayState replay;
+
+  // ---- scratch, fully rewritten before it is read every step ----
+  DqnWorkspace dqn_ws;
+  MinibatchBuffers batch;
+
+  ArenaSet arenas;
+  MemoryPlan plan;
+};
+
+// Computes what every component will allocate, from the configuration alone.
+Status engine_plan(const RunConfig& config, MemoryPlan* plan);
+
+// Builds the engine: arenas, layout, dataset, networks. When `fresh` is true
+// the state is initialised from the run seed (and a learned model trained if
+// the agent needs one and none is configured); when false the caller restores
+// every state table from a snapshot next.
+Status engine_init(const RunConfig& config, bool fresh, Engine* engine);
+
+// Advances the run by one step. Returns true when that step ended a training
+// episode; *metrics is then filled (evaluation included).
+bool engine_step(Engine& engine, EpisodeMetrics* metrics);
+
+bool engine_finished(const Engine& engine);
+uint64_t engine_state_hash(const Engine& engine);
+
+// Snapshots: every state table plus the resolved configuration text.
+Status engine_write_snapshot(const Engine& engine, const char* path);
+// Reads the configuration out of a snapshot without building an engine.
+Status snapshot_read_config(const char* path, RunConfig* config);
+Status engine_restore_snapshot(Engine& engine, const char* path);
+
+// Greedy (epsilon = 0) or epsilon-greedy rollout of the current online
+// network in the true environment from its start state.
+EvalResult engine_evaluate(Engine& engine, double epsilon);
+
+}  // namespace maorl

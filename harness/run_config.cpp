@@ -1,0 +1,241 @@
+#include "harness/run_config.h"
+
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <getopt.h>
+
+namespace maorl {
+namespace {
+
+const char* const kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl", nullptr};
+const char* const kRewardModes[] = {"small", "large", nullptr};
+const char* const kRolloutMdps[] = {"learned", "true", nullptr};
+
+constexpr double kHuge = 1e18;
+
+}  // namespace
+
+void bind_run_config(RunConfig* c, RunConfigBindings* out) {
+  int n = 0;
+  auto add = [&](const char* table, const char* key, ConfigType type, void* target, double lo, double hi,
+                 const char* const* choices, int capacity, const char* doc) {
+    MAORL_ASSERT(n < kMaxRunBindings);
+    out->items[n++] = ConfigBinding{table, key, type, target, lo, hi, choices, capacity, doc};
+  };
+  using T = ConfigType;
+  add("run", "env", T::String, c->run.env, 0, 0, nullptr, kPathCapacity, "layout: v0, v1 or a map file");
+  add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgents, kNameCapacity, "agent");
+  add("run", "seed", T::Int64, &c->run.seed, 0, 9.0e15, nullptr, 0, "run seed");
+  add("run", "episodes", T::Int32, &c->run.episodes, 1, 1000000, nullptr, 0, "training episodes");
+  add("run", "snapshot_every", T::Int64, &c->run.snapshot_every, 0, kHuge, nullptr, 0, "snapshot interval in steps, 0 = final only");
+  add("run", "eval_epsilon", T::Double, &c->run.eval_epsilon, 0, 1, nullptr, 0, "epsilon of the second evaluation rollout");
+
+  add("env", "reward_mode", T::Choice, c->env.reward_mode, 0, 0, kRewardModes, kNameCapacity, "small or large");
+  add("env", "step_penalty", T::Double, &c->env.step_penalty, -100, 100, nullptr, 0, "reward added every step");
+  add("env", "wall_penalty", T::Double, &c->env.wall_penalty, -100, 100, nullptr, 0, "reward added on a wall bump");
+  add("env", "max_steps", T::Int32, &c->env.max_steps, 1, 1000000, nullptr, 0, "episode step limit (truncation)");
+
+  add("dataset", "n_step", T::Int32, &c->dataset.n_step, 1, 4, nullptr, 0, "actions per dataset transition");
+  add("dataset", "deduplicate", T::Bool, &c->dataset.deduplicate, 0, 0, nullptr, 0, "drop identical rows");
+  add("dataset", "exclude_lava_neighbours", T::Bool, &c->dataset.exclude_lava_neighbours, 0, 0, nullptr, 0, "drop start cells next to lava");
+
+  add("dqn", "hidden", T::Int32, &c->dqn.hidden, 1, 4096, nullptr, 0, "hidden layer width");
+  add("dqn", "hidden_layers", T::Int32, &c->dqn.hidden_layers, 1, 4, nullptr, 0, "hidden layers");
+  add("dqn", "lr", T::Double, &c->dqn.lr, 1e-9, 1, nullptr, 0, "Adam learning rate");
+  add("dqn", "batch_size", T::Int32, &c->dqn.batch_size, 1, 4096, nullptr, 0, "minibatch size");
+  add("dqn", "gamma", T::Double, &c->dqn.gamma, 0, 1, nullptr, 0, "discount");
+  add("dqn", "grad_clip_norm", T::Double, &c->dqn.grad_clip_norm, 1e-9, 1e9, nullptr, 0, "global gradient-norm clip");
+  add("dqn", "target_sync_every", T::Int64, &c->dqn.target_sync_every, 1, kHuge, nullptr, 0, "gradient steps between hard target copies");
+  add("dqn", "epsilon_start", T::Double, &c->dqn.epsilon_start, 0, 1, nullptr, 0, "epsilon at the first episode");
+  add("dqn", "epsilon_end", T::Double, &c->dqn.epsilon_end, 0, 1, nullptr, 0, "epsilon at the last episode");
+  add("dqn", "replay_capacity", T::Int64, &c->dqn.replay_capacity, 1, 1e8, nullptr, 0, "FIFO replay capacity");
+  add("dqn", "learning_starts", T::Int64, &c->dqn.learning_starts, 1, 1e8, nullptr, 0, "stored transitions before sampling");
+
+  add("sngp", "hidden", T::Int32, &c->sngp.hidden, 1, 4096, nullptr, 0, "backbone width");
+  add("sngp", "features", T::Int32, &c->sngp.features, 1, 8192, nullptr, 0, "random Fourier features");
+  add("sngp", "epochs", T::Int32, &c->sngp.epochs, 1, 100000, nullptr, 0, "training epochs");
+  add("sngp", "lr", T::Double, &c->sngp.lr, 1e-9, 1, nullptr, 0, "Adam learning rate");
+  add("sngp", "batch_size", T::Int32, &c->sngp.batch_size, 1, 65536, nullptr, 0, "minibatch size");
+  add("sngp", "ridge", T::Double, &c->sngp.ridge, 1e-12, 1e6, nullptr, 0, "precision ridge");
+  add("sngp", "halt_threshold", T::Double, &c->sngp.halt_threshold, 0, 1e9, nullptr, 0, "normalised variance above which (s,a) is OOD");
+  add("sngp", "halt_penalty", T::Double, &c->sngp.halt_penalty, -1e6, 1e6, nullptr, 0, "reward k of a HALT transition");
+  add("sngp", "snap_to_lattice", T::Bool, &c->sngp.snap_to_lattice, 0, 0, nullptr, 0, "round T(s,a) to the grid");
+  add("sngp", "model_path", T::String, c->sngp.model_path, 0, 0, nullptr, kPathCapacity, "trained model file; empty = train at init");
+
+  add("align", "rollout_mdp", T::Choice, c->align.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
+  add("align", "lengthscale", T::Double, &c->align.lengthscale, 1e-6, 1e6, nullptr, 0, "RBF lengthscale");
+  add("align", "truncation", T::Double, &c->align.truncation, 0, 0.5, nullptr, 0, "kernel values below this are zero");
+  add("align", "iterations", T::Int32, &c->align.iterations, 1, 100000, nullptr, 0, "PGD iterations per step");
+  add("align", "tolerance", T::Double, &c->align.tolerance, 0, 1, nullptr, 0, "early-stop relative change");
+  add("align", "reward_boost", T::Double, &c->align.reward_boost, 0, 1e6, nullptr, 0, "p_pi weight of rewarding rollout rows");
+  add("align", "gamma_dup", T::Double, &c->align.gamma_dup, 0, 1, nullptr, 0, "Algorithm 5 duplicate margin");
+  add("align", "ood_capacity", T::Int64, &c->align.ood_capacity, 0, 1e7, nullptr, 0, "OOD rows that may be appended");
+  add("align", "ring_capacity", T::Int64, &c->align.ring_capacity, 1, 1e7, nullptr, 0, "rollout window N");
+  add("align", "uniform_mix", T::Double, &c->align.uniform_mix, 0, 1, nullptr, 0, "probability floor: uniform share of each minibatch draw");
+  add("align", "prefill_ood", T::Bool, &c->align.prefill_ood, 0, 0, nullptr, 0, "insert OOD (HALT) rows before training");
+
+  add("nsa", "rollout_mdp", T::Choice, c->nsa.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
+  add("nsa", "tolerance", T::Double, &c->nsa.tolerance, 0, 100, nullptr, 0, "find tolerance");
+  add("nsa", "queue_capacity", T::Int64, &c->nsa.queue_capacity, 1, 1e8, nullptr, 0, "FIFO queue capacity");
+  out->count = n;
+}
+
+void apply_layout_defaults(RunConfig* config) {
+  // Appendix A.1 and Appendix C: v1 has no step penalty, a smaller replay
+  // buffer and a lower starting epsilon; its HALT threshold is 0.4 (Fig 5.4).
+  const bool v1 = std::strcmp(config->run.env, "v1") == 0;
+  config->env.step_penalty = v1 ? 0.0 : -0.005;
+  config->dqn.epsilon_start = v1 ? 0.6 : 0.7;
+  config->dqn.replay_capacity = v1 ? 8000 : 10000;
+  config->nsa.queue_capacity = config->dqn.replay_capacity;
+  config->align.ring_capacity = config->dqn.replay_capacity;
+  config->sngp.halt_threshold = v1 ? 0.4 : 0.5;
+}
+
+bool agent_uses_learned_model(const RunConfig& config) {
+  const char* agent = config.run.agent;
+  if (std::strcmp(agent, "mborl") == 0) return true;
+  if (std::strcmp(agent, "gradalign") == 0) return std::strcmp(config.align.rollout_mdp, "learned") == 0;
+  if (std::strcmp(agent, "nsa") == 0) return std::strcmp(config.nsa.rollout_mdp, "learned") == 0;
+  return false;
+}
+
+int64_t write_run_config_toml(const RunConfig& config, char* out, size_t capacity) {
+  RunConfig copy = config;
+  RunConfigBindings bindings;
+  bind_run_config(&copy, &bindings);
+  return config_write_toml(bindings.items, bindings.count, out, capacity);
+}
+
+uint64_t run_config_hash(const RunConfig& config) {
+  RunConfig copy = config;
+  RunConfigBindings bindings;
+  bind_run_config(&copy, &bindings);
+  return config_hash(bindings.items, bindings.count);
+}
+
+Status parse_run_config_toml(const char* text, size_t length, const char* source, RunConfig* out) {
+  RunConfigBindings bindings;
+  bind_run_config(out, &bindings);
+  return config_apply_toml(text, length, source, bindings.items, bindings.count);
+}
+
+static Status parse_int64(const char* flag, const char* text, int64_t lo, int64_t hi, int64_t* out) {
+  errno = 0;
+  char* end = nullptr;
+  const long long v = std::strtoll(text, &end, 10);
+  if (errno != 0 || end == text || *end != '\0' || v < lo || v > hi) {
+    return Status::error("%s expects an integer in [%lld, %lld], got '%s'", flag, (long long)lo, (long long)hi, text);
+  }
+  *out = v;
+  return Status::ok();
+}
+
+Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out) {
+  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp };
+  static const option kOptions[] = {
+      {"env", required_argument, nullptr, kEnv},           {"agent", required_argument, nullptr, kAgent},
+      {"seed", required_argument, nullptr, kSeed},         {"episodes", required_argument, nullptr, kEpisodes},
+      {"config", required_argument, nullptr, kConfig},     {"out", required_argument, nullptr, kOut},
+      {"snapshot-every", required_argument, nullptr, kSnapshotEvery},
+      {"set", required_argument, nullptr, kSet},           {"steps", required_argument, nullptr, kSteps},
+      {"trace", required_argument, nullptr, kTrace},       {"rollout-mdp", required_argument, nullptr, kRolloutMdp},
+      {nullptr, 0, nullptr, 0}};
+
+  // First pass: collect flags; layout defaults must be applied before the
+  // config file and the overrides, and the layout itself may come from either.
+  const char* env_flag = nullptr;
+  const char* agent_flag = nullptr;
+  const char* config_path = nullptr;
+  const char* seed_flag = nullptr;
+  const char* episodes_flag = nullptr;
+  const char* snapshot_flag = nullptr;
+  const char* rollout_flag = nullptr;
+  const char* sets[64];
+  int set_count = 0;
+  opterr = 0;
+  optind = 1;
+  while (true) {
+    const int c = getopt_long(argc, argv, "", kOptions, nullptr);
+    if (c == -1) break;
+    switch (c) {
+      case kEnv: env_flag = optarg; break;
+      case kAgent: agent_flag = optarg; break;
+      case kSeed: seed_flag = optarg; break;
+      case kEpisodes: episodes_flag = optarg; break;
+      case kConfig: config_path = optarg; break;
+      case kOut:
+        if (std::strlen(optarg) >= sizeof(out->out_dir)) return Status::error("--out path is too long");
+        std::snprintf(out->out_dir, sizeof(out->out_dir), "%s", optarg);
+        break;
+      case kSnapshotEvery: snapshot_flag = optarg; break;
+      case kSet:
+        if (set_count == 64) return Status::error("too many --set options (at most 64)");
+        sets[set_count++] = optarg;
+        break;
+      case kSteps: MAORL_TRY(parse_int64("--steps", optarg, 1, 100000000, &out->profile_steps)); break;
+      case kTrace: std::snprintf(out->trace_path, sizeof(out->trace_path), "%s", optarg); break;
+      case kRolloutMdp: rollout_flag = optarg; break;
+      case '?':
+      default:
+        if (optopt != 0) {
+          return Status::error("'%s %s': option '%s' needs a value or is not known", "maorl", command, argv[optind - 1]);
+        }
+        return Status::error("'maorl %s' does not know the option '%s' (see maorl help)", command, argv[optind - 1]);
+    }
+  }
+  if (optind < argc) return Status::error("'maorl %s' takes no positional argument '%s'", command, argv[optind]);
+
+  RunConfig& config = out->config;
+  config = RunConfig();
+  RunConfigBindings bindings;
+  bind_run_config(&config, &bindings);
+  // The layout decides the defaults, so find it first: flag, else file.
+  if (config_path != nullptr) {
+    RunConfig probe;
+    RunConfigBindings probe_bindings;
+    bind_run_config(&probe, &probe_bindings);
+    MAORL_TRY(config_apply_file(config_path, probe_bindings.items, probe_bindings.count));
+    std::snprintf(config.run.env, sizeof(config.run.env), "%s", probe.run.env);
+  }
+  if (env_flag != nullptr) MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "env", env_flag));
+  apply_layout_defaults(&config);
+  if (config_path != nullptr) MAORL_TRY(config_apply_file(config_path, bindings.items, bindings.count));
+  if (env_flag != nullptr) MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "env", env_flag));
+  if (agent_flag != nullptr) {
+    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "agent", agent_flag).with_context("--agent"));
+  }
+  if (seed_flag != nullptr) MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "seed", seed_flag).with_context("--seed"));
+  if (episodes_flag != nullptr) {
+    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "episodes", episodes_flag).with_context("--episodes"));
+  }
+  if (snapshot_flag != nullptr) {
+    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "snapshot_every", snapshot_flag)
+                  .with_context("--snapshot-every"));
+  }
+  if (rollout_flag != nullptr) {
+    const char* table = std::strcmp(config.run.agent, "nsa") == 0 ? "nsa" : "align";
+    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, table, "rollout_mdp", rollout_flag).with_context("--rollout-mdp"));
+  }
+  for (int i = 0; i < set_count; ++i) {
+    char buffer[kPathCapacity + 64];
+    std::snprintf(buffer, sizeof(buffer), "%s", sets[i]);
+    char* dot = std::strchr(buffer, '.');
+    char* equals = std::strchr(buffer, '=');
+    if (dot == nullptr || equals == nullptr || dot > equals) {
+      return Status::error("--set expects table.key=value, got '%s'", sets[i]);
+    }
+    *dot = '\0';
+    *equals = '\0';
+    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, buffer, dot + 1, equals + 1).with_context("--set"));
+  }
+  if (config.dqn.epsilon_end > config.dqn.epsilon_start) {
+    return Status::error("dqn.epsilon_end (%g) must not exceed dqn.epsilon_start (%g)", config.dqn.epsilon_end,
+                         config.dqn.epsilon_start);
+  }
+  return Status::ok();
+}
+
+}  // namespace maorl

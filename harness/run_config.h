@@ -1,0 +1,127 @@
+// The resolved configuration of one run: every hyperparameter of every
+// component, declared once in a binding table (run_config.cpp) that drives
+// the TOML reader, the command-line overrides, the resolved config written
+// into the run folder and the config hash a snapshot carries.
+#pragma once
+
+#include <cstdint>
+
+#include "core/config.h"
+#include "core/status.h"
+
+namespace maorl {
+
+inline constexpr int kNameCapacity = 32;
+inline constexpr int kPathCapacity = 1024;
+
+struct RunSettings {
+  char env[kPathCapacity] = "v0";  // "v0", "v1" or a map file
+  char agent[kNameCapacity] = "gradalign";
+  int64_t seed = 0;
+  int32_t episodes = 300;
+  int64_t snapshot_every = 0;  // steps; 0 = only the final snapshot
+  double eval_epsilon = 0.05;
+};
+
+struct EnvSettings {
+  char reward_mode[kNameCapacity] = "small";
+  double step_penalty = -0.005;
+  double wall_penalty = 0.0;
+  int32_t max_steps = 1764;
+};
+
+struct DatasetSettings {
+  int32_t n_step = 2;
+  bool deduplicate = true;
+  bool exclude_lava_neighbours = false;
+};
+
+struct DqnSettings {
+  int32_t hidden = 32;
+  int32_t hidden_layers = 1;
+  double lr = 1e-3;
+  int32_t batch_size = 32;
+  double gamma = 0.98;
+  double grad_clip_norm = 1.0;
+  int64_t target_sync_every = 1000;
+  double epsilon_start = 0.7;
+  double epsilon_end = 0.05;
+  int64_t replay_capacity = 10000;
+  int64_t learning_starts = 32;  // replay agents sample once this many transitions are stored
+};
+
+struct SngpSettings {
+  int32_t hidden = 128;
+  int32_t features = 1024;
+  int32_t epochs = 300;
+  double lr = 1e-3;
+  int32_t batch_size = 64;
+  double ridge = 1e-6;
+  double halt_threshold = 0.5;
+  double halt_penalty = -1.764;
+  bool snap_to_lattice = true;
+  char model_path[kPathCapacity] = "";  // empty: train at init from the run seed
+};
+
+struct AlignSettings {
+  char rollout_mdp[kNameCapacity] = "learned";  // learned | true
+  double lengthscale = 1.0;
+  double truncation = 1e-3;
+  int32_t iterations = 3;
+  double tolerance = 0.0;
+  double reward_boost = 1.0;
+  double gamma_dup = 0.05;
+  int64_t ood_capacity = 4096;
+  int64_t ring_capacity = 10000;
+  double uniform_mix = 0.0;  // probability floor: sample uniformly with this probability
+  bool prefill_ood = false;
+};
+
+struct NsaSettings {
+  char rollout_mdp[kNameCapacity] = "true";
+  double tolerance = 0.5;
+  int64_t queue_capacity = 10000;
+};
+
+struct RunConfig {
+  RunSettings run;
+  EnvSettings env;
+  DatasetSettings dataset;
+  DqnSettings dqn;
+  SngpSettings sngp;
+  AlignSettings align;
+  NsaSettings nsa;
+};
+
+// The binding table over one RunConfig instance.
+inline constexpr int kMaxRunBindings = 64;
+struct RunConfigBindings {
+  ConfigBinding items[kMaxRunBindings];
+  int count = 0;
+};
+void bind_run_config(RunConfig* config, RunConfigBindings* out);
+
+// Defaults that depend on the layout (SPEC §1, §2, §5): step penalty, epsilon
+// start, replay capacity, HALT threshold.
+void apply_layout_defaults(RunConfig* config);
+
+bool agent_uses_learned_model(const RunConfig& config);
+
+// Resolves a configuration from the command line of `run`, `plan` and
+// `profile`: flags --env --agent --seed --episodes --config --snapshot-every
+// and --set table.key=value; the TOML file (if any) is applied after the
+// layout defaults and before the flags. Unknown flags are errors.
+struct RunCommandLine {
+  RunConfig config;
+  char out_dir[kPathCapacity] = "";
+  int64_t profile_steps = 2000;
+  char trace_path[kPathCapacity] = "";
+};
+Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out);
+
+// Writes the resolved configuration as TOML; returns bytes or -1.
+int64_t write_run_config_toml(const RunConfig& config, char* out, size_t capacity);
+uint64_t run_config_hash(const RunConfig& config);
+Status parse_run_config_toml(const char* text, size_t length, const char* source, RunConfig* out);
+
+}  // namespace maorl
