@@ -61,6 +61,11 @@ struct MinibatchBuffers {
   uint8_t* done = nullptr;
   float* discount = nullptr;
   int64_t* index = nullptr;
+  // Network inputs and outputs outside the minibatch also live in the arena:
+  // Eigen's vectorised reductions peel a number of leading elements that
+  // depends on the address, so a stack buffer could change the bits.
+  float* obs = nullptr;
+  float* q = nullptr;
 };
 
 // Per-episode diagnostics of the sampling regime (zero where not defined).

@@ -418,13 +418,22 @@ int cmd_verify(int argc, char** argv) {
     }
     if (!status.is_ok()) {
       delete engine;
+      if (std::strstr(status.message(), "hash differs") != nullptr) {
+        std::printf("MISMATCH %s: %s\n", from.c_str(), status.message());
+        ++mismatches;
+        continue;
+      }
       return fail(status);
     }
     while (!engine_finished(*engine) && (uint64_t)engine->run.global_step[0] < target_reader.step()) {
       engine_step(*engine, nullptr);
     }
     const uint64_t replayed = engine_state_hash(*engine);
-    const bool ok = (uint64_t)engine->run.global_step[0] == target_reader.step() && replayed == target_reader.state_hash();
+    // The file name records the step too; a snapshot under another step's
+    // name is as wrong as one with the wrong hash.
+    const uint64_t named_step = std::strtoull(names[i].c_str() + 5, nullptr, 10);
+    const bool ok = (uint64_t)engine->run.global_step[0] == target_reader.step() && named_step == target_reader.step() &&
+                    replayed == target_reader.state_hash();
     std::printf("%s %s -> %s (step %" PRIu64 "): replayed 0x%016" PRIx64 ", recorded 0x%016" PRIx64 "\n",
                 ok ? "ok" : "MISMATCH", i == 0 ? "seed" : names[i - 1].c_str(), names[i].c_str(), target_reader.step(),
                 replayed, target_reader.state_hash());

@@ -1,6 +1,7 @@
 // The table of maorl subcommands.
 #pragma once
 
+#include "harness/cmd_env.h"
 #include "harness/cmd_run.h"
 
 namespace maorl {
@@ -15,6 +16,8 @@ inline constexpr Command kCommands[] = {
     {"resume", cmd_resume},
     {"verify", cmd_verify},
     {"plan", cmd_plan},
+    {"env", cmd_env},
+    {"dataset", cmd_dataset},
 };
 
 }  // namespace maorl

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <cstring>
 
+#include "core/determinism.h"
 #include "core/rng.h"
 #include "harness/agents.h"
 
@@ -81,7 +82,7 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
 
 static int64_t minibatch_bytes(int32_t batch) {
   const int64_t b = batch;
-  return 7 * kArenaAlignment + b * (3 * 4 + 4 + 4 + 3 * 4 + 1 + 4 + 8);
+  return 9 * kArenaAlignment + b * (3 * 4 + 4 + 4 + 3 * 4 + 1 + 4 + 8);
 }
 
 Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
@@ -108,6 +109,7 @@ static Status init_arena(Arena& arena, const char* name, const MemoryPlan& plan)
 }
 
 Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
+  pin_numeric_environment();
   MAORL_TRY(derive_component_configs(config, e));
   MAORL_TRY(engine_plan(config, &e->plan));
   ArenaSet& a = e->arenas;
@@ -129,6 +131,8 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   MAORL_TRY(a.run.allocate(b, &mb.done));
   MAORL_TRY(a.run.allocate(b, &mb.discount));
   MAORL_TRY(a.run.allocate(b, &mb.index));
+  MAORL_TRY(a.run.allocate(kStateDim, &mb.obs));
+  MAORL_TRY(a.run.allocate(kNumActions, &mb.q));
   MAORL_TRY(e->train_env.allocate(a.env, e->env_cfg));
   MAORL_TRY(e->eval_env.allocate(a.env, e->env_cfg));
   MAORL_TRY(e->dqn.allocate(a.dqn, e->dqn_cfg));
@@ -226,11 +230,11 @@ Status engine_restore_snapshot(Engine& e, const char* path) {
 
 EvalResult engine_evaluate(Engine& e, double epsilon) {
   EvalResult result{0.0, 0, TerminalReason::Truncated, 0};
-  float obs[kStateDim];
+  float* obs = e.batch.obs;
+  float* q = e.batch.q;
   gridworld_reset(e.env_cfg, e.eval_env, obs);
   Rng rng;
   std::memcpy(rng.s, e.run.rng_eval_explore, sizeof(rng.s));
-  float q[kNumActions];
   for (int64_t t = 0; t < e.env_cfg.max_steps; ++t) {
     int32_t action;
     if (epsilon > 0.0 && rng.uniform_double() < epsilon) {
@@ -242,7 +246,7 @@ EvalResult engine_evaluate(Engine& e, double epsilon) {
     const StepResult step = gridworld_step(e.env_cfg, e.eval_env, action);
     result.episode_return += (double)step.reward;
     result.length = t + 1;
-    std::memcpy(obs, step.obs, sizeof(obs));
+    std::memcpy(obs, step.obs, kStateDim * sizeof(float));
     if (step.terminal || step.truncated) {
       result.reason = step.reason;
       break;
@@ -308,9 +312,8 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   if (explore.uniform_double() < epsilon) {
     action = explore.uniform_int(kNumActions);
   } else {
-    float q[kNumActions];
-    dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, r.obs, q);
-    action = argmax_action(q, kNumActions);
+    dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, r.obs, e.batch.q);
+    action = argmax_action(e.batch.q, kNumActions);
   }
   std::memcpy(r.rng_explore, explore.s, sizeof(explore.s));
 

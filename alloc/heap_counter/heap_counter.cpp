@@ -5,6 +5,19 @@
 #include <cstdlib>
 #include <new>
 
+#if defined(__SANITIZE_ADDRESS__)
+// AddressSanitizer owns malloc and operator new; replacing them would fight
+// its interceptors. In sanitizer builds the counter is unavailable and the
+// zero-allocation tests skip themselves (the normal build runs them).
+namespace maorl {
+void heap_counter_enable(bool) {}
+HeapCounts heap_counter_read() { return HeapCounts{0, 0}; }
+bool heap_counter_available() { return false; }
+HeapCounterScope::HeapCounterScope() : start_{0, 0} {}
+HeapCounterScope::~HeapCounterScope() {}
+int64_t HeapCounterScope::allocations() const { return 0; }
+}  // namespace maorl
+#else
 extern "C" {
 void* __libc_malloc(size_t size);
 void* __libc_calloc(size_t count, size_t size);
@@ -27,6 +40,7 @@ inline void count_free(void* p) {
 }  // namespace
 
 namespace maorl {
+bool heap_counter_available() { return true; }
 void heap_counter_enable(bool on) { g_enabled.store(on); }
 HeapCounts heap_counter_read() { return HeapCounts{g_allocations.load(), g_frees.load()}; }
 HeapCounterScope::HeapCounterScope() : start_(heap_counter_read()) { heap_counter_enable(true); }
@@ -95,3 +109,4 @@ void operator delete(void* p, std::align_val_t) noexcept { free(p); }
 void operator delete[](void* p, std::align_val_t) noexcept { free(p); }
 void operator delete(void* p, size_t, std::align_val_t) noexcept { free(p); }
 void operator delete[](void* p, size_t, std::align_val_t) noexcept { free(p); }
+#endif  // __SANITIZE_ADDRESS__

@@ -17,6 +17,8 @@ struct HeapCounts {
 };
 
 void heap_counter_enable(bool on);
+// False in AddressSanitizer builds, where counting is disabled.
+bool heap_counter_available();
 HeapCounts heap_counter_read();
 
 class HeapCounterScope {

@@ -1,0 +1,90 @@
+// The offline dataset (SPEC §1 "Offline dataset", report §3.1 and
+// Appendix D, Listing D.1): every transition an online agent could ever
+// experience, generated exhaustively from the true GridWorld.
+//
+// One row per (floor cell, direction, sequence of n_step actions), in the
+// order y, x, dir, action sequence (lexicographic, first action most
+// significant). A row stores the first state, the first action, the
+// discounted reward sum over the executed actions (gamma^i r_i), the state
+// where the sequence ended, and whether it ended by terminating. A sequence
+// that terminates early stops there.
+//
+// The file format (CSV) is documented in docs/dataset_format.md.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "alloc/arena.h"
+#include "core/status.h"
+#include "env/gridworld.h"
+
+namespace maorl {
+
+// Sequences longer than this would need 3^n rows per pose; the report uses
+// n_step = 2 (Appendix A), and 8 already means 11 million rows on v0.
+inline constexpr int32_t kDatasetStepsMax = 8;
+
+struct DatasetConfig {
+  int32_t n_step = 2;
+  // Keep sequences that end on lava (the naive offline baseline of §6.1.1);
+  // the MAORL agent's data excludes them (§5.2.2, §6.1.1).
+  bool include_lava_actions = false;
+  // Drop start cells 4-adjacent to a lava cell (Listing D.1).
+  bool exclude_lava_neighbours = false;
+  // Remove rows identical in (s, a, r, s', done), keeping the first.
+  bool deduplicate = true;
+  double gamma = 0.98;
+};
+
+// Structure of arrays in arena memory; row i is state[3i..3i+2], action[i], ...
+struct Dataset {
+  int64_t count = 0;
+  int64_t capacity = 0;
+  float* state = nullptr;        // count * kStateDim, the first state
+  int32_t* action = nullptr;     // the first action
+  float* reward = nullptr;       // sum_i gamma^i r_i over the executed actions
+  float* next_state = nullptr;   // count * kStateDim, the state the sequence ended in
+  uint8_t* done = nullptr;       // 1 only when the sequence really terminated (lava or goal)
+  int32_t* steps = nullptr;      // actions executed (1..n_step); a bootstrap discounts by gamma^steps
+  uint8_t* end_reason = nullptr; // TerminalReason of the end state: None, Goal or Lava
+};
+
+// Upper bound on the rows generate_dataset writes: floor cells x 4 x 3^n.
+int64_t dataset_capacity_bound(const Layout& layout, const DatasetConfig& cfg);
+// Arena bytes a dataset of `rows` rows takes.
+int64_t dataset_plan_bytes_for_rows(int64_t rows);
+// Arena bytes generate_dataset needs: the rows of the bound and the
+// de-duplication scratch, which is released before it returns.
+int64_t dataset_plan_bytes(const Layout& layout, const DatasetConfig& cfg);
+
+// Generates the dataset from the true dynamics (gridworld_transition).
+Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Arena& arena, Dataset* out);
+
+struct DatasetCounts {
+  int64_t transitions;
+  int64_t terminal;  // rows with done = 1
+  int64_t lava;      // terminal rows that ended on lava
+  int64_t goal;      // terminal rows that ended on the goal
+};
+DatasetCounts dataset_counts(const Dataset& dataset);
+
+// Prints `value` in the shortest "%.Ng" form (6 <= N <= 9) that reads back
+// to the same float, so files are both exact and readable (-0.005, not
+// -0.00499999989). Returns the length written.
+int format_float_exact(float value, char* out, size_t capacity);
+
+// Writes the CSV of docs/dataset_format.md atomically: a temporary file
+// beside `path` is written, flushed and renamed over `path`, so a failure
+// never leaves a partial file and never destroys an existing one.
+Status write_dataset_csv(const Dataset& dataset, const char* path);
+
+// Counts the data rows of a dataset CSV (so callers can size the arena).
+Status count_dataset_csv_rows(const char* path, int64_t* rows);
+
+// Reads a dataset CSV, refusing a malformed or truncated file with an error
+// naming the line. The file has no steps or end_reason columns; they are
+// inferred as docs/dataset_format.md describes.
+Status read_dataset_csv(const char* path, Arena& arena, Dataset* out);
+
+}  // namespace maorl

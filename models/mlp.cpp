@@ -1,0 +1,191 @@
+#include "models/mlp.h"
+
+#include <Eigen/Core>
+#include <cmath>
+#include <cstring>
+
+namespace maorl {
+
+namespace {
+
+using MatrixRowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using MatrixColMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
+using WeightMap = Eigen::Map<MatrixRowMajor, Eigen::Unaligned>;
+using ConstWeightMap = Eigen::Map<const MatrixRowMajor, Eigen::Unaligned>;
+// Workspace activations are feature-major: features x batch, row-major, so
+// every product vectorises along the batch (32 samples = 4 AVX packets)
+// rather than along a layer only 3 units wide.
+using BatchMap = Eigen::Map<MatrixRowMajor, Eigen::Unaligned>;
+using ConstBatchMap = Eigen::Map<const MatrixRowMajor, Eigen::Unaligned>;
+// The caller's batches are sample-major (batch x features, row-major), which
+// is the same memory as a features x batch column-major matrix.
+using ConstSampleMajorMap = Eigen::Map<const MatrixColMajor, Eigen::Unaligned>;
+using SampleMajorMap = Eigen::Map<MatrixColMajor, Eigen::Unaligned>;
+using VectorMap = Eigen::Map<Eigen::VectorXf, Eigen::Unaligned>;
+using ConstVectorMap = Eigen::Map<const Eigen::VectorXf, Eigen::Unaligned>;
+
+// Every workspace buffer is one arena allocation, rounded up to the arena's alignment.
+int64_t buffer_bytes(int64_t floats) { return align_up(floats * (int64_t)sizeof(float), kArenaAlignment); }
+
+}  // namespace
+
+Status mlp_validate(const MlpConfig& cfg) {
+  if (cfg.hidden_layers < 0 || cfg.hidden_layers > kMlpMaxHiddenLayers) {
+    return Status::error("the network has %d hidden layers; between 0 and %d are supported", cfg.hidden_layers,
+                         kMlpMaxHiddenLayers);
+  }
+  if (cfg.input < 1 || cfg.output < 1) {
+    return Status::error("the network needs at least one input and one output (got %d inputs, %d outputs)",
+                         cfg.input, cfg.output);
+  }
+  for (int32_t i = 0; i < cfg.hidden_layers; ++i) {
+    if (cfg.hidden[i] < 1) {
+      return Status::error("hidden layer %d of the network has width %d; every width must be at least 1", i,
+                           cfg.hidden[i]);
+    }
+  }
+  return Status::ok();
+}
+
+int32_t mlp_layer_in(const MlpConfig& cfg, int32_t layer) {
+  MAORL_ASSERT(layer >= 0 && layer < mlp_layer_count(cfg));
+  return layer == 0 ? cfg.input : cfg.hidden[layer - 1];
+}
+
+int32_t mlp_layer_out(const MlpConfig& cfg, int32_t layer) {
+  MAORL_ASSERT(layer >= 0 && layer < mlp_layer_count(cfg));
+  return layer == cfg.hidden_layers ? cfg.output : cfg.hidden[layer];
+}
+
+int64_t mlp_weight_offset(const MlpConfig& cfg, int32_t layer) {
+  int64_t offset = 0;
+  for (int32_t l = 0; l < layer; ++l) {
+    const int64_t in = mlp_layer_in(cfg, l);
+    const int64_t out = mlp_layer_out(cfg, l);
+    offset += out * in + out;
+  }
+  return offset;
+}
+
+int64_t mlp_bias_offset(const MlpConfig& cfg, int32_t layer) {
+  return mlp_weight_offset(cfg, layer) + (int64_t)mlp_layer_out(cfg, layer) * mlp_layer_in(cfg, layer);
+}
+
+int64_t mlp_param_count(const MlpConfig& cfg) { return mlp_weight_offset(cfg, mlp_layer_count(cfg)); }
+
+int32_t mlp_max_width(const MlpConfig& cfg) {
+  int32_t width = cfg.input > cfg.output ? cfg.input : cfg.output;
+  for (int32_t i = 0; i < cfg.hidden_layers; ++i) width = cfg.hidden[i] > width ? cfg.hidden[i] : width;
+  return width;
+}
+
+void mlp_init(const MlpConfig& cfg, float* params, Rng& rng) {
+  for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
+    const int64_t in = mlp_layer_in(cfg, layer);
+    const int64_t out = mlp_layer_out(cfg, layer);
+    // nn.Linear.reset_parameters: kaiming_uniform_(a = sqrt(5)) gives the
+    // bound gain * sqrt(3 / fan_in) with gain = sqrt(2 / (1 + 5)), which is
+    // 1 / sqrt(fan_in); the bias uses the same bound.
+    const float bound = 1.0f / std::sqrt((float)in);
+    float* w = params + mlp_weight_offset(cfg, layer);
+    for (int64_t i = 0; i < out * in + out; ++i) w[i] = (2.0f * rng.uniform_float() - 1.0f) * bound;
+  }
+}
+
+int64_t mlp_workspace_bytes(const MlpConfig& cfg, int32_t max_batch) {
+  int64_t bytes = buffer_bytes((int64_t)cfg.input * max_batch);
+  for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
+    const int64_t out = mlp_layer_out(cfg, layer);
+    bytes += buffer_bytes(out * max_batch);                               // pre-activation
+    if (layer < cfg.hidden_layers) bytes += buffer_bytes(out * max_batch);  // activation
+  }
+  bytes += 2 * buffer_bytes((int64_t)mlp_max_width(cfg) * max_batch);
+  return bytes;
+}
+
+Status mlp_workspace_init(const MlpConfig& cfg, int32_t max_batch, Arena& arena, MlpWorkspace* workspace) {
+  MAORL_TRY(mlp_validate(cfg));
+  if (max_batch < 1) return Status::error("the network workspace needs a batch size of at least 1 (got %d)", max_batch);
+  *workspace = MlpWorkspace{};
+  workspace->max_batch = max_batch;
+  MAORL_TRY(arena.allocate((int64_t)cfg.input * max_batch, &workspace->input));
+  for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
+    const int64_t out = mlp_layer_out(cfg, layer);
+    MAORL_TRY(arena.allocate(out * max_batch, &workspace->pre_activation[layer]));
+    if (layer < cfg.hidden_layers) MAORL_TRY(arena.allocate(out * max_batch, &workspace->activation[layer]));
+  }
+  const int64_t width = mlp_max_width(cfg);
+  MAORL_TRY(arena.allocate(width * max_batch, &workspace->delta[0]));
+  MAORL_TRY(arena.allocate(width * max_batch, &workspace->delta[1]));
+  return Status::ok();
+}
+
+void mlp_forward(const MlpConfig& cfg, const float* params, const float* inputs, int32_t batch,
+                 MlpWorkspace& workspace, float* outputs) {
+  MAORL_ASSERT(batch >= 1 && batch <= workspace.max_batch);
+  workspace.batch = batch;
+  BatchMap(workspace.input, cfg.input, batch) = ConstSampleMajorMap(inputs, cfg.input, batch);
+
+  const float* previous = workspace.input;
+  for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
+    const int32_t in = mlp_layer_in(cfg, layer);
+    const int32_t out = mlp_layer_out(cfg, layer);
+    ConstWeightMap w(params + mlp_weight_offset(cfg, layer), out, in);
+    ConstVectorMap b(params + mlp_bias_offset(cfg, layer), out);
+    ConstBatchMap a_previous(previous, in, batch);
+    BatchMap z(workspace.pre_activation[layer], out, batch);
+    // z = W a + b, one sample per column.
+    if (batch == 1) {
+      // A single state (the greedy action of every environment step): a
+      // matrix-vector product vectorised along each row of W is several
+      // times faster than the batch path, which has nothing to vectorise
+      // along. Both views are the same memory when the batch is 1.
+      VectorMap z_vector(workspace.pre_activation[layer], out);
+      z_vector.noalias() = w.lazyProduct(ConstVectorMap(previous, in));
+      z_vector += b;
+    } else {
+      z.noalias() = w.lazyProduct(a_previous);
+      z.colwise() += b;
+    }
+    if (layer < cfg.hidden_layers) {
+      BatchMap a(workspace.activation[layer], out, batch);
+      a = z.cwiseMax(0.0f);
+      previous = workspace.activation[layer];
+    }
+  }
+  SampleMajorMap(outputs, cfg.output, batch) = ConstBatchMap(workspace.pre_activation[cfg.hidden_layers], cfg.output, batch);
+}
+
+void mlp_backward(const MlpConfig& cfg, const float* params, int32_t batch, MlpWorkspace& workspace,
+                  const float* grad_outputs, float* grad_params) {
+  MAORL_ASSERT(batch == workspace.batch);
+  // delta holds dL/dz_l for the layer being processed; the output layer is
+  // linear, so dL/dz_L is the incoming gradient itself.
+  int32_t current = 0;
+  BatchMap(workspace.delta[current], cfg.output, batch) = ConstSampleMajorMap(grad_outputs, cfg.output, batch);
+
+  for (int32_t layer = mlp_layer_count(cfg) - 1; layer >= 0; --layer) {
+    const int32_t in = mlp_layer_in(cfg, layer);
+    const int32_t out = mlp_layer_out(cfg, layer);
+    const float* a_previous_data = layer == 0 ? workspace.input : workspace.activation[layer - 1];
+    ConstBatchMap a_previous(a_previous_data, in, batch);
+    ConstBatchMap delta(workspace.delta[current], out, batch);
+    WeightMap grad_w(grad_params + mlp_weight_offset(cfg, layer), out, in);
+    VectorMap grad_b(grad_params + mlp_bias_offset(cfg, layer), out);
+    // dL/dW = delta a^T and dL/db = sum over the batch of delta.
+    grad_w.noalias() = delta.lazyProduct(a_previous.transpose());
+    grad_b.noalias() = delta.rowwise().sum();
+    if (layer == 0) break;  // no gradient with respect to the network input is needed
+
+    // dL/da_{l-1} = W^T delta, then through the ReLU: dL/dz_{l-1} = dL/da_{l-1} * [z_{l-1} > 0]
+    // (PyTorch's threshold_backward: the derivative at 0 is taken as 0).
+    ConstWeightMap w(params + mlp_weight_offset(cfg, layer), out, in);
+    ConstBatchMap z_previous(workspace.pre_activation[layer - 1], in, batch);
+    BatchMap delta_previous(workspace.delta[1 - current], in, batch);
+    delta_previous.noalias() = w.transpose().lazyProduct(delta);
+    delta_previous = (z_previous.array() > 0.0f).select(delta_previous, 0.0f);
+    current = 1 - current;
+  }
+}
+
+}  // namespace maorl

@@ -1,0 +1,88 @@
+// Helpers shared by the harness tests: build configurations and engines in
+// process, and run the maorl binary.
+#pragma once
+
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "harness/engine.h"
+#include "harness/run_config.h"
+
+namespace maorl::testing {
+
+inline RunConfig make_config(const char* env, const char* agent, int64_t seed, int32_t episodes) {
+  RunConfig config;
+  std::snprintf(config.run.env, sizeof(config.run.env), "%s", env);
+  apply_layout_defaults(&config);
+  std::snprintf(config.run.agent, sizeof(config.run.agent), "%s", agent);
+  config.run.seed = seed;
+  config.run.episodes = episodes;
+  return config;
+}
+
+inline std::unique_ptr<Engine> make_engine(const RunConfig& config) {
+  std::unique_ptr<Engine> engine(new Engine());
+  Status status = engine_init(config, true, engine.get());
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "engine_init failed: %s\n", status.message());
+    std::abort();
+  }
+  return engine;
+}
+
+inline std::string temp_dir(const char* tag) {
+  std::string pattern = std::string("/tmp/maorl_") + tag + "_XXXXXX";
+  char* dir = mkdtemp(pattern.data());
+  if (dir == nullptr) std::abort();
+  return dir;
+}
+
+struct CommandResult {
+  int exit_code;
+  std::string output;  // stdout and stderr together
+};
+
+inline CommandResult run_maorl(const std::string& args) {
+  const std::string command = std::string(MAORL_BINARY_DIR) + "/harness/maorl " + args + " 2>&1";
+  CommandResult result{-1, ""};
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) return result;
+  char buffer[4096];
+  size_t n;
+  while ((n = std::fread(buffer, 1, sizeof(buffer), pipe)) > 0) result.output.append(buffer, n);
+  const int status = pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+inline std::string read_text(const std::string& path) {
+  std::string text;
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (f == nullptr) return text;
+  char buffer[4096];
+  size_t n;
+  while ((n = std::fread(buffer, 1, sizeof(buffer), f)) > 0) text.append(buffer, n);
+  std::fclose(f);
+  return text;
+}
+
+// metrics.csv without its last column (wall time), which tests ignore.
+inline std::string metrics_without_wall_time(const std::string& text) {
+  std::string out;
+  size_t start = 0;
+  while (start < text.size()) {
+    size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    const std::string line = text.substr(start, end - start);
+    const size_t comma = line.find_last_of(',');
+    out += line.substr(0, comma) + "\n";
+    start = end + 1;
+  }
+  return out;
+}
+
+}  // namespace maorl::testing
