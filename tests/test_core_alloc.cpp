@@ -67,6 +67,7 @@ TEST(RingBuffer, EvictsOldestFirst) {
 }
 
 TEST(HeapCounter, CountsAllocations) {
+  if (!heap_counter_available()) GTEST_SKIP() << "heap counter disabled under AddressSanitizer";
   HeapCounterScope scope;
   // volatile sinks keep the compiler from eliding the new/delete pairs.
   static std::string* volatile text = nullptr;
