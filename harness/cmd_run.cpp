@@ -444,6 +444,25 @@ int cmd_verify(int argc, char** argv) {
   return mismatches == 0 ? 0 : 1;
 }
 
+int cmd_config(int argc, char** argv) {
+  RunCommandLine cl;
+  const bool reference = argc > 1 && std::strcmp(argv[1], "--reference") == 0;
+  Status status = parse_run_command_line(reference ? argc - 1 : argc, reference ? argv + 1 : argv, "config", &cl);
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 2;
+  }
+  if (reference) {
+    print_config_reference(cl.config, stdout);
+    return 0;
+  }
+  static char text[1 << 16];
+  const int64_t n = write_run_config_toml(cl.config, text, sizeof(text));
+  if (n < 0) return fail(Status::error("configuration text too large"));
+  std::fwrite(text, 1, (size_t)n, stdout);
+  return 0;
+}
+
 int cmd_plan(int argc, char** argv) {
   RunCommandLine cl;
   Status status = parse_run_command_line(argc, argv, "plan", &cl);

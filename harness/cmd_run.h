@@ -9,5 +9,7 @@ int cmd_run(int argc, char** argv);
 int cmd_resume(int argc, char** argv);
 int cmd_verify(int argc, char** argv);
 int cmd_plan(int argc, char** argv);
+// Prints the resolved configuration (TOML), or with --reference the key table.
+int cmd_config(int argc, char** argv);
 
 }  // namespace maorl

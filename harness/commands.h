@@ -16,6 +16,7 @@ inline constexpr Command kCommands[] = {
     {"resume", cmd_resume},
     {"verify", cmd_verify},
     {"plan", cmd_plan},
+    {"config", cmd_config},
     {"env", cmd_env},
     {"dataset", cmd_dataset},
 };

@@ -19,6 +19,7 @@ void print_help() {
       "  resume   SNAPSHOT [--out DIR]            continue a run from a snapshot to its configured end\n"
       "  verify   RUN_DIR                         replay every snapshot interval and compare state hashes\n"
       "  plan     [run options]                   print the memory plan (bytes per component)\n"
+      "  config   [--reference] [run options]     print the resolved configuration (or the key table)\n"
       "  env      show|transitions --env ...      print a layout or its one-step transition table\n"
       "  dataset  export|info ...                 write or inspect the offline dataset\n"
       "  model    train --env ... --out DIR       train the SNGP dynamics model and report HALT quality\n"

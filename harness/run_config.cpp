@@ -239,3 +239,58 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
 }
 
 }  // namespace maorl
+
+namespace maorl {
+
+void print_config_reference(const RunConfig& config, FILE* out) {
+  RunConfig copy = config;
+  RunConfigBindings bindings;
+  bind_run_config(&copy, &bindings);
+  std::fprintf(out, "| key | type | range / choices | value | meaning |\n|---|---|---|---|---|\n");
+  for (int i = 0; i < bindings.count; ++i) {
+    const ConfigBinding& b = bindings.items[i];
+    char range[256] = "";
+    char value[256] = "";
+    const char* type = "";
+    switch (b.type) {
+      case ConfigType::Int32:
+        type = "integer";
+        std::snprintf(range, sizeof(range), "%.0f .. %.0f", b.min_value, b.max_value);
+        std::snprintf(value, sizeof(value), "%d", *static_cast<const int32_t*>(b.target));
+        break;
+      case ConfigType::Int64:
+        type = "integer";
+        std::snprintf(range, sizeof(range), "%.0f .. %.4g", b.min_value, b.max_value);
+        std::snprintf(value, sizeof(value), "%lld", (long long)*static_cast<const int64_t*>(b.target));
+        break;
+      case ConfigType::Double:
+      case ConfigType::Float:
+        type = "number";
+        std::snprintf(range, sizeof(range), "%.4g .. %.4g", b.min_value, b.max_value);
+        std::snprintf(value, sizeof(value), "%.6g",
+                      b.type == ConfigType::Float ? (double)*static_cast<const float*>(b.target)
+                                                  : *static_cast<const double*>(b.target));
+        break;
+      case ConfigType::Bool:
+        type = "bool";
+        std::snprintf(value, sizeof(value), "%s", *static_cast<const bool*>(b.target) ? "true" : "false");
+        break;
+      case ConfigType::String:
+        type = "string";
+        std::snprintf(value, sizeof(value), "\"%s\"", static_cast<const char*>(b.target));
+        break;
+      case ConfigType::Choice: {
+        type = "choice";
+        size_t used = 0;
+        for (const char* const* c = b.choices; *c != nullptr; ++c) {
+          used += (size_t)std::snprintf(range + used, sizeof(range) - used, "%s%s", c == b.choices ? "" : ", ", *c);
+        }
+        std::snprintf(value, sizeof(value), "\"%s\"", static_cast<const char*>(b.target));
+        break;
+      }
+    }
+    std::fprintf(out, "| `%s.%s` | %s | %s | %s | %s |\n", b.table, b.key, type, range, value, b.doc);
+  }
+}
+
+}  // namespace maorl

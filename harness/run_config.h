@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
 
 #include "core/config.h"
 #include "core/status.h"
@@ -123,5 +124,9 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
 int64_t write_run_config_toml(const RunConfig& config, char* out, size_t capacity);
 uint64_t run_config_hash(const RunConfig& config);
 Status parse_run_config_toml(const char* text, size_t length, const char* source, RunConfig* out);
+
+// A Markdown table of every key with its type, range, value in `config`
+// and meaning (docs/configuration.md is generated from it).
+void print_config_reference(const RunConfig& config, FILE* out);
 
 }  // namespace maorl
