@@ -78,12 +78,11 @@ struct AgentDiagnostics {
   int64_t halts;               // HALT transitions in this episode
 };
 
-// Components only some agents use (learned MDP, aligners); filled in by the
-// agent modules. Forward-declared pointers keep this header light.
+// Components only the model-aligned agents use (learned MDP, aligner, NSA),
+// defined in harness/agents_maorl.cpp; the engine owns the object.
+struct MaorlExtras;
 struct AgentExtras {
-  void* learned = nullptr;  // LearnedModel* (harness/learned_model.h)
-  void* align = nullptr;    // GradAlignAgent*
-  void* nsa = nullptr;      // NsaAgent*
+  MaorlExtras* maorl = nullptr;
 };
 
 }  // namespace maorl

@@ -128,6 +128,7 @@ void agent_begin_episode(Engine& e, float obs_out[3]) {
 
 RolloutStep agent_rollout_step(Engine& e, const float obs[3], int32_t action) {
   if (e.uses_learned_mdp) return maorl_learned_step(e, obs, action);
+  if (is_maorl_family(e.agent)) return maorl_true_step_as_halt(e, true_env_step(e, action));
   return true_env_step(e, action);
 }
 

@@ -1,27 +1,375 @@
+// gradalign (Algorithm 2 + 4 + 5), nsa (Algorithm 3) and mborl (§6.1.4).
+//
+// Per step, in the order of Algorithm 2:
+//   a ~ epsilon-greedy(Q)                                  (engine_step)
+//   if U(s, a): incorporate (s, a, k, HALT)  (Algorithm 5)  maorl_note_halt
+//   else s <- T(s, a)                                      maorl_learned_step
+//   update pi_beta towards the rollout's visitation         maorl_store_transition + maorl_sample_minibatch
+//   sample a minibatch from pi_beta over the REAL dataset   maorl_sample_minibatch
+//   one Double-DQN step                                     (engine_step)
 #include "harness/agents_maorl.h"
+
+#include <cmath>
+#include <cstring>
+#include <new>
+
+#include "align/aligner.h"
+#include "align/nsa.h"
+#include "harness/learned_model.h"
 
 namespace maorl {
 
-// The learned-model agents are wired in once models/sngp and align/ land.
-Status maorl_agents_plan(const Engine&, MemoryPlan* plan) {
-  plan->add("model", 0);
-  plan->add("align", 0);
+struct MaorlStateConfig {
+  int32_t unused = 0;
+};
+#define MAORL_MAORL_STATE(X)    \
+  X(int64_t, halts_episode, 1)  \
+  X(int64_t, halts_total, 1)
+MAORL_DECLARE_STATE(MaorlState, MaorlStateConfig, MAORL_MAORL_STATE)
+
+struct MaorlExtras {
+  LearnedModel model;
+  bool has_model = false;
+  MaorlState state;
+  // gradalign
+  AlignConfig align_cfg;
+  AlignPlan align_plan;
+  Aligner aligner;
+  bool has_aligner = false;
+  // nsa
+  NsaConfig nsa_cfg;
+  NsaPlan nsa_plan;
+  Nsa nsa;
+  bool has_nsa = false;
+  // both: the dataset as [s, a, s'] rows, and which rows end on the goal
+  float* dataset_rows = nullptr;
+  uint8_t* goal_row = nullptr;
+  float* row = nullptr;  // aligned scratch: one transition row
+};
+
+void maorl_extras_destroy(MaorlExtras* extras) { delete extras; }
+
+static MaorlExtras& extras_of(Engine& e) { return *e.extras.maorl; }
+static const MaorlExtras& extras_of(const Engine& e) { return *e.extras.maorl; }
+
+static void transition_row(const float state[3], int32_t action, const float next_state[3], float out[7]) {
+  out[0] = state[0];
+  out[1] = state[1];
+  out[2] = state[2];
+  out[3] = (float)action;
+  out[4] = next_state[0];
+  out[5] = next_state[1];
+  out[6] = next_state[2];
+}
+
+static void fill_dataset_rows(const Dataset& d, float* rows) {
+  for (int64_t i = 0; i < d.count; ++i) transition_row(d.state + 3 * i, d.action[i], d.next_state + 3 * i, rows + 7 * i);
+}
+
+static AlignConfig align_config_from(const RunConfig& c, int64_t dataset_rows) {
+  AlignConfig a;
+  a.dataset_rows = dataset_rows;
+  a.ood_capacity = c.align.ood_capacity;
+  a.ring_capacity = c.align.ring_capacity;
+  a.lengthscale = c.align.lengthscale;
+  a.truncation = c.align.truncation;
+  a.iterations = c.align.iterations;
+  a.tolerance = c.align.tolerance;
+  a.reward_boost = c.align.reward_boost;
+  a.gamma_dup = c.align.gamma_dup;
+  return a;
+}
+
+static NsaConfig nsa_config_from(const RunConfig& c, int64_t dataset_rows) {
+  NsaConfig n;
+  n.dataset_rows = dataset_rows;
+  n.queue_capacity = c.nsa.queue_capacity;
+  n.tolerance = c.nsa.tolerance;
+  return n;
+}
+
+// The plan needs the dataset (the aligner's K_YY size depends on the data),
+// so planning generates it into a temporary arena.
+Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
+  const bool reward_model = e.agent == AgentKind::Mborl;
+  plan->add("model", e.uses_learned_mdp ? learned_model_plan_bytes(e.config, e.env_cfg, reward_model) : 0);
+  int64_t align_bytes = 0;
+  if (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa) {
+    Arena temp;
+    MAORL_TRY(temp.init("plan", dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg) +
+                                    align_up(dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg) * 7 * 4, kArenaAlignment) +
+                                    4 * kArenaAlignment));
+    Dataset d;
+    MAORL_TRY(generate_dataset(e.env_cfg, e.dataset_cfg, temp, &d));
+    float* rows = nullptr;
+    MAORL_TRY(temp.allocate(d.count * 7, &rows));
+    fill_dataset_rows(d, rows);
+    align_bytes += align_up(d.count * 7 * 4, kArenaAlignment) + align_up(d.count, kArenaAlignment) + 4 * kArenaAlignment;
+    if (e.agent == AgentKind::GradAlign) {
+      AlignPlan p;
+      MAORL_TRY(aligner_plan(align_config_from(e.config, d.count), rows, &p));
+      align_bytes += p.total_bytes;
+    } else {
+      NsaPlan p;
+      MAORL_TRY(nsa_plan(nsa_config_from(e.config, d.count), rows, &p));
+      align_bytes += p.total_bytes;
+    }
+  }
+  plan->add("align", align_bytes + MaorlState::plan_bytes(MaorlStateConfig{}) + 2 * kArenaAlignment);
   return Status::ok();
 }
-Status maorl_agents_init(Engine& e, bool) {
-  return Status::error("agent '%s' is not available in this build yet; use --agent online or --agent offline",
-                       agent_name(e.agent));
+
+// §6.1.5 "prefilling OOD transitions": the transitions into lava that the
+// MAORL dataset lacks, entered as penalised OOD rows before training.
+static Status prefill_ood(Engine& e, MaorlExtras& x) {
+  DatasetConfig with_lava = e.dataset_cfg;
+  with_lava.include_lava_actions = true;
+  Arena temp;
+  MAORL_TRY(temp.init("prefill", dataset_plan_bytes(e.env_cfg.layout, with_lava)));
+  Dataset d;
+  MAORL_TRY(generate_dataset(e.env_cfg, with_lava, temp, &d));
+  for (int64_t i = 0; i < d.count; ++i) {
+    if (d.end_reason[i] != (uint8_t)TerminalReason::Lava) continue;
+    transition_row(d.state + 3 * i, d.action[i], d.next_state + 3 * i, x.row);
+    bool inserted = false;
+    if (x.has_aligner) {
+      MAORL_TRY(aligner_add_ood(x.aligner, x.row, &inserted));
+    } else if (x.has_nsa) {
+      nsa_push_synthetic(x.nsa, x.row, (float)e.config.sngp.halt_penalty);
+    }
+  }
+  return Status::ok();
 }
-void maorl_agents_hash(const Engine&, Hasher&) {}
-int maorl_agents_section_count(const Engine&) { return 0; }
-Status maorl_agents_write_sections(const Engine&, SnapshotWriter&) { return Status::ok(); }
-Status maorl_agents_read_sections(Engine&, const SnapshotReader&) { return Status::ok(); }
-Status maorl_agents_after_restore(Engine&) { return Status::ok(); }
-void maorl_begin_episode(Engine&, float*) {}
-RolloutStep maorl_learned_step(Engine&, const float*, int32_t) { return RolloutStep{}; }
-void maorl_store_transition(Engine&, const TransitionRecord&) {}
-void maorl_note_halt(Engine&, const float*, int32_t, const float*) {}
-bool maorl_sample_minibatch(Engine&) { return false; }
-AgentDiagnostics maorl_end_episode(Engine&) { return AgentDiagnostics{}; }
+
+Status maorl_agents_init(Engine& e, bool fresh) {
+  MaorlExtras* x = new (std::nothrow) MaorlExtras();
+  if (x == nullptr) return Status::error("out of memory building the agent");
+  e.extras.maorl = x;
+  Arena& arena = e.arenas.align;
+  MAORL_TRY(x->state.allocate(arena, MaorlStateConfig{}));
+  MAORL_TRY(arena.allocate(7, &x->row));
+  if (e.uses_learned_mdp) {
+    const bool reward_model = e.agent == AgentKind::Mborl;
+    const bool load = e.config.sngp.model_path[0] != '\0';
+    MAORL_TRY(learned_model_init(e.config, e.env_cfg, reward_model, fresh && !load, e.arenas.model, &x->model));
+    if (fresh && load) MAORL_TRY(learned_model_load(x->model, e.config, e.config.sngp.model_path));
+    x->has_model = true;
+  }
+  if (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa) {
+    const int64_t m = e.dataset.count;
+    MAORL_TRY(arena.allocate(m * 7, &x->dataset_rows));
+    MAORL_TRY(arena.allocate(m, &x->goal_row));
+    fill_dataset_rows(e.dataset, x->dataset_rows);
+    for (int64_t i = 0; i < m; ++i) x->goal_row[i] = e.dataset.end_reason[i] == (uint8_t)TerminalReason::Goal;
+    if (e.agent == AgentKind::GradAlign) {
+      x->align_cfg = align_config_from(e.config, m);
+      MAORL_TRY(aligner_plan(x->align_cfg, x->dataset_rows, &x->align_plan));
+      MAORL_TRY(aligner_init(x->align_cfg, x->align_plan, x->dataset_rows, arena, &x->aligner));
+      x->has_aligner = true;
+    } else {
+      x->nsa_cfg = nsa_config_from(e.config, m);
+      MAORL_TRY(nsa_plan(x->nsa_cfg, x->dataset_rows, &x->nsa_plan));
+      MAORL_TRY(nsa_init(x->nsa_cfg, x->nsa_plan, x->dataset_rows, arena, &x->nsa));
+      x->has_nsa = true;
+    }
+    if (fresh && e.config.align.prefill_ood) MAORL_TRY(prefill_ood(e, *x));
+  }
+  return Status::ok();
+}
+
+void maorl_agents_hash(const Engine& e, Hasher& hasher) {
+  const MaorlExtras& x = extras_of(e);
+  hash_state(hasher, x.state);
+  if (x.has_model) {
+    hash_state(hasher, x.model.dynamics, "SngpDynamics");
+    if (x.model.has_reward_model) hash_state(hasher, x.model.reward, "SngpReward");
+  }
+  if (x.has_aligner) hash_state(hasher, x.aligner.state);
+  if (x.has_nsa) hash_state(hasher, x.nsa.state);
+}
+
+int maorl_agents_section_count(const Engine& e) {
+  const MaorlExtras& x = extras_of(e);
+  return 1 + (x.has_model ? 1 : 0) + (x.has_model && x.model.has_reward_model ? 1 : 0) + (x.has_aligner ? 1 : 0) +
+         (x.has_nsa ? 1 : 0);
+}
+
+Status maorl_agents_write_sections(const Engine& e, SnapshotWriter& w) {
+  const MaorlExtras& x = extras_of(e);
+  MAORL_TRY(write_state_section(w, x.state));
+  if (x.has_model) {
+    MAORL_TRY(write_state_section(w, x.model.dynamics, "SngpDynamics"));
+    if (x.model.has_reward_model) MAORL_TRY(write_state_section(w, x.model.reward, "SngpReward"));
+  }
+  if (x.has_aligner) MAORL_TRY(write_state_section(w, x.aligner.state));
+  if (x.has_nsa) MAORL_TRY(write_state_section(w, x.nsa.state));
+  return Status::ok();
+}
+
+Status maorl_agents_read_sections(Engine& e, const SnapshotReader& r) {
+  MaorlExtras& x = extras_of(e);
+  MAORL_TRY(read_state_section(r, x.state));
+  if (x.has_model) {
+    MAORL_TRY(read_state_section(r, x.model.dynamics, "SngpDynamics"));
+    if (x.model.has_reward_model) MAORL_TRY(read_state_section(r, x.model.reward, "SngpReward"));
+  }
+  if (x.has_aligner) MAORL_TRY(read_state_section(r, x.aligner.state));
+  if (x.has_nsa) MAORL_TRY(read_state_section(r, x.nsa.state));
+  return Status::ok();
+}
+
+Status maorl_agents_after_restore(Engine& e) {
+  MaorlExtras& x = extras_of(e);
+  if (x.has_aligner) MAORL_TRY(aligner_rebuild_after_restore(x.aligner));
+  return Status::ok();
+}
+
+void maorl_begin_episode(Engine& e, float*) { extras_of(e).state.halts_episode[0] = 0; }
+
+RolloutStep maorl_learned_step(Engine& e, const float obs[3], int32_t action) {
+  MaorlExtras& x = extras_of(e);
+  const ModelStep m = learned_model_step(x.model, obs, action);
+  RolloutStep out;
+  std::memcpy(out.next_state, m.next_state, sizeof(out.next_state));
+  out.reward = m.reward;
+  out.terminal = m.terminal;
+  out.halt = m.halt;
+  out.reason = m.reason;
+  return out;
+}
+
+// In the true-MDP variants (§4.2.2, §6.1.5) a step into lava is the OOD
+// event: the MAORL dataset has no lava transitions, so it is incorporated
+// as a penalised HALT exactly like a learned-MDP OOD action.
+RolloutStep maorl_true_step_as_halt(Engine& e, RolloutStep step) {
+  if (step.reason == TerminalReason::Lava && (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa)) {
+    step.halt = true;
+    step.reason = TerminalReason::Halt;
+    step.reward = (float)e.config.sngp.halt_penalty;
+  }
+  return step;
+}
+
+void maorl_store_transition(Engine& e, const TransitionRecord& t) {
+  MaorlExtras& x = extras_of(e);
+  transition_row(t.state, t.action, t.next_state, x.row);
+  if (x.has_aligner) {
+    // A row of X with weight p_pi (boosted when rewarding, §4.3.7); its
+    // kernel row K(x, Y) is computed once here and the linear term
+    // K_XY^T p_pi updated incrementally (§4.3.6).
+    aligner_push_rollout(x.aligner, x.row, aligner_rollout_weight(x.align_cfg, (double)t.reward));
+  } else if (x.has_nsa) {
+    nsa_update(x.nsa, x.row);  // Algorithm 3: find within tolerance, enqueue the real matches
+  }
+}
+
+void maorl_note_halt(Engine& e, const float state[3], int32_t action, const float next_state[3]) {
+  MaorlExtras& x = extras_of(e);
+  x.state.halts_episode[0] += 1;
+  x.state.halts_total[0] += 1;
+  transition_row(state, action, next_state, x.row);
+  if (x.has_aligner) {
+    bool inserted = false;
+    // Algorithm 5: appended with priority 0 unless a near-duplicate is stored.
+    const Status status = aligner_add_ood(x.aligner, x.row, &inserted);
+    MAORL_ASSERT(status.is_ok());  // capacity is planned; exceeding it is an init-time error
+  } else if (x.has_nsa) {
+    nsa_push_synthetic(x.nsa, x.row, (float)e.config.sngp.halt_penalty);  // §4.2.1
+  }
+}
+
+static void copy_ood_row(const Engine& e, const float* row, MinibatchBuffers& b, int32_t i, int64_t index) {
+  std::memcpy(b.state + 3 * i, row, 3 * sizeof(float));
+  b.action[i] = (int32_t)row[3];
+  b.reward[i] = (float)e.config.sngp.halt_penalty;
+  std::memcpy(b.next_state + 3 * i, row + 4, 3 * sizeof(float));
+  b.done[i] = 1;
+  b.discount[i] = (float)e.dqn_cfg.gamma;
+  b.index[i] = index;
+}
+
+bool maorl_sample_minibatch(Engine& e) {
+  MaorlExtras& x = extras_of(e);
+  const int32_t batch = e.dqn_cfg.batch_size;
+  Rng rng;
+  std::memcpy(rng.s, e.run.rng_minibatch, sizeof(rng.s));
+  bool sampled = false;
+  if (x.has_aligner) {
+    Aligner& a = x.aligner;
+    // Algorithm 4: realign p by projected gradient descent (warm-started
+    // from the previous optimum), then draw from Categorical(p).
+    if (a.state.ring_size[0] > 0) aligner_step(a);
+    const double mix = e.config.align.uniform_mix;
+    const int64_t rows = aligner_active_rows(a);
+    for (int32_t i = 0; i < batch; ++i) {
+      int64_t index = 0;
+      if (mix > 0.0 && rng.uniform_double() < mix) {
+        index = (int64_t)rng.uniform_u64((uint64_t)rows);  // the probability floor (beyond the report)
+      } else {
+        aligner_sample(a, rng, 1, &index);
+      }
+      if (index < e.dataset.count) {
+        copy_dataset_row(e, index, e.batch, i);
+      } else {
+        copy_ood_row(e, aligner_y_row(a, index), e.batch, i, index);
+      }
+    }
+    sampled = true;
+  } else if (x.has_nsa) {
+    const Nsa& n = x.nsa;
+    if (n.state.queue_size[0] >= e.config.dqn.learning_starts && n.state.queue_size[0] >= batch) {
+      nsa_sample(n, rng, batch, e.batch.index);
+      for (int32_t i = 0; i < batch; ++i) {
+        const int64_t index = e.batch.index[i];
+        if (nsa_is_synthetic(n, index)) {
+          copy_ood_row(e, nsa_row(n, index), e.batch, i, index);
+          e.batch.reward[i] = nsa_synthetic_reward(n, index);
+        } else {
+          copy_dataset_row(e, index, e.batch, i);
+        }
+      }
+      sampled = true;
+    }
+  }
+  std::memcpy(e.run.rng_minibatch, rng.s, sizeof(rng.s));
+  return sampled;
+}
+
+AgentDiagnostics maorl_end_episode(Engine& e) {
+  MaorlExtras& x = extras_of(e);
+  AgentDiagnostics d{};
+  d.halts = x.state.halts_episode[0];
+  if (x.has_aligner) {
+    Aligner& a = x.aligner;
+    d.mmd = aligner_mmd(a, true);
+    d.nonzero_priorities = a.state.support_size[0];
+    const double c = aligner_capacity_sum(a);
+    double max_p = 0.0, goal = 0.0;
+    const int64_t rows = aligner_active_rows(a);
+    for (int64_t i = 0; i < rows; ++i) {
+      const double p = a.state.priorities[i];
+      if (p > max_p) max_p = p;
+      if (i < e.dataset.count && x.goal_row[i] != 0) goal += p;
+    }
+    const double mix = e.config.align.uniform_mix;
+    int64_t goal_rows = 0;
+    for (int64_t i = 0; i < e.dataset.count; ++i) goal_rows += x.goal_row[i];
+    d.max_priority = c > 0 ? max_p / c : 0.0;
+    d.goal_mass = (1.0 - mix) * (c > 0 ? goal / c : 0.0) + mix * (double)goal_rows / (double)rows;
+    d.ood_rows = a.state.ood_count[0];
+  } else if (x.has_nsa) {
+    const Nsa& n = x.nsa;
+    int64_t goal = 0;
+    const int64_t size = n.state.queue_size[0];
+    for (int64_t i = 0; i < size; ++i) {
+      const int64_t index = n.state.queue_rows[(n.state.queue_head[0] + i) % n.config.queue_capacity];
+      if (!nsa_is_synthetic(n, index) && x.goal_row[index] != 0) ++goal;
+    }
+    d.goal_mass = size > 0 ? (double)goal / (double)size : 0.0;
+    d.nonzero_priorities = size;
+    d.ood_rows = n.state.synthetic_inserted[0];
+  }
+  return d;
+}
 
 }  // namespace maorl

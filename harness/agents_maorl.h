@@ -22,5 +22,7 @@ void maorl_store_transition(Engine& e, const TransitionRecord& t);
 void maorl_note_halt(Engine& e, const float state[3], int32_t action, const float next_state[3]);
 bool maorl_sample_minibatch(Engine& e);
 AgentDiagnostics maorl_end_episode(Engine& e);
+RolloutStep maorl_true_step_as_halt(Engine& e, RolloutStep step);
+void maorl_extras_destroy(MaorlExtras* extras);
 
 }  // namespace maorl

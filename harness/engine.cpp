@@ -7,6 +7,7 @@
 #include "core/determinism.h"
 #include "core/rng.h"
 #include "harness/agents.h"
+#include "harness/agents_maorl.h"
 
 namespace maorl {
 
@@ -156,6 +157,8 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   }
   return agents_init(*e, fresh);
 }
+
+Engine::~Engine() { maorl_extras_destroy(extras.maorl); }
 
 bool engine_finished(const Engine& e) { return e.run.episode[0] >= e.config.run.episodes; }
 

@@ -84,6 +84,11 @@ struct Engine {
 
   ArenaSet arenas;
   MemoryPlan plan;
+
+  Engine() = default;
+  ~Engine();
+  Engine(const Engine&) = delete;
+  Engine& operator=(const Engine&) = delete;
 };
 
 // Computes what every component will allocate, from the configuration alone.

@@ -1,0 +1,711 @@
+#include "align/aligner.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#include "align/simplex.h"
+
+namespace maorl {
+namespace {
+
+// Fixed-point scales of the exact accumulators (see aligner.h).
+constexpr double kLinearTermScale = 0x1.0p40;
+constexpr double kLinearTermUnit = 0x1.0p-40;
+constexpr double kSelfTermScale = 0x1.0p20;
+constexpr double kSelfTermUnit = 0x1.0p-20;
+// N * w_max must stay below this so neither accumulator can overflow int64:
+// b_i <= N w_max 2^40 and p_pi^T K_XX p_pi <= (N w_max)^2 2^20 stay below 2^62.
+constexpr double kWeightBudget = 0x1.0p21;
+constexpr int32_t kGridCellsPerAxisMax = 64;
+
+int64_t quantise(double value, double scale) { return std::llround(value * scale); }
+
+bool row_is_finite(const float* row) {
+  for (int d = 0; d < kTransitionWidth; ++d) {
+    if (!std::isfinite(row[d])) return false;
+  }
+  return true;
+}
+
+// Cells [lo, hi] around a row, in one axis.
+struct CellRange {
+  int32_t x_lo, x_hi, y_lo, y_hi;
+};
+
+CellRange neighbour_cells(const AlignGrid& grid, const float* row) {
+  const int32_t cx = grid.cell_x(row[0]);
+  const int32_t cy = grid.cell_y(row[1]);
+  return CellRange{std::max(cx - 1, 0), std::min(cx + 1, grid.width - 1), std::max(cy - 1, 0),
+                   std::min(cy + 1, grid.height - 1)};
+}
+
+// Calls visit(index, k) for every dataset row with k(x, y) > 0 (truncated kernel),
+// cell by cell in row-major cell order and ascending row order within a cell.
+template <typename Visit>
+void for_each_dataset_neighbour(const AlignGrid& grid, const RbfKernel& kernel, const int32_t* cell_start,
+                                const int32_t* cell_rows, const float* dataset_rows, const float* row,
+                                Visit&& visit) {
+  const CellRange range = neighbour_cells(grid, row);
+  for (int32_t cy = range.y_lo; cy <= range.y_hi; ++cy) {
+    for (int32_t cx = range.x_lo; cx <= range.x_hi; ++cx) {
+      const int64_t cell = (int64_t)cy * grid.width + cx;
+      for (int32_t r = cell_start[cell]; r < cell_start[cell + 1]; ++r) {
+        const int32_t index = cell_rows[r];
+        const double k = kernel.value(row, dataset_rows + (int64_t)index * kTransitionWidth);
+        if (k > 0.0) visit(index, k);
+      }
+    }
+  }
+}
+
+AlignGrid make_grid(const float* dataset_rows, int64_t count, double cutoff_radius) {
+  AlignGrid grid;
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  double lo[2] = {kInf, kInf};
+  double hi[2] = {-kInf, -kInf};
+  for (int64_t i = 0; i < count; ++i) {
+    for (int a = 0; a < 2; ++a) {
+      lo[a] = std::min(lo[a], (double)dataset_rows[i * kTransitionWidth + a]);
+      hi[a] = std::max(hi[a], (double)dataset_rows[i * kTransitionWidth + a]);
+    }
+  }
+  grid.origin[0] = lo[0];
+  grid.origin[1] = lo[1];
+  const double extent = std::max(hi[0] - lo[0], hi[1] - lo[1]);
+  if (!std::isfinite(cutoff_radius)) {
+    // No truncation: every row is a neighbour of every row, one cell.
+    grid.cell_size = std::max(extent, 1.0) + 1.0;
+    grid.width = 1;
+    grid.height = 1;
+    return grid;
+  }
+  // Cells no narrower than the cutoff radius (correctness) and no more than
+  // 64 per axis (a tiny lengthscale must not explode the cell count).
+  grid.cell_size = std::max({cutoff_radius, extent / kGridCellsPerAxisMax, 1e-6});
+  grid.width = (int32_t)std::floor((hi[0] - lo[0]) / grid.cell_size) + 1;
+  grid.height = (int32_t)std::floor((hi[1] - lo[1]) / grid.cell_size) + 1;
+  return grid;
+}
+
+// Counting sort of dataset rows into cells (stable: ascending row order in a cell).
+void fill_cells(const AlignGrid& grid, const float* dataset_rows, int64_t count, int32_t* cell_start,
+                int32_t* cell_rows) {
+  const int64_t cells = grid.cell_count();
+  for (int64_t c = 0; c <= cells; ++c) cell_start[c] = 0;
+  for (int64_t i = 0; i < count; ++i) {
+    const float* row = dataset_rows + i * kTransitionWidth;
+    ++cell_start[(int64_t)grid.cell_y(row[1]) * grid.width + grid.cell_x(row[0]) + 1];
+  }
+  for (int64_t c = 0; c < cells; ++c) cell_start[c + 1] += cell_start[c];
+  // cell_start[c] is used as a cursor and restored afterwards.
+  for (int64_t i = 0; i < count; ++i) {
+    const float* row = dataset_rows + i * kTransitionWidth;
+    const int64_t cell = (int64_t)grid.cell_y(row[1]) * grid.width + grid.cell_x(row[0]);
+    cell_rows[cell_start[cell]++] = (int32_t)i;
+  }
+  for (int64_t c = cells; c > 0; --c) cell_start[c] = cell_start[c - 1];
+  cell_start[0] = 0;
+}
+
+int64_t workspace_bytes(const AlignSizes& sizes, int64_t max_row_nnz) {
+  const int64_t y = sizes.y_capacity;
+  int64_t bytes = 0;
+  bytes += 3 * align_up(y * (int64_t)sizeof(double), kArenaAlignment);  // product, gradient, previous
+  bytes += align_up(simplex_condat_scratch_count(y) * (int64_t)sizeof(double), kArenaAlignment);
+  bytes += align_up(y * (int64_t)sizeof(KernelEntry), kArenaAlignment);
+  bytes += align_up(max_row_nnz * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up(max_row_nnz * (int64_t)sizeof(float), kArenaAlignment);
+  return bytes;
+}
+
+int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
+  int64_t bytes = 0;
+  bytes += align_up(dataset_count * kTransitionWidth * (int64_t)sizeof(float), kArenaAlignment);
+  bytes += align_up((plan.grid.cell_count() + 1) * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up(dataset_count * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up((dataset_count + 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
+  bytes += align_up(plan.dataset_nnz * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up(plan.dataset_nnz * (int64_t)sizeof(float), kArenaAlignment);
+  return bytes;
+}
+
+const float* y_row(const Aligner& a, int64_t index) {
+  return index < a.dataset_count ? a.dataset_rows + index * kTransitionWidth
+                                 : a.state.ood_rows + (index - a.dataset_count) * kTransitionWidth;
+}
+
+// Ring slot of the i-th oldest row.
+int64_t ring_slot(const Aligner& a, int64_t i) { return (a.state.ring_head[0] + i) % a.plan.sizes.ring_capacity; }
+
+void push_extension(Aligner& a, int32_t row, int32_t column, float value) {
+  AlignState& s = a.state;
+  const int64_t entry = s.extension_count[0]++;
+  MAORL_ASSERT(entry < a.plan.sizes.extension_capacity);
+  s.extension_columns[entry] = column;
+  s.extension_values[entry] = value;
+  s.extension_next[entry] = s.extension_head[row];
+  s.extension_head[row] = (int32_t)entry;
+}
+
+}  // namespace
+
+int32_t AlignGrid::cell_x(float value) const {
+  const double c = std::floor(((double)value - origin[0]) / cell_size);
+  return (int32_t)std::clamp(c, 0.0, (double)(width - 1));
+}
+
+int32_t AlignGrid::cell_y(float value) const {
+  const double c = std::floor(((double)value - origin[1]) / cell_size);
+  return (int32_t)std::clamp(c, 0.0, (double)(height - 1));
+}
+
+// ---- planning and init -------------------------------------------------------
+
+double aligner_rollout_weight_max(const AlignConfig& config) { return std::max(1.0, config.reward_boost); }
+
+double aligner_rollout_weight(const AlignConfig& config, double reward) {
+  return reward > 0.0 ? config.reward_boost : 1.0;  // §4.3.7
+}
+
+Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignPlan* plan) {
+  *plan = AlignPlan{};
+  const int64_t m = config.dataset_rows;
+  if (m <= 0) return Status::error("align: the dataset has %lld rows; the aligner needs at least one", (long long)m);
+  if (m + config.ood_capacity > INT32_MAX / 2) {
+    return Status::error("align: %lld dataset rows plus ood_capacity %lld exceed the 32-bit column index range",
+                         (long long)m, (long long)config.ood_capacity);
+  }
+  if (config.ood_capacity < 0) return Status::error("align: ood_capacity must be >= 0, got %lld", (long long)config.ood_capacity);
+  if (config.ring_capacity <= 0) {
+    return Status::error("align: ring_capacity (N) must be positive, got %lld", (long long)config.ring_capacity);
+  }
+  if (!(config.lengthscale > 0.0) || !std::isfinite(config.lengthscale)) {
+    return Status::error("align: lengthscale must be a positive number, got %g", config.lengthscale);
+  }
+  if (!(config.truncation >= 0.0 && config.truncation < 1.0)) {
+    return Status::error("align: truncation must be in [0, 1), got %g", config.truncation);
+  }
+  if (config.iterations < 1) return Status::error("align: iterations must be >= 1, got %d", config.iterations);
+  if (!(config.gamma_dup > 0.0 && config.gamma_dup < 1.0)) {
+    return Status::error("align: gamma_dup must be in (0, 1), got %g", config.gamma_dup);
+  }
+  if (!(config.reward_boost > 0.0)) return Status::error("align: reward_boost must be positive, got %g", config.reward_boost);
+  if (config.capacity_sum < 0.0) return Status::error("align: capacity_sum must be >= 0, got %g", config.capacity_sum);
+  if ((double)config.ring_capacity * aligner_rollout_weight_max(config) > kWeightBudget) {
+    return Status::error(
+        "align: ring_capacity %lld times the largest rollout weight %g exceeds %g, the range of the exact "
+        "accumulators of b and p_pi^T K_XX p_pi; lower reward_boost or ring_capacity",
+        (long long)config.ring_capacity, aligner_rollout_weight_max(config), kWeightBudget);
+  }
+  for (int64_t i = 0; i < m; ++i) {
+    if (!row_is_finite(dataset_rows + i * kTransitionWidth)) {
+      return Status::error("align: dataset row %lld has a non-finite value", (long long)i);
+    }
+  }
+  const RbfKernel kernel = RbfKernel::make(config.lengthscale, config.truncation);
+  plan->grid = make_grid(dataset_rows, m, kernel.cutoff_radius());
+  // Count the dataset block of K_YY through the grid (heap temporaries: plan
+  // runs once, before the arena exists).
+  std::vector<int32_t> cell_start((size_t)plan->grid.cell_count() + 1);
+  std::vector<int32_t> cell_rows((size_t)m);
+  fill_cells(plan->grid, dataset_rows, m, cell_start.data(), cell_rows.data());
+  int64_t nnz_total = 0;
+  int32_t nnz_max = 0;
+  for (int64_t i = 0; i < m; ++i) {
+    int32_t nnz = 0;
+    for_each_dataset_neighbour(plan->grid, kernel, cell_start.data(), cell_rows.data(), dataset_rows,
+                               dataset_rows + i * kTransitionWidth, [&](int32_t, double) { ++nnz; });
+    nnz_total += nnz;
+    nnz_max = std::max(nnz_max, nnz);
+  }
+  plan->dataset_nnz = nnz_total;
+  plan->max_dataset_row_nnz = nnz_max;
+  const int64_t y_capacity = m + config.ood_capacity;
+  if (config.max_row_nnz > 0) {
+    plan->max_row_nnz = (int32_t)std::min<int64_t>(config.max_row_nnz, y_capacity);
+  } else {
+    // Rollout rows of the true MDP are dataset rows, whose rows hold at most
+    // nnz_max entries; a quarter more leaves room for off-lattice rows of a
+    // learned model and for OOD neighbours. Beyond it the largest are kept.
+    plan->max_row_nnz = (int32_t)std::min<int64_t>(y_capacity, (int64_t)nnz_max + nnz_max / 4 + 8);
+  }
+  AlignSizes& sizes = plan->sizes;
+  sizes.y_capacity = y_capacity;
+  sizes.ring_capacity = config.ring_capacity;
+  sizes.ring_entry_capacity = config.ring_capacity * plan->max_row_nnz;
+  sizes.ood_capacity = config.ood_capacity;
+  sizes.extension_capacity = config.ood_capacity * (2 * (int64_t)plan->max_row_nnz + 1);
+  sizes.grid_cell_count = plan->grid.cell_count();
+  plan->state_bytes = AlignState::plan_bytes(sizes);
+  plan->constant_bytes = constant_bytes(*plan, m);
+  plan->workspace_bytes = workspace_bytes(sizes, plan->max_row_nnz);
+  plan->total_bytes = plan->state_bytes + plan->constant_bytes + plan->workspace_bytes;
+  return Status::ok();
+}
+
+Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
+                    Aligner* aligner) {
+  Aligner& a = *aligner;
+  a = Aligner{};
+  a.config = config;
+  a.plan = plan;
+  a.kernel = RbfKernel::make(config.lengthscale, config.truncation);
+  a.dataset_count = config.dataset_rows;
+  const int64_t m = a.dataset_count;
+  const AlignSizes& sizes = plan.sizes;
+  if (arena.budget_bytes() - arena.used_bytes() < plan.total_bytes) {
+    return Status::error("align: arena '%s' has %lld bytes free but the aligner plan needs %lld", arena.name(),
+                         (long long)(arena.budget_bytes() - arena.used_bytes()), (long long)plan.total_bytes);
+  }
+  MAORL_TRY(a.state.allocate(arena, sizes));
+  // Constants.
+  MAORL_TRY(arena.allocate(m * kTransitionWidth, &a.dataset_rows));
+  std::memcpy(a.dataset_rows, dataset_rows, (size_t)(m * kTransitionWidth) * sizeof(float));
+  MAORL_TRY(arena.allocate(plan.grid.cell_count() + 1, &a.cell_start));
+  MAORL_TRY(arena.allocate(m, &a.cell_rows));
+  fill_cells(plan.grid, a.dataset_rows, m, a.cell_start, a.cell_rows);
+  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_start));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_columns));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_values));
+  // Workspace.
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.product));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.gradient));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.previous));
+  MAORL_TRY(arena.allocate(simplex_condat_scratch_count(sizes.y_capacity), &a.projection_scratch));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.candidates));
+  MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_columns));
+  MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_values));
+
+  // The dataset block of K_YY, one CSR row per dataset row (§4.3.6: cached).
+  int64_t entry = 0;
+  for (int64_t i = 0; i < m; ++i) {
+    a.kyy_row_start[i] = entry;
+    for_each_dataset_neighbour(plan.grid, a.kernel, a.cell_start, a.cell_rows, a.dataset_rows,
+                               a.dataset_rows + i * kTransitionWidth, [&](int32_t column, double k) {
+                                 MAORL_ASSERT(entry < plan.dataset_nnz);
+                                 a.kyy_columns[entry] = column;
+                                 a.kyy_values[entry] = (float)k;
+                                 ++entry;
+                               });
+  }
+  a.kyy_row_start[m] = entry;
+  if (entry != plan.dataset_nnz) {
+    return Status::error("align: the dataset passed to init differs from the planned one (%lld vs %lld K_YY entries)",
+                         (long long)entry, (long long)plan.dataset_nnz);
+  }
+
+  AlignState& s = a.state;
+  for (int64_t c = 0; c < sizes.grid_cell_count; ++c) s.ood_cell_head[c] = -1;
+  for (int64_t i = 0; i < sizes.y_capacity; ++i) s.extension_head[i] = -1;
+  s.adam_beta_powers[0] = 1.0;
+  s.adam_beta_powers[1] = 1.0;
+  // Uniform start: C / M each (the fixed p_0 of Figure 6.8).
+  const double uniform = aligner_capacity_sum(a) / (double)m;
+  for (int64_t i = 0; i < m; ++i) {
+    s.priorities[i] = uniform;
+    s.support_rows[i] = (int32_t)i;
+  }
+  s.support_size[0] = m;
+  aligner_build_sampling_table(a);
+  return Status::ok();
+}
+
+Status aligner_rebuild_after_restore(Aligner& a) {
+  const AlignState& s = a.state;
+  const AlignSizes& sizes = a.plan.sizes;
+  if (s.ring_size[0] < 0 || s.ring_size[0] > sizes.ring_capacity || s.ring_head[0] < 0 ||
+      s.ring_head[0] >= sizes.ring_capacity) {
+    return Status::error("align: restored ring head %lld / size %lld do not fit capacity %lld",
+                         (long long)s.ring_head[0], (long long)s.ring_size[0], (long long)sizes.ring_capacity);
+  }
+  if (s.ood_count[0] < 0 || s.ood_count[0] > sizes.ood_capacity || s.extension_count[0] < 0 ||
+      s.extension_count[0] > sizes.extension_capacity) {
+    return Status::error("align: restored OOD count %lld or K_YY extension count %lld exceed their capacity",
+                         (long long)s.ood_count[0], (long long)s.extension_count[0]);
+  }
+  const int64_t active = aligner_active_rows(a);
+  if (s.support_size[0] < 1 || s.support_size[0] > active) {
+    return Status::error("align: restored support size %lld is outside [1, %lld]", (long long)s.support_size[0],
+                         (long long)active);
+  }
+  for (int64_t i = 0; i < s.support_size[0]; ++i) {
+    if (s.support_rows[i] < 0 || s.support_rows[i] >= active) {
+      return Status::error("align: restored support entry %lld names row %d outside Y", (long long)i, s.support_rows[i]);
+    }
+  }
+  return Status::ok();
+}
+
+// ---- rollout ring ---------------------------------------------------------------
+
+int32_t aligner_kernel_row(Aligner& a, const float row[kTransitionWidth], int32_t* columns, float* values,
+                           bool* truncated) {
+  KernelEntry* candidates = a.candidates;
+  int64_t count = 0;
+  for_each_dataset_neighbour(a.plan.grid, a.kernel, a.cell_start, a.cell_rows, a.dataset_rows, row,
+                             [&](int32_t column, double k) { candidates[count++] = KernelEntry{column, (float)k}; });
+  // OOD rows appended by Algorithm 5, through the per-cell lists.
+  const AlignState& s = a.state;
+  const AlignGrid& grid = a.plan.grid;
+  const CellRange range = neighbour_cells(grid, row);
+  for (int32_t cy = range.y_lo; cy <= range.y_hi; ++cy) {
+    for (int32_t cx = range.x_lo; cx <= range.x_hi; ++cx) {
+      for (int32_t o = s.ood_cell_head[(int64_t)cy * grid.width + cx]; o >= 0; o = s.ood_cell_next[o]) {
+        const double k = a.kernel.value(row, s.ood_rows + (int64_t)o * kTransitionWidth);
+        if (k > 0.0) candidates[count++] = KernelEntry{(int32_t)(a.dataset_count + o), (float)k};
+      }
+    }
+  }
+  const int64_t bound = a.plan.max_row_nnz;
+  *truncated = count > bound;
+  if (count > bound) {
+    // Keep the largest entries; the order is total (value, then column), so
+    // the kept set does not depend on the selection algorithm.
+    std::nth_element(candidates, candidates + bound, candidates + count, [](const KernelEntry& l, const KernelEntry& r) {
+      return l.value != r.value ? l.value > r.value : l.column < r.column;
+    });
+    count = bound;
+  }
+  for (int64_t e = 0; e < count; ++e) {
+    columns[e] = candidates[e].column;
+    values[e] = candidates[e].value;
+  }
+  return (int32_t)count;
+}
+
+void aligner_linear_term_update(Aligner& a, const int32_t* columns, const float* values, int32_t nnz, double weight,
+                                int32_t sign) {
+  int64_t* fixed = a.state.linear_term_fixed;
+  double* term = a.state.linear_term;
+  for (int32_t e = 0; e < nnz; ++e) {
+    const int32_t column = columns[e];
+    fixed[column] += sign * quantise(weight * (double)values[e], kLinearTermScale);
+    term[column] = (double)fixed[column] * kLinearTermUnit;
+  }
+}
+
+int64_t aligner_self_term_delta(const Aligner& a, const float row[kTransitionWidth], double weight, int64_t skip_slot) {
+  const AlignState& s = a.state;
+  int64_t delta = quantise(weight * weight, kSelfTermScale);  // k(x, x) = 1
+  for (int64_t i = 0; i < s.ring_size[0]; ++i) {
+    const int64_t slot = ring_slot(a, i);
+    if (slot == skip_slot) continue;
+    const double k = a.kernel.value(row, s.ring_rows + slot * kTransitionWidth);
+    if (k > 0.0) delta += 2 * quantise(weight * s.ring_weights[slot] * k, kSelfTermScale);
+  }
+  return delta;
+}
+
+void aligner_push_rollout(Aligner& a, const float row[kTransitionWidth], double weight) {
+  MAORL_ASSERT(row_is_finite(row));
+  MAORL_ASSERT(weight > 0.0 && weight <= aligner_rollout_weight_max(a.config));
+  AlignState& s = a.state;
+  const int64_t capacity = a.plan.sizes.ring_capacity;
+  const int64_t width = a.plan.max_row_nnz;
+  if (s.ring_size[0] == capacity) {
+    // The oldest row leaves X: subtract exactly what it added.
+    const int64_t old = s.ring_head[0];
+    aligner_linear_term_update(a, s.ring_entry_columns + old * width, s.ring_entry_values + old * width,
+                               s.ring_row_nnz[old], s.ring_weights[old], -1);
+    if (a.config.track_rollout_self_term) {
+      s.rollout_self_term_fixed[0] -= aligner_self_term_delta(a, s.ring_rows + old * kTransitionWidth,
+                                                              s.ring_weights[old], old);
+    }
+    s.ring_head[0] = (old + 1) % capacity;
+    --s.ring_size[0];
+  }
+  if (a.config.track_rollout_self_term) s.rollout_self_term_fixed[0] += aligner_self_term_delta(a, row, weight, -1);
+  const int64_t slot = ring_slot(a, s.ring_size[0]);
+  std::memcpy(s.ring_rows + slot * kTransitionWidth, row, sizeof(float) * kTransitionWidth);
+  s.ring_weights[slot] = weight;
+  bool truncated = false;
+  const int32_t nnz = aligner_kernel_row(a, row, s.ring_entry_columns + slot * width, s.ring_entry_values + slot * width,
+                                         &truncated);
+  s.ring_row_nnz[slot] = nnz;
+  if (truncated) ++s.rows_truncated[0];
+  aligner_linear_term_update(a, s.ring_entry_columns + slot * width, s.ring_entry_values + slot * width, nnz, weight, +1);
+  ++s.ring_size[0];
+  ++s.rollout_rows_seen[0];
+}
+
+// ---- Algorithm 5 -------------------------------------------------------------
+
+Status aligner_add_ood(Aligner& a, const float row[kTransitionWidth], bool* inserted) {
+  *inserted = false;
+  if (!row_is_finite(row)) return Status::error("align: an OOD transition has a non-finite value");
+  AlignState& s = a.state;
+  // Algorithm 5, line 2: the largest similarity to an OOD row already stored
+  // (the untruncated kernel: 1 - gamma_dup is far above any truncation).
+  double similarity_max = 0.0;
+  for (int64_t o = 0; o < s.ood_count[0]; ++o) {
+    const double d2 = RbfKernel::distance_sq(row, s.ood_rows + o * kTransitionWidth);
+    similarity_max = std::max(similarity_max, std::exp(-d2 * a.kernel.inverse_two_lengthscale_sq));
+  }
+  if (similarity_max >= 1.0 - a.config.gamma_dup) {
+    ++s.ood_rejected[0];
+    return Status::ok();
+  }
+  if (s.ood_count[0] == a.plan.sizes.ood_capacity) {
+    return Status::error(
+        "align: Algorithm 5 needs to store OOD transition %lld but ood_capacity is %lld; raise align.ood_capacity "
+        "(or gamma_dup, to merge more near-duplicates)",
+        (long long)(s.ood_count[0] + 1), (long long)a.plan.sizes.ood_capacity);
+  }
+  // Algorithm 5, lines 3-4: append z to Y with priority 0. Its K_YY row and
+  // column go into the extension lists of z and of each neighbour.
+  const int64_t o = s.ood_count[0];
+  const int32_t z = (int32_t)(a.dataset_count + o);
+  int32_t* columns = a.row_columns;
+  float* values = a.row_values;
+  bool truncated = false;
+  const int32_t nnz = aligner_kernel_row(a, row, columns, values, &truncated);
+  for (int32_t e = 0; e < nnz; ++e) {
+    push_extension(a, z, columns[e], values[e]);
+    push_extension(a, columns[e], z, values[e]);
+  }
+  push_extension(a, z, z, 1.0f);
+  std::memcpy(s.ood_rows + o * kTransitionWidth, row, sizeof(float) * kTransitionWidth);
+  const int64_t cell = (int64_t)a.plan.grid.cell_y(row[1]) * a.plan.grid.width + a.plan.grid.cell_x(row[0]);
+  s.ood_cell_next[o] = s.ood_cell_head[cell];
+  s.ood_cell_head[cell] = (int32_t)o;
+  s.priorities[z] = 0.0;
+  s.adam_first_moment[z] = 0.0;
+  s.adam_second_moment[z] = 0.0;
+  ++s.ood_count[0];
+  *inserted = true;
+  return Status::ok();
+}
+
+// ---- the alignment step ----------------------------------------------------------
+
+double aligner_learning_rate(const Aligner& a) {
+  if (a.config.learning_rate_fixed > 0.0) return a.config.learning_rate_fixed;
+  // §4.3.7: max(0.001, 0.1 (1 - N / C)), N the rollout transitions seen.
+  double seen = (double)a.state.rollout_rows_seen[0];
+  if (a.config.learning_rate_count_saturates) seen = std::min(seen, (double)a.plan.sizes.ring_capacity);
+  return std::max(0.001, 0.1 * (1.0 - seen / aligner_capacity_sum(a)));
+}
+
+void aligner_compute_product(Aligner& a) {
+  const AlignState& s = a.state;
+  const int64_t active = aligner_active_rows(a);
+  double* product = a.product;
+  for (int64_t i = 0; i < active; ++i) product[i] = 0.0;
+  // K_YY p = sum over the support of p_j K_YY[:, j]; K_YY is symmetric, so
+  // column j is the stored row j.
+  for (int64_t si = 0; si < s.support_size[0]; ++si) {
+    const int32_t j = s.support_rows[si];
+    const double pj = s.priorities[j];
+    if (j < a.dataset_count) {
+      for (int64_t e = a.kyy_row_start[j]; e < a.kyy_row_start[j + 1]; ++e) {
+        product[a.kyy_columns[e]] += pj * (double)a.kyy_values[e];
+      }
+    }
+    for (int32_t e = s.extension_head[j]; e >= 0; e = s.extension_next[e]) {
+      product[s.extension_columns[e]] += pj * (double)s.extension_values[e];
+    }
+  }
+}
+
+void aligner_compute_gradient(Aligner& a) {
+  aligner_compute_product(a);
+  const int64_t active = aligner_active_rows(a);
+  const double* __restrict b = a.state.linear_term;
+  const double* __restrict product = a.product;
+  double* __restrict gradient = a.gradient;
+  for (int64_t i = 0; i < active; ++i) gradient[i] = 2.0 * (product[i] - b[i]);  // Eq. 4.3
+}
+
+void aligner_adam_update(Aligner& a, double learning_rate) {
+  AlignState& s = a.state;
+  const AlignConfig& c = a.config;
+  ++s.adam_step[0];
+  s.adam_beta_powers[0] *= c.adam_beta1;
+  s.adam_beta_powers[1] *= c.adam_beta2;
+  const double correction1 = 1.0 / (1.0 - s.adam_beta_powers[0]);
+  const double correction2 = 1.0 / (1.0 - s.adam_beta_powers[1]);
+  const int64_t active = aligner_active_rows(a);
+  double* __restrict p = s.priorities;
+  double* __restrict m = s.adam_first_moment;
+  double* __restrict v = s.adam_second_moment;
+  const double* __restrict g = a.gradient;
+  const double beta1 = c.adam_beta1, beta2 = c.adam_beta2, epsilon = c.adam_epsilon;
+  for (int64_t i = 0; i < active; ++i) {
+    const double mi = beta1 * m[i] + (1.0 - beta1) * g[i];
+    const double vi = beta2 * v[i] + (1.0 - beta2) * g[i] * g[i];
+    m[i] = mi;
+    v[i] = vi;
+    p[i] -= learning_rate * (mi * correction1) / (std::sqrt(vi * correction2) + epsilon);
+  }
+}
+
+void aligner_project(Aligner& a) {
+  AlignState& s = a.state;
+  const int64_t active = aligner_active_rows(a);
+  const double total = aligner_capacity_sum(a);
+  if (a.config.projection == SimplexProjection::kSort) {
+    simplex_project_sort(s.priorities, active, total, a.projection_scratch, s.priorities);
+  } else {
+    simplex_project_condat(s.priorities, active, total, a.projection_scratch, s.priorities);
+  }
+  // The projection is sparsifying; the support list is what K_YY p and the
+  // sampler iterate over.
+  int64_t count = 0;
+  for (int64_t i = 0; i < active; ++i) {
+    if (s.priorities[i] > 0.0) s.support_rows[count++] = (int32_t)i;
+  }
+  s.support_size[0] = count;
+}
+
+void aligner_build_sampling_table(Aligner& a) {
+  AlignState& s = a.state;
+  double sum = 0.0;
+  for (int64_t si = 0; si < s.support_size[0]; ++si) {
+    sum += s.priorities[s.support_rows[si]];
+    s.sampling_cumulative[si] = sum;
+  }
+}
+
+AlignStepStats aligner_step(Aligner& a) {
+  AlignStepStats stats;
+  AlignState& s = a.state;
+  const int64_t active = aligner_active_rows(a);
+  const double learning_rate = aligner_learning_rate(a);
+  stats.learning_rate = learning_rate;
+  for (int32_t it = 0; it < a.config.iterations; ++it) {
+    if (a.config.tolerance > 0.0) std::memcpy(a.previous, s.priorities, sizeof(double) * (size_t)active);
+    aligner_compute_gradient(a);            // Eq. 4.3
+    aligner_adam_update(a, learning_rate);  // Eq. 4.4, first line (with Adam in place of plain GD)
+    aligner_project(a);                     // Eq. 4.4, second line
+    ++stats.iterations_run;
+    if (a.config.tolerance > 0.0) {
+      double change_sq = 0.0;
+      double norm_sq = 0.0;
+      for (int64_t i = 0; i < active; ++i) {
+        const double d = s.priorities[i] - a.previous[i];
+        change_sq += d * d;
+        norm_sq += a.previous[i] * a.previous[i];
+      }
+      stats.relative_change = std::sqrt(change_sq / norm_sq);
+      if (stats.relative_change < a.config.tolerance) break;
+    }
+  }
+  aligner_build_sampling_table(a);
+  ++s.align_steps[0];
+  s.iterations_total[0] += stats.iterations_run;
+  stats.support_size = s.support_size[0];
+  return stats;
+}
+
+// ---- sampling ----------------------------------------------------------------
+
+void aligner_sample(const Aligner& a, Rng& rng, int32_t count, int64_t* out) {
+  const AlignState& s = a.state;
+  const int64_t n = s.support_size[0];
+  MAORL_ASSERT(n > 0);
+  const double* cumulative = s.sampling_cumulative;
+  const double total = cumulative[n - 1];
+  for (int32_t k = 0; k < count; ++k) {
+    // The first support entry whose prefix sum exceeds u.
+    const double u = rng.uniform_double() * total;
+    const int64_t at = std::upper_bound(cumulative, cumulative + n, u) - cumulative;
+    out[k] = s.support_rows[std::min(at, n - 1)];
+  }
+}
+
+// ---- diagnostics ---------------------------------------------------------------
+
+int64_t aligner_active_rows(const Aligner& a) { return a.dataset_count + a.state.ood_count[0]; }
+
+double aligner_capacity_sum(const Aligner& a) {
+  return a.config.capacity_sum > 0.0 ? a.config.capacity_sum : (double)aligner_active_rows(a);
+}
+
+const float* aligner_y_row(const Aligner& a, int64_t index) { return y_row(a, index); }
+
+int64_t aligner_recompute_self_term(const Aligner& a) {
+  const AlignState& s = a.state;
+  int64_t total = 0;
+  for (int64_t i = 0; i < s.ring_size[0]; ++i) {
+    const int64_t si = ring_slot(a, i);
+    total += quantise(s.ring_weights[si] * s.ring_weights[si], kSelfTermScale);
+    for (int64_t j = i + 1; j < s.ring_size[0]; ++j) {
+      const int64_t sj = ring_slot(a, j);
+      const double k = a.kernel.value(s.ring_rows + si * kTransitionWidth, s.ring_rows + sj * kTransitionWidth);
+      if (k > 0.0) total += 2 * quantise(s.ring_weights[si] * s.ring_weights[sj] * k, kSelfTermScale);
+    }
+  }
+  return total;
+}
+
+double aligner_rollout_self_term(const Aligner& a) {
+  const int64_t fixed = a.config.track_rollout_self_term ? a.state.rollout_self_term_fixed[0] : aligner_recompute_self_term(a);
+  return (double)fixed * kSelfTermUnit;
+}
+
+double aligner_rollout_weight_sum(const Aligner& a) {
+  double sum = 0.0;
+  for (int64_t i = 0; i < a.state.ring_size[0]; ++i) sum += a.state.ring_weights[ring_slot(a, i)];
+  return sum;
+}
+
+double aligner_objective(Aligner& a, const double* p) {
+  // Eq. 4.1 for an arbitrary p: the product over all active rows (p may be dense).
+  const AlignState& s = a.state;
+  const int64_t active = aligner_active_rows(a);
+  double quadratic = 0.0;
+  double linear = 0.0;
+  for (int64_t j = 0; j < active; ++j) {
+    if (p[j] == 0.0) continue;
+    double column = 0.0;  // (K_YY p)_j, by symmetry
+    if (j < a.dataset_count) {
+      for (int64_t e = a.kyy_row_start[j]; e < a.kyy_row_start[j + 1]; ++e) column += (double)a.kyy_values[e] * p[a.kyy_columns[e]];
+    }
+    for (int32_t e = s.extension_head[j]; e >= 0; e = s.extension_next[e]) column += (double)s.extension_values[e] * p[s.extension_columns[e]];
+    quadratic += p[j] * column;
+    linear += s.linear_term[j] * p[j];
+  }
+  return quadratic + aligner_rollout_self_term(a) - 2.0 * linear;
+}
+
+double aligner_mmd(Aligner& a, bool normalised) {
+  const AlignState& s = a.state;
+  aligner_compute_product(a);
+  double quadratic = 0.0;
+  double linear = 0.0;
+  double priority_sum = 0.0;
+  for (int64_t si = 0; si < s.support_size[0]; ++si) {
+    const int32_t j = s.support_rows[si];
+    quadratic += s.priorities[j] * a.product[j];
+    linear += s.linear_term[j] * s.priorities[j];
+    priority_sum += s.priorities[j];
+  }
+  const double self_term = aligner_rollout_self_term(a);
+  if (!normalised) return quadratic + self_term - 2.0 * linear;  // Eq. 4.1
+  // Eq. 3.7 with both weight vectors normalised to sum 1.
+  const double weight_sum = aligner_rollout_weight_sum(a);
+  if (weight_sum == 0.0) return quadratic / (priority_sum * priority_sum);
+  return quadratic / (priority_sum * priority_sum) + self_term / (weight_sum * weight_sum) -
+         2.0 * linear / (priority_sum * weight_sum);
+}
+
+void aligner_recompute_linear_term(Aligner& a, int64_t* out) {
+  const AlignState& s = a.state;
+  const int64_t active = aligner_active_rows(a);
+  for (int64_t i = 0; i < active; ++i) out[i] = 0;
+  int32_t* columns = a.row_columns;
+  float* values = a.row_values;
+  for (int64_t i = 0; i < s.ring_size[0]; ++i) {
+    const int64_t slot = ring_slot(a, i);
+    bool truncated = false;
+    const int32_t nnz = aligner_kernel_row(a, s.ring_rows + slot * kTransitionWidth, columns, values, &truncated);
+    for (int32_t e = 0; e < nnz; ++e) out[columns[e]] += quantise(s.ring_weights[slot] * (double)values[e], kLinearTermScale);
+  }
+}
+
+int64_t aligner_kyy_nnz(const Aligner& a) { return a.plan.dataset_nnz + a.state.extension_count[0]; }
+
+}  // namespace maorl

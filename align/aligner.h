@@ -1,0 +1,238 @@
+// Gradient-based buffer alignment (§4.3; Algorithms 4 and 5).
+//
+// The aligner keeps priorities p over the buffer Y (the M dataset rows plus
+// up to ood_capacity OOD rows appended by Algorithm 5) and realigns them to
+// the last N rollout rows X (a ring) by projected gradient descent with Adam
+// on the weighted MMD objective (Eq. 4.1/4.2):
+//     L(p) = p^T K_YY p + p_pi^T K_XX p_pi - 2 p_pi^T K_XY p,
+//     subject to p >= 0, 1^T p = C,            gradient 2 K_YY p - 2 b,
+// with b = K_XY^T p_pi the linear term.
+//
+// Amortisation (§4.3.6): K_YY is built once (sparse, via a grid over the
+// start position (s0, s1)) and extended in place when an OOD row is added;
+// each rollout row computes its sparse row K(x, Y) once, stored in its ring
+// slot; b (and p_pi^T K_XX p_pi) are updated when a row enters or leaves the
+// ring. K_YY p is computed from p's support only.
+//
+// Exactness: b and p_pi^T K_XX p_pi are accumulated in fixed point (int64
+// units of 2^-40 and 2^-20) so that the incremental value is bit-for-bit the
+// from-scratch sum over the current ring whatever the order of pushes and
+// evictions. Priorities, Adam moments and the gradient are double.
+//
+// Every mutable quantity is in AlignState (one state table). Everything else
+// in Aligner is either constant after init (the dataset copy, its grid, the
+// dataset block of K_YY) or workspace fully rewritten before it is read.
+#pragma once
+
+#include <cstdint>
+
+#include "align/kernel.h"
+#include "alloc/arena.h"
+#include "core/rng.h"
+#include "core/state_table.h"
+#include "core/status.h"
+
+namespace maorl {
+
+enum class SimplexProjection : int32_t { kCondat = 0, kSort = 1 };
+
+struct AlignConfig {
+  int64_t dataset_rows = 0;        // M
+  int64_t ood_capacity = 1024;     // most OOD rows Algorithm 5 may append
+  int64_t ring_capacity = 10000;   // N, the rollout window X
+  double lengthscale = 1.0;        // l of the RBF kernel
+  double truncation = 1e-3;        // tau: kernel values below it are zero (0 = dense)
+  int32_t iterations = 3;          // PGD iterations per aligner_step
+  double tolerance = 0.0;          // stop when |p_new - p_old| / |p_old| < tolerance (0 = run all)
+  double reward_boost = 1.0;       // p_pi weight of a rewarding rollout row (§4.3.7)
+  double gamma_dup = 0.05;         // Algorithm 5: insert only if max k(z, y_ood) < 1 - gamma_dup
+  int32_t max_row_nnz = 0;         // entries kept per row K(x, Y); 0 = planned from the data
+  double capacity_sum = 0.0;       // C; 0 = the current number of rows in Y (M + OOD rows)
+  double learning_rate_fixed = 0.0;       // > 0 replaces the §4.3.7 schedule
+  bool learning_rate_count_saturates = false;  // N in the schedule stops at ring_capacity
+  bool track_rollout_self_term = true;    // keep p_pi^T K_XX p_pi incrementally (for the MMD)
+  SimplexProjection projection = SimplexProjection::kCondat;
+  double adam_beta1 = 0.9;
+  double adam_beta2 = 0.999;
+  double adam_epsilon = 1e-8;
+};
+
+// Array lengths of the state table, resolved by aligner_plan.
+struct AlignSizes {
+  int64_t y_capacity = 0;          // M + ood_capacity
+  int64_t ring_capacity = 0;
+  int64_t ring_entry_capacity = 0; // ring_capacity * max_row_nnz
+  int64_t ood_capacity = 0;
+  int64_t extension_capacity = 0;  // K_YY entries an OOD row can add: ood_capacity * (2 * max_row_nnz + 1)
+  int64_t grid_cell_count = 0;
+};
+
+#define MAORL_ALIGN_STATE(X)                                                          \
+  X(double, priorities, cfg.y_capacity)           /* p, §4.3.1 */                    \
+  X(double, adam_first_moment, cfg.y_capacity)                                        \
+  X(double, adam_second_moment, cfg.y_capacity)                                       \
+  X(int64_t, adam_step, 1)                                                            \
+  X(double, adam_beta_powers, 2)                  /* beta1^t, beta2^t */              \
+  X(int64_t, linear_term_fixed, cfg.y_capacity)   /* b = K_XY^T p_pi, units 2^-40 */  \
+  X(double, linear_term, cfg.y_capacity)          /* b as double, same values */      \
+  X(int64_t, rollout_self_term_fixed, 1)          /* p_pi^T K_XX p_pi, units 2^-20 */ \
+  X(float, ring_rows, cfg.ring_capacity * kTransitionWidth)                           \
+  X(double, ring_weights, cfg.ring_capacity)                                          \
+  X(int32_t, ring_row_nnz, cfg.ring_capacity)                                         \
+  X(int32_t, ring_entry_columns, cfg.ring_entry_capacity)                             \
+  X(float, ring_entry_values, cfg.ring_entry_capacity)                                \
+  X(int64_t, ring_head, 1)                                                            \
+  X(int64_t, ring_size, 1)                                                            \
+  X(int64_t, rollout_rows_seen, 1)                                                    \
+  X(int64_t, rows_truncated, 1)                                                       \
+  X(float, ood_rows, cfg.ood_capacity * kTransitionWidth)                             \
+  X(int64_t, ood_count, 1)                                                            \
+  X(int64_t, ood_rejected, 1)                                                         \
+  X(int32_t, ood_cell_head, cfg.grid_cell_count)                                      \
+  X(int32_t, ood_cell_next, cfg.ood_capacity)                                         \
+  X(int32_t, extension_head, cfg.y_capacity)                                          \
+  X(int32_t, extension_next, cfg.extension_capacity)                                  \
+  X(int32_t, extension_columns, cfg.extension_capacity)                               \
+  X(float, extension_values, cfg.extension_capacity)                                  \
+  X(int64_t, extension_count, 1)                                                      \
+  X(int32_t, support_rows, cfg.y_capacity)             /* indices with p > 0, ascending */ \
+  X(int64_t, support_size, 1)                                                        \
+  X(double, sampling_cumulative, cfg.y_capacity)  /* prefix sums of p over support */ \
+  X(int64_t, align_steps, 1)                                                          \
+  X(int64_t, iterations_total, 1)
+MAORL_DECLARE_STATE(AlignState, AlignSizes, MAORL_ALIGN_STATE)
+
+// The grid over the start position (s0, s1): cells at least as wide as the
+// cutoff radius, so every row within the radius of x lies in the 3 x 3 cells
+// around x's cell. Coordinates outside the grid are clamped to its border
+// cells, which keeps that property (clamping never increases a cell distance).
+struct AlignGrid {
+  double origin[2] = {0.0, 0.0};
+  double cell_size = 1.0;
+  int32_t width = 1;
+  int32_t height = 1;
+  int64_t cell_count() const { return (int64_t)width * height; }
+  int32_t cell_x(float value) const;
+  int32_t cell_y(float value) const;
+};
+
+struct AlignPlan {
+  AlignSizes sizes;
+  AlignGrid grid;
+  int32_t max_row_nnz = 0;           // resolved bound on entries per kernel row
+  int32_t max_dataset_row_nnz = 0;   // largest row of the dataset block of K_YY
+  int64_t dataset_nnz = 0;           // entries of the dataset block of K_YY
+  int64_t state_bytes = 0;
+  int64_t constant_bytes = 0;        // dataset copy, grid, K_YY dataset block
+  int64_t workspace_bytes = 0;
+  int64_t total_bytes = 0;           // what aligner_init carves from its arena
+};
+
+// Counters a profiler may read; the engine itself never reads a clock.
+struct AlignStepStats {
+  int32_t iterations_run = 0;
+  double relative_change = 0.0;  // |p_new - p_old| / |p_old| of the last iteration
+  double learning_rate = 0.0;
+  int64_t support_size = 0;
+};
+
+struct KernelEntry {
+  int32_t column;
+  float value;
+};
+
+struct Aligner {
+  AlignConfig config;
+  AlignPlan plan;
+  RbfKernel kernel;
+  AlignState state;
+  // Constant after init.
+  int64_t dataset_count = 0;
+  float* dataset_rows = nullptr;      // M x 7 copy
+  int32_t* cell_start = nullptr;      // grid cells + 1: dataset rows of cell c are cell_rows[cell_start[c] .. cell_start[c+1])
+  int32_t* cell_rows = nullptr;
+  int64_t* kyy_row_start = nullptr;   // dataset block of K_YY, CSR (symmetric, so rows are columns)
+  int32_t* kyy_columns = nullptr;
+  float* kyy_values = nullptr;
+  // Workspace, rewritten before every read.
+  double* product = nullptr;          // K_YY p
+  double* gradient = nullptr;
+  double* previous = nullptr;         // p before the iteration (tolerance test)
+  double* projection_scratch = nullptr;
+  KernelEntry* candidates = nullptr;  // a kernel row before the nnz bound is applied
+  int32_t* row_columns = nullptr;     // one kernel row (max_row_nnz), for OOD inserts and recomputation
+  float* row_values = nullptr;
+};
+
+// ---- planning and init -------------------------------------------------------
+// Validates the configuration and the dataset (finite rows), lays out the grid,
+// counts the entries of the dataset block of K_YY and sizes every array.
+// Uses heap temporaries (it runs once, before any arena exists).
+Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignPlan* plan);
+// Builds the grid and K_YY, sets uniform priorities C / M, empty ring.
+Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
+                    Aligner* aligner);
+// Checks a restored state's counters against the plan (snapshots are written
+// and read by core/ through state.visit()); every cache is in the state, so
+// nothing needs rebuilding.
+Status aligner_rebuild_after_restore(Aligner& aligner);
+
+// ---- rollout ring (X, p_pi) ----------------------------------------------------
+// p_pi weight of a rollout row with reward r: reward_boost if r > 0, else 1 (§4.3.7).
+double aligner_rollout_weight(const AlignConfig& config, double reward);
+// Largest weight the fixed-point accumulators accept for this configuration.
+double aligner_rollout_weight_max(const AlignConfig& config);
+// Appends x to the ring (evicting the oldest row when full).
+void aligner_push_rollout(Aligner& aligner, const float row[kTransitionWidth], double weight);
+
+// Phases of a push, callable alone so a profiler can time them.
+// The sparse row K(x, Y) over the current Y, at most max_row_nnz entries (the
+// largest are kept, ties to the lower column; *truncated says it happened).
+int32_t aligner_kernel_row(Aligner& aligner, const float row[kTransitionWidth], int32_t* columns, float* values,
+                           bool* truncated);
+// b += sign * weight * row (fixed point).
+void aligner_linear_term_update(Aligner& aligner, const int32_t* columns, const float* values, int32_t nnz,
+                                double weight, int32_t sign);
+// Fixed-point change of p_pi^T K_XX p_pi when x (not in the ring, or in slot
+// skip_slot which is excluded) enters with weight w: 2 sum_j w w_j k(x, x_j) + w^2.
+int64_t aligner_self_term_delta(const Aligner& aligner, const float row[kTransitionWidth], double weight,
+                                int64_t skip_slot);
+
+// ---- Algorithm 5 -------------------------------------------------------------
+// Inserts the OOD row z into Y with priority 0 unless an OOD row already stored
+// has k(z, y) >= 1 - gamma_dup. Its K_YY row and column are added in place;
+// rows already in the ring keep their stored K(x, Y) (the new column enters b
+// through rollout rows that arrive later). Error when ood_capacity is full.
+Status aligner_add_ood(Aligner& aligner, const float row[kTransitionWidth], bool* inserted);
+
+// ---- the alignment step (Algorithm 4 with Eq. 4.4) -----------------------------
+AlignStepStats aligner_step(Aligner& aligner);
+// Phases of one step.
+double aligner_learning_rate(const Aligner& aligner);  // §4.3.7
+void aligner_compute_product(Aligner& aligner);        // product = K_YY p over p's support
+void aligner_compute_gradient(Aligner& aligner);       // gradient = 2 (K_YY p - b), Eq. 4.3
+void aligner_adam_update(Aligner& aligner, double learning_rate);
+void aligner_project(Aligner& aligner);                // onto {p >= 0, sum p = C}, rebuilds the support
+void aligner_build_sampling_table(Aligner& aligner);
+
+// ---- sampling ----------------------------------------------------------------
+// count row indices from Categorical(p) (index >= M names OOD row index - M).
+void aligner_sample(const Aligner& aligner, Rng& rng, int32_t count, int64_t* out);
+
+// ---- diagnostics ---------------------------------------------------------------
+int64_t aligner_active_rows(const Aligner& aligner);   // M + OOD rows stored
+double aligner_capacity_sum(const Aligner& aligner);   // C
+const float* aligner_y_row(const Aligner& aligner, int64_t index);
+double aligner_rollout_self_term(const Aligner& aligner);  // p_pi^T K_XX p_pi
+double aligner_rollout_weight_sum(const Aligner& aligner);
+// L(p) of Eq. 4.1 (normalised = false), or Eq. 3.7 with p and p_pi each
+// normalised to sum 1 (what the CLI prints). Uses the product workspace.
+double aligner_mmd(Aligner& aligner, bool normalised);
+double aligner_objective(Aligner& aligner, const double* p);  // L(p) for any p (tests)
+// From-scratch recomputations over the current ring (tests, restore checks).
+void aligner_recompute_linear_term(Aligner& aligner, int64_t* linear_term_fixed_out);
+int64_t aligner_recompute_self_term(const Aligner& aligner);
+// Per-entry nnz sum of the stored K_YY (dataset block plus OOD extension).
+int64_t aligner_kyy_nnz(const Aligner& aligner);
+
+}  // namespace maorl

@@ -1,0 +1,191 @@
+#include "harness/learned_model.h"
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "core/snapshot.h"
+
+namespace maorl {
+
+int32_t lattice_index(const float state[3]) {
+  const int32_t x = (int32_t)std::lround((double)state[0]) + 10;
+  const int32_t y = (int32_t)std::lround((double)state[1]) + 10;
+  const int32_t dir = (int32_t)std::lround((double)state[2]) + 1;
+  if (x < 0 || x >= kGridSize || y < 0 || y >= kGridSize || dir < 0 || dir >= kNumDirections) return -1;
+  return (y * kGridSize + x) * kNumDirections + dir;
+}
+
+SngpConfig dynamics_config_from(const RunConfig& config) {
+  SngpConfig c;
+  c.input_dim = 4;
+  c.output_dim = 3;
+  c.hidden = config.sngp.hidden;
+  c.features = config.sngp.features;
+  c.lr = (float)config.sngp.lr;
+  c.batch_size = config.sngp.batch_size;
+  c.epochs = config.sngp.epochs;
+  c.ridge = config.sngp.ridge;
+  return c;
+}
+
+static SngpConfig reward_config_from(const RunConfig& config) {
+  SngpConfig c = dynamics_config_from(config);
+  c.output_dim = 1;
+  return c;
+}
+
+static DatasetConfig one_step_dataset_config(const RunConfig& config) {
+  // The dynamics model learns T(s, a) from one-step transitions that do not
+  // end on lava (§5.2.2, SPEC §5): lava is what it must discover as OOD.
+  DatasetConfig d;
+  d.n_step = 1;
+  d.include_lava_actions = false;
+  d.exclude_lava_neighbours = config.dataset.exclude_lava_neighbours;
+  d.deduplicate = true;
+  d.gamma = config.dqn.gamma;
+  return d;
+}
+
+int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model) {
+  const DatasetConfig d = one_step_dataset_config(config);
+  const int64_t rows = dataset_capacity_bound(env.layout, d);
+  const SngpConfig dyn = dynamics_config_from(config);
+  int64_t bytes = dataset_plan_bytes(env.layout, d);
+  bytes += SngpState::plan_bytes(dyn) + sngp_workspace_bytes(dyn, rows);
+  if (with_reward_model) {
+    const SngpConfig rew = reward_config_from(config);
+    bytes += SngpState::plan_bytes(rew) + sngp_workspace_bytes(rew, rows);
+  }
+  bytes += align_up(rows * 4 * 4, kArenaAlignment) + align_up(rows * 3 * 4, kArenaAlignment) +
+           align_up(rows * 4, kArenaAlignment) + kArenaAlignment;
+  bytes += 2 * align_up(kLatticeStates, kArenaAlignment) + align_up(kLatticeStates * 4, kArenaAlignment);
+  return bytes + 32 * kArenaAlignment;
+}
+
+Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, bool train,
+                          Arena& arena, LearnedModel* m) {
+  m->dynamics_cfg = dynamics_config_from(config);
+  m->mdp_cfg.halt_threshold = config.sngp.halt_threshold;
+  m->mdp_cfg.snap_to_lattice = config.sngp.snap_to_lattice;
+  m->mdp_cfg.halt_penalty = config.sngp.halt_penalty;
+  m->has_reward_model = with_reward_model;
+  MAORL_TRY(sngp_validate_config(m->dynamics_cfg));
+
+  MAORL_TRY(generate_dataset(env, one_step_dataset_config(config), arena, &m->one_step));
+  const int64_t rows = m->one_step.count;
+  MAORL_TRY(arena.allocate(rows * 4, &m->inputs));
+  MAORL_TRY(arena.allocate(rows * 3, &m->delta_targets));
+  MAORL_TRY(arena.allocate(rows, &m->reward_targets));
+  MAORL_TRY(arena.allocate(4, &m->query));
+  for (int64_t i = 0; i < rows; ++i) {
+    learned_mdp_input(m->one_step.state + 3 * i, m->one_step.action[i], m->inputs + 4 * i);
+    for (int d = 0; d < 3; ++d) m->delta_targets[3 * i + d] = m->one_step.next_state[3 * i + d] - m->one_step.state[3 * i + d];
+    m->reward_targets[i] = m->one_step.reward[i];
+  }
+
+  MAORL_TRY(arena.allocate(kLatticeStates, &m->known_start));
+  MAORL_TRY(arena.allocate(kLatticeStates, &m->known_terminal));
+  MAORL_TRY(arena.allocate(kLatticeStates, &m->terminal_reward));
+  for (int64_t i = 0; i < rows; ++i) {
+    const int32_t s = lattice_index(m->one_step.state + 3 * i);
+    if (s >= 0) m->known_start[s] = 1;
+    if (m->one_step.done[i] != 0) {
+      const int32_t t = lattice_index(m->one_step.next_state + 3 * i);
+      if (t >= 0) {
+        if (m->known_terminal[t] == 0 || m->one_step.reward[i] > m->terminal_reward[t]) m->terminal_reward[t] = m->one_step.reward[i];
+        m->known_terminal[t] = 1;
+      }
+    }
+  }
+
+  MAORL_TRY(m->dynamics.allocate(arena, m->dynamics_cfg));
+  MAORL_TRY(sngp_workspace_init(m->dynamics_cfg, rows, arena, &m->dynamics_ws));
+  if (with_reward_model) {
+    m->reward_cfg = reward_config_from(config);
+    MAORL_TRY(m->reward.allocate(arena, m->reward_cfg));
+    MAORL_TRY(sngp_workspace_init(m->reward_cfg, rows, arena, &m->reward_ws));
+  }
+  if (!train) return Status::ok();
+  const uint64_t seed = (uint64_t)config.run.seed;
+  MAORL_TRY(sngp_fit(m->dynamics_cfg, m->dynamics, m->dynamics_ws, m->inputs, m->delta_targets, rows, seed)
+                .with_context("training the SNGP dynamics model"));
+  if (with_reward_model) {
+    MAORL_TRY(sngp_fit(m->reward_cfg, m->reward, m->reward_ws, m->inputs, m->reward_targets, rows, seed ^ 0x5eed)
+                  .with_context("training the SNGP reward model"));
+  }
+  return Status::ok();
+}
+
+ModelStep learned_model_step(LearnedModel& m, const float state[3], int32_t action) {
+  ModelStep out{};
+  const LearnedStep step = learned_mdp_step(m.dynamics_cfg, m.mdp_cfg, m.dynamics, m.dynamics_ws, state, action);
+  std::memcpy(out.next_state, step.next_state, sizeof(out.next_state));
+  out.normalised_variance = step.normalised_variance;
+  if (!step.halt) {
+    // A predicted state the data never leaves from is outside the support:
+    // it HALTs like an OOD action, unless the data says it is terminal.
+    const int32_t next = lattice_index(step.next_state);
+    if (next >= 0 && m.known_terminal[next] != 0) {
+      out.terminal = true;
+      out.reason = TerminalReason::Goal;
+      out.reward = m.terminal_reward[next];
+    } else if (next < 0 || m.known_start[next] == 0) {
+      out.halt = true;
+    }
+  } else {
+    out.halt = true;
+  }
+  if (out.halt) {
+    out.terminal = true;
+    out.reason = TerminalReason::Halt;
+    out.reward = (float)m.mdp_cfg.halt_penalty;
+    return out;
+  }
+  if (m.has_reward_model) {
+    // mborl learns from the model's reward, not the data's (§6.1.4).
+    learned_mdp_input(state, action, m.query);
+    float predicted = 0.0f;
+    sngp_predict(m.reward_cfg, m.reward, m.reward_ws, m.query, &predicted, nullptr);
+    out.reward = predicted;
+  } else if (!out.terminal) {
+    out.reward = 0.0f;  // the MAORL MDP is reward-free (§5.1)
+  }
+  return out;
+}
+
+Status learned_model_save(const LearnedModel& m, const RunConfig& config, const char* path) {
+  char text[1 << 14];
+  const int len = std::snprintf(text, sizeof(text),
+                                "env = \"%s\"\nseed = %lld\nhidden = %d\nfeatures = %d\nepochs = %d\nlr = %.17g\n"
+                                "batch_size = %d\nridge = %.17g\nreward_model = %s\n",
+                                config.run.env, (long long)config.run.seed, config.sngp.hidden, config.sngp.features,
+                                config.sngp.epochs, config.sngp.lr, config.sngp.batch_size, config.sngp.ridge,
+                                m.has_reward_model ? "true" : "false");
+  Hasher identity;
+  identity.update(text, (size_t)len);
+  SnapshotWriter writer;
+  MAORL_TRY(writer.open(path, m.has_reward_model ? 3u : 2u, identity.digest(), 0, 0));
+  MAORL_TRY(writer.begin_section("model_config", (uint64_t)len));
+  MAORL_TRY(writer.write(text, (uint64_t)len));
+  MAORL_TRY(writer.end_section());
+  MAORL_TRY(write_state_section(writer, m.dynamics, "SngpDynamics"));
+  if (m.has_reward_model) MAORL_TRY(write_state_section(writer, m.reward, "SngpReward"));
+  return writer.commit();
+}
+
+Status learned_model_load(LearnedModel& m, const RunConfig&, const char* path) {
+  SnapshotReader reader;
+  MAORL_TRY(reader.open(path).with_context("loading model"));
+  const SnapshotSectionView* view = nullptr;
+  MAORL_TRY(reader.find_section("model_config", &view).with_context("'%s' is not a maorl model file", path));
+  MAORL_TRY(read_state_section(reader, m.dynamics, "SngpDynamics").with_context("model '%s' does not fit sngp.* settings", path));
+  if (m.has_reward_model) {
+    MAORL_TRY(read_state_section(reader, m.reward, "SngpReward")
+                  .with_context("model '%s' has no reward model (train it with --agent mborl)", path));
+  }
+  if (m.dynamics.trained[0] == 0) return Status::error("model '%s' was never finalised", path);
+  return Status::ok();
+}
+
+}  // namespace maorl

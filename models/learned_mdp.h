@@ -1,0 +1,50 @@
+// The uncertainty-penalised learned MDP M = {T, U, k} (report Chapter 5,
+// Eq. 5.2 and 5.3) built on a trained SNGP dynamics model:
+//   T(s, a) = s + delta(s, a)                 (optionally snapped to the lattice)
+//   U(s, a) = normalised variance(s, a) > epsilon
+//   a step with U(s, a) true is a terminal HALT transition with reward k.
+// Apart from HALT the MDP is reward-free: gradalign takes rewards from the
+// dataset (§5.1); mborl adds its own SNGP reward model.
+#pragma once
+
+#include <cstdint>
+
+#include "models/sngp.h"
+
+namespace maorl {
+
+struct LearnedMdpConfig {
+  // Epsilon of Eq. 5.3: 0.5 on GridWorld-v0 (Figure 5.5), 0.4 on v1 (Figure 5.4).
+  double halt_threshold = 0.5;
+  // Round (x, y) to integers and the direction to one of the four lattice
+  // directions, so the learned MDP visits the same states as the dataset.
+  bool snap_to_lattice = true;
+  // Reward k of a HALT transition. The default equals the small-mode lava
+  // reward (SPEC §1), the penalty the naive offline baseline sees for the
+  // same OOD moves, so both agents are punished on one scale.
+  double halt_penalty = -1.764;
+};
+
+struct LearnedStep {
+  float next_state[3];  // s + delta (snapped if configured); equals s on HALT
+  bool halt;            // U(s, a) was true: terminal HALT transition
+  double reward;        // halt_penalty on HALT, otherwise 0 (the MDP is reward-free)
+  double normalised_variance;
+};
+
+// The SNGP input for a state vector (x - 10, y - 10, dir - 1) and an action
+// 0 (left), 1 (right), 2 (forward): the three state numbers, then the action
+// as a number.
+void learned_mdp_input(const float state[3], int32_t action, float out[4]);
+
+// Rounds x and y to the nearest integer inside the 21 x 21 grid
+// ([-10, 10] after the offset) and the direction to the nearest integer
+// direction, wrapped into 0..3 (so a prediction of 3.6 for dir becomes 0),
+// stored as dir - 1.
+void snap_state_to_lattice(float state[3]);
+
+// One step of M from `state` with `action`. No allocation.
+LearnedStep learned_mdp_step(const SngpConfig& sngp_cfg, const LearnedMdpConfig& cfg, const SngpState& sngp,
+                             SngpWorkspace& ws, const float state[3], int32_t action);
+
+}  // namespace maorl

@@ -1,0 +1,571 @@
+#include "models/sngp.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+
+#include "models/adam.h"
+
+namespace maorl {
+
+namespace {
+
+using Eigen::Index;
+using MatrixMap = Eigen::Map<Eigen::MatrixXf>;
+using ConstMatrixMap = Eigen::Map<const Eigen::MatrixXf>;
+using VectorMap = Eigen::Map<Eigen::VectorXf>;
+using ConstVectorMap = Eigen::Map<const Eigen::VectorXf>;
+using MatrixDMap = Eigen::Map<Eigen::MatrixXd>;
+using ConstMatrixDMap = Eigen::Map<const Eigen::MatrixXd>;
+using VectorDMap = Eigen::Map<Eigen::VectorXd>;
+
+constexpr double kTwoPi = 6.283185307179586476925;
+// torch.nn.functional.normalize's epsilon, used by torch's spectral_norm.
+constexpr float kNormaliseEpsilon = 1e-12f;
+// Bound on the backbone width, so sngp_init can keep its power-iteration
+// scratch vector on the stack.
+constexpr int32_t kMaxHidden = 4096;
+
+// Every matrix product is issued to Eigen in blocks of at most 128 in each
+// dimension, for two reasons. (1) Eigen's GEMM splits the depth dimension,
+// and the rows into panels, at sizes it derives from the CPU's cache sizes
+// at run time, and the panel boundaries change which kernel path (and so
+// which summation order) a row gets. With depth <= 128 no depth split
+// happens on any CPU with an L1 of 16 KiB or more, and 128 rows stay one
+// panel block on any L2 of 256 KiB or more, so the bits depend only on the
+// pinned instruction set; our own blocks are summed in a fixed order.
+// (2) Eigen packs its operands on the stack when they fit in 128 KiB
+// (EIGEN_STACK_ALLOCATION_LIMIT) and on the heap otherwise; 128 x 128
+// floats (64 KiB) or doubles (128 KiB) always fit, so training and
+// prediction never allocate.
+constexpr Index kProductBlock = 128;
+
+template <typename Dst, typename Lhs, typename Rhs>
+void blocked_product(Dst&& dst, const Lhs& lhs, const Rhs& rhs, bool accumulate) {
+  const Index m = lhs.rows();
+  const Index k = lhs.cols();
+  const Index n = rhs.cols();
+  MAORL_ASSERT(rhs.rows() == k && dst.rows() == m && dst.cols() == n);
+  if (k == 0) {
+    if (!accumulate) dst.setZero();
+    return;
+  }
+  for (Index j = 0; j < n; j += kProductBlock) {
+    const Index nj = std::min(kProductBlock, n - j);
+    for (Index i = 0; i < m; i += kProductBlock) {
+      const Index mi = std::min(kProductBlock, m - i);
+      auto dst_block = dst.block(i, j, mi, nj);
+      for (Index p = 0; p < k; p += kProductBlock) {
+        const Index kp = std::min(kProductBlock, k - p);
+        if (!accumulate && p == 0) {
+          dst_block.noalias() = lhs.block(i, p, mi, kp) * rhs.block(p, j, kp, nj);
+        } else {
+          dst_block.noalias() += lhs.block(i, p, mi, kp) * rhs.block(p, j, kp, nj);
+        }
+      }
+    }
+  }
+}
+
+int32_t normalised_weight_count(const SngpConfig& cfg) {
+  return cfg.residual_layers + (cfg.normalise_input_layer ? 1 : 0);
+}
+
+// The k-th spectrally normalised weight: the input layer (if normalised)
+// first, then the residual layers in order.
+struct NormalisedWeight {
+  int64_t weight_offset;
+  int32_t cols;
+  int64_t u_offset;
+  int64_t v_offset;
+};
+
+NormalisedWeight normalised_weight(const SngpConfig& cfg, int32_t k) {
+  NormalisedWeight w{};
+  const int32_t first_hidden = cfg.normalise_input_layer ? 1 : 0;
+  w.u_offset = (int64_t)k * cfg.hidden;
+  if (cfg.normalise_input_layer && k == 0) {
+    w.weight_offset = sngp_input_weight_offset(cfg);
+    w.cols = cfg.input_dim;
+    w.v_offset = 0;
+  } else {
+    const int32_t layer = k - first_hidden;
+    w.weight_offset = sngp_hidden_weight_offset(cfg, layer);
+    w.cols = cfg.hidden;
+    w.v_offset = (cfg.normalise_input_layer ? cfg.input_dim : 0) + (int64_t)layer * cfg.hidden;
+  }
+  return w;
+}
+
+// Draws a unit vector with N(0, 1) entries, as torch's spectral_norm
+// initialises u and v.
+void random_unit_vector(float* out, int32_t count, Rng& rng) {
+  for (int32_t i = 0; i < count; ++i) out[i] = (float)rng.normal();
+  VectorMap vec(out, count);
+  vec /= std::max(vec.norm(), kNormaliseEpsilon);
+}
+
+// torch.nn.Linear's default: kaiming_uniform(a = sqrt(5)) on the weight is
+// U(-1/sqrt(fan_in), 1/sqrt(fan_in)), and the bias uses the same bound.
+void linear_init(float* weight, float* bias, int32_t rows, int32_t cols, Rng& rng) {
+  const float bound = 1.0f / std::sqrt((float)cols);
+  for (int64_t i = 0; i < (int64_t)rows * cols; ++i) weight[i] = (2.0f * rng.uniform_float() - 1.0f) * bound;
+  for (int32_t i = 0; i < rows; ++i) bias[i] = (2.0f * rng.uniform_float() - 1.0f) * bound;
+}
+
+// Carves the workspace from `arena`, or only counts its bytes when arena is
+// null, so the plan and the allocation cannot disagree.
+template <typename T>
+Status carve(Arena* arena, int64_t count, T** out, int64_t* bytes) {
+  *bytes += align_up((int64_t)sizeof(T) * count, kArenaAlignment);
+  if (arena == nullptr) return Status::ok();
+  return arena->allocate(count, out);
+}
+
+Status carve_workspace(const SngpConfig& cfg, int64_t max_train_rows, Arena* arena, SngpWorkspace* ws,
+                       int64_t* bytes) {
+  const int64_t batch = cfg.batch_size;
+  const int64_t h = cfg.hidden;
+  const int64_t d = cfg.features;
+  ws->max_train_rows = max_train_rows;
+  MAORL_TRY(carve(arena, max_train_rows, &ws->order, bytes));
+  MAORL_TRY(carve(arena, cfg.input_dim * batch, &ws->batch_input, bytes));
+  MAORL_TRY(carve(arena, cfg.output_dim * batch, &ws->batch_target, bytes));
+  MAORL_TRY(carve(arena, (cfg.residual_layers + 1) * h * batch, &ws->hidden, bytes));
+  MAORL_TRY(carve(arena, cfg.residual_layers * h * batch, &ws->preactivation, bytes));
+  MAORL_TRY(carve(arena, d * batch, &ws->rff_sin, bytes));
+  MAORL_TRY(carve(arena, d * batch, &ws->features, bytes));
+  MAORL_TRY(carve(arena, d * batch, &ws->feature_grad, bytes));
+  MAORL_TRY(carve(arena, cfg.output_dim * batch, &ws->output, bytes));
+  MAORL_TRY(carve(arena, cfg.output_dim * batch, &ws->output_grad, bytes));
+  MAORL_TRY(carve(arena, h * batch, &ws->hidden_grad, bytes));
+  MAORL_TRY(carve(arena, h * batch, &ws->preactivation_grad, bytes));
+  MAORL_TRY(carve(arena, sngp_parameter_count(cfg), &ws->gradients, bytes));
+  MAORL_TRY(carve(arena, h, &ws->power_scratch, bytes));
+  MAORL_TRY(carve(arena, d * batch, &ws->features_double, bytes));
+  MAORL_TRY(carve(arena, d * d, &ws->precision, bytes));
+  MAORL_TRY(carve(arena, d, &ws->covariance_times_phi, bytes));
+  return Status::ok();
+}
+
+// Forward pass of n <= batch_size columns of ws.batch_input. Leaves h_0..h_L
+// and the pre-activations in ws (for the backward pass), phi in
+// ws.features, sin(z) in ws.rff_sin when keep_sin, and beta phi in ws.output.
+void forward(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n, bool keep_sin) {
+  const int32_t h = cfg.hidden;
+  const int64_t block = (int64_t)h * cfg.batch_size;
+  const float* params = state.parameters;
+
+  ConstMatrixMap x(ws.batch_input, cfg.input_dim, n);
+  ConstMatrixMap w_in(params + sngp_input_weight_offset(cfg), h, cfg.input_dim);
+  ConstVectorMap b_in(params + sngp_input_bias_offset(cfg), h);
+  MatrixMap h0(ws.hidden, h, n);
+  // The input layer is a linear projection with no activation, as in the
+  // reference library's ResNet backbone.
+  blocked_product(h0, w_in, x, false);
+  h0.colwise() += b_in;
+
+  for (int32_t l = 0; l < cfg.residual_layers; ++l) {
+    ConstMatrixMap w(params + sngp_hidden_weight_offset(cfg, l), h, h);
+    ConstVectorMap b(params + sngp_hidden_bias_offset(cfg, l), h);
+    ConstMatrixMap h_prev(ws.hidden + l * block, h, n);
+    MatrixMap a(ws.preactivation + l * block, h, n);
+    MatrixMap h_next(ws.hidden + (l + 1) * block, h, n);
+    // Residual block h <- h + relu(W h + b) (§2.3.3).
+    blocked_product(a, w, h_prev, false);
+    a.colwise() += b;
+    h_next.array() = h_prev.array() + a.array().cwiseMax(0.0f);
+  }
+
+  // Random Fourier features phi = cos(W_rff h_L + b_rff); z is built in
+  // ws.features and replaced by its cosine.
+  ConstMatrixMap h_last(ws.hidden + cfg.residual_layers * block, h, n);
+  ConstMatrixMap w_rff(state.rff_weight, cfg.features, h);
+  ConstVectorMap b_rff(state.rff_phase, cfg.features);
+  MatrixMap z(ws.features, cfg.features, n);
+  blocked_product(z, w_rff, h_last, false);
+  z.colwise() += b_rff;
+  if (keep_sin) MatrixMap(ws.rff_sin, cfg.features, n).array() = z.array().sin();
+  z.array() = z.array().cos();
+
+  ConstMatrixMap beta(params + sngp_beta_offset(cfg), cfg.output_dim, cfg.features);
+  MatrixMap y(ws.output, cfg.output_dim, n);
+  blocked_product(y, beta, z, false);
+}
+
+float prior_scale(const SngpConfig& cfg) {
+  return cfg.beta_prior_sum ? cfg.beta_prior_weight
+                            : cfg.beta_prior_weight / (float)((int64_t)cfg.output_dim * cfg.features);
+}
+
+// One minibatch: forward, loss, backward into ws.gradients, Adam, spectral
+// normalisation. Returns the minibatch loss.
+float train_batch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, int32_t n) {
+  const int32_t h = cfg.hidden;
+  const int32_t d = cfg.features;
+  const int32_t o = cfg.output_dim;
+  const int64_t block = (int64_t)h * cfg.batch_size;
+  float* params = state.parameters;
+  float* grads = ws.gradients;
+
+  forward(cfg, state, ws, n, true);
+
+  // Loss = mean over the n x o entries of (y - t)^2 + prior (reference
+  // trainer: MSELoss(reduction = 'mean') + 0.5 MSELoss(beta, 0)).
+  MatrixMap y(ws.output, o, n);
+  ConstMatrixMap t(ws.batch_target, o, n);
+  MatrixMap dy(ws.output_grad, o, n);
+  dy = y - t;
+  const float mse = dy.squaredNorm() / (float)((int64_t)n * o);
+  dy *= 2.0f / (float)((int64_t)n * o);
+
+  ConstMatrixMap beta(params + sngp_beta_offset(cfg), o, d);
+  const float scale = prior_scale(cfg);
+  const float loss = mse + scale * beta.squaredNorm();
+
+  // d loss / d beta = dy phi^T + 2 scale beta.
+  ConstMatrixMap phi(ws.features, d, n);
+  MatrixMap grad_beta(grads + sngp_beta_offset(cfg), o, d);
+  blocked_product(grad_beta, dy, phi.transpose(), false);
+  grad_beta += (2.0f * scale) * beta;
+
+  // Through the cosine: dz = -sin(z) * (beta^T dy).
+  MatrixMap dz(ws.feature_grad, d, n);
+  blocked_product(dz, beta.transpose(), dy, false);
+  dz.array() = -(MatrixMap(ws.rff_sin, d, n).array() * dz.array());
+
+  // Into the last hidden layer: dh_L = W_rff^T dz (the fixed features get no
+  // gradient of their own).
+  ConstMatrixMap w_rff(state.rff_weight, d, h);
+  MatrixMap dh(ws.hidden_grad, h, n);
+  blocked_product(dh, w_rff.transpose(), dz, false);
+
+  // Residual blocks, last to first: dh_{l-1} = dh_l + W_l^T (dh_l * [a_l > 0]).
+  MatrixMap da(ws.preactivation_grad, h, n);
+  for (int32_t l = cfg.residual_layers - 1; l >= 0; --l) {
+    ConstMatrixMap a(ws.preactivation + l * block, h, n);
+    ConstMatrixMap h_prev(ws.hidden + l * block, h, n);
+    ConstMatrixMap w(params + sngp_hidden_weight_offset(cfg, l), h, h);
+    da.array() = (a.array() > 0.0f).select(dh.array(), 0.0f);
+    MatrixMap grad_w(grads + sngp_hidden_weight_offset(cfg, l), h, h);
+    blocked_product(grad_w, da, h_prev.transpose(), false);
+    VectorMap(grads + sngp_hidden_bias_offset(cfg, l), h) = da.rowwise().sum();
+    blocked_product(dh, w.transpose(), da, true);
+  }
+
+  ConstMatrixMap x(ws.batch_input, cfg.input_dim, n);
+  MatrixMap grad_w_in(grads + sngp_input_weight_offset(cfg), h, cfg.input_dim);
+  blocked_product(grad_w_in, dh, x.transpose(), false);
+  VectorMap(grads + sngp_input_bias_offset(cfg), h) = dh.rowwise().sum();
+
+  AdamConfig adam;
+  adam.lr = cfg.lr;
+  state.adam_step[0] += 1;
+  adam_step(adam, sngp_parameter_count(cfg), params, grads, state.adam_m, state.adam_v, state.adam_step[0]);
+
+  // §2.3.3: spectral normalisation after every gradient step.
+  sngp_spectral_normalise(cfg, state, ws, cfg.power_iterations);
+  return loss;
+}
+
+// Copies rows [first, first + n) of `order` (or the identity when order is
+// null) into the column-major minibatch buffers.
+void gather_batch(const SngpConfig& cfg, SngpWorkspace& ws, const float* inputs, const float* targets,
+                  const int32_t* order, int64_t first, int32_t n) {
+  for (int32_t j = 0; j < n; ++j) {
+    const int64_t row = order != nullptr ? order[first + j] : first + j;
+    for (int32_t i = 0; i < cfg.input_dim; ++i) {
+      ws.batch_input[(int64_t)j * cfg.input_dim + i] = inputs[row * cfg.input_dim + i];
+    }
+    if (targets != nullptr) {
+      for (int32_t i = 0; i < cfg.output_dim; ++i) {
+        ws.batch_target[(int64_t)j * cfg.output_dim + i] = targets[row * cfg.output_dim + i];
+      }
+    }
+  }
+}
+
+}  // namespace
+
+int64_t sngp_input_weight_offset(const SngpConfig&) { return 0; }
+int64_t sngp_input_bias_offset(const SngpConfig& cfg) { return (int64_t)cfg.hidden * cfg.input_dim; }
+int64_t sngp_hidden_weight_offset(const SngpConfig& cfg, int32_t layer) {
+  return sngp_input_bias_offset(cfg) + cfg.hidden + (int64_t)layer * ((int64_t)cfg.hidden * cfg.hidden + cfg.hidden);
+}
+int64_t sngp_hidden_bias_offset(const SngpConfig& cfg, int32_t layer) {
+  return sngp_hidden_weight_offset(cfg, layer) + (int64_t)cfg.hidden * cfg.hidden;
+}
+int64_t sngp_beta_offset(const SngpConfig& cfg) { return sngp_hidden_weight_offset(cfg, cfg.residual_layers); }
+int64_t sngp_parameter_count(const SngpConfig& cfg) {
+  return sngp_beta_offset(cfg) + (int64_t)cfg.output_dim * cfg.features;
+}
+int64_t sngp_power_u_count(const SngpConfig& cfg) { return (int64_t)normalised_weight_count(cfg) * cfg.hidden; }
+int64_t sngp_power_v_count(const SngpConfig& cfg) {
+  return (cfg.normalise_input_layer ? cfg.input_dim : 0) + (int64_t)cfg.residual_layers * cfg.hidden;
+}
+
+Status sngp_validate_config(const SngpConfig& cfg) {
+  if (cfg.input_dim < 1 || cfg.output_dim < 1 || cfg.hidden < 1 || cfg.features < 1 || cfg.residual_layers < 0) {
+    return Status::error(
+        "SNGP sizes must be positive (input_dim %d, output_dim %d, hidden %d, features %d) and residual_layers "
+        "non-negative (%d)",
+        cfg.input_dim, cfg.output_dim, cfg.hidden, cfg.features, cfg.residual_layers);
+  }
+  if (cfg.hidden > kMaxHidden) {
+    return Status::error("SNGP hidden width %d is above the supported maximum %d", cfg.hidden, kMaxHidden);
+  }
+  if (cfg.batch_size < 1 || cfg.epochs < 0) {
+    return Status::error("SNGP batch_size must be at least 1 (got %d) and epochs non-negative (got %d)",
+                         cfg.batch_size, cfg.epochs);
+  }
+  if (!(cfg.spectral_c > 0.0f) || cfg.power_iterations < 1 || cfg.init_power_iterations < 1) {
+    return Status::error(
+        "SNGP spectral_c must be positive (got %g) and power_iterations, init_power_iterations at least 1 (got %d, "
+        "%d)",
+        (double)cfg.spectral_c, cfg.power_iterations, cfg.init_power_iterations);
+  }
+  if (!(cfg.lr > 0.0f) || !(cfg.ridge > 0.0) || !(cfg.beta_prior_weight >= 0.0f)) {
+    return Status::error("SNGP lr (%g) and ridge (%g) must be positive and beta_prior_weight (%g) non-negative",
+                         (double)cfg.lr, cfg.ridge, (double)cfg.beta_prior_weight);
+  }
+  return Status::ok();
+}
+
+int64_t sngp_workspace_bytes(const SngpConfig& cfg, int64_t max_train_rows) {
+  SngpWorkspace ws;
+  int64_t bytes = 0;
+  (void)carve_workspace(cfg, max_train_rows, nullptr, &ws, &bytes);
+  return bytes;
+}
+
+Status sngp_workspace_init(const SngpConfig& cfg, int64_t max_train_rows, Arena& arena, SngpWorkspace* out) {
+  MAORL_TRY(sngp_validate_config(cfg));
+  if (max_train_rows < 0 || max_train_rows > INT32_MAX) {
+    return Status::error("SNGP workspace: max_train_rows %lld is outside [0, 2^31)", (long long)max_train_rows);
+  }
+  int64_t bytes = 0;
+  *out = SngpWorkspace{};
+  // The arena's message names the arena and the shortfall; plan with
+  // sngp_workspace_bytes to size it.
+  return carve_workspace(cfg, max_train_rows, &arena, out, &bytes);
+}
+
+float spectral_norm_power_iteration(const float* weight, int32_t rows, int32_t cols, float* u, float* v,
+                                    int32_t iterations, float* scratch) {
+  ConstMatrixMap w(weight, rows, cols);
+  VectorMap u_vec(u, rows);
+  VectorMap v_vec(v, cols);
+  VectorMap wv(scratch, rows);
+  for (int32_t it = 0; it < iterations; ++it) {
+    v_vec.noalias() = w.transpose() * u_vec;
+    v_vec /= std::max(v_vec.norm(), kNormaliseEpsilon);
+    wv.noalias() = w * v_vec;
+    u_vec = wv / std::max(wv.norm(), kNormaliseEpsilon);
+  }
+  wv.noalias() = w * v_vec;
+  return u_vec.dot(wv);
+}
+
+void sngp_spectral_normalise(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, int32_t iterations) {
+  for (int32_t k = 0; k < normalised_weight_count(cfg); ++k) {
+    const NormalisedWeight nw = normalised_weight(cfg, k);
+    float* weight = state.parameters + nw.weight_offset;
+    const float sigma = spectral_norm_power_iteration(weight, cfg.hidden, nw.cols, state.power_u + nw.u_offset,
+                                                      state.power_v + nw.v_offset, iterations, ws.power_scratch);
+    // §2.3.3: W <- c W / sigma only when the estimate exceeds c.
+    if (sigma > cfg.spectral_c) {
+      MatrixMap(weight, cfg.hidden, nw.cols) *= cfg.spectral_c / sigma;
+    }
+  }
+}
+
+void sngp_init(const SngpConfig& cfg, SngpState& state, Rng& init_rng) {
+  const int32_t h = cfg.hidden;
+  float* params = state.parameters;
+  // Draw order (documented in docs/sngp.md): input layer, residual layers,
+  // random-feature weights, phases, power-iteration vectors.
+  linear_init(params + sngp_input_weight_offset(cfg), params + sngp_input_bias_offset(cfg), h, cfg.input_dim,
+              init_rng);
+  for (int32_t l = 0; l < cfg.residual_layers; ++l) {
+    linear_init(params + sngp_hidden_weight_offset(cfg, l), params + sngp_hidden_bias_offset(cfg, l), h, h,
+                init_rng);
+  }
+  for (int64_t i = 0; i < (int64_t)cfg.features * h; ++i) state.rff_weight[i] = (float)init_rng.normal();
+  for (int32_t i = 0; i < cfg.features; ++i) state.rff_phase[i] = (float)(kTwoPi * init_rng.uniform_double());
+  // beta starts at zero (the reference draws N(0, 1), which makes the
+  // initial outputs about sqrt(D / 2) ~ 23 in size; zero starts the fit at
+  // the prior mean).
+  for (int64_t i = 0; i < (int64_t)cfg.output_dim * cfg.features; ++i) params[sngp_beta_offset(cfg) + i] = 0.0f;
+  for (int32_t k = 0; k < normalised_weight_count(cfg); ++k) {
+    const NormalisedWeight nw = normalised_weight(cfg, k);
+    random_unit_vector(state.power_u + nw.u_offset, h, init_rng);
+    random_unit_vector(state.power_v + nw.v_offset, nw.cols, init_rng);
+  }
+  for (int64_t i = 0; i < sngp_parameter_count(cfg); ++i) {
+    state.adam_m[i] = 0.0f;
+    state.adam_v[i] = 0.0f;
+  }
+  state.adam_step[0] = 0;
+  state.epochs_done[0] = 0;
+  for (int64_t i = 0; i < (int64_t)cfg.features * cfg.features; ++i) state.covariance[i] = 0.0;
+  state.variance_max[0] = 0.0;
+  state.trained[0] = 0;
+
+  // Converge the persistent vectors on the initial weights and apply the
+  // bound, so it holds before the first step (one iteration per step then
+  // tracks the slowly changing weights). A scratch vector on the stack
+  // avoids needing a workspace at init.
+  float scratch_stack[kMaxHidden];
+  MAORL_ASSERT(h <= kMaxHidden);
+  for (int32_t k = 0; k < normalised_weight_count(cfg); ++k) {
+    const NormalisedWeight nw = normalised_weight(cfg, k);
+    float* weight = params + nw.weight_offset;
+    const float sigma = spectral_norm_power_iteration(weight, h, nw.cols, state.power_u + nw.u_offset,
+                                                      state.power_v + nw.v_offset, cfg.init_power_iterations,
+                                                      scratch_stack);
+    if (sigma > cfg.spectral_c) MatrixMap(weight, h, nw.cols) *= cfg.spectral_c / sigma;
+  }
+}
+
+float sngp_train_epoch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
+                       const float* targets, int64_t rows, Rng& shuffle_rng) {
+  MAORL_ASSERT(rows > 0 && rows <= ws.max_train_rows);
+  // Training invalidates the covariance of the previous finalize.
+  state.trained[0] = 0;
+  for (int64_t i = 0; i < rows; ++i) ws.order[i] = (int32_t)i;
+  for (int64_t i = rows - 1; i > 0; --i) {
+    const int64_t j = (int64_t)shuffle_rng.uniform_u64((uint64_t)i + 1);
+    const int32_t tmp = ws.order[i];
+    ws.order[i] = ws.order[j];
+    ws.order[j] = tmp;
+  }
+  double loss_sum = 0.0;
+  int64_t batches = 0;
+  for (int64_t first = 0; first < rows; first += cfg.batch_size) {
+    const int32_t n = (int32_t)std::min<int64_t>(cfg.batch_size, rows - first);
+    gather_batch(cfg, ws, inputs, targets, ws.order, first, n);
+    loss_sum += (double)train_batch(cfg, state, ws, n);
+    ++batches;
+  }
+  state.epochs_done[0] += 1;
+  return (float)(loss_sum / (double)batches);
+}
+
+Status sngp_finalize(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
+                     int64_t rows) {
+  if (rows < 1) return Status::error("SNGP finalize needs at least one training input (got %lld)", (long long)rows);
+  const Index d = cfg.features;
+  MatrixDMap precision(ws.precision, d, d);
+  precision.setZero();
+  // P = ridge I + sum over training inputs of phi phi^T (shared by all
+  // outputs, as in the reference library), accumulated in double in the
+  // lower triangle block by block in a fixed order.
+  for (int64_t first = 0; first < rows; first += cfg.batch_size) {
+    const int32_t n = (int32_t)std::min<int64_t>(cfg.batch_size, rows - first);
+    gather_batch(cfg, ws, inputs, nullptr, nullptr, first, n);
+    forward(cfg, state, ws, n, false);
+    MatrixDMap phi(ws.features_double, d, n);
+    phi = ConstMatrixMap(ws.features, d, n).cast<double>();
+    for (Index i = 0; i < d; i += kProductBlock) {
+      const Index mi = std::min(kProductBlock, d - i);
+      for (Index j = 0; j <= i; j += kProductBlock) {
+        const Index nj = std::min(kProductBlock, d - j);
+        blocked_product(precision.block(i, j, mi, nj), phi.middleRows(i, mi), phi.middleRows(j, nj).transpose(),
+                        true);
+      }
+    }
+  }
+  precision.diagonal().array() += cfg.ridge;
+
+  // Sigma = ridge P^{-1} from the Cholesky factor, computed in place.
+  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(precision);
+  if (llt.info() != Eigen::Success) {
+    return Status::error(
+        "SNGP precision matrix (%lld x %lld, ridge %g, %lld training inputs) is not positive definite; increase "
+        "the ridge",
+        (long long)d, (long long)d, cfg.ridge, (long long)rows);
+  }
+  MatrixDMap covariance(state.covariance, d, d);
+  covariance.setIdentity();
+  covariance *= cfg.ridge;
+  llt.solveInPlace(covariance);
+  // Symmetrise so the quadratic form does not depend on which triangle is read.
+  for (Index j = 0; j < d; ++j) {
+    for (Index i = j + 1; i < d; ++i) {
+      const double mean = 0.5 * (covariance(i, j) + covariance(j, i));
+      covariance(i, j) = mean;
+      covariance(j, i) = mean;
+    }
+  }
+
+  // The normaliser: the largest phi^T Sigma phi over the training inputs,
+  // computed with the same single-input path sngp_predict uses.
+  state.trained[0] = 1;
+  state.variance_max[0] = 1.0;
+  double variance_max = 0.0;
+  float mean_scratch[64];
+  MAORL_ASSERT(cfg.output_dim <= 64);
+  for (int64_t row = 0; row < rows; ++row) {
+    double variance = 0.0;
+    sngp_predict(cfg, state, ws, inputs + row * cfg.input_dim, mean_scratch, &variance);
+    variance_max = std::max(variance_max, variance);
+  }
+  if (!(variance_max > 0.0) || !std::isfinite(variance_max)) {
+    state.trained[0] = 0;
+    return Status::error("SNGP finalize: the largest training variance is %g, not a positive finite number",
+                         variance_max);
+  }
+  state.variance_max[0] = variance_max;
+  return Status::ok();
+}
+
+Status sngp_fit(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
+                const float* targets, int64_t rows, uint64_t run_seed) {
+  MAORL_TRY(sngp_validate_config(cfg));
+  if (rows < 1 || rows > ws.max_train_rows) {
+    return Status::error("SNGP fit: %lld training rows, but the workspace was sized for 1..%lld", (long long)rows,
+                         (long long)ws.max_train_rows);
+  }
+  Rng init_rng = Rng::from_stream(run_seed, "sngp.init");
+  Rng shuffle_rng = Rng::from_stream(run_seed, "sngp.shuffle");
+  sngp_init(cfg, state, init_rng);
+  for (int32_t epoch = 0; epoch < cfg.epochs; ++epoch) {
+    const float loss = sngp_train_epoch(cfg, state, ws, inputs, targets, rows, shuffle_rng);
+    if (!std::isfinite(loss)) {
+      return Status::error("SNGP training diverged: loss %g at epoch %d; lower the learning rate (%g)",
+                           (double)loss, epoch, (double)cfg.lr);
+    }
+  }
+  return sngp_finalize(cfg, state, ws, inputs, rows);
+}
+
+void sngp_forward_batch(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* batch_input,
+                        int32_t rows) {
+  MAORL_ASSERT(rows >= 1 && rows <= cfg.batch_size);
+  if (batch_input != ws.batch_input) {
+    for (int64_t i = 0; i < (int64_t)rows * cfg.input_dim; ++i) ws.batch_input[i] = batch_input[i];
+  }
+  forward(cfg, state, ws, rows, false);
+}
+
+void sngp_predict(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* input,
+                  float* mean_out, double* normalised_variance_out) {
+  for (int32_t i = 0; i < cfg.input_dim; ++i) ws.batch_input[i] = input[i];
+  forward(cfg, state, ws, 1, false);
+  for (int32_t i = 0; i < cfg.output_dim; ++i) mean_out[i] = ws.output[i];
+  if (normalised_variance_out == nullptr) return;
+  MAORL_ASSERT(state.trained[0] == 1 && "sngp_predict: variance requested before sngp_finalize");
+  const Index d = cfg.features;
+  // Sigma is symmetric: reading one triangle halves the memory traffic,
+  // which bounds the cost of a query (4 MiB of doubles for D = 1024). Sigma
+  // stays in double: after full training its condition number reaches
+  // ~1e11 and a float copy gave variances off by a factor of 100.
+  VectorDMap phi(ws.features_double, d);
+  phi = ConstVectorMap(ws.features, d).cast<double>();
+  VectorDMap sigma_phi(ws.covariance_times_phi, d);
+  sigma_phi.noalias() = ConstMatrixDMap(state.covariance, d, d).selfadjointView<Eigen::Lower>() * phi;
+  *normalised_variance_out = phi.dot(sigma_phi) / state.variance_max[0];
+}
+
+}  // namespace maorl

@@ -1,0 +1,481 @@
+// The sparse aligner against finite differences, from-scratch recomputation,
+// the dense reference and the limiting case of §4.3.4.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <vector>
+
+#include "align/aligner.h"
+#include "align/dense_reference.h"
+#include "align/unconstrained.h"
+#include "alloc/heap_counter/heap_counter.h"
+#include "core/rng.h"
+#include "test_align_data.h"
+
+namespace maorl {
+namespace {
+
+struct Fixture {
+  AlignConfig config;
+  AlignPlan plan;
+  std::unique_ptr<Arena> arena = std::make_unique<Arena>();
+  Aligner aligner;
+  std::vector<float> rows;
+};
+
+std::unique_ptr<Fixture> make(const AlignConfig& config, std::vector<float> rows) {
+  auto f = std::make_unique<Fixture>();
+  f->config = config;
+  f->config.dataset_rows = (int64_t)rows.size() / kTransitionWidth;
+  f->rows = std::move(rows);
+  Status status = aligner_plan(f->config, f->rows.data(), &f->plan);
+  EXPECT_TRUE(status.is_ok()) << status.message();
+  status = f->arena->init("align-test", f->plan.total_bytes + 4096);
+  EXPECT_TRUE(status.is_ok()) << status.message();
+  status = aligner_init(f->config, f->plan, f->rows.data(), *f->arena, &f->aligner);
+  EXPECT_TRUE(status.is_ok()) << status.message();
+  return f;
+}
+
+// A rollout row: a dataset row, sometimes perturbed off the lattice (as a
+// learned model's prediction would be).
+void rollout_row(const std::vector<float>& rows, Rng& rng, bool perturb, float* out) {
+  const int64_t m = (int64_t)rows.size() / kTransitionWidth;
+  const int64_t i = (int64_t)rng.uniform_u64((uint64_t)m);
+  for (int d = 0; d < kTransitionWidth; ++d) {
+    out[d] = rows[(size_t)(i * kTransitionWidth + d)];
+    if (perturb && d >= 4) out[d] += (float)(0.3 * rng.normal());
+  }
+}
+
+// A small lattice (x, y in [-2, 2], one step): 5 * 5 * 4 * 3 = 300 rows.
+std::vector<float> small_rows() { return align_test::gridworld_rows(1, 2); }
+
+TEST(Aligner, GradientMatchesFiniteDifferences) {
+  AlignConfig config;
+  config.ring_capacity = 64;
+  config.reward_boost = 3.0;
+  auto f = make(config, small_rows());
+  Aligner& a = f->aligner;
+  Rng rng = Rng::from_seed(1);
+  float row[kTransitionWidth];
+  for (int i = 0; i < 100; ++i) {
+    rollout_row(f->rows, rng, true, row);
+    aligner_push_rollout(a, row, i % 5 == 0 ? 3.0 : 1.0);
+  }
+  const int64_t m = aligner_active_rows(a);
+  std::vector<double> p((size_t)m);
+  for (int64_t i = 0; i < m; ++i) p[(size_t)i] = a.state.priorities[i] = 0.2 + rng.uniform_double();
+  for (int64_t i = 0; i < m; ++i) a.state.support_rows[i] = (int32_t)i;
+  a.state.support_size[0] = m;
+  aligner_compute_gradient(a);
+  const double h = 1e-3;
+  for (int64_t i = 0; i < m; i += 7) {
+    std::vector<double> plus = p, minus = p;
+    plus[(size_t)i] += h;
+    minus[(size_t)i] -= h;
+    const double numeric = (aligner_objective(a, plus.data()) - aligner_objective(a, minus.data())) / (2.0 * h);
+    EXPECT_NEAR(a.gradient[i], numeric, 1e-6 * std::max(1.0, std::fabs(numeric))) << "coordinate " << i;
+  }
+  // The objective at p equals the MMD of Eq. 4.1 computed from the state.
+  EXPECT_NEAR(aligner_objective(a, p.data()), aligner_mmd(a, false), 1e-8 * std::fabs(aligner_mmd(a, false)));
+}
+
+TEST(Aligner, IncrementalTermsEqualFromScratch) {
+  AlignConfig config;
+  config.ring_capacity = 400;
+  config.reward_boost = 10.0;
+  auto f = make(config, align_test::gridworld_rows(2, 4));
+  Aligner& a = f->aligner;
+  Rng rng = Rng::from_seed(2);
+  float row[kTransitionWidth];
+  std::vector<int64_t> scratch((size_t)a.plan.sizes.y_capacity);
+  for (int i = 0; i < 3000; ++i) {
+    rollout_row(f->rows, rng, i % 3 == 0, row);
+    aligner_push_rollout(a, row, rng.uniform_double() < 0.1 ? 10.0 : 1.0);
+    if (i % 997 == 0 || i == 2999) {
+      aligner_recompute_linear_term(a, scratch.data());
+      for (int64_t y = 0; y < aligner_active_rows(a); ++y) {
+        ASSERT_EQ(a.state.linear_term_fixed[y], scratch[(size_t)y]) << "push " << i << " row " << y;
+        ASSERT_EQ(a.state.linear_term[y], (double)scratch[(size_t)y] * 0x1.0p-40);
+      }
+      ASSERT_EQ(a.state.rollout_self_term_fixed[0], aligner_recompute_self_term(a)) << "push " << i;
+    }
+  }
+  EXPECT_EQ(a.state.ring_size[0], 400);
+  EXPECT_EQ(a.state.rollout_rows_seen[0], 3000);
+  EXPECT_EQ(a.state.rows_truncated[0], 0);
+}
+
+// With truncation 0 the sparse aligner holds the same matrices as the dense
+// reference, so K_YY p, the gradient, L and whole PGD steps must agree.
+TEST(Aligner, SparseEqualsDenseWithoutTruncation) {
+  AlignConfig config;
+  config.truncation = 0.0;
+  config.ring_capacity = 30;
+  config.iterations = 4;
+  config.lengthscale = 1.5;
+  config.reward_boost = 2.0;
+  std::vector<float> rows = align_test::gridworld_rows(1, 1);  // 3 * 3 * 4 * 3 = 108 rows
+  auto f = make(config, rows);
+  Aligner& a = f->aligner;
+  DenseAligner<double> dense;
+  AlignConfig dense_config = f->config;
+  dense.init(dense_config, rows.data());
+  const int64_t m = a.dataset_count;
+  EXPECT_EQ(a.plan.dataset_nnz, m * m);
+  Rng rng = Rng::from_seed(3);
+  float row[kTransitionWidth];
+  for (int step = 0; step < 60; ++step) {
+    rollout_row(rows, rng, true, row);
+    const double weight = step % 4 == 0 ? 2.0 : 1.0;
+    aligner_push_rollout(a, row, weight);
+    dense.push(row, weight);
+    aligner_step(a);
+    dense.step();
+    for (int64_t i = 0; i < m; ++i) {
+      ASSERT_NEAR(a.state.linear_term[i], dense.linear_term()(i), 1e-10) << "step " << step;
+      ASSERT_NEAR(a.state.priorities[i], dense.priorities()(i), 1e-9) << "step " << step << " row " << i;
+    }
+  }
+  // K_YY p and the gradient at the final p.
+  aligner_compute_gradient(a);
+  dense.set_priorities(dense.priorities());
+  const Eigen::VectorXd p = Eigen::Map<const Eigen::VectorXd>(a.state.priorities, m);
+  const Eigen::VectorXd kp = dense.kyy() * p;
+  const Eigen::VectorXd b = dense.compute_linear_term();
+  for (int64_t i = 0; i < m; ++i) {
+    EXPECT_NEAR(a.product[i], kp(i), 1e-10 * std::max(1.0, std::fabs(kp(i))));
+    EXPECT_NEAR(a.gradient[i], 2.0 * (kp(i) - b(i)), 1e-9);
+  }
+  EXPECT_NEAR(aligner_mmd(a, false), dense.objective(p), 1e-6 * std::fabs(dense.objective(p)));
+}
+
+// §4.3.4: an equality kernel (here a lengthscale so small that distinct
+// lattice rows have k < tau) and unique rows make K_YY = I, so
+// p* = K_XY^T p_pi is the visit frequency of each row in X (Eq. 4.7).
+TEST(Aligner, LimitingCaseRecoversVisitFrequencies) {
+  AlignConfig config;
+  config.lengthscale = 0.05;
+  config.truncation = 1e-3;
+  config.ring_capacity = 200;
+  config.capacity_sum = 200.0;   // C = N, so p* itself is feasible
+  config.learning_rate_fixed = 0.05;
+  config.iterations = 50;
+  std::vector<float> rows = align_test::gridworld_rows(1, 1);
+  auto f = make(config, rows);
+  Aligner& a = f->aligner;
+  EXPECT_EQ(a.plan.dataset_nnz, a.dataset_count);  // identity
+  const int64_t m = a.dataset_count;
+  std::vector<double> frequency((size_t)m, 0.0);
+  Rng rng = Rng::from_seed(4);
+  for (int n = 0; n < 200; ++n) {
+    // Visits concentrate on the first 20 rows, unevenly.
+    const int64_t i = (int64_t)rng.uniform_u64(1 + rng.uniform_u64(20));
+    aligner_push_rollout(a, rows.data() + i * kTransitionWidth, 1.0);
+    frequency[(size_t)i] += 1.0;
+  }
+  std::vector<double> p_star((size_t)m);
+  Status status = aligner_unconstrained_optimum(a, 0.0, p_star.data());
+  ASSERT_TRUE(status.is_ok()) << status.message();
+  for (int64_t i = 0; i < m; ++i) EXPECT_NEAR(p_star[(size_t)i], frequency[(size_t)i], 1e-9);
+  // Projected gradient descent reaches the same point (p* is feasible here).
+  for (int s = 0; s < 40; ++s) aligner_step(a);
+  for (int64_t i = 0; i < m; ++i) EXPECT_NEAR(a.state.priorities[i], frequency[(size_t)i], 0.05) << "row " << i;
+  EXPECT_LT(aligner_mmd(a, true), 1e-5);
+}
+
+TEST(Aligner, UnconstrainedOptimumSolvesTheRidgeSystem) {
+  AlignConfig config;
+  config.ring_capacity = 100;
+  auto f = make(config, small_rows());
+  Aligner& a = f->aligner;
+  Rng rng = Rng::from_seed(9);
+  float row[kTransitionWidth];
+  for (int i = 0; i < 100; ++i) {
+    rollout_row(f->rows, rng, true, row);
+    aligner_push_rollout(a, row, 1.0);
+  }
+  bool inserted = false;
+  const float ood[kTransitionWidth] = {2.0f, 2.0f, 0.0f, 2.0f, 3.0f, 2.0f, 0.0f};
+  ASSERT_TRUE(aligner_add_ood(a, ood, &inserted).is_ok());
+  ASSERT_TRUE(inserted);
+  const int64_t n = aligner_active_rows(a);
+  std::vector<double> p_star((size_t)n);
+  const double ridge = 1e-6;
+  Status status = aligner_unconstrained_optimum(a, ridge, p_star.data());
+  ASSERT_TRUE(status.is_ok()) << status.message();
+  // Residual of (K_YY + ridge I) p* = b, with K_YY applied through the aligner.
+  for (int64_t i = 0; i < n; ++i) a.state.priorities[i] = p_star[(size_t)i];
+  for (int64_t i = 0; i < n; ++i) a.state.support_rows[i] = (int32_t)i;
+  a.state.support_size[0] = n;
+  aligner_compute_product(a);
+  double residual = 0.0, scale = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    residual = std::max(residual, std::fabs(a.product[i] + ridge * p_star[(size_t)i] - a.state.linear_term[i]));
+    scale = std::max(scale, std::fabs(a.state.linear_term[i]));
+  }
+  EXPECT_LT(residual, 1e-6 * scale);
+}
+
+TEST(Aligner, Algorithm5DeduplicatesAndExtendsInPlace) {
+  AlignConfig config;
+  config.ring_capacity = 50;
+  config.ood_capacity = 2;
+  config.gamma_dup = 0.05;
+  auto f = make(config, small_rows());
+  Aligner& a = f->aligner;
+  const int64_t m = a.dataset_count;
+  const float z[kTransitionWidth] = {2.0f, 0.0f, -1.0f, 2.0f, 2.6f, 0.0f, -1.0f};
+  // k(z, z') = exp(-0.1^2 / 2) = 0.995 >= 0.95: a near-duplicate.
+  const float near[kTransitionWidth] = {2.0f, 0.0f, -1.0f, 2.0f, 2.7f, 0.0f, -1.0f};
+  // k = exp(-1 / 2) = 0.61 < 0.95: distinct.
+  const float distinct[kTransitionWidth] = {2.0f, 0.0f, -1.0f, 2.0f, 2.6f, 1.0f, -1.0f};
+  const float third[kTransitionWidth] = {-2.0f, 0.0f, 1.0f, 2.0f, -2.6f, 0.0f, 1.0f};
+  bool inserted = false;
+  const int64_t nnz_before = aligner_kyy_nnz(a);
+  ASSERT_TRUE(aligner_add_ood(a, z, &inserted).is_ok());
+  EXPECT_TRUE(inserted);
+  EXPECT_EQ(aligner_active_rows(a), m + 1);
+  EXPECT_EQ(a.state.priorities[m], 0.0);  // Algorithm 5, line 4
+  EXPECT_GT(aligner_kyy_nnz(a), nnz_before + 1);
+  ASSERT_TRUE(aligner_add_ood(a, near, &inserted).is_ok());
+  EXPECT_FALSE(inserted);
+  EXPECT_EQ(a.state.ood_rejected[0], 1);
+  ASSERT_TRUE(aligner_add_ood(a, distinct, &inserted).is_ok());
+  EXPECT_TRUE(inserted);
+  EXPECT_EQ(aligner_active_rows(a), m + 2);
+  // Capacity honoured: a third distinct row is an error, nothing changes.
+  const Status full = aligner_add_ood(a, third, &inserted);
+  EXPECT_FALSE(full.is_ok());
+  EXPECT_FALSE(inserted);
+  EXPECT_EQ(aligner_active_rows(a), m + 2);
+  // The stored K_YY (dataset block + extension) equals the kernel on Y.
+  const int64_t n = aligner_active_rows(a);
+  for (int64_t j = 0; j < n; ++j) {
+    for (int64_t i = 0; i < n; ++i) a.state.priorities[i] = i == j ? 1.0 : 0.0;
+    a.state.support_rows[0] = (int32_t)j;
+    a.state.support_size[0] = 1;
+    aligner_compute_product(a);  // column j of K_YY
+    for (int64_t i = 0; i < n; ++i) {
+      const double k = (double)(float)a.kernel.value(aligner_y_row(a, i), aligner_y_row(a, j));
+      ASSERT_EQ(a.product[i], k) << i << "," << j;
+    }
+  }
+  // The new column enters K(x, Y) for rollout rows arriving later.
+  aligner_push_rollout(a, z, 1.0);
+  EXPECT_DOUBLE_EQ(a.state.linear_term[m], 1.0);
+  EXPECT_GT(a.state.linear_term[m + 1], 0.6);
+}
+
+TEST(Aligner, SamplingMatchesPriorities) {
+  AlignConfig config;
+  config.ring_capacity = 20;
+  auto f = make(config, small_rows());
+  Aligner& a = f->aligner;
+  const int64_t m = a.dataset_count;
+  // A sparse p with known masses, through the projection so the support and
+  // the table are the engine's own.
+  for (int64_t i = 0; i < m; ++i) a.state.priorities[i] = -1.0;
+  const int kSupport = 12;
+  double expected[kSupport];
+  for (int k = 0; k < kSupport; ++k) {
+    a.state.priorities[k * 23] = 100.0 + 1.0 * k;
+  }
+  aligner_project(a);
+  aligner_build_sampling_table(a);
+  ASSERT_EQ(a.state.support_size[0], kSupport);
+  for (int k = 0; k < kSupport; ++k) expected[k] = a.state.priorities[k * 23] / aligner_capacity_sum(a);
+  Rng rng = Rng::from_seed(6);
+  const int32_t kDraws = 120000;
+  std::vector<int64_t> draws((size_t)kDraws);
+  aligner_sample(a, rng, kDraws, draws.data());
+  std::vector<double> counts((size_t)m, 0.0);
+  for (int64_t d : draws) counts[(size_t)d] += 1.0;
+  double chi_square = 0.0;
+  for (int k = 0; k < kSupport; ++k) {
+    const double e = expected[k] * kDraws;
+    chi_square += (counts[(size_t)(k * 23)] - e) * (counts[(size_t)(k * 23)] - e) / e;
+  }
+  double sampled_in_support = 0.0;
+  for (int k = 0; k < kSupport; ++k) sampled_in_support += counts[(size_t)(k * 23)];
+  EXPECT_EQ(sampled_in_support, kDraws);  // zero priority is never drawn
+  // 11 degrees of freedom: P(chi2 > 40) < 1e-4.
+  EXPECT_LT(chi_square, 40.0);
+  // Deterministic given the RNG state.
+  Rng again = Rng::from_seed(6);
+  std::vector<int64_t> repeat((size_t)kDraws);
+  aligner_sample(a, again, kDraws, repeat.data());
+  EXPECT_EQ(draws, repeat);
+}
+
+TEST(Aligner, NormalisedMmdMatchesEquation37) {
+  AlignConfig config;
+  config.ring_capacity = 40;
+  config.iterations = 2;
+  config.reward_boost = 2.0;
+  auto f = make(config, small_rows());
+  Aligner& a = f->aligner;
+  Rng rng = Rng::from_seed(8);
+  float row[kTransitionWidth];
+  for (int i = 0; i < 60; ++i) {
+    rollout_row(f->rows, rng, true, row);
+    aligner_push_rollout(a, row, i % 3 == 0 ? 2.0 : 1.0);
+    aligner_step(a);
+  }
+  // Eq. 3.7 by brute force with normalised weights.
+  const int64_t m = aligner_active_rows(a);
+  double p_sum = 0.0, w_sum = 0.0;
+  for (int64_t i = 0; i < m; ++i) p_sum += a.state.priorities[i];
+  std::vector<int64_t> slots;
+  for (int64_t i = 0; i < a.state.ring_size[0]; ++i) slots.push_back((a.state.ring_head[0] + i) % 40);
+  for (int64_t s : slots) w_sum += a.state.ring_weights[s];
+  double xx = 0.0, yy = 0.0, xy = 0.0;
+  for (int64_t s : slots) {
+    for (int64_t t : slots) {
+      xx += a.state.ring_weights[s] * a.state.ring_weights[t] *
+            a.kernel.value(a.state.ring_rows + s * 7, a.state.ring_rows + t * 7);
+    }
+    for (int64_t j = 0; j < m; ++j) {
+      xy += a.state.ring_weights[s] * a.state.priorities[j] *
+            (double)(float)a.kernel.value(a.state.ring_rows + s * 7, aligner_y_row(a, j));
+    }
+  }
+  for (int64_t i = 0; i < m; ++i) {
+    for (int64_t j = 0; j < m; ++j) {
+      yy += a.state.priorities[i] * a.state.priorities[j] *
+            (double)(float)a.kernel.value(aligner_y_row(a, i), aligner_y_row(a, j));
+    }
+  }
+  const double expected = xx / (w_sum * w_sum) + yy / (p_sum * p_sum) - 2.0 * xy / (w_sum * p_sum);
+  EXPECT_NEAR(aligner_mmd(a, true), expected, 1e-6 * std::max(1e-3, std::fabs(expected)));
+  EXPECT_GE(aligner_mmd(a, true), -1e-9);
+}
+
+TEST(Aligner, NoHeapAllocationsPerStep) {
+  AlignConfig config;
+  config.ring_capacity = 300;
+  config.ood_capacity = 8;
+  config.tolerance = 1e-9;
+  auto f = make(config, align_test::gridworld_rows(2, 4));
+  Aligner& a = f->aligner;
+  Rng rng = Rng::from_seed(10);
+  float row[kTransitionWidth];
+  int64_t batch[32];
+  HeapCounterScope scope;
+  for (int i = 0; i < 700; ++i) {
+    rollout_row(f->rows, rng, i % 2 == 0, row);
+    aligner_push_rollout(a, row, 1.0);
+    if (i % 100 == 0) {
+      row[4] += 0.5f;
+      bool inserted = false;
+      const Status status = aligner_add_ood(a, row, &inserted);
+      ASSERT_TRUE(status.is_ok());
+    }
+    aligner_step(a);
+    aligner_sample(a, rng, 32, batch);
+    if (i % 200 == 0) (void)aligner_mmd(a, true);
+  }
+  EXPECT_EQ(scope.allocations(), 0);
+  EXPECT_TRUE(aligner_rebuild_after_restore(a).is_ok());
+}
+
+// Figure 6.8: realigning from the previous optimum (warm start, §4.3.5) needs
+// fewer iterations to reach a tolerance than restarting from uniform p.
+TEST(Aligner, WarmStartNeedsFewerIterations) {
+  AlignConfig config;
+  config.ring_capacity = 2000;
+  config.iterations = 300;
+  config.tolerance = 1e-3;
+  config.learning_rate_fixed = 0.02;
+  std::vector<float> rows = align_test::gridworld_rows(2, 4);
+  auto warm = make(config, rows);
+  auto cold = make(config, rows);
+  Rng rng = Rng::from_seed(12);
+  float row[kTransitionWidth];
+  // A random walk over the first 600 lattice rows: consecutive windows of X
+  // overlap, as consecutive rollout windows do (§4.3.5).
+  int64_t at = 0;
+  const int64_t m = warm->aligner.dataset_count;
+  int64_t warm_total = 0, cold_total = 0;
+  std::printf("| optimisation | iterations (uniform p0) | iterations (moving p0) |\n|---|---|---|\n");
+  for (int opt = 0; opt < 10; ++opt) {
+    for (int k = 0; k < 200; ++k) {
+      at = (at + 1 + (int64_t)rng.uniform_u64(5)) % 600;
+      for (int d = 0; d < kTransitionWidth; ++d) row[d] = rows[(size_t)(at * kTransitionWidth + d)];
+      aligner_push_rollout(warm->aligner, row, 1.0);
+      aligner_push_rollout(cold->aligner, row, 1.0);
+    }
+    // Cold: p and the Adam moments back to the uniform start.
+    Aligner& c = cold->aligner;
+    for (int64_t i = 0; i < m; ++i) {
+      c.state.priorities[i] = 1.0;
+      c.state.support_rows[i] = (int32_t)i;
+      c.state.adam_first_moment[i] = 0.0;
+      c.state.adam_second_moment[i] = 0.0;
+    }
+    c.state.support_size[0] = m;
+    c.state.adam_beta_powers[0] = c.state.adam_beta_powers[1] = 1.0;
+    const AlignStepStats w = aligner_step(warm->aligner);
+    const AlignStepStats s = aligner_step(c);
+    std::printf("| %d | %d | %d |\n", opt + 1, s.iterations_run, w.iterations_run);
+    if (opt > 0) {
+      warm_total += w.iterations_run;
+      cold_total += s.iterations_run;
+    }
+  }
+  EXPECT_LT(warm_total * 2, cold_total);
+}
+
+}  // namespace
+}  // namespace maorl
+
+namespace maorl {
+namespace {
+
+// SPEC §4: the truncation's effect on p, against the untruncated kernel.
+TEST(Aligner, TruncationBarelyChangesPriorities) {
+  std::vector<float> rows = align_test::gridworld_rows(2, 2);  // 900 rows
+  std::printf("| truncation | total variation of p/C vs tau = 0 | K_YY nnz | normalised MMD |\n|---|---|---|---|\n");
+  AlignConfig config;
+  config.ring_capacity = 1000;
+  config.iterations = 3;
+  config.truncation = 0.0;
+  auto exact = make(config, rows);
+  const double truncations[] = {1e-4, 1e-3, 1e-2};
+  std::vector<std::unique_ptr<Fixture>> truncated;
+  for (double t : truncations) {
+    config.truncation = t;
+    truncated.push_back(make(config, rows));
+  }
+  Rng rng = Rng::from_seed(21);
+  float row[kTransitionWidth];
+  int64_t at = 0;
+  const int64_t m = exact->aligner.dataset_count;
+  for (int step = 0; step < 400; ++step) {
+    at = (at + 1 + (int64_t)rng.uniform_u64(3)) % 300;  // a walk over a third of the rows
+    for (int d = 0; d < kTransitionWidth; ++d) row[d] = rows[(size_t)(at * kTransitionWidth + d)];
+    aligner_push_rollout(exact->aligner, row, 1.0);
+    aligner_step(exact->aligner);
+    for (auto& f : truncated) {
+      aligner_push_rollout(f->aligner, row, 1.0);
+      aligner_step(f->aligner);
+    }
+  }
+  std::printf("| 0 | 0 | %lld | %.5f |\n", (long long)aligner_kyy_nnz(exact->aligner), aligner_mmd(exact->aligner, true));
+  for (size_t k = 0; k < truncated.size(); ++k) {
+    Aligner& a = truncated[k]->aligner;
+    double tv = 0.0;
+    for (int64_t i = 0; i < m; ++i) tv += std::fabs(a.state.priorities[i] - exact->aligner.state.priorities[i]);
+    tv *= 0.5 / aligner_capacity_sum(a);
+    std::printf("| %g | %.5f | %lld | %.5f |\n", truncations[k], tv, (long long)aligner_kyy_nnz(a), aligner_mmd(a, true));
+    if (truncations[k] <= 1e-3) {
+      EXPECT_LT(tv, 0.02);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace maorl
