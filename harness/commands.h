@@ -1,6 +1,7 @@
 // The table of maorl subcommands.
 #pragma once
 
+#include "harness/cmd_align.h"
 #include "harness/cmd_env.h"
 #include "harness/cmd_run.h"
 
@@ -19,6 +20,7 @@ inline constexpr Command kCommands[] = {
     {"config", cmd_config},
     {"env", cmd_env},
     {"dataset", cmd_dataset},
+    {"align", cmd_align},
 };
 
 }  // namespace maorl

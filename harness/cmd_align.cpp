@@ -1,0 +1,173 @@
+// maorl align: gradient-based alignment (Eq. 4.2, Algorithm 4) of a dataset
+// file's priorities to a rollout file, for use outside the step loop.
+#include "harness/cmd_align.h"
+
+#include <cerrno>
+#include <cstdarg>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <getopt.h>
+#include <string>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "align/aligner.h"
+#include "core/determinism.h"
+#include "env/dataset.h"
+
+namespace maorl {
+namespace {
+
+[[gnu::format(printf, 1, 2)]] int usage_error(const char* fmt, ...) {
+  char message[512];
+  va_list args;
+  va_start(args, fmt);
+  std::vsnprintf(message, sizeof(message), fmt, args);
+  va_end(args);
+  std::fprintf(stderr, "maorl: error: %s\n", message);
+  return 2;
+}
+
+bool parse_double(const char* text, double* out) {
+  errno = 0;
+  char* end = nullptr;
+  const double v = std::strtod(text, &end);
+  if (errno != 0 || end == text || *end != '\0') return false;
+  *out = v;
+  return true;
+}
+
+Status load_rows(const char* path, Arena& arena, Dataset* d, float** rows) {
+  int64_t count = 0;
+  MAORL_TRY(count_dataset_csv_rows(path, &count));
+  MAORL_TRY(arena.init(path, dataset_plan_bytes_for_rows(count) + align_up(count * 7 * 4, kArenaAlignment) + 8 * kArenaAlignment));
+  MAORL_TRY(read_dataset_csv(path, arena, d));
+  MAORL_TRY(arena.allocate(d->count * 7, rows));
+  for (int64_t i = 0; i < d->count; ++i) {
+    float* r = *rows + 7 * i;
+    std::memcpy(r, d->state + 3 * i, 3 * sizeof(float));
+    r[3] = (float)d->action[i];
+    std::memcpy(r + 4, d->next_state + 3 * i, 3 * sizeof(float));
+  }
+  return Status::ok();
+}
+
+}  // namespace
+
+int cmd_align(int argc, char** argv) {
+  enum { kDataset = 1000, kRollout, kLengthscale, kTruncate, kIterations, kCapacity, kBoost, kOut };
+  static const option kOptions[] = {{"dataset", required_argument, nullptr, kDataset},
+                                    {"rollout", required_argument, nullptr, kRollout},
+                                    {"lengthscale", required_argument, nullptr, kLengthscale},
+                                    {"truncate", required_argument, nullptr, kTruncate},
+                                    {"iterations", required_argument, nullptr, kIterations},
+                                    {"capacity-sum", required_argument, nullptr, kCapacity},
+                                    {"reward-boost", required_argument, nullptr, kBoost},
+                                    {"out", required_argument, nullptr, kOut},
+                                    {nullptr, 0, nullptr, 0}};
+  const char* dataset_path = nullptr;
+  const char* rollout_path = nullptr;
+  const char* out_path = nullptr;
+  double lengthscale = 1.0, truncation = 1e-3, capacity_sum = 0.0, boost = 1.0, iterations = 100;
+  opterr = 0;
+  optind = 1;
+  while (true) {
+    const int c = getopt_long(argc, argv, "", kOptions, nullptr);
+    if (c == -1) break;
+    double value = 0;
+    switch (c) {
+      case kDataset: dataset_path = optarg; break;
+      case kRollout: rollout_path = optarg; break;
+      case kOut: out_path = optarg; break;
+      case kLengthscale:
+        if (!parse_double(optarg, &value) || !(value > 0)) return usage_error("--lengthscale expects a positive number, got '%s'", optarg);
+        lengthscale = value;
+        break;
+      case kTruncate:
+        if (!parse_double(optarg, &value) || value < 0 || value >= 1) return usage_error("--truncate expects a number in [0, 1), got '%s'", optarg);
+        truncation = value;
+        break;
+      case kIterations:
+        if (!parse_double(optarg, &value) || value < 1 || value > 1e6 || value != (double)(int64_t)value) {
+          return usage_error("--iterations expects an integer in [1, 1000000], got '%s'", optarg);
+        }
+        iterations = value;
+        break;
+      case kCapacity:
+        if (!parse_double(optarg, &value) || !(value > 0)) return usage_error("--capacity-sum expects a positive number, got '%s'", optarg);
+        capacity_sum = value;
+        break;
+      case kBoost:
+        if (!parse_double(optarg, &value) || value < 0) return usage_error("--reward-boost expects a number >= 0, got '%s'", optarg);
+        boost = value;
+        break;
+      default: return usage_error("'maorl align' does not know the option '%s'", argv[optind - 1]);
+    }
+  }
+  if (optind < argc) return usage_error("'maorl align' takes no positional argument '%s'", argv[optind]);
+  if (dataset_path == nullptr || rollout_path == nullptr || out_path == nullptr) {
+    return usage_error("%s", "usage: maorl align --dataset FILE --rollout FILE [--lengthscale L] [--truncate T] "
+                             "[--iterations K] [--capacity-sum C] [--reward-boost B] --out PRIORITIES.csv");
+  }
+  struct stat info;
+  if (::stat(out_path, &info) == 0) {
+    std::fprintf(stderr, "maorl: error: '%s' already exists; choose another --out\n", out_path);
+    return 1;
+  }
+  pin_numeric_environment();
+  Arena dataset_arena, rollout_arena, align_arena;
+  Dataset dataset, rollout;
+  float* y = nullptr;
+  float* x = nullptr;
+  Status status = load_rows(dataset_path, dataset_arena, &dataset, &y);
+  if (status.is_ok()) status = load_rows(rollout_path, rollout_arena, &rollout, &x);
+  if (status.is_ok() && (dataset.count == 0 || rollout.count == 0)) status = Status::error("the dataset and the rollout must each hold at least one transition");
+  AlignConfig cfg;
+  cfg.dataset_rows = dataset.count;
+  cfg.ood_capacity = 0;
+  cfg.ring_capacity = rollout.count;
+  cfg.lengthscale = lengthscale;
+  cfg.truncation = truncation;
+  cfg.iterations = (int32_t)iterations;
+  cfg.reward_boost = boost;
+  cfg.capacity_sum = capacity_sum;
+  AlignPlan plan;
+  Aligner aligner;
+  if (status.is_ok()) status = aligner_plan(cfg, y, &plan);
+  if (status.is_ok()) status = align_arena.init("align", plan.total_bytes + 8 * kArenaAlignment);
+  if (status.is_ok()) status = aligner_init(cfg, plan, y, align_arena, &aligner);
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 1;
+  }
+  // X: every rollout row with weight p_pi = 1 (boosted when rewarding, §4.3.7).
+  for (int64_t i = 0; i < rollout.count; ++i) {
+    aligner_push_rollout(aligner, x + 7 * i, aligner_rollout_weight(cfg, (double)rollout.reward[i]));
+  }
+  const double mmd_before = aligner_mmd(aligner, true);  // uniform priorities: C / M each
+  const AlignStepStats stats = aligner_step(aligner);    // K iterations of PGD from uniform
+  const double mmd_after = aligner_mmd(aligner, true);
+
+  std::string text = "priority\n";
+  char line[64];
+  for (int64_t i = 0; i < dataset.count; ++i) {
+    std::snprintf(line, sizeof(line), "%.17g\n", aligner.state.priorities[i]);
+    text += line;
+  }
+  const std::string temp = std::string(out_path) + ".tmp";
+  FILE* f = std::fopen(temp.c_str(), "wb");
+  bool ok = f != nullptr && std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  if (f != nullptr) ok = (std::fflush(f) == 0) && ok && ::fsync(fileno(f)) == 0, std::fclose(f);
+  if (!ok || std::rename(temp.c_str(), out_path) != 0) {
+    ::unlink(temp.c_str());
+    std::fprintf(stderr, "maorl: error: cannot write '%s': %s\n", out_path, std::strerror(errno));
+    return 1;
+  }
+  std::printf("dataset_rows=%lld\nrollout_rows=%lld\niterations=%d\nnonzero_priorities=%lld\nmmd_before=%.10g\nmmd_after=%.10g\n",
+              (long long)dataset.count, (long long)rollout.count, stats.iterations_run, (long long)stats.support_size,
+              mmd_before, mmd_after);
+  return 0;
+}
+
+}  // namespace maorl
