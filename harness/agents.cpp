@@ -157,6 +157,10 @@ bool agent_sample_minibatch(Engine& e) {
   return false;
 }
 
+Status agents_check_finite(const Engine& e) {
+  return is_maorl_family(e.agent) ? maorl_check_finite(e) : Status::ok();
+}
+
 AgentDiagnostics agent_end_episode(Engine& e) {
   AgentDiagnostics d{};
   if (is_maorl_family(e.agent)) d = maorl_end_episode(e);

@@ -43,5 +43,7 @@ void agent_store_transition(Engine& engine, const TransitionRecord& transition);
 void agent_note_halt(Engine& engine, const float state[3], int32_t action, const float next_state[3]);
 bool agent_sample_minibatch(Engine& engine);
 AgentDiagnostics agent_end_episode(Engine& engine);
+// Non-finite priorities or model values, as an error naming the component.
+Status agents_check_finite(const Engine& engine);
 
 }  // namespace maorl

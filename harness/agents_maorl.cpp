@@ -335,6 +335,18 @@ bool maorl_sample_minibatch(Engine& e) {
   return sampled;
 }
 
+Status maorl_check_finite(const Engine& e) {
+  const MaorlExtras& x = extras_of(e);
+  if (x.has_aligner) {
+    const Aligner& a = x.aligner;
+    const int64_t rows = aligner_active_rows(a);
+    for (int64_t i = 0; i < rows; ++i) {
+      if (!std::isfinite(a.state.priorities[i])) return Status::error("priority %lld is not finite (component 'align')", (long long)i);
+    }
+  }
+  return Status::ok();
+}
+
 AgentDiagnostics maorl_end_episode(Engine& e) {
   MaorlExtras& x = extras_of(e);
   AgentDiagnostics d{};

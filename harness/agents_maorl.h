@@ -24,5 +24,6 @@ bool maorl_sample_minibatch(Engine& e);
 AgentDiagnostics maorl_end_episode(Engine& e);
 RolloutStep maorl_true_step_as_halt(Engine& e, RolloutStep step);
 void maorl_extras_destroy(MaorlExtras* extras);
+Status maorl_check_finite(const Engine& e);
 
 }  // namespace maorl

@@ -111,11 +111,15 @@ struct RunTotals {
 Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_point started,
              double wall_offset_seconds, RunTotals* totals, std::vector<EpisodeMetrics>* history) {
   const int64_t snapshot_every = engine.config.run.snapshot_every;
+  std::string last_snapshot = "(none: rerun from the seed)";
   Clock::time_point last_progress = Clock::now();
   int64_t last_progress_steps = engine.run.global_step[0];
   EpisodeMetrics m{};
   while (!engine_finished(engine)) {
     const bool episode_ended = engine_step(engine, &m);
+    if (!engine.fault.is_ok()) {
+      return Status::error("%s; the run stopped; last good snapshot: %s", engine.fault.message(), last_snapshot.c_str());
+    }
     if (episode_ended) {
       const double wall = wall_offset_seconds + std::chrono::duration<double>(Clock::now() - started).count();
       const std::string row = format_metrics_row(m, wall);
@@ -136,6 +140,7 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
     const int64_t step = engine.run.global_step[0];
     if (snapshot_every > 0 && step % snapshot_every == 0 && !engine_finished(engine)) {
       MAORL_TRY(engine_write_snapshot(engine, snapshot_path(dir, step).c_str()));
+      last_snapshot = snapshot_path(dir, step);
     }
   }
   MAORL_TRY(engine_write_snapshot(engine, snapshot_path(dir, engine.run.global_step[0]).c_str()));

@@ -356,8 +356,17 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
     const DqnStepStats stats = dqn_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, batch);  // syncs the target every 1000 steps
     r.loss_sum[0] += (double)stats.loss;
     r.loss_count[0] += 1;
+    if (!std::isfinite(stats.loss) || !std::isfinite(stats.grad_norm)) {
+      e.fault = Status::error("numeric fault at step %lld (episode %lld): the DQN loss or gradient is not finite (component 'dqn')",
+                              (long long)r.global_step[0], (long long)r.episode[0] + 1);
+    }
   }
 
+  if (!std::isfinite(step.next_state[0]) || !std::isfinite(step.next_state[1]) || !std::isfinite(step.next_state[2]) ||
+      !std::isfinite(step.reward)) {
+    e.fault = Status::error("numeric fault at step %lld (episode %lld): the rollout MDP produced a non-finite state or reward (component '%s')",
+                            (long long)r.global_step[0], (long long)r.episode[0] + 1, e.uses_learned_mdp ? "model" : "env");
+  }
   if (!step.terminal && !truncated) return false;
 
   // The training episode ended: evaluate in the true environment and log.
@@ -376,6 +385,20 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   EvalResult greedy = engine_evaluate(e, 0.0);
   EvalResult explore_eval = engine_evaluate(e, e.config.run.eval_epsilon);
   AgentDiagnostics diagnostics = agent_end_episode(e);
+  // Once per episode, a full scan of the weights and the agent's priorities.
+  for (int64_t i = 0; i < e.dqn.online_count && e.fault.is_ok(); ++i) {
+    if (!std::isfinite(e.dqn.online[i]) || !std::isfinite(e.dqn.target[i])) {
+      e.fault = Status::error("numeric fault after step %lld (episode %lld): network weight %lld is not finite (component 'dqn')",
+                              (long long)r.global_step[0], (long long)r.episode[0], (long long)i);
+    }
+  }
+  if (e.fault.is_ok()) {
+    const Status agent_status = agents_check_finite(e);
+    if (!agent_status.is_ok()) {
+      e.fault = Status::error("numeric fault after step %lld (episode %lld): %s", (long long)r.global_step[0],
+                              (long long)r.episode[0], agent_status.message());
+    }
+  }
   if (metrics != nullptr) {
     metrics->greedy = greedy;
     metrics->explore = explore_eval;

@@ -85,6 +85,10 @@ struct Engine {
   ArenaSet arenas;
   MemoryPlan plan;
 
+  // Set by engine_step when a number went non-finite (SPEC §6 numeric
+  // faults); the driver stops the run and points at the last good snapshot.
+  Status fault;
+
   Engine() = default;
   ~Engine();
   Engine(const Engine&) = delete;
