@@ -14,7 +14,9 @@ struct RunStateConfig {
   int32_t batch_size = 32;
 };
 
-// The step loop's bookkeeping. The pending_* arrays hold the last n_step
+// The step loop's bookkeeping. cell_visits counts rollout steps per start
+// cell since the last heatmap (Figures 3.4b, 4.3b, 6.9 "state visitation").
+// The pending_* arrays hold the last n_step
 // (state, action, reward) triples of the current episode, from which n-step
 // transitions (s_t, a_t, sum_i gamma^i r_{t+i}, s_{t+n}) are emitted (§4.2.3).
 #define MAORL_RUN_STATE(X)                      \
@@ -33,7 +35,8 @@ struct RunStateConfig {
   X(float, pending_reward, cfg.n_step)          \
   X(uint64_t, rng_explore, 4)                   \
   X(uint64_t, rng_minibatch, 4)                 \
-  X(uint64_t, rng_eval_explore, 4)
+  X(uint64_t, rng_eval_explore, 4)              \
+  X(int64_t, cell_visits, 21 * 21)
 MAORL_DECLARE_STATE(RunState, RunStateConfig, MAORL_RUN_STATE)
 
 struct ReplayConfig {

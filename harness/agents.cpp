@@ -1,5 +1,6 @@
 #include "harness/agents.h"
 
+#include <cmath>
 #include <cstring>
 
 #include "core/rng.h"
@@ -155,6 +156,26 @@ bool agent_sample_minibatch(Engine& e) {
     case AgentKind::Nsa: return maorl_sample_minibatch(e);
   }
   return false;
+}
+
+static void add_cell_mass(const float* state, double weight, double* mass) {
+  const int32_t x = (int32_t)std::lround((double)state[0]) + 10;
+  const int32_t y = (int32_t)std::lround((double)state[1]) + 10;
+  if (x >= 0 && x < kGridSize && y >= 0 && y < kGridSize) mass[y * kGridSize + x] += weight;
+}
+
+void agent_sampling_mass(const Engine& e, double* mass) {
+  if (e.agent == AgentKind::Online || e.agent == AgentKind::Mborl) {
+    const int64_t size = e.replay.size[0];
+    for (int64_t i = 0; i < size; ++i) {
+      const int64_t slot = (e.replay.head[0] + i) % e.replay_cfg.capacity;
+      add_cell_mass(e.replay.state + 3 * slot, 1.0 / (double)size, mass);
+    }
+  } else if (e.agent == AgentKind::Offline) {
+    for (int64_t i = 0; i < e.dataset.count; ++i) add_cell_mass(e.dataset.state + 3 * i, 1.0 / (double)e.dataset.count, mass);
+  } else {
+    maorl_sampling_mass(e, mass);
+  }
 }
 
 Status agents_check_finite(const Engine& e) {

@@ -45,5 +45,7 @@ bool agent_sample_minibatch(Engine& engine);
 AgentDiagnostics agent_end_episode(Engine& engine);
 // Non-finite priorities or model values, as an error naming the component.
 Status agents_check_finite(const Engine& engine);
+// Adds the sampling distribution's mass per start cell into mass[21 * 21].
+void agent_sampling_mass(const Engine& engine, double* mass);
 
 }  // namespace maorl

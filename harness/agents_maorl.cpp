@@ -335,6 +335,31 @@ bool maorl_sample_minibatch(Engine& e) {
   return sampled;
 }
 
+void maorl_sampling_mass(const Engine& e, double* mass) {
+  const MaorlExtras& x = extras_of(e);
+  auto add = [&](const float* state, double weight) {
+    const int32_t cx = (int32_t)std::lround((double)state[0]) + 10;
+    const int32_t cy = (int32_t)std::lround((double)state[1]) + 10;
+    if (cx >= 0 && cx < kGridSize && cy >= 0 && cy < kGridSize) mass[cy * kGridSize + cx] += weight;
+  };
+  if (x.has_aligner) {
+    const Aligner& a = x.aligner;
+    const double c = aligner_capacity_sum(a);
+    const int64_t rows = aligner_active_rows(a);
+    for (int64_t i = 0; i < rows; ++i) {
+      if (a.state.priorities[i] > 0.0) add(aligner_y_row(a, i), a.state.priorities[i] / c);
+    }
+  } else if (x.has_nsa) {
+    const Nsa& n = x.nsa;
+    const int64_t size = n.state.queue_size[0];
+    for (int64_t i = 0; i < size; ++i) {
+      add(nsa_row(n, n.state.queue_rows[(n.state.queue_head[0] + i) % n.config.queue_capacity]), 1.0 / (double)size);
+    }
+  } else {
+    // mborl samples its replay buffer (handled by the caller).
+  }
+}
+
 Status maorl_check_finite(const Engine& e) {
   const MaorlExtras& x = extras_of(e);
   if (x.has_aligner) {

@@ -25,5 +25,6 @@ AgentDiagnostics maorl_end_episode(Engine& e);
 RolloutStep maorl_true_step_as_halt(Engine& e, RolloutStep step);
 void maorl_extras_destroy(MaorlExtras* extras);
 Status maorl_check_finite(const Engine& e);
+void maorl_sampling_mass(const Engine& e, double* mass);
 
 }  // namespace maorl

@@ -106,6 +106,23 @@ struct RunTotals {
   int64_t first_success_episode = -1;
 };
 
+// heatmaps/episode_<6 digits>.csv: x, y, sampling_mass, visitation per cell.
+Status write_heatmap(const std::string& dir, const Engine& engine, int64_t episode) {
+  MAORL_TRY(make_dirs(dir + "/heatmaps"));
+  std::string text = "x,y,sampling_mass,visitation\n";
+  char line[128];
+  for (int y = 0; y < kGridSize; ++y) {
+    for (int x = 0; x < kGridSize; ++x) {
+      const int c = y * kGridSize + x;
+      std::snprintf(line, sizeof(line), "%d,%d,%.9g,%.9g\n", x, y, engine.heatmap_mass[c], engine.heatmap_visits[c]);
+      text += line;
+    }
+  }
+  char name[64];
+  std::snprintf(name, sizeof(name), "/heatmaps/episode_%06lld.csv", (long long)episode);
+  return write_file_atomic(dir + name, text);
+}
+
 // Drives an engine to the end of its run, writing metrics rows, snapshots,
 // the progress line and the summary. `metrics` is the open metrics.csv.
 Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_point started,
@@ -127,6 +144,7 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
         return Status::error("cannot append to '%s/metrics.csv' (disk full?)", dir.c_str());
       }
       if (history != nullptr) history->push_back(m);
+      if (m.heatmap_ready) MAORL_TRY(write_heatmap(dir, engine, m.episode));
       const Clock::time_point now = Clock::now();
       const double since = std::chrono::duration<double>(now - last_progress).count();
       if (since >= 2.0 || engine_finished(engine)) {

@@ -229,6 +229,18 @@ Status engine_restore_snapshot(Engine& e, const char* path) {
   return Status::ok();
 }
 
+static void engine_cell_maps(Engine& e, double* mass, double* visits) {
+  const int cells = kGridSize * kGridSize;
+  int64_t visit_total = 0;
+  for (int c = 0; c < cells; ++c) visit_total += e.run.cell_visits[c];
+  for (int c = 0; c < cells; ++c) {
+    visits[c] = visit_total > 0 ? (double)e.run.cell_visits[c] / (double)visit_total : 0.0;
+    e.run.cell_visits[c] = 0;
+    mass[c] = 0.0;
+  }
+  agent_sampling_mass(e, mass);
+}
+
 // ---- evaluation (SPEC §2) ---------------------------------------------------------
 
 EvalResult engine_evaluate(Engine& e, double epsilon) {
@@ -321,6 +333,9 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   std::memcpy(r.rng_explore, explore.s, sizeof(explore.s));
 
   // Step the rollout MDP (true or learned, per agent).
+  const int32_t cell_x = (int32_t)std::lround((double)r.obs[0]) + 10;
+  const int32_t cell_y = (int32_t)std::lround((double)r.obs[1]) + 10;
+  if (cell_x >= 0 && cell_x < kGridSize && cell_y >= 0 && cell_y < kGridSize) r.cell_visits[cell_y * kGridSize + cell_x] += 1;
   const RolloutStep step = agent_rollout_step(e, r.obs, action);
   r.episode_steps[0] += 1;
   r.global_step[0] += 1;
@@ -399,7 +414,13 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
                               (long long)r.episode[0], agent_status.message());
     }
   }
+  // The visit counters restart at every heatmap, whether or not anyone
+  // writes it out, so the state does not depend on the output options.
+  const int32_t heatmap_every = e.config.run.heatmap_every;
+  const bool heatmap_due = heatmap_every > 0 && r.episode[0] % heatmap_every == 0;
+  if (heatmap_due) engine_cell_maps(e, e.heatmap_mass, e.heatmap_visits);
   if (metrics != nullptr) {
+    metrics->heatmap_ready = heatmap_due;
     metrics->greedy = greedy;
     metrics->explore = explore_eval;
     metrics->diagnostics = diagnostics;

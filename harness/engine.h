@@ -45,6 +45,7 @@ struct EpisodeMetrics {
   double mean_loss;
   uint64_t state_hash;
   AgentDiagnostics diagnostics;
+  bool heatmap_ready;  // this episode's heatmap is in Engine::heatmap_*
 };
 
 struct ArenaSet {
@@ -89,6 +90,13 @@ struct Engine {
   // faults); the driver stops the run and points at the last good snapshot.
   Status fault;
 
+  // Every run.heatmap_every episodes: per start cell (index y * 21 + x) the
+  // probability that a minibatch draw starts there, and the share of rollout
+  // steps since the previous heatmap (Figures 3.4, 3.5, 4.3, 6.9). Output
+  // only: the state they derive from is in the tables.
+  double heatmap_mass[kGridSize * kGridSize] = {};
+  double heatmap_visits[kGridSize * kGridSize] = {};
+
   Engine() = default;
   ~Engine();
   Engine(const Engine&) = delete;
@@ -116,6 +124,7 @@ Status engine_write_snapshot(const Engine& engine, const char* path);
 // Reads the configuration out of a snapshot without building an engine.
 Status snapshot_read_config(const char* path, RunConfig* config);
 Status engine_restore_snapshot(Engine& engine, const char* path);
+
 
 // Greedy (epsilon = 0) or epsilon-greedy rollout of the current online
 // network in the true environment from its start state.

@@ -31,6 +31,7 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("run", "episodes", T::Int32, &c->run.episodes, 1, 1000000, nullptr, 0, "training episodes");
   add("run", "snapshot_every", T::Int64, &c->run.snapshot_every, 0, kHuge, nullptr, 0, "snapshot interval in steps, 0 = final only");
   add("run", "eval_epsilon", T::Double, &c->run.eval_epsilon, 0, 1, nullptr, 0, "epsilon of the second evaluation rollout");
+  add("run", "heatmap_every", T::Int32, &c->run.heatmap_every, 0, 1000000, nullptr, 0, "episodes between sampling-mass/visitation heatmaps, 0 = none");
 
   add("env", "reward_mode", T::Choice, c->env.reward_mode, 0, 0, kRewardModes, kNameCapacity, "small or large");
   add("env", "step_penalty", T::Double, &c->env.step_penalty, -100, 100, nullptr, 0, "reward added every step");
@@ -110,7 +111,10 @@ int64_t write_run_config_toml(const RunConfig& config, char* out, size_t capacit
 }
 
 uint64_t run_config_hash(const RunConfig& config) {
+  // The snapshot interval is an output option: the same experiment with
+  // another interval is the same run and must hash the same.
   RunConfig copy = config;
+  copy.run.snapshot_every = 0;
   RunConfigBindings bindings;
   bind_run_config(&copy, &bindings);
   return config_hash(bindings.items, bindings.count);

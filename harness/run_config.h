@@ -22,6 +22,7 @@ struct RunSettings {
   int32_t episodes = 300;
   int64_t snapshot_every = 0;  // steps; 0 = only the final snapshot
   double eval_epsilon = 0.05;
+  int32_t heatmap_every = 50;  // episodes between heatmaps of sampling mass and visitation; 0 = none
 };
 
 struct EnvSettings {
