@@ -114,7 +114,11 @@ Status write_heatmap(const std::string& dir, const Engine& engine, int64_t episo
   for (int y = 0; y < kGridSize; ++y) {
     for (int x = 0; x < kGridSize; ++x) {
       const int c = y * kGridSize + x;
-      std::snprintf(line, sizeof(line), "%d,%d,%.9g,%.9g\n", x, y, engine.heatmap_mass[c], engine.heatmap_visits[c]);
+      if (engine.env_cfg.layout.at(x, y) == Cell::Wall) {
+        std::snprintf(line, sizeof(line), "%d,%d,nan,nan\n", x, y);  // drawn grey
+      } else {
+        std::snprintf(line, sizeof(line), "%d,%d,%.9g,%.9g\n", x, y, engine.heatmap_mass[c], engine.heatmap_visits[c]);
+      }
       text += line;
     }
   }
