@@ -4,7 +4,10 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <set>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "align/simplex.h"
 
@@ -20,6 +23,10 @@ constexpr double kSelfTermUnit = 0x1.0p-20;
 // b_i <= N w_max 2^40 and p_pi^T K_XX p_pi <= (N w_max)^2 2^20 stay below 2^62.
 constexpr double kWeightBudget = 0x1.0p21;
 constexpr int32_t kGridCellsPerAxisMax = 64;
+// Compact K_YY: a segment's columns lie within base + [0, 2^16); the palette
+// holds at most this many distinct values (32 KB of doubles, L1-resident).
+constexpr int64_t kSegmentSpan = 1 << 16;
+constexpr int64_t kPaletteCapacity = 4096;
 
 int64_t quantise(double value, double scale) { return std::llround(value * scale); }
 
@@ -129,7 +136,36 @@ int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   bytes += align_up((dataset_count + 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
   bytes += align_up(plan.dataset_nnz * (int64_t)sizeof(int32_t), kArenaAlignment);
   bytes += align_up(plan.dataset_nnz * (int64_t)sizeof(float), kArenaAlignment);
+  // The compact copy.
+  bytes += align_up((dataset_count + 1) * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up((plan.kyy_segment_count + 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
+  bytes += align_up(plan.kyy_segment_count * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up(plan.dataset_nnz * (int64_t)sizeof(uint32_t), kArenaAlignment);
+  bytes += align_up(std::max<int64_t>(plan.kyy_palette_size, 1) * (int64_t)sizeof(double), kArenaAlignment);
   return bytes;
+}
+
+// Segments of one row whose columns are sorted ascending: a new segment starts
+// when a column is 2^16 or more past the current segment's base.
+template <typename Visit>
+int64_t for_each_segment(const int32_t* columns, int64_t count, Visit&& visit) {
+  int64_t segments = 0;
+  int64_t begin = 0;
+  for (int64_t e = 0; e <= count; ++e) {
+    if (e == count || (int64_t)columns[e] - columns[begin] >= kSegmentSpan) {
+      if (e > begin) {
+        visit(begin, e, columns[begin]);
+        ++segments;
+      }
+      begin = e;
+    }
+  }
+  return segments;
+}
+
+// Ring grid cell of a row (the Y grid: the 3 x 3 property holds for it too).
+int64_t grid_cell(const AlignGrid& grid, const float* row) {
+  return (int64_t)grid.cell_y(row[1]) * grid.width + grid.cell_x(row[0]);
 }
 
 const float* y_row(const Aligner& a, int64_t index) {
@@ -214,14 +250,29 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
   fill_cells(plan->grid, dataset_rows, m, cell_start.data(), cell_rows.data());
   int64_t nnz_total = 0;
   int32_t nnz_max = 0;
+  int64_t segments = 0;
+  std::set<float> palette;  // distinct values, until there are too many
+  bool palette_fits = true;
+  std::vector<int32_t> row_columns;
   for (int64_t i = 0; i < m; ++i) {
-    int32_t nnz = 0;
+    row_columns.clear();
     for_each_dataset_neighbour(plan->grid, kernel, cell_start.data(), cell_rows.data(), dataset_rows,
-                               dataset_rows + i * kTransitionWidth, [&](int32_t, double) { ++nnz; });
+                               dataset_rows + i * kTransitionWidth, [&](int32_t column, double k) {
+                                 row_columns.push_back(column);
+                                 if (palette_fits) {
+                                   palette.insert((float)k);
+                                   palette_fits = (int64_t)palette.size() <= kPaletteCapacity;
+                                 }
+                               });
+    const int32_t nnz = (int32_t)row_columns.size();
+    std::sort(row_columns.begin(), row_columns.end());
+    segments += for_each_segment(row_columns.data(), nnz, [](int64_t, int64_t, int32_t) {});
     nnz_total += nnz;
     nnz_max = std::max(nnz_max, nnz);
   }
   plan->dataset_nnz = nnz_total;
+  plan->kyy_segment_count = segments;
+  plan->kyy_palette_size = palette_fits ? (int64_t)palette.size() : 0;
   plan->max_dataset_row_nnz = nnz_max;
   const int64_t y_capacity = m + config.ood_capacity;
   if (config.max_row_nnz > 0) {
@@ -235,7 +286,7 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
   AlignSizes& sizes = plan->sizes;
   sizes.y_capacity = y_capacity;
   sizes.ring_capacity = config.ring_capacity;
-  sizes.ring_entry_capacity = config.ring_capacity * plan->max_row_nnz;
+  sizes.ring_entry_capacity = 0;
   sizes.ood_capacity = config.ood_capacity;
   sizes.extension_capacity = config.ood_capacity * (2 * (int64_t)plan->max_row_nnz + 1);
   sizes.grid_cell_count = plan->grid.cell_count();
@@ -270,6 +321,11 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_start));
   MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_columns));
   MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_values));
+  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_segment));
+  MAORL_TRY(arena.allocate(plan.kyy_segment_count + 1, &a.kyy_segment_start));
+  MAORL_TRY(arena.allocate(plan.kyy_segment_count, &a.kyy_segment_base));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_packed));
+  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_palette_size, 1), &a.kyy_palette));
   // Workspace.
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.product));
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.gradient));
@@ -280,25 +336,82 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_values));
 
   // The dataset block of K_YY, one CSR row per dataset row (§4.3.6: cached).
+  // Columns ascending within a row; the order does not change any sum (each
+  // product entry gets at most one term per row j, in support order).
   int64_t entry = 0;
   for (int64_t i = 0; i < m; ++i) {
     a.kyy_row_start[i] = entry;
+    int64_t count = 0;
+    KernelEntry* row_entries = a.candidates;
     for_each_dataset_neighbour(plan.grid, a.kernel, a.cell_start, a.cell_rows, a.dataset_rows,
                                a.dataset_rows + i * kTransitionWidth, [&](int32_t column, double k) {
-                                 MAORL_ASSERT(entry < plan.dataset_nnz);
-                                 a.kyy_columns[entry] = column;
-                                 a.kyy_values[entry] = (float)k;
-                                 ++entry;
+                                 row_entries[count++] = KernelEntry{column, (float)k};
                                });
+    if (entry + count > plan.dataset_nnz) break;
+    std::sort(row_entries, row_entries + count,
+              [](const KernelEntry& l, const KernelEntry& r) { return l.column < r.column; });
+    for (int64_t e = 0; e < count; ++e) {
+      a.kyy_columns[entry + e] = row_entries[e].column;
+      a.kyy_values[entry + e] = row_entries[e].value;
+    }
+    entry += count;
   }
   a.kyy_row_start[m] = entry;
   if (entry != plan.dataset_nnz) {
     return Status::error("align: the dataset passed to init differs from the planned one (%lld vs %lld K_YY entries)",
                          (long long)entry, (long long)plan.dataset_nnz);
   }
+  // The compact copy: the palette (sorted distinct values), then per row its
+  // segments and packed entries.
+  int64_t palette_size = 0;
+  if (plan.kyy_palette_size > 0) {
+    for (int64_t e = 0; e < entry; ++e) {
+      const double value = (double)a.kyy_values[e];
+      const int64_t at = std::lower_bound(a.kyy_palette, a.kyy_palette + palette_size, value) - a.kyy_palette;
+      if (at < palette_size && a.kyy_palette[at] == value) continue;
+      if (palette_size == plan.kyy_palette_size) {
+        return Status::error("align: the dataset passed to init has more distinct kernel values than planned (%lld)",
+                             (long long)plan.kyy_palette_size);
+      }
+      std::memmove(a.kyy_palette + at + 1, a.kyy_palette + at, sizeof(double) * (size_t)(palette_size - at));
+      a.kyy_palette[at] = value;
+      ++palette_size;
+    }
+  }
+  int64_t segment = 0;
+  for (int64_t i = 0; i < m; ++i) {
+    a.kyy_row_segment[i] = (int32_t)segment;
+    const int64_t row_begin = a.kyy_row_start[i];
+    const int64_t row_count = a.kyy_row_start[i + 1] - row_begin;
+    const int64_t found = for_each_segment(a.kyy_columns + row_begin, row_count, [&](int64_t begin, int64_t end, int32_t base) {
+      if (segment >= plan.kyy_segment_count) return;
+      a.kyy_segment_start[segment] = row_begin + begin;
+      a.kyy_segment_base[segment] = base;
+      ++segment;
+      for (int64_t e = row_begin + begin; e < row_begin + end; ++e) {
+        uint32_t code = 0;
+        if (palette_size > 0) {
+          code = (uint32_t)(std::lower_bound(a.kyy_palette, a.kyy_palette + palette_size, (double)a.kyy_values[e]) -
+                            a.kyy_palette);
+        }
+        a.kyy_packed[e] = (uint32_t)(a.kyy_columns[e] - base) | code << 16;
+      }
+    });
+    (void)found;
+  }
+  if (segment != plan.kyy_segment_count) {
+    return Status::error("align: the dataset passed to init differs from the planned one (%lld vs %lld K_YY segments)",
+                         (long long)segment, (long long)plan.kyy_segment_count);
+  }
+  a.kyy_row_segment[m] = (int32_t)segment;
+  a.kyy_segment_start[segment] = entry;
 
   AlignState& s = a.state;
-  for (int64_t c = 0; c < sizes.grid_cell_count; ++c) s.ood_cell_head[c] = -1;
+  for (int64_t c = 0; c < sizes.grid_cell_count; ++c) {
+    s.ood_cell_head[c] = -1;
+    s.ring_cell_head[c] = -1;
+    s.ring_cell_tail[c] = -1;
+  }
   for (int64_t i = 0; i < sizes.y_capacity; ++i) s.extension_head[i] = -1;
   s.adam_beta_powers[0] = 1.0;
   s.adam_beta_powers[1] = 1.0;
@@ -336,13 +449,26 @@ Status aligner_rebuild_after_restore(Aligner& a) {
       return Status::error("align: restored support entry %lld names row %d outside Y", (long long)i, s.support_rows[i]);
     }
   }
+  // Eviction recomputes a ring row's kernel row over the Y it saw.
+  for (int64_t i = 0; i < s.ring_size[0]; ++i) {
+    const int64_t slot = ring_slot(a, i);
+    if (s.ring_ood_count[slot] < 0 || s.ring_ood_count[slot] > s.ood_count[0]) {
+      return Status::error("align: restored ring slot %lld saw %d OOD rows but only %lld are stored", (long long)slot,
+                           s.ring_ood_count[slot], (long long)s.ood_count[0]);
+    }
+  }
   return Status::ok();
 }
 
 // ---- rollout ring ---------------------------------------------------------------
 
-int32_t aligner_kernel_row(Aligner& a, const float row[kTransitionWidth], int32_t* columns, float* values,
-                           bool* truncated) {
+namespace {
+
+// K(x, Y') with Y' the dataset rows and the first ood_limit OOD rows: the Y a
+// ring row saw when it was pushed (OOD rows are only ever appended), so the
+// same call at eviction returns exactly the entries the push added.
+int32_t kernel_row_over(Aligner& a, const float* row, int64_t ood_limit, int32_t* columns, float* values,
+                        bool* truncated) {
   KernelEntry* candidates = a.candidates;
   int64_t count = 0;
   for_each_dataset_neighbour(a.plan.grid, a.kernel, a.cell_start, a.cell_rows, a.dataset_rows, row,
@@ -354,6 +480,7 @@ int32_t aligner_kernel_row(Aligner& a, const float row[kTransitionWidth], int32_
   for (int32_t cy = range.y_lo; cy <= range.y_hi; ++cy) {
     for (int32_t cx = range.x_lo; cx <= range.x_hi; ++cx) {
       for (int32_t o = s.ood_cell_head[(int64_t)cy * grid.width + cx]; o >= 0; o = s.ood_cell_next[o]) {
+        if (o >= ood_limit) continue;
         const double k = a.kernel.value(row, s.ood_rows + (int64_t)o * kTransitionWidth);
         if (k > 0.0) candidates[count++] = KernelEntry{(int32_t)(a.dataset_count + o), (float)k};
       }
@@ -376,6 +503,35 @@ int32_t aligner_kernel_row(Aligner& a, const float row[kTransitionWidth], int32_
   return (int32_t)count;
 }
 
+// Appends / removes a ring slot in its grid cell's FIFO list. The ring is
+// FIFO, so the oldest slot of the ring is also the oldest of its cell.
+void ring_cell_append(Aligner& a, int64_t slot) {
+  AlignState& s = a.state;
+  const int64_t cell = grid_cell(a.plan.grid, s.ring_rows + slot * kTransitionWidth);
+  s.ring_cell_next[slot] = -1;
+  if (s.ring_cell_tail[cell] >= 0) {
+    s.ring_cell_next[s.ring_cell_tail[cell]] = (int32_t)slot;
+  } else {
+    s.ring_cell_head[cell] = (int32_t)slot;
+  }
+  s.ring_cell_tail[cell] = (int32_t)slot;
+}
+
+void ring_cell_remove_oldest(Aligner& a, int64_t slot) {
+  AlignState& s = a.state;
+  const int64_t cell = grid_cell(a.plan.grid, s.ring_rows + slot * kTransitionWidth);
+  MAORL_ASSERT(s.ring_cell_head[cell] == slot);
+  s.ring_cell_head[cell] = s.ring_cell_next[slot];
+  if (s.ring_cell_head[cell] < 0) s.ring_cell_tail[cell] = -1;
+}
+
+}  // namespace
+
+int32_t aligner_kernel_row(Aligner& a, const float row[kTransitionWidth], int32_t* columns, float* values,
+                           bool* truncated) {
+  return kernel_row_over(a, row, a.state.ood_count[0], columns, values, truncated);
+}
+
 void aligner_linear_term_update(Aligner& a, const int32_t* columns, const float* values, int32_t nnz, double weight,
                                 int32_t sign) {
   int64_t* fixed = a.state.linear_term_fixed;
@@ -390,11 +546,18 @@ void aligner_linear_term_update(Aligner& a, const int32_t* columns, const float*
 int64_t aligner_self_term_delta(const Aligner& a, const float row[kTransitionWidth], double weight, int64_t skip_slot) {
   const AlignState& s = a.state;
   int64_t delta = quantise(weight * weight, kSelfTermScale);  // k(x, x) = 1
-  for (int64_t i = 0; i < s.ring_size[0]; ++i) {
-    const int64_t slot = ring_slot(a, i);
-    if (slot == skip_slot) continue;
-    const double k = a.kernel.value(row, s.ring_rows + slot * kTransitionWidth);
-    if (k > 0.0) delta += 2 * quantise(weight * s.ring_weights[slot] * k, kSelfTermScale);
+  // Only ring rows in the 3 x 3 cells around x can have k > 0; the int64 sum
+  // does not depend on the order, so this equals the scan of the whole ring.
+  const AlignGrid& grid = a.plan.grid;
+  const CellRange range = neighbour_cells(grid, row);
+  for (int32_t cy = range.y_lo; cy <= range.y_hi; ++cy) {
+    for (int32_t cx = range.x_lo; cx <= range.x_hi; ++cx) {
+      for (int32_t slot = s.ring_cell_head[(int64_t)cy * grid.width + cx]; slot >= 0; slot = s.ring_cell_next[slot]) {
+        if (slot == skip_slot) continue;
+        const double k = a.kernel.value(row, s.ring_rows + (int64_t)slot * kTransitionWidth);
+        if (k > 0.0) delta += 2 * quantise(weight * s.ring_weights[slot] * k, kSelfTermScale);
+      }
+    }
   }
   return delta;
 }
@@ -404,16 +567,21 @@ void aligner_push_rollout(Aligner& a, const float row[kTransitionWidth], double 
   MAORL_ASSERT(weight > 0.0 && weight <= aligner_rollout_weight_max(a.config));
   AlignState& s = a.state;
   const int64_t capacity = a.plan.sizes.ring_capacity;
-  const int64_t width = a.plan.max_row_nnz;
+  int32_t* columns = a.row_columns;
+  float* values = a.row_values;
+  bool truncated = false;
   if (s.ring_size[0] == capacity) {
-    // The oldest row leaves X: subtract exactly what it added.
+    // The oldest row leaves X: subtract exactly what it added, its kernel row
+    // recomputed over the Y it saw.
     const int64_t old = s.ring_head[0];
-    aligner_linear_term_update(a, s.ring_entry_columns + old * width, s.ring_entry_values + old * width,
-                               s.ring_row_nnz[old], s.ring_weights[old], -1);
+    const float* old_row = s.ring_rows + old * kTransitionWidth;
+    const int32_t old_nnz = kernel_row_over(a, old_row, s.ring_ood_count[old], columns, values, &truncated);
+    MAORL_ASSERT(old_nnz == s.ring_row_nnz[old]);
+    aligner_linear_term_update(a, columns, values, old_nnz, s.ring_weights[old], -1);
     if (a.config.track_rollout_self_term) {
-      s.rollout_self_term_fixed[0] -= aligner_self_term_delta(a, s.ring_rows + old * kTransitionWidth,
-                                                              s.ring_weights[old], old);
+      s.rollout_self_term_fixed[0] -= aligner_self_term_delta(a, old_row, s.ring_weights[old], old);
     }
+    ring_cell_remove_oldest(a, old);
     s.ring_head[0] = (old + 1) % capacity;
     --s.ring_size[0];
   }
@@ -421,12 +589,12 @@ void aligner_push_rollout(Aligner& a, const float row[kTransitionWidth], double 
   const int64_t slot = ring_slot(a, s.ring_size[0]);
   std::memcpy(s.ring_rows + slot * kTransitionWidth, row, sizeof(float) * kTransitionWidth);
   s.ring_weights[slot] = weight;
-  bool truncated = false;
-  const int32_t nnz = aligner_kernel_row(a, row, s.ring_entry_columns + slot * width, s.ring_entry_values + slot * width,
-                                         &truncated);
+  s.ring_ood_count[slot] = (int32_t)s.ood_count[0];
+  ring_cell_append(a, slot);
+  const int32_t nnz = kernel_row_over(a, row, s.ood_count[0], columns, values, &truncated);
   s.ring_row_nnz[slot] = nnz;
   if (truncated) ++s.rows_truncated[0];
-  aligner_linear_term_update(a, s.ring_entry_columns + slot * width, s.ring_entry_values + slot * width, nnz, weight, +1);
+  aligner_linear_term_update(a, columns, values, nnz, weight, +1);
   ++s.ring_size[0];
   ++s.rollout_rows_seen[0];
 }
@@ -494,12 +662,32 @@ void aligner_compute_product(Aligner& a) {
   const int64_t active = aligner_active_rows(a);
   double* product = a.product;
   for (int64_t i = 0; i < active; ++i) product[i] = 0.0;
+  const bool compact = a.config.compact_product;
+  const double* __restrict palette = a.plan.kyy_palette_size > 0 ? a.kyy_palette : nullptr;
   // K_YY p = sum over the support of p_j K_YY[:, j]; K_YY is symmetric, so
   // column j is the stored row j.
   for (int64_t si = 0; si < s.support_size[0]; ++si) {
     const int32_t j = s.support_rows[si];
     const double pj = s.priorities[j];
-    if (j < a.dataset_count) {
+    if (j < a.dataset_count && compact) {
+      // Columns within a row are distinct, so the stores of one row never
+      // alias and the same terms are added in the same order as below.
+      for (int32_t segment = a.kyy_row_segment[j]; segment < a.kyy_row_segment[j + 1]; ++segment) {
+        double* __restrict out = product + a.kyy_segment_base[segment];
+        const uint32_t* __restrict packed = a.kyy_packed;
+        const int64_t end = a.kyy_segment_start[segment + 1];
+        if (palette != nullptr) {
+          for (int64_t e = a.kyy_segment_start[segment]; e < end; ++e) {
+            const uint32_t word = packed[e];
+            out[word & 0xffffu] += pj * palette[word >> 16];
+          }
+        } else {
+          for (int64_t e = a.kyy_segment_start[segment]; e < end; ++e) {
+            out[packed[e] & 0xffffu] += pj * (double)a.kyy_values[e];
+          }
+        }
+      }
+    } else if (j < a.dataset_count) {
       for (int64_t e = a.kyy_row_start[j]; e < a.kyy_row_start[j + 1]; ++e) {
         product[a.kyy_columns[e]] += pj * (double)a.kyy_values[e];
       }
@@ -519,7 +707,13 @@ void aligner_compute_gradient(Aligner& a) {
   for (int64_t i = 0; i < active; ++i) gradient[i] = 2.0 * (product[i] - b[i]);  // Eq. 4.3
 }
 
-void aligner_adam_update(Aligner& a, double learning_rate) {
+namespace {
+
+// Adam (Eq. 4.4 with Adam's moments) over Eigen maps: Eigen's packet sqrt is
+// the IEEE square root 4 lanes at a time (std::sqrt in a plain loop is not
+// vectorised because of errno). Element-wise, the same operations in the same
+// order as the scalar formula, so bit for bit the same result.
+void adam_arrays(Aligner& a, double learning_rate) {
   AlignState& s = a.state;
   const AlignConfig& c = a.config;
   ++s.adam_step[0];
@@ -527,20 +721,30 @@ void aligner_adam_update(Aligner& a, double learning_rate) {
   s.adam_beta_powers[1] *= c.adam_beta2;
   const double correction1 = 1.0 / (1.0 - s.adam_beta_powers[0]);
   const double correction2 = 1.0 / (1.0 - s.adam_beta_powers[1]);
-  const int64_t active = aligner_active_rows(a);
-  double* __restrict p = s.priorities;
-  double* __restrict m = s.adam_first_moment;
-  double* __restrict v = s.adam_second_moment;
-  const double* __restrict g = a.gradient;
-  const double beta1 = c.adam_beta1, beta2 = c.adam_beta2, epsilon = c.adam_epsilon;
-  for (int64_t i = 0; i < active; ++i) {
-    const double mi = beta1 * m[i] + (1.0 - beta1) * g[i];
-    const double vi = beta2 * v[i] + (1.0 - beta2) * g[i] * g[i];
-    m[i] = mi;
-    v[i] = vi;
-    p[i] -= learning_rate * (mi * correction1) / (std::sqrt(vi * correction2) + epsilon);
-  }
+  const Eigen::Index active = (Eigen::Index)aligner_active_rows(a);
+  Eigen::Map<Eigen::ArrayXd> p(s.priorities, active);
+  Eigen::Map<Eigen::ArrayXd> m(s.adam_first_moment, active);
+  Eigen::Map<Eigen::ArrayXd> v(s.adam_second_moment, active);
+  const Eigen::Map<const Eigen::ArrayXd> g(a.gradient, active);
+  m = c.adam_beta1 * m + (1.0 - c.adam_beta1) * g;
+  v = c.adam_beta2 * v + ((1.0 - c.adam_beta2) * g) * g;
+  p -= learning_rate * (m * correction1) / ((v * correction2).sqrt() + c.adam_epsilon);
 }
+
+// aligner_compute_gradient then aligner_adam_update (the same operations on
+// the same values, so the same p, moments and gradient).
+void gradient_and_adam_update(Aligner& a, double learning_rate) {
+  aligner_compute_product(a);
+  const Eigen::Index active = (Eigen::Index)aligner_active_rows(a);
+  Eigen::Map<Eigen::ArrayXd>(a.gradient, active) =
+      2.0 * (Eigen::Map<const Eigen::ArrayXd>(a.product, active) -
+             Eigen::Map<const Eigen::ArrayXd>(a.state.linear_term, active));  // Eq. 4.3
+  adam_arrays(a, learning_rate);
+}
+
+}  // namespace
+
+void aligner_adam_update(Aligner& a, double learning_rate) { adam_arrays(a, learning_rate); }
 
 void aligner_project(Aligner& a) {
   AlignState& s = a.state;
@@ -548,14 +752,19 @@ void aligner_project(Aligner& a) {
   const double total = aligner_capacity_sum(a);
   if (a.config.projection == SimplexProjection::kSort) {
     simplex_project_sort(s.priorities, active, total, a.projection_scratch, s.priorities);
-  } else {
+  } else if (a.config.projection == SimplexProjection::kCondat) {
     simplex_project_condat(s.priorities, active, total, a.projection_scratch, s.priorities);
+  } else {
+    simplex_project_michelot(s.priorities, active, total, a.projection_scratch, s.priorities);
   }
   // The projection is sparsifying; the support list is what K_YY p and the
   // sampler iterate over.
   int64_t count = 0;
+  int32_t* __restrict support = s.support_rows;
+  const double* __restrict p = s.priorities;
   for (int64_t i = 0; i < active; ++i) {
-    if (s.priorities[i] > 0.0) s.support_rows[count++] = (int32_t)i;
+    support[count] = (int32_t)i;  // branch-free: kept when p_i > 0
+    count += p[i] > 0.0 ? 1 : 0;
   }
   s.support_size[0] = count;
 }
@@ -577,8 +786,8 @@ AlignStepStats aligner_step(Aligner& a) {
   stats.learning_rate = learning_rate;
   for (int32_t it = 0; it < a.config.iterations; ++it) {
     if (a.config.tolerance > 0.0) std::memcpy(a.previous, s.priorities, sizeof(double) * (size_t)active);
-    aligner_compute_gradient(a);            // Eq. 4.3
-    aligner_adam_update(a, learning_rate);  // Eq. 4.4, first line (with Adam in place of plain GD)
+    // Eq. 4.3, then Eq. 4.4's first line (with Adam in place of plain GD).
+    gradient_and_adam_update(a, learning_rate);
     aligner_project(a);                     // Eq. 4.4, second line
     ++stats.iterations_run;
     if (a.config.tolerance > 0.0) {
@@ -701,7 +910,8 @@ void aligner_recompute_linear_term(Aligner& a, int64_t* out) {
   for (int64_t i = 0; i < s.ring_size[0]; ++i) {
     const int64_t slot = ring_slot(a, i);
     bool truncated = false;
-    const int32_t nnz = aligner_kernel_row(a, s.ring_rows + slot * kTransitionWidth, columns, values, &truncated);
+    const int32_t nnz =
+        kernel_row_over(a, s.ring_rows + slot * kTransitionWidth, s.ring_ood_count[slot], columns, values, &truncated);
     for (int32_t e = 0; e < nnz; ++e) out[columns[e]] += quantise(s.ring_weights[slot] * (double)values[e], kLinearTermScale);
   }
 }

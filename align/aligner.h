@@ -11,8 +11,17 @@
 // Amortisation (§4.3.6): K_YY is built once (sparse, via a grid over the
 // start position (s0, s1)) and extended in place when an OOD row is added;
 // each rollout row computes its sparse row K(x, Y) once, stored in its ring
-// slot; b (and p_pi^T K_XX p_pi) are updated when a row enters or leaves the
+// ring; b (and p_pi^T K_XX p_pi) are updated when a row enters or leaves the
 // ring. K_YY p is computed from p's support only.
+//
+// Speed (docs/alignment.md, "Speed"): the product streams a compact copy of
+// the dataset block of K_YY (columns sorted, 16-bit offsets from a per-segment
+// base, values as 16-bit codes into a palette of the distinct kernel values,
+// lossless), so it reads 4 bytes per entry instead of 8. A ring row's kernel
+// row is not stored: it is recomputed over the rows Y held when it was pushed
+// (the OOD count is kept per slot), which gives back exactly the entries it
+// added. p_pi^T K_XX p_pi is updated through a grid over the ring rows, so a
+// push visits only the ring rows in the 3 x 3 cells around it.
 //
 // Exactness: b and p_pi^T K_XX p_pi are accumulated in fixed point (int64
 // units of 2^-40 and 2^-20) so that the incremental value is bit-for-bit the
@@ -34,7 +43,10 @@
 
 namespace maorl {
 
-enum class SimplexProjection : int32_t { kCondat = 0, kSort = 1 };
+// kMichelot is the default: same canonical threshold as kCondat (so the same
+// p unless two found thresholds straddle a value within rounding), about 8x
+// faster at M = 13k (docs/alignment.md).
+enum class SimplexProjection : int32_t { kCondat = 0, kSort = 1, kMichelot = 2 };
 
 struct AlignConfig {
   int64_t dataset_rows = 0;        // M
@@ -51,7 +63,8 @@ struct AlignConfig {
   double learning_rate_fixed = 0.0;       // > 0 replaces the §4.3.7 schedule
   bool learning_rate_count_saturates = false;  // N in the schedule stops at ring_capacity
   bool track_rollout_self_term = true;    // keep p_pi^T K_XX p_pi incrementally (for the MMD)
-  SimplexProjection projection = SimplexProjection::kCondat;
+  bool compact_product = true;            // K_YY p from the compact copy (false: the float CSR, same values)
+  SimplexProjection projection = SimplexProjection::kMichelot;
   double adam_beta1 = 0.9;
   double adam_beta2 = 0.999;
   double adam_epsilon = 1e-8;
@@ -61,7 +74,7 @@ struct AlignConfig {
 struct AlignSizes {
   int64_t y_capacity = 0;          // M + ood_capacity
   int64_t ring_capacity = 0;
-  int64_t ring_entry_capacity = 0; // ring_capacity * max_row_nnz
+  int64_t ring_entry_capacity = 0; // 0: ring kernel rows are recomputed, not stored (kept for the API)
   int64_t ood_capacity = 0;
   int64_t extension_capacity = 0;  // K_YY entries an OOD row can add: ood_capacity * (2 * max_row_nnz + 1)
   int64_t grid_cell_count = 0;
@@ -79,8 +92,10 @@ struct AlignSizes {
   X(float, ring_rows, cfg.ring_capacity * kTransitionWidth)                           \
   X(double, ring_weights, cfg.ring_capacity)                                          \
   X(int32_t, ring_row_nnz, cfg.ring_capacity)                                         \
-  X(int32_t, ring_entry_columns, cfg.ring_entry_capacity)                             \
-  X(float, ring_entry_values, cfg.ring_entry_capacity)                                \
+  X(int32_t, ring_ood_count, cfg.ring_capacity)   /* OOD rows in Y when the slot was pushed */ \
+  X(int32_t, ring_cell_head, cfg.grid_cell_count) /* oldest ring slot per grid cell, -1 none */ \
+  X(int32_t, ring_cell_tail, cfg.grid_cell_count) /* newest ring slot per grid cell */ \
+  X(int32_t, ring_cell_next, cfg.ring_capacity)   /* next newer slot in the same cell */ \
   X(int64_t, ring_head, 1)                                                            \
   X(int64_t, ring_size, 1)                                                            \
   X(int64_t, rollout_rows_seen, 1)                                                    \
@@ -122,6 +137,8 @@ struct AlignPlan {
   int32_t max_row_nnz = 0;           // resolved bound on entries per kernel row
   int32_t max_dataset_row_nnz = 0;   // largest row of the dataset block of K_YY
   int64_t dataset_nnz = 0;           // entries of the dataset block of K_YY
+  int64_t kyy_segment_count = 0;     // compact K_YY: runs of one row whose columns span < 2^16
+  int64_t kyy_palette_size = 0;      // distinct float values of the dataset block (0: too many, floats kept)
   int64_t state_bytes = 0;
   int64_t constant_bytes = 0;        // dataset copy, grid, K_YY dataset block
   int64_t workspace_bytes = 0;
@@ -154,6 +171,16 @@ struct Aligner {
   int64_t* kyy_row_start = nullptr;   // dataset block of K_YY, CSR (symmetric, so rows are columns)
   int32_t* kyy_columns = nullptr;
   float* kyy_values = nullptr;
+  // Compact copy of the same block, same entry order (ascending column within
+  // a row): row j is segments kyy_row_segment[j] .. kyy_row_segment[j+1]; a
+  // segment holds entries kyy_segment_start[s] .. kyy_segment_start[s+1] with
+  // column = kyy_segment_base[s] + (entry & 0xffff) and value
+  // kyy_palette[entry >> 16] when the palette is in use, else kyy_values[e].
+  int32_t* kyy_row_segment = nullptr;
+  int64_t* kyy_segment_start = nullptr;
+  int32_t* kyy_segment_base = nullptr;
+  uint32_t* kyy_packed = nullptr;     // offset | code << 16
+  double* kyy_palette = nullptr;      // (double) of each distinct float value
   // Workspace, rewritten before every read.
   double* product = nullptr;          // K_YY p
   double* gradient = nullptr;

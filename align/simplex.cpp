@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <functional>
+#include <limits>
 
 #include "core/status.h"
 
@@ -38,7 +39,85 @@ void apply_threshold(const double* y, int64_t n, double tau, double* out) {
   for (int64_t i = 0; i < n; ++i) out[i] = std::max(y[i] - tau, 0.0);
 }
 
+// Sum and count of the values above t, in four interleaved partial sums the
+// compiler can keep in one vector register (Michelot's passes; the canonical
+// threshold is summed in index order afterwards).
+struct SumCount {
+  double sum;
+  int64_t count;
+};
+
+SumCount sum_above(const double* __restrict y, int64_t n, double t) {
+  double partial[4] = {0.0, 0.0, 0.0, 0.0};
+  int64_t counts[4] = {0, 0, 0, 0};
+  int64_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    for (int k = 0; k < 4; ++k) {
+      const bool above = y[i + k] > t;
+      partial[k] += above ? y[i + k] : 0.0;
+      counts[k] += above ? 1 : 0;
+    }
+  }
+  for (; i < n; ++i) {
+    if (y[i] > t) {
+      partial[0] += y[i];
+      ++counts[0];
+    }
+  }
+  return SumCount{(partial[0] + partial[1]) + (partial[2] + partial[3]), counts[0] + counts[1] + counts[2] + counts[3]};
+}
+
+// Copies the values above t, in order (branch-free), returns how many.
+int64_t keep_above(const double* y, int64_t n, double t, double* out) {  // out may be y (kept <= i)
+  int64_t kept = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    out[kept] = y[i];
+    kept += y[i] > t ? 1 : 0;
+  }
+  return kept;
+}
+
 }  // namespace
+
+double simplex_project_michelot(const double* y, int64_t n, double total, double* scratch, double* out) {
+  MAORL_ASSERT(n > 0 && total > 0.0);
+  // Michelot (1986): t_0 = (sum y - C) / n is a lower bound of the threshold
+  // (sum max(y_i - t, 0) >= sum (y_i - t)); t_{k+1} = (sum_{y_i > t_k} y_i - C)
+  // / |{y_i > t_k}| rises to it while the set shrinks, and the set stops
+  // changing after a few passes. Each pass keeps the survivors (in index
+  // order) in scratch, so later passes are shorter.
+  constexpr int kPassesMax = 64;
+  const SumCount first = sum_above(y, n, -std::numeric_limits<double>::infinity());
+  double t = (first.sum - total) / (double)first.count;
+  int64_t count = first.count;
+  double* survivors = scratch;
+  int64_t survivor_count = keep_above(y, n, t, survivors);
+  bool converged = false;
+  for (int pass = 0; pass < kPassesMax; ++pass) {
+    const SumCount above = sum_above(survivors, survivor_count, t);
+    if (above.count == 0 || above.count >= count) {
+      converged = above.count > 0;
+      break;
+    }
+    count = above.count;
+    t = (above.sum - total) / (double)count;
+    survivor_count = keep_above(survivors, survivor_count, t, survivors);
+  }
+  if (!converged) return simplex_project_condat(y, n, total, scratch, out);
+  // The canonical threshold over {y_i > t}: the survivors hold that set in
+  // index order, so this is canonical_threshold's sum term for term.
+  double sum = 0.0;
+  int64_t kept = 0;
+  for (int64_t k = 0; k < survivor_count; ++k) {
+    if (survivors[k] > t) {
+      sum += survivors[k];
+      ++kept;
+    }
+  }
+  const double tau = kept > 0 ? (sum - total) / (double)kept : canonical_threshold(y, n, total, t);
+  apply_threshold(y, n, tau, out);
+  return tau;
+}
 
 double simplex_project_sort(const double* y, int64_t n, double total, double* scratch, double* out) {
   MAORL_ASSERT(n > 0 && total > 0.0);

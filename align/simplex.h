@@ -1,18 +1,19 @@
 // Euclidean projection onto the scaled simplex {p >= 0, 1^T p = C} (Eq. 4.5).
 //
-// Two algorithms that must agree (a test holds them to 1e-12 relative):
+// Three algorithms that must agree (a test holds them to 1e-12 relative):
 //   - simplex_project_sort: Algorithm 1 (Held et al. 1974; Duchi et al. 2008),
 //     sort descending and take the largest prefix whose threshold keeps it
 //     positive. O(M log M).
 //   - simplex_project_condat: Condat (2016), "Fast projection onto the simplex
 //     and the l1 ball", Algorithm 2: one online pass that keeps a candidate
-//     set, a pass over the discarded elements, then pruning. Observed O(M);
-//     this is the fast one the aligner uses (the report's §4.3.2 cites the
-//     heap method of van den Berg and Friedlander with O(M + K log M); Condat's
+//     set, a pass over the discarded elements, then pruning. Observed O(M)
+//     (the report's §4.3.2 cites the heap method of van den Berg and Friedlander with O(M + K log M); Condat's
 //     method serves the same purpose with a smaller constant).
+//   - simplex_project_michelot: below; the aligner's default, being several
+//     times faster than Condat's branchy pass at M = 13k (docs/alignment.md).
 //
-// Both end with the same canonical threshold: tau = (sum of y_i > tau_found
-// minus C) / count, summed in index order, so the two results differ only
+// All end with the same canonical threshold: tau = (sum of y_i > tau_found
+// minus C) / count, summed in index order, so two results differ only
 // when the found thresholds straddle an input value to within rounding.
 // Neither allocates; the caller provides the scratch (from an arena).
 #pragma once
@@ -29,5 +30,12 @@ inline int64_t simplex_condat_scratch_count(int64_t n) { return 2 * n; }
 // (out may alias y). Returns the threshold tau: out_i = max(y_i - tau, 0).
 double simplex_project_sort(const double* y, int64_t n, double total, double* scratch, double* out);
 double simplex_project_condat(const double* y, int64_t n, double total, double* scratch, double* out);
+// Michelot (1986), "A finite algorithm for finding the projection of a point
+// onto the canonical simplex of R^n": threshold passes from a lower bound,
+// each a branch-free (vectorisable) sum, with the survivors compacted. Few
+// passes in practice; after 64 it falls back to Condat. Same canonical
+// threshold, so it agrees with the other two. Scratch: n doubles (fits in
+// the Condat scratch, which the aligner allocates).
+double simplex_project_michelot(const double* y, int64_t n, double total, double* scratch, double* out);
 
 }  // namespace maorl

@@ -67,7 +67,10 @@ struct SngpSettings {
 
 struct AlignSettings {
   char rollout_mdp[kNameCapacity] = "learned";  // learned | true
-  double lengthscale = 1.0;
+  // 0.5: neighbouring lattice transitions get k = exp(-2) = 0.14, close to
+  // the hard-alignment limit of §4.3.4, and each kernel row keeps about 20
+  // entries, so one align step costs under 1 ms on v0 (docs/alignment.md).
+  double lengthscale = 0.5;
   double truncation = 1e-3;
   int32_t iterations = 3;
   double tolerance = 0.0;

@@ -9,6 +9,7 @@
 
 #include "align/aligner.h"
 #include "align/dense_reference.h"
+#include "align/simplex.h"
 #include "align/unconstrained.h"
 #include "alloc/heap_counter/heap_counter.h"
 #include "core/rng.h"
@@ -475,6 +476,177 @@ TEST(Aligner, TruncationBarelyChangesPriorities) {
       EXPECT_LT(tv, 0.02);
     }
   }
+}
+
+}  // namespace
+}  // namespace maorl
+
+namespace maorl {
+namespace {
+
+// K_YY p from the compact copy (16-bit offsets, palette codes) must be the
+// float CSR product bit for bit: same values, same order of terms.
+void expect_compact_product_equals_csr(Aligner& a, Rng& rng) {
+  const int64_t n = aligner_active_rows(a);
+  int64_t count = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const bool in_support = rng.uniform_double() < 0.4;
+    a.state.priorities[i] = in_support ? 0.1 + rng.uniform_double() : 0.0;
+    if (in_support) a.state.support_rows[count++] = (int32_t)i;
+  }
+  a.state.support_size[0] = count;
+  a.config.compact_product = false;
+  aligner_compute_product(a);
+  std::vector<double> csr(a.product, a.product + n);
+  a.config.compact_product = true;
+  aligner_compute_product(a);
+  for (int64_t i = 0; i < n; ++i) ASSERT_EQ(a.product[i], csr[(size_t)i]) << "row " << i;
+}
+
+TEST(AlignerSpeed, CompactProductEqualsFloatCsr) {
+  AlignConfig config;
+  config.ood_capacity = 4;
+  auto lattice = make(config, align_test::gridworld_rows(2, 4));
+  Aligner& a = lattice->aligner;
+  // Lattice rows have integer squared distances: a handful of kernel values.
+  EXPECT_GT(a.plan.kyy_palette_size, 0);
+  EXPECT_LE(a.plan.kyy_palette_size, 14);
+  EXPECT_EQ(a.plan.kyy_segment_count, a.dataset_count);
+  bool inserted = false;
+  const float ood[kTransitionWidth] = {1.5f, 0.5f, 0.0f, 2.0f, 2.5f, 0.5f, 0.0f};
+  ASSERT_TRUE(aligner_add_ood(a, ood, &inserted).is_ok());
+  ASSERT_TRUE(inserted);
+  Rng rng = Rng::from_seed(31);
+  expect_compact_product_equals_csr(a, rng);
+  // Off-lattice rows: every value distinct, so no palette (floats are read).
+  std::vector<float> rows = align_test::gridworld_rows(2, 3);
+  for (size_t i = 0; i < rows.size(); ++i) rows[i] += (float)(0.01 * rng.normal());
+  auto jittered = make(config, rows);
+  EXPECT_EQ(jittered->plan.kyy_palette_size, 0);
+  expect_compact_product_equals_csr(jittered->aligner, rng);
+}
+
+// A row whose columns span 2^16 or more is split into segments, each with
+// its own base: rows k and k + 65536 are identical (k < 100), so those rows
+// hold columns {k, k + 65536} and need two segments.
+TEST(AlignerSpeed, WideRowsAreSplitIntoSegments) {
+  constexpr int64_t kPeriod = 65536;
+  constexpr int64_t kDuplicates = 100;
+  std::vector<float> rows;
+  for (int64_t k = 0; k < kPeriod + kDuplicates; ++k) {
+    const int64_t j = k % kPeriod;
+    const float row[kTransitionWidth] = {(float)(j % 256) * 10.0f, (float)(j / 256) * 10.0f, 0, 0, 0, 0, 0};
+    rows.insert(rows.end(), row, row + kTransitionWidth);
+  }
+  AlignConfig config;
+  config.ring_capacity = 8;
+  auto f = make(config, rows);
+  EXPECT_EQ(f->plan.dataset_nnz, kPeriod + 3 * kDuplicates);
+  EXPECT_EQ(f->plan.kyy_segment_count, kPeriod + 3 * kDuplicates);
+  Rng rng = Rng::from_seed(32);
+  expect_compact_product_equals_csr(f->aligner, rng);
+  for (int64_t k = 0; k < kDuplicates; ++k) EXPECT_EQ(f->aligner.product[k], f->aligner.product[k + kPeriod]);
+}
+
+// The vectorised Adam update equals the scalar formula of Eq. 4.4 bit for bit.
+TEST(AlignerSpeed, AdamUpdateEqualsScalarFormula) {
+  AlignConfig config;
+  auto f = make(config, small_rows());
+  Aligner& a = f->aligner;
+  const int64_t n = aligner_active_rows(a);
+  Rng rng = Rng::from_seed(33);
+  for (int round = 0; round < 3; ++round) {
+    for (int64_t i = 0; i < n; ++i) a.gradient[i] = rng.normal() * (i % 3 == 0 ? 1e-6 : 1.0);
+    std::vector<double> p(a.state.priorities, a.state.priorities + n);
+    std::vector<double> m(a.state.adam_first_moment, a.state.adam_first_moment + n);
+    std::vector<double> v(a.state.adam_second_moment, a.state.adam_second_moment + n);
+    const double c1 = 1.0 / (1.0 - a.state.adam_beta_powers[0] * config.adam_beta1);
+    const double c2 = 1.0 / (1.0 - a.state.adam_beta_powers[1] * config.adam_beta2);
+    const double lr = 0.01;
+    aligner_adam_update(a, lr);
+    for (int64_t i = 0; i < n; ++i) {
+      const double g = a.gradient[i];
+      const double mi = config.adam_beta1 * m[(size_t)i] + (1.0 - config.adam_beta1) * g;
+      const double vi = config.adam_beta2 * v[(size_t)i] + (1.0 - config.adam_beta2) * g * g;
+      const double pi = p[(size_t)i] - lr * (mi * c1) / (std::sqrt(vi * c2) + config.adam_epsilon);
+      ASSERT_EQ(a.state.adam_first_moment[i], mi);
+      ASSERT_EQ(a.state.adam_second_moment[i], vi);
+      ASSERT_EQ(a.state.priorities[i], pi) << "round " << round << " row " << i;
+    }
+  }
+}
+
+// Michelot's projection against Condat's and the sort (1e-12 of C), feasible,
+// on random and adversarial inputs.
+TEST(AlignerSpeed, MichelotProjectionAgreesWithCondatAndSort) {
+  Rng rng = Rng::from_seed(34);
+  auto check = [](const std::vector<double>& y, double total) {
+    const int64_t n = (int64_t)y.size();
+    std::vector<double> scratch((size_t)simplex_condat_scratch_count(n));
+    std::vector<double> sort((size_t)n), condat((size_t)n), michelot((size_t)n);
+    simplex_project_sort(y.data(), n, total, scratch.data(), sort.data());
+    simplex_project_condat(y.data(), n, total, scratch.data(), condat.data());
+    simplex_project_michelot(y.data(), n, total, scratch.data(), michelot.data());
+    double sum = 0.0;
+    for (int64_t i = 0; i < n; ++i) {
+      ASSERT_GE(michelot[(size_t)i], 0.0);
+      sum += michelot[(size_t)i];
+      ASSERT_LE(std::fabs(michelot[(size_t)i] - sort[(size_t)i]), 1e-12 * total) << "element " << i << " of " << n;
+      ASSERT_LE(std::fabs(michelot[(size_t)i] - condat[(size_t)i]), 1e-12 * total) << "element " << i << " of " << n;
+    }
+    ASSERT_NEAR(sum, total, 1e-11 * std::max(1.0, total));
+  };
+  for (int trial = 0; trial < 300; ++trial) {
+    const int64_t n = 1 + (int64_t)rng.uniform_u64(3000);
+    const double scale = std::pow(10.0, -3.0 + 6.0 * rng.uniform_double());
+    std::vector<double> y((size_t)n);
+    for (double& v : y) v = scale * rng.normal();
+    check(y, scale * (0.5 + (double)n * rng.uniform_double()));
+  }
+  check(std::vector<double>(50, 2.0), 7.0);                // all tied
+  check(std::vector<double>(20, -5.0), 3.0);               // all negative
+  check({0.25, 0.25, 0.5}, 1.0);                           // already feasible
+  check({3.0}, 1.0);                                       // one element
+  check({1.0, 2.0, 3.0}, 1e-6);                            // tiny C
+  check({1e6, -1e6, 3.0, 2.0}, 1e12);                      // huge C
+  std::vector<double> levels(5000);
+  for (size_t i = 0; i < levels.size(); ++i) levels[i] = (double)(i % 7);
+  check(levels, 1234.0);
+}
+
+// A ring row pushed before an OOD row was added is evicted with exactly the
+// entries it added (its kernel row is recomputed over the Y it saw), so b
+// stays the from-scratch sum over the ring through OOD inserts and evictions.
+TEST(AlignerSpeed, EvictionAcrossOodInsertsIsExact) {
+  AlignConfig config;
+  config.ring_capacity = 50;
+  config.ood_capacity = 16;
+  config.reward_boost = 2.0;
+  auto f = make(config, align_test::gridworld_rows(2, 3));
+  Aligner& a = f->aligner;
+  Rng rng = Rng::from_seed(35);
+  float row[kTransitionWidth];
+  std::vector<int64_t> scratch((size_t)a.plan.sizes.y_capacity);
+  for (int i = 0; i < 400; ++i) {
+    rollout_row(f->rows, rng, i % 2 == 0, row);
+    aligner_push_rollout(a, row, i % 7 == 0 ? 2.0 : 1.0);
+    if (i % 25 == 0) {
+      row[4] += 0.4f;
+      bool inserted = false;
+      ASSERT_TRUE(aligner_add_ood(a, row, &inserted).is_ok());
+    }
+    aligner_recompute_linear_term(a, scratch.data());
+    for (int64_t y = 0; y < aligner_active_rows(a); ++y) {
+      ASSERT_EQ(a.state.linear_term_fixed[y], scratch[(size_t)y]) << "push " << i << " row " << y;
+    }
+    if (i % 50 == 49) {
+      ASSERT_EQ(a.state.rollout_self_term_fixed[0], aligner_recompute_self_term(a)) << "push " << i;
+    }
+  }
+  EXPECT_EQ(a.state.ood_count[0], 16);
+  int64_t ood_sum = 0;
+  for (int64_t o = 0; o < a.state.ood_count[0]; ++o) ood_sum += a.state.linear_term_fixed[a.dataset_count + o] != 0;
+  EXPECT_GT(ood_sum, 0);  // later rollout rows do see the OOD columns
 }
 
 }  // namespace

@@ -5,6 +5,11 @@
 // N = 10,000 ring rows from a rollout that follows a fixed per-state action
 // sequence 80% of the time and a random one otherwise (a policy concentrates
 // its visits). 300 warm-up steps put p in its sparse steady state.
+//
+// Environment knobs (defaults in brackets): ALIGN_BENCH_RANDOM [0.2] the
+// random-action fraction, ALIGN_BENCH_WARMUP [300] warm-up steps,
+// ALIGN_BENCH_LENGTHSCALE [1], ALIGN_BENCH_TRUNCATION [1e-3], and
+// ALIGN_BENCH_ITERATIONS [3] PGD iterations per step.
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
@@ -62,6 +67,9 @@ SparseSetup* sparse_setup(int half) {
   s->rollout.rows = align_test::gridworld_rows(2, half);
   s->config.dataset_rows = (int64_t)s->rollout.rows.size() / kTransitionWidth;
   s->config.ring_capacity = 10000;
+  if (std::getenv("ALIGN_BENCH_LENGTHSCALE")) s->config.lengthscale = std::atof(std::getenv("ALIGN_BENCH_LENGTHSCALE"));
+  if (std::getenv("ALIGN_BENCH_TRUNCATION")) s->config.truncation = std::atof(std::getenv("ALIGN_BENCH_TRUNCATION"));
+  if (std::getenv("ALIGN_BENCH_ITERATIONS")) s->config.iterations = std::atoi(std::getenv("ALIGN_BENCH_ITERATIONS"));
   Status status = aligner_plan(s->config, s->rollout.rows.data(), &s->plan);
   MAORL_ASSERT(status.is_ok());
   status = s->arena.init("bench-align", s->plan.total_bytes + 4096);
@@ -80,10 +88,14 @@ SparseSetup* sparse_setup(int half) {
     }
   }
   std::fprintf(stderr,
-               "sparse M=%lld: K_YY nnz %lld (max row %d, bound %d), arena %.1f MB (state %.1f, constant %.1f, "
+               "sparse M=%lld (l %g, tau %g): K_YY nnz %lld (mean row %.1f, max row %d, bound %d, palette %lld, "
+               "segments %lld), arena %.1f MB (state %.1f, constant %.1f, "
                "workspace %.1f), support %lld, truncated rows %lld\n",
-               (long long)s->config.dataset_rows, (long long)s->plan.dataset_nnz, s->plan.max_dataset_row_nnz,
-               s->plan.max_row_nnz, s->plan.total_bytes / 1e6, s->plan.state_bytes / 1e6, s->plan.constant_bytes / 1e6,
+               (long long)s->config.dataset_rows, s->config.lengthscale, s->config.truncation,
+               (long long)s->plan.dataset_nnz, (double)s->plan.dataset_nnz / (double)s->config.dataset_rows,
+               s->plan.max_dataset_row_nnz,
+               s->plan.max_row_nnz, (long long)s->plan.kyy_palette_size, (long long)s->plan.kyy_segment_count,
+               s->plan.total_bytes / 1e6, s->plan.state_bytes / 1e6, s->plan.constant_bytes / 1e6,
                s->plan.workspace_bytes / 1e6, (long long)s->aligner.state.support_size[0],
                (long long)s->aligner.state.rows_truncated[0]);
   cache[half] = s;
@@ -105,6 +117,20 @@ void BM_SparsePushAndStep(benchmark::State& state) {
   set_counters(state, *s);
 }
 BENCHMARK(BM_SparsePushAndStep)->Arg(5)->Arg(9)->Unit(benchmark::kMicrosecond);
+
+// The same, with K_YY p from the float CSR instead of the compact copy (the
+// storage of the first version), in the same process on the same state.
+void BM_SparsePushAndStepFloatCsr(benchmark::State& state) {
+  SparseSetup* s = sparse_setup((int)state.range(0));
+  s->aligner.config.compact_product = false;
+  for (auto _ : state) {
+    aligner_push_rollout(s->aligner, s->rollout.next(), 1.0);
+    benchmark::DoNotOptimize(aligner_step(s->aligner));
+  }
+  s->aligner.config.compact_product = true;
+  set_counters(state, *s);
+}
+BENCHMARK(BM_SparsePushAndStepFloatCsr)->Arg(9)->Unit(benchmark::kMicrosecond);
 
 void BM_SparseStep(benchmark::State& state) {
   SparseSetup* s = sparse_setup((int)state.range(0));
@@ -143,6 +169,14 @@ void BM_PhaseGradient(benchmark::State& state) {
 }
 BENCHMARK(BM_PhaseGradient)->Unit(benchmark::kMicrosecond);
 
+void BM_PhaseGradientFloatCsr(benchmark::State& state) {
+  SparseSetup* s = sparse_setup(9);
+  s->aligner.config.compact_product = false;
+  for (auto _ : state) aligner_compute_gradient(s->aligner);
+  s->aligner.config.compact_product = true;
+}
+BENCHMARK(BM_PhaseGradientFloatCsr)->Unit(benchmark::kMicrosecond);
+
 void BM_PhaseAdam(benchmark::State& state) {
   SparseSetup* s = sparse_setup(9);
   // A copy, so the timed updates do not disturb the shared state.
@@ -170,6 +204,15 @@ void BM_PhaseProjectSort(benchmark::State& state) {
 }
 BENCHMARK(BM_PhaseProjectSort)->Unit(benchmark::kMicrosecond);
 
+void BM_PhaseProjectMichelot(benchmark::State& state) {
+  SparseSetup* s = sparse_setup(9);
+  const int64_t m = s->config.dataset_rows;
+  std::vector<double> y(s->aligner.state.priorities, s->aligner.state.priorities + m), out((size_t)m), scratch(2 * (size_t)m);
+  for (int64_t i = 0; i < m; ++i) y[(size_t)i] += 0.01 * (double)(i % 7) - 0.03;
+  for (auto _ : state) benchmark::DoNotOptimize(simplex_project_michelot(y.data(), m, (double)m, scratch.data(), out.data()));
+}
+BENCHMARK(BM_PhaseProjectMichelot)->Unit(benchmark::kMicrosecond);
+
 void BM_PhaseSamplingTable(benchmark::State& state) {
   SparseSetup* s = sparse_setup(9);
   for (auto _ : state) aligner_build_sampling_table(s->aligner);
@@ -196,6 +239,9 @@ void BM_DensePushAndStep(benchmark::State& state) {
   AlignConfig config;
   config.dataset_rows = (int64_t)rollout.rows.size() / kTransitionWidth;
   config.ring_capacity = 10000;
+  if (std::getenv("ALIGN_BENCH_LENGTHSCALE")) config.lengthscale = std::atof(std::getenv("ALIGN_BENCH_LENGTHSCALE"));
+  if (std::getenv("ALIGN_BENCH_TRUNCATION")) config.truncation = std::atof(std::getenv("ALIGN_BENCH_TRUNCATION"));
+  if (std::getenv("ALIGN_BENCH_ITERATIONS")) config.iterations = std::atoi(std::getenv("ALIGN_BENCH_ITERATIONS"));
   auto dense = std::make_unique<DenseAligner<float>>();
   dense->init(config, rollout.rows.data());
   for (int i = 0; i < 10000; ++i) dense->push(rollout.next(), 1.0);
