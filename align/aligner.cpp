@@ -12,6 +12,9 @@
 #include "align/simplex.h"
 
 namespace maorl {
+
+#define MAORL_ALIGN_PHASE(aligner, phase, begin) \
+  if ((aligner).phase_hook != nullptr) (aligner).phase_hook->mark((aligner).phase_hook->context, AlignPhase::phase, begin)
 namespace {
 
 // Fixed-point scales of the exact accumulators (see aligner.h).
@@ -575,26 +578,38 @@ void aligner_push_rollout(Aligner& a, const float row[kTransitionWidth], double 
     // recomputed over the Y it saw.
     const int64_t old = s.ring_head[0];
     const float* old_row = s.ring_rows + old * kTransitionWidth;
+    MAORL_ALIGN_PHASE(a, kEvictRow, true);
     const int32_t old_nnz = kernel_row_over(a, old_row, s.ring_ood_count[old], columns, values, &truncated);
     MAORL_ASSERT(old_nnz == s.ring_row_nnz[old]);
     aligner_linear_term_update(a, columns, values, old_nnz, s.ring_weights[old], -1);
+    MAORL_ALIGN_PHASE(a, kEvictRow, false);
     if (a.config.track_rollout_self_term) {
+      MAORL_ALIGN_PHASE(a, kSelfTerm, true);
       s.rollout_self_term_fixed[0] -= aligner_self_term_delta(a, old_row, s.ring_weights[old], old);
+      MAORL_ALIGN_PHASE(a, kSelfTerm, false);
     }
     ring_cell_remove_oldest(a, old);
     s.ring_head[0] = (old + 1) % capacity;
     --s.ring_size[0];
   }
-  if (a.config.track_rollout_self_term) s.rollout_self_term_fixed[0] += aligner_self_term_delta(a, row, weight, -1);
+  if (a.config.track_rollout_self_term) {
+    MAORL_ALIGN_PHASE(a, kSelfTerm, true);
+    s.rollout_self_term_fixed[0] += aligner_self_term_delta(a, row, weight, -1);
+    MAORL_ALIGN_PHASE(a, kSelfTerm, false);
+  }
   const int64_t slot = ring_slot(a, s.ring_size[0]);
   std::memcpy(s.ring_rows + slot * kTransitionWidth, row, sizeof(float) * kTransitionWidth);
   s.ring_weights[slot] = weight;
   s.ring_ood_count[slot] = (int32_t)s.ood_count[0];
   ring_cell_append(a, slot);
+  MAORL_ALIGN_PHASE(a, kNewKernelRow, true);
   const int32_t nnz = kernel_row_over(a, row, s.ood_count[0], columns, values, &truncated);
+  MAORL_ALIGN_PHASE(a, kNewKernelRow, false);
   s.ring_row_nnz[slot] = nnz;
   if (truncated) ++s.rows_truncated[0];
+  MAORL_ALIGN_PHASE(a, kLinearTerm, true);
   aligner_linear_term_update(a, columns, values, nnz, weight, +1);
+  MAORL_ALIGN_PHASE(a, kLinearTerm, false);
   ++s.ring_size[0];
   ++s.rollout_rows_seen[0];
 }
@@ -787,8 +802,12 @@ AlignStepStats aligner_step(Aligner& a) {
   for (int32_t it = 0; it < a.config.iterations; ++it) {
     if (a.config.tolerance > 0.0) std::memcpy(a.previous, s.priorities, sizeof(double) * (size_t)active);
     // Eq. 4.3, then Eq. 4.4's first line (with Adam in place of plain GD).
+    MAORL_ALIGN_PHASE(a, kGradientAdam, true);
     gradient_and_adam_update(a, learning_rate);
+    MAORL_ALIGN_PHASE(a, kGradientAdam, false);
+    MAORL_ALIGN_PHASE(a, kProjection, true);
     aligner_project(a);                     // Eq. 4.4, second line
+    MAORL_ALIGN_PHASE(a, kProjection, false);
     ++stats.iterations_run;
     if (a.config.tolerance > 0.0) {
       double change_sq = 0.0;
@@ -802,7 +821,9 @@ AlignStepStats aligner_step(Aligner& a) {
       if (stats.relative_change < a.config.tolerance) break;
     }
   }
+  MAORL_ALIGN_PHASE(a, kSamplingTable, true);
   aligner_build_sampling_table(a);
+  MAORL_ALIGN_PHASE(a, kSamplingTable, false);
   ++s.align_steps[0];
   s.iterations_total[0] += stats.iterations_run;
   stats.support_size = s.support_size[0];

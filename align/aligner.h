@@ -158,7 +158,27 @@ struct KernelEntry {
   float value;
 };
 
+// Profiling hook (maorl profile): called at the start and end of each phase
+// when set. It is not state and never reads into it; the engine runs
+// identically with or without it.
+enum class AlignPhase : int32_t {
+  kEvictRow = 0,      // kernel row of the row leaving X, subtracted from b
+  kNewKernelRow = 1,  // K(x, Y) of the arriving row, computed once
+  kLinearTerm = 2,    // b += w K(x, Y)^T (incremental linear term, §4.3.6)
+  kSelfTerm = 3,      // p_pi^T K_XX p_pi bookkeeping (for the MMD)
+  kGradientAdam = 4,  // Eq. 4.3 gradient over p's support and the Adam update (one fused pass)
+  kProjection = 5,    // Eq. 4.4 projection onto the simplex
+  kSamplingTable = 6, // prefix sums over the support for Categorical(p)
+  kSampling = 7,      // the minibatch draws (called by the agent)
+  kCount = 8,
+};
+struct AlignPhaseHook {
+  void (*mark)(void* context, AlignPhase phase, bool begin) = nullptr;
+  void* context = nullptr;
+};
+
 struct Aligner {
+  AlignPhaseHook* phase_hook = nullptr;  // profiling only
   AlignConfig config;
   AlignPlan plan;
   RbfKernel kernel;

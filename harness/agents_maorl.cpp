@@ -301,6 +301,7 @@ bool maorl_sample_minibatch(Engine& e) {
     if (a.state.ring_size[0] > 0) aligner_step(a);
     const double mix = e.config.align.uniform_mix;
     const int64_t rows = aligner_active_rows(a);
+    if (a.phase_hook != nullptr) a.phase_hook->mark(a.phase_hook->context, AlignPhase::kSampling, true);
     for (int32_t i = 0; i < batch; ++i) {
       int64_t index = 0;
       if (mix > 0.0 && rng.uniform_double() < mix) {
@@ -314,6 +315,7 @@ bool maorl_sample_minibatch(Engine& e) {
         copy_ood_row(e, aligner_y_row(a, index), e.batch, i, index);
       }
     }
+    if (a.phase_hook != nullptr) a.phase_hook->mark(a.phase_hook->context, AlignPhase::kSampling, false);
     sampled = true;
   } else if (x.has_nsa) {
     const Nsa& n = x.nsa;
@@ -333,6 +335,11 @@ bool maorl_sample_minibatch(Engine& e) {
   }
   std::memcpy(e.run.rng_minibatch, rng.s, sizeof(rng.s));
   return sampled;
+}
+
+Aligner* maorl_aligner(Engine& e) {
+  if (e.extras.maorl == nullptr || !e.extras.maorl->has_aligner) return nullptr;
+  return &e.extras.maorl->aligner;
 }
 
 void maorl_sampling_mass(const Engine& e, double* mass) {

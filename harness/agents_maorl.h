@@ -26,5 +26,8 @@ RolloutStep maorl_true_step_as_halt(Engine& e, RolloutStep step);
 void maorl_extras_destroy(MaorlExtras* extras);
 Status maorl_check_finite(const Engine& e);
 void maorl_sampling_mass(const Engine& e, double* mass);
+// The gradient aligner of a gradalign engine, or nullptr (maorl profile).
+struct Aligner;
+Aligner* maorl_aligner(Engine& e);
 
 }  // namespace maorl

@@ -3,7 +3,11 @@
 
 #include "harness/cmd_align.h"
 #include "harness/cmd_env.h"
+#include "harness/cmd_figures.h"
+#include "harness/cmd_model.h"
+#include "harness/cmd_profile.h"
 #include "harness/cmd_run.h"
+#include "harness/cmd_sweep.h"
 
 namespace maorl {
 
@@ -20,7 +24,11 @@ inline constexpr Command kCommands[] = {
     {"config", cmd_config},
     {"env", cmd_env},
     {"dataset", cmd_dataset},
+    {"model", cmd_model},
+    {"sweep", cmd_sweep},
     {"align", cmd_align},
+    {"figures", cmd_figures},
+    {"profile", cmd_profile},
 };
 
 }  // namespace maorl

@@ -4,6 +4,9 @@
 #include <cstdio>
 #include <cstring>
 
+#include <algorithm>
+
+#include "core/hash.h"
 #include "core/snapshot.h"
 
 namespace maorl {
@@ -26,6 +29,10 @@ SngpConfig dynamics_config_from(const RunConfig& config) {
   c.batch_size = config.sngp.batch_size;
   c.epochs = config.sngp.epochs;
   c.ridge = config.sngp.ridge;
+  c.input_scale = (float)config.sngp.input_scale;
+  c.refit_beta = config.sngp.refit_beta;
+  c.variance_normaliser_quantile = config.sngp.variance_quantile;
+  c.normalise_input_layer = config.sngp.normalise_input_layer;
   return c;
 }
 
@@ -154,18 +161,28 @@ ModelStep learned_model_step(LearnedModel& m, const float state[3], int32_t acti
   return out;
 }
 
+// What a model file must agree on with the run that loads it: everything
+// that shapes the network or how it is queried (input_scale is applied at
+// prediction time), but not the seed it was trained with.
+static int model_identity_text(const RunConfig& config, bool reward_model, char* text, size_t capacity) {
+  return std::snprintf(text, capacity,
+                       "env = \"%s\"\nhidden = %d\nfeatures = %d\nepochs = %d\nlr = %.17g\nbatch_size = %d\n"
+                       "ridge = %.17g\nreward_model = %s\ninput_scale = %.17g\nrefit_beta = %s\n"
+                       "variance_quantile = %.17g\nnormalise_input_layer = %s\nexclude_lava_neighbours = %s\n",
+                       config.run.env, config.sngp.hidden, config.sngp.features, config.sngp.epochs, config.sngp.lr,
+                       config.sngp.batch_size, config.sngp.ridge, reward_model ? "true" : "false",
+                       config.sngp.input_scale, config.sngp.refit_beta ? "true" : "false", config.sngp.variance_quantile,
+                       config.sngp.normalise_input_layer ? "true" : "false",
+                       config.dataset.exclude_lava_neighbours ? "true" : "false");
+}
+
 Status learned_model_save(const LearnedModel& m, const RunConfig& config, const char* path) {
   char text[1 << 14];
-  const int len = std::snprintf(text, sizeof(text),
-                                "env = \"%s\"\nseed = %lld\nhidden = %d\nfeatures = %d\nepochs = %d\nlr = %.17g\n"
-                                "batch_size = %d\nridge = %.17g\nreward_model = %s\n",
-                                config.run.env, (long long)config.run.seed, config.sngp.hidden, config.sngp.features,
-                                config.sngp.epochs, config.sngp.lr, config.sngp.batch_size, config.sngp.ridge,
-                                m.has_reward_model ? "true" : "false");
-  Hasher identity;
-  identity.update(text, (size_t)len);
+  int len = model_identity_text(config, m.has_reward_model, text, sizeof(text));
+  const uint64_t identity = hash_bytes(text, (size_t)len);
+  len += std::snprintf(text + len, sizeof(text) - (size_t)len, "trained_with_seed = %lld\n", (long long)config.run.seed);
   SnapshotWriter writer;
-  MAORL_TRY(writer.open(path, m.has_reward_model ? 3u : 2u, identity.digest(), 0, 0));
+  MAORL_TRY(writer.open(path, m.has_reward_model ? 3u : 2u, identity, 0, 0));
   MAORL_TRY(writer.begin_section("model_config", (uint64_t)len));
   MAORL_TRY(writer.write(text, (uint64_t)len));
   MAORL_TRY(writer.end_section());
@@ -174,11 +191,17 @@ Status learned_model_save(const LearnedModel& m, const RunConfig& config, const 
   return writer.commit();
 }
 
-Status learned_model_load(LearnedModel& m, const RunConfig&, const char* path) {
+Status learned_model_load(LearnedModel& m, const RunConfig& config, const char* path) {
   SnapshotReader reader;
   MAORL_TRY(reader.open(path).with_context("loading model"));
   const SnapshotSectionView* view = nullptr;
   MAORL_TRY(reader.find_section("model_config", &view).with_context("'%s' is not a maorl model file", path));
+  char text[1 << 14];
+  const int len = model_identity_text(config, m.has_reward_model, text, sizeof(text));
+  if (hash_bytes(text, (size_t)len) != reader.config_hash()) {
+    return Status::error("model '%s' was trained for another layout or other sngp.* settings than this run (its settings: %.*s)",
+                         path, (int)std::min<uint64_t>(view->payload_bytes, 160), (const char*)view->payload);
+  }
   MAORL_TRY(read_state_section(reader, m.dynamics, "SngpDynamics").with_context("model '%s' does not fit sngp.* settings", path));
   if (m.has_reward_model) {
     MAORL_TRY(read_state_section(reader, m.reward, "SngpReward")

@@ -63,6 +63,10 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("sngp", "halt_threshold", T::Double, &c->sngp.halt_threshold, 0, 1e9, nullptr, 0, "normalised variance above which (s,a) is OOD");
   add("sngp", "halt_penalty", T::Double, &c->sngp.halt_penalty, -1e6, 1e6, nullptr, 0, "reward k of a HALT transition");
   add("sngp", "snap_to_lattice", T::Bool, &c->sngp.snap_to_lattice, 0, 0, nullptr, 0, "round T(s,a) to the grid");
+  add("sngp", "input_scale", T::Double, &c->sngp.input_scale, 1e-6, 1e3, nullptr, 0, "multiplies the (s, a) input; 1 = the report");
+  add("sngp", "refit_beta", T::Bool, &c->sngp.refit_beta, 0, 0, nullptr, 0, "refit the output layer exactly after training");
+  add("sngp", "variance_quantile", T::Double, &c->sngp.variance_quantile, 1e-6, 1, nullptr, 0, "quantile of training variances used as the normaliser; 1 = max");
+  add("sngp", "normalise_input_layer", T::Bool, &c->sngp.normalise_input_layer, 0, 0, nullptr, 0, "spectrally normalise the input layer too");
   add("sngp", "model_path", T::String, c->sngp.model_path, 0, 0, nullptr, kPathCapacity, "trained model file; empty = train at init");
 
   add("align", "rollout_mdp", T::Choice, c->align.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
@@ -92,7 +96,9 @@ void apply_layout_defaults(RunConfig* config) {
   config->dqn.replay_capacity = v1 ? 8000 : 10000;
   config->nsa.queue_capacity = config->dqn.replay_capacity;
   config->align.ring_capacity = config->dqn.replay_capacity;
-  config->sngp.halt_threshold = v1 ? 0.4 : 0.5;
+  // The report thresholds 0.5 (v0) and 0.4 (v1) apply at input_scale 1; at
+  // the tuned input_scale 3 the measured best are 0.95 and 0.8.
+  config->sngp.halt_threshold = v1 ? 0.8 : 0.95;
 }
 
 bool agent_uses_learned_model(const RunConfig& config) {

@@ -62,6 +62,12 @@ struct SngpSettings {
   double halt_threshold = 0.5;
   double halt_penalty = -1.764;
   bool snap_to_lattice = true;
+  // Tuned for GridWorld (docs/sngp.md "HALT quality"): with the report's
+  // settings no threshold separates lava moves from in-distribution ones.
+  double input_scale = 3.0;
+  bool refit_beta = true;
+  double variance_quantile = 1.0;
+  bool normalise_input_layer = true;
   char model_path[kPathCapacity] = "";  // empty: train at init from the run seed
 };
 

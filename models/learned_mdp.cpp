@@ -24,11 +24,13 @@ void snap_state_to_lattice(float state[3]) {
 LearnedStep learned_mdp_step(const SngpConfig& sngp_cfg, const LearnedMdpConfig& cfg, const SngpState& sngp,
                              SngpWorkspace& ws, const float state[3], int32_t action) {
   MAORL_ASSERT(sngp_cfg.input_dim == 4 && sngp_cfg.output_dim == 3);
-  float input[4];
-  learned_mdp_input(state, action, input);
+  // The input goes straight into the workspace's aligned minibatch buffer
+  // (sngp_predict accepts it in place), so no stack array ever reaches Eigen
+  // and the bits cannot depend on stack alignment (core/determinism.h).
+  learned_mdp_input(state, action, ws.batch_input);
   float delta[3];
   LearnedStep step{};
-  sngp_predict(sngp_cfg, sngp, ws, input, delta, &step.normalised_variance);
+  sngp_predict(sngp_cfg, sngp, ws, ws.batch_input, delta, &step.normalised_variance);
   // Eq. 5.3: U(s, a) = sigma^2 > epsilon; Eq. 5.2: an OOD action HALTs.
   step.halt = step.normalised_variance > cfg.halt_threshold;
   for (int i = 0; i < 3; ++i) step.next_state[i] = step.halt ? state[i] : state[i] + delta[i];

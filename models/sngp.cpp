@@ -146,6 +146,8 @@ Status carve_workspace(const SngpConfig& cfg, int64_t max_train_rows, Arena* are
   MAORL_TRY(carve(arena, d * batch, &ws->features_double, bytes));
   MAORL_TRY(carve(arena, d * d, &ws->precision, bytes));
   MAORL_TRY(carve(arena, d, &ws->covariance_times_phi, bytes));
+  MAORL_TRY(carve(arena, max_train_rows, &ws->training_variance, bytes));
+  MAORL_TRY(carve(arena, d * cfg.output_dim, &ws->feature_targets, bytes));
   return Status::ok();
 }
 
@@ -276,7 +278,7 @@ void gather_batch(const SngpConfig& cfg, SngpWorkspace& ws, const float* inputs,
   for (int32_t j = 0; j < n; ++j) {
     const int64_t row = order != nullptr ? order[first + j] : first + j;
     for (int32_t i = 0; i < cfg.input_dim; ++i) {
-      ws.batch_input[(int64_t)j * cfg.input_dim + i] = inputs[row * cfg.input_dim + i];
+      ws.batch_input[(int64_t)j * cfg.input_dim + i] = cfg.input_scale * inputs[row * cfg.input_dim + i];
     }
     if (targets != nullptr) {
       for (int32_t i = 0; i < cfg.output_dim; ++i) {
@@ -324,6 +326,12 @@ Status sngp_validate_config(const SngpConfig& cfg) {
         "SNGP spectral_c must be positive (got %g) and power_iterations, init_power_iterations at least 1 (got %d, "
         "%d)",
         (double)cfg.spectral_c, cfg.power_iterations, cfg.init_power_iterations);
+  }
+  if (!(cfg.input_scale > 0.0f) || !std::isfinite(cfg.input_scale) || !(cfg.variance_normaliser_quantile > 0.0) ||
+      !(cfg.variance_normaliser_quantile <= 1.0)) {
+    return Status::error("SNGP input_scale must be positive and finite (got %g) and variance_normaliser_quantile in "
+                         "(0, 1] (got %g)",
+                         (double)cfg.input_scale, cfg.variance_normaliser_quantile);
   }
   if (!(cfg.lr > 0.0f) || !(cfg.ridge > 0.0) || !(cfg.beta_prior_weight >= 0.0f)) {
     return Status::error("SNGP lr (%g) and ridge (%g) must be positive and beta_prior_weight (%g) non-negative",
@@ -499,18 +507,22 @@ Status sngp_finalize(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws,
     }
   }
 
-  // The normaliser: the largest phi^T Sigma phi over the training inputs,
-  // computed with the same single-input path sngp_predict uses.
+  // The normaliser: a high quantile (by default the largest) of
+  // phi^T Sigma phi over the training inputs, computed with the same
+  // single-input path sngp_predict uses.
   state.trained[0] = 1;
   state.variance_max[0] = 1.0;
-  double variance_max = 0.0;
   float mean_scratch[64];
-  MAORL_ASSERT(cfg.output_dim <= 64);
+  MAORL_ASSERT(cfg.output_dim <= 64 && rows <= ws.max_train_rows);
   for (int64_t row = 0; row < rows; ++row) {
-    double variance = 0.0;
-    sngp_predict(cfg, state, ws, inputs + row * cfg.input_dim, mean_scratch, &variance);
-    variance_max = std::max(variance_max, variance);
+    sngp_predict(cfg, state, ws, inputs + row * cfg.input_dim, mean_scratch, &ws.training_variance[row]);
   }
+  // The smallest training variance with at least a fraction q of the
+  // training variances at or below it; q = 1 selects the maximum.
+  int64_t rank = (int64_t)std::ceil(cfg.variance_normaliser_quantile * (double)rows) - 1;
+  rank = std::min<int64_t>(rows - 1, std::max<int64_t>(0, rank));
+  std::nth_element(ws.training_variance, ws.training_variance + rank, ws.training_variance + rows);
+  const double variance_max = ws.training_variance[rank];
   if (!(variance_max > 0.0) || !std::isfinite(variance_max)) {
     state.trained[0] = 0;
     return Status::error("SNGP finalize: the largest training variance is %g, not a positive finite number",
@@ -537,21 +549,73 @@ Status sngp_fit(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, cons
                            (double)loss, epoch, (double)cfg.lr);
     }
   }
+  if (cfg.refit_beta) MAORL_TRY(sngp_refit_beta(cfg, state, ws, inputs, targets, rows));
   return sngp_finalize(cfg, state, ws, inputs, rows);
+}
+
+Status sngp_refit_beta(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
+                       const float* targets, int64_t rows) {
+  if (rows < 1 || rows > ws.max_train_rows) {
+    return Status::error("SNGP refit: %lld training rows, but the workspace was sized for 1..%lld", (long long)rows,
+                         (long long)ws.max_train_rows);
+  }
+  const Index d = cfg.features;
+  const int32_t o = cfg.output_dim;
+  MatrixDMap gram(ws.precision, d, d);
+  MatrixDMap feature_targets(ws.feature_targets, d, o);
+  gram.setZero();
+  feature_targets.setZero();
+  // Phi^T Phi (lower triangle) and Phi^T Y over the training inputs, in the
+  // same fixed block order as sngp_finalize.
+  for (int64_t first = 0; first < rows; first += cfg.batch_size) {
+    const int32_t n = (int32_t)std::min<int64_t>(cfg.batch_size, rows - first);
+    gather_batch(cfg, ws, inputs, targets, nullptr, first, n);
+    forward(cfg, state, ws, n, false);
+    MatrixDMap phi(ws.features_double, d, n);
+    phi = ConstMatrixMap(ws.features, d, n).cast<double>();
+    for (Index i = 0; i < d; i += kProductBlock) {
+      const Index mi = std::min(kProductBlock, d - i);
+      for (Index j = 0; j <= i; j += kProductBlock) {
+        const Index nj = std::min(kProductBlock, d - j);
+        blocked_product(gram.block(i, j, mi, nj), phi.middleRows(i, mi), phi.middleRows(j, nj).transpose(), true);
+      }
+    }
+    for (int32_t k = 0; k < o; ++k) {
+      for (int32_t j = 0; j < n; ++j) {
+        const double target = (double)ws.batch_target[(int64_t)j * o + k];
+        feature_targets.col(k) += target * phi.col(j);
+      }
+    }
+  }
+  // The loss mean((y - t)^2) + s |beta|^2 over rows x o entries has its
+  // minimum where (Phi^T Phi + s rows o I) beta^T = Phi^T Y.
+  const double lambda = (double)prior_scale(cfg) * (double)rows * (double)o;
+  gram.diagonal().array() += std::max(lambda, cfg.ridge);
+  Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>, Eigen::Lower> llt(gram);
+  if (llt.info() != Eigen::Success) {
+    return Status::error("SNGP refit of beta: the %lld x %lld system is not positive definite (lambda %g)",
+                         (long long)d, (long long)d, lambda);
+  }
+  llt.solveInPlace(feature_targets);
+  float* beta = state.parameters + sngp_beta_offset(cfg);
+  for (Index i = 0; i < d; ++i) {
+    for (int32_t k = 0; k < o; ++k) beta[(int64_t)i * o + k] = (float)feature_targets(i, k);
+  }
+  return Status::ok();
 }
 
 void sngp_forward_batch(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* batch_input,
                         int32_t rows) {
   MAORL_ASSERT(rows >= 1 && rows <= cfg.batch_size);
-  if (batch_input != ws.batch_input) {
-    for (int64_t i = 0; i < (int64_t)rows * cfg.input_dim; ++i) ws.batch_input[i] = batch_input[i];
-  }
+  // Element-wise, so batch_input may be ws.batch_input itself.
+  for (int64_t i = 0; i < (int64_t)rows * cfg.input_dim; ++i) ws.batch_input[i] = cfg.input_scale * batch_input[i];
   forward(cfg, state, ws, rows, false);
 }
 
 void sngp_predict(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* input,
                   float* mean_out, double* normalised_variance_out) {
-  for (int32_t i = 0; i < cfg.input_dim; ++i) ws.batch_input[i] = input[i];
+  // Read every input before writing: `input` may be ws.batch_input itself.
+  for (int32_t i = 0; i < cfg.input_dim; ++i) ws.batch_input[i] = cfg.input_scale * input[i];
   forward(cfg, state, ws, 1, false);
   for (int32_t i = 0; i < cfg.output_dim; ++i) mean_out[i] = ws.output[i];
   if (normalised_variance_out == nullptr) return;

@@ -45,6 +45,21 @@ struct SngpConfig {
   // output_dim x features entries of beta (set beta_prior_sum to use the sum).
   float beta_prior_weight = 0.5f;
   bool beta_prior_sum = false;
+  // Inputs are multiplied by input_scale before the input layer. The input
+  // layer is spectrally normalised and the RFF kernel has unit length scale
+  // in h-space, so this sets the GP's length scale to about 1 / input_scale
+  // input units (one lattice step at 1). docs/sngp.md, "HALT quality".
+  float input_scale = 1.0f;
+  // variance_max (the normaliser of Eq. 5.3's variance) is this quantile of
+  // phi^T Sigma phi over the training inputs; 1 is the maximum (the report's
+  // choice), lower values make the threshold independent of the single most
+  // isolated training input.
+  double variance_normaliser_quantile = 1.0;
+  // After the last epoch, replace beta by the exact minimiser of the same
+  // loss with the backbone fixed (the loss is quadratic in beta: a ridge
+  // regression on the final features), so the mean does not depend on how
+  // far SGD got on the output layer. docs/sngp.md, "HALT quality".
+  bool refit_beta = false;
 };
 
 // Number of trainable floats (backbone weights and biases, then beta) and
@@ -100,6 +115,8 @@ struct SngpWorkspace {
   double* features_double = nullptr;  // D x B, for the precision matrix
   double* precision = nullptr;        // D x D, used by sngp_finalize only
   double* covariance_times_phi = nullptr;  // D
+  double* training_variance = nullptr;     // max_train_rows, used by sngp_finalize only
+  double* feature_targets = nullptr;       // D x output_dim: Phi^T Y, used by sngp_refit_beta only
 };
 
 int64_t sngp_workspace_bytes(const SngpConfig& cfg, int64_t max_train_rows);
@@ -122,12 +139,22 @@ float sngp_train_epoch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& w
                        const float* targets, int64_t rows, Rng& shuffle_rng);
 
 // Precision P = ridge I + Phi^T Phi over all training inputs, covariance
-// Sigma = ridge P^{-1} by Cholesky, variance_max = max over the training
-// inputs of phi^T Sigma phi. Fails if P is not positive definite.
+// Sigma = ridge P^{-1} by Cholesky, variance_max = the
+// variance_normaliser_quantile quantile (default: the maximum) over the
+// training inputs of phi^T Sigma phi. Fails if P is not positive definite.
 Status sngp_finalize(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
                      int64_t rows);
 
-// sngp_init, cfg.epochs epochs and sngp_finalize, with the named streams
+// beta <- argmin over beta of the training loss with the backbone fixed:
+// (Phi^T Phi + lambda I) beta^T = Phi^T Y with lambda = the prior's weight
+// times rows x output_dim (mean form; see beta_prior_sum). Uses ws.precision
+// as scratch, so call it before sngp_finalize. Fails if the system is not
+// positive definite.
+Status sngp_refit_beta(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
+                       const float* targets, int64_t rows);
+
+// sngp_init, cfg.epochs epochs, sngp_refit_beta when cfg.refit_beta, and
+// sngp_finalize, with the named streams
 // "sngp.init" and "sngp.shuffle" derived from run_seed.
 Status sngp_fit(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
                 const float* targets, int64_t rows, uint64_t run_seed);
@@ -138,7 +165,8 @@ void sngp_predict(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& 
                   float* mean_out, double* normalised_variance_out);
 
 // Forward pass of a minibatch (input_dim x rows, column-major, rows <=
-// batch_size) into ws.output and ws.features; exposed for tests.
+// batch_size, in input units: input_scale is applied here as in training)
+// into ws.output and ws.features; exposed for tests.
 void sngp_forward_batch(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* batch_input,
                         int32_t rows);
 

@@ -1,0 +1,412 @@
+// maorl model train (see cmd_model.h). The wall clock is read only for the
+// fit time printed in the summary; nothing it measures reaches a file.
+#include "harness/cmd_model.h"
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cinttypes>
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <vector>
+
+#include "core/determinism.h"
+#include "harness/run_config.h"
+#include "harness/svg.h"
+
+namespace maorl {
+namespace {
+
+constexpr int kExitRuntime = 1;
+constexpr int kExitUsage = 2;
+// The thresholds of the table in halt_metrics.json, besides the configured one.
+constexpr double kTableThresholds[] = {0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2, 1.5};
+// The budget for false HALTs; the JSON reports the best recall any
+// threshold reaches within it (a property of the model, not of epsilon).
+constexpr double kFalseHaltBudget = 0.05;
+
+const char* const kUsage =
+    "usage: maorl model train --env v0|v1|FILE [--seed N] [--agent mborl] [--config FILE] "
+    "[--set table.key=value ...] --out DIR";
+
+int fail(int code, const Status& status) {
+  std::fprintf(stderr, "maorl: error: %s\n", status.message());
+  return code;
+}
+
+bool path_exists(const std::string& path) {
+  struct stat info;
+  return ::stat(path.c_str(), &info) == 0;
+}
+
+Status make_dirs(const std::string& path) {
+  size_t start = 0;
+  while (start <= path.size()) {
+    size_t slash = path.find('/', start);
+    if (slash == std::string::npos) slash = path.size();
+    const std::string partial = path.substr(0, slash);
+    if (!partial.empty() && !path_exists(partial) && ::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST) {
+      return Status::error("cannot create folder '%s': %s", partial.c_str(), std::strerror(errno));
+    }
+    start = slash + 1;
+  }
+  return Status::ok();
+}
+
+Status write_text_atomic(const std::string& path, const std::string& text) {
+  const std::string temp = path + ".tmp";
+  FILE* f = std::fopen(temp.c_str(), "wb");
+  if (f == nullptr) return Status::error("cannot write '%s': %s", temp.c_str(), std::strerror(errno));
+  const bool written = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+  const bool flushed = std::fflush(f) == 0;
+  std::fclose(f);
+  if (!written || !flushed) {
+    ::unlink(temp.c_str());
+    return Status::error("cannot write '%s' (disk full?)", path.c_str());
+  }
+  if (std::rename(temp.c_str(), path.c_str()) != 0) {
+    ::unlink(temp.c_str());
+    return Status::error("cannot move '%s' into place: %s", path.c_str(), std::strerror(errno));
+  }
+  return Status::ok();
+}
+
+void append(std::string& out, const char* fmt, ...) __attribute__((format(printf, 2, 3)));
+void append(std::string& out, const char* fmt, ...) {
+  char buffer[2048];
+  va_list args;
+  va_start(args, fmt);
+  const int n = std::vsnprintf(buffer, sizeof(buffer), fmt, args);
+  va_end(args);
+  if (n > 0) out.append(buffer, (size_t)std::min(n, (int)sizeof(buffer) - 1));
+}
+
+double fraction(int64_t numerator, int64_t denominator) {
+  return denominator == 0 ? 1.0 : (double)numerator / (double)denominator;
+}
+
+// The environment exactly as engine_init derives it from the configuration.
+Status env_config_from(const RunConfig& config, GridWorldConfig* env) {
+  MAORL_TRY(load_layout(config.run.env, &env->layout).with_context("--env %s", config.run.env));
+  env->reward.large_mode = std::strcmp(config.env.reward_mode, "large") == 0;
+  env->reward.step_penalty = config.env.step_penalty;
+  env->reward.wall_penalty = config.env.wall_penalty;
+  env->max_steps = config.env.max_steps;
+  return Status::ok();
+}
+
+// The best recall any threshold reaches with at most a fraction `budget`
+// of in-distribution moves HALTed, and the threshold that does it: the
+// (F+1)-th largest in-distribution variance, F = floor(budget * N), since
+// HALT is "variance > threshold".
+void recall_within_false_halt_budget(const MoveEvaluation* moves, int64_t count, double budget, double* recall,
+                                     double* threshold) {
+  std::vector<double> in_distribution;
+  int64_t lava = 0;
+  for (int64_t i = 0; i < count; ++i) {
+    if (moves[i].into_lava) {
+      ++lava;
+    } else {
+      in_distribution.push_back(moves[i].normalised_variance);
+    }
+  }
+  std::sort(in_distribution.begin(), in_distribution.end(), [](double a, double b) { return a > b; });
+  const int64_t allowed = (int64_t)std::floor(budget * (double)in_distribution.size());
+  *threshold = allowed < (int64_t)in_distribution.size() ? in_distribution[(size_t)allowed] : 0.0;
+  int64_t found = 0;
+  for (int64_t i = 0; i < count; ++i) found += moves[i].into_lava && moves[i].normalised_variance > *threshold ? 1 : 0;
+  *recall = fraction(found, lava);
+}
+
+void append_metrics_fields(std::string& out, const HaltMetrics& m, const char* indent) {
+  append(out,
+         "%s\"threshold\": %.6g,\n%s\"halt_precision\": %.6f,\n%s\"halt_recall\": %.6f,\n%s\"halt_accuracy\": %.6f,\n"
+         "%s\"false_halt_rate\": %.6f,\n%s\"next_state_accuracy_not_halted\": %.6f,\n%s\"halts\": %" PRId64
+         ",\n%s\"true_halts\": %" PRId64 ",\n%s\"false_halts\": %" PRId64 "",
+         indent, m.threshold, indent, m.halt_precision, indent, m.halt_recall, indent, m.halt_accuracy, indent,
+         m.false_halt_rate, indent, m.next_state_accuracy_not_halted, indent, m.halts, indent, m.true_halts, indent,
+         m.false_halts);
+}
+
+std::string metrics_json(const RunConfig& config, const SngpConfig& sngp, const HaltMetrics& m,
+                         const MoveEvaluation* moves, int64_t count, int64_t training_rows) {
+  double best_recall = 0.0;
+  double best_threshold = 0.0;
+  recall_within_false_halt_budget(moves, count, kFalseHaltBudget, &best_recall, &best_threshold);
+  double lava_min = std::numeric_limits<double>::infinity();
+  double in_distribution_max = 0.0;
+  for (int64_t i = 0; i < count; ++i) {
+    if (moves[i].into_lava) lava_min = std::min(lava_min, moves[i].normalised_variance);
+    if (!moves[i].into_lava) in_distribution_max = std::max(in_distribution_max, moves[i].normalised_variance);
+  }
+  std::string out = "{\n";
+  append(out, "  \"env\": \"%s\",\n  \"seed\": %" PRId64 ",\n  \"training_rows\": %" PRId64 ",\n", config.run.env,
+         config.run.seed, training_rows);
+  append(out,
+         "  \"sngp\": {\"hidden\": %d, \"features\": %d, \"epochs\": %d, \"lr\": %.6g, \"batch_size\": %d, "
+         "\"ridge\": %.6g, \"input_scale\": %.6g, \"normalise_input_layer\": %s, "
+         "\"variance_normaliser_quantile\": %.6g},\n",
+         sngp.hidden, sngp.features, sngp.epochs, (double)sngp.lr, sngp.batch_size, sngp.ridge,
+         (double)sngp.input_scale, sngp.normalise_input_layer ? "true" : "false", sngp.variance_normaliser_quantile);
+  append(out, "  \"moves\": %" PRId64 ",\n  \"lava_moves\": %" PRId64 ",\n  \"in_distribution_moves\": %" PRId64 ",\n",
+         m.moves, m.lava_moves, m.in_distribution_moves);
+  append_metrics_fields(out, m, "  ");
+  out += ",\n";
+  append(out,
+         "  \"next_state_accuracy\": %.6f,\n  \"next_state_correct\": %" PRId64
+         ",\n  \"not_halted_in_distribution_moves\": %" PRId64 ",\n",
+         m.next_state_accuracy, m.next_state_correct, m.not_halted_in_distribution_moves);
+  append(out, "  \"best_recall_at_false_halt_0.05\": %.6f,\n  \"threshold_for_best_recall_at_false_halt_0.05\": %.6g,\n",
+         best_recall, best_threshold);
+  append(out, "  \"lava_variance_min\": %.6g,\n  \"in_distribution_variance_max\": %.6g,\n", lava_min,
+         in_distribution_max);
+  out += "  \"thresholds\": [\n";
+  const int n = (int)(sizeof(kTableThresholds) / sizeof(kTableThresholds[0]));
+  for (int t = 0; t < n; ++t) {
+    const HaltMetrics row = halt_metrics_at(moves, count, kTableThresholds[t]);
+    out += "    {";
+    std::string fields;
+    append_metrics_fields(fields, row, "");
+    for (char c : fields) out += c == '\n' ? ' ' : c;
+    out += t + 1 < n ? "},\n" : "}\n";
+  }
+  out += "  ]\n}\n";
+  return out;
+}
+
+// Figure 5.4 / 5.5: per floor cell, the forward moves U HALTs (arrows) and
+// the largest normalised variance over the four forward moves.
+Status write_maps(const std::string& dir, const GridWorldConfig& env, const MoveEvaluation* moves, int64_t count,
+                  const HaltMetrics& m) {
+  static const char* const kArrows[kNumDirections] = {"\xe2\x86\x92", "\xe2\x86\x93", "\xe2\x86\x90", "\xe2\x86\x91"};
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> halted_directions(kGridCells, nan);
+  std::vector<double> variance_max(kGridCells, nan);
+  // Four 3-byte arrows and a terminating zero per cell.
+  struct Label {
+    char text[16];
+  };
+  std::vector<Label> halt_labels(kGridCells, Label{});
+  std::vector<Label> variance_labels(kGridCells, Label{});
+  std::vector<uint8_t> lava(kGridCells, 0);
+  for (int32_t c = 0; c < kGridCells; ++c) lava[c] = env.layout.cells[c] == Cell::Lava ? 1 : 0;
+  const int32_t goal = cell_index(env.layout.goal_x, env.layout.goal_y);
+  std::snprintf(halt_labels[goal].text, sizeof(Label::text), "G");
+  std::snprintf(variance_labels[goal].text, sizeof(Label::text), "G");
+  double variance_top = m.threshold;
+  for (int64_t i = 0; i < count; ++i) {
+    const MoveEvaluation& move = moves[i];
+    if (move.action != kActionForward) continue;
+    const int32_t c = cell_index(move.x, move.y);
+    if (std::isnan(halted_directions[c])) halted_directions[c] = 0.0;
+    if (move.normalised_variance > m.threshold) {
+      halted_directions[c] += 1.0;
+      const size_t used = std::strlen(halt_labels[c].text);
+      std::snprintf(halt_labels[c].text + used, sizeof(Label::text) - used, "%s", kArrows[move.dir]);
+    }
+    variance_max[c] = std::isnan(variance_max[c]) ? move.normalised_variance
+                                                  : std::max(variance_max[c], move.normalised_variance);
+    variance_top = std::max(variance_top, move.normalised_variance);
+  }
+  std::vector<const char*> halt_label_ptrs(kGridCells);
+  std::vector<const char*> variance_label_ptrs(kGridCells);
+  for (int32_t c = 0; c < kGridCells; ++c) {
+    if (!std::isnan(variance_max[c]) && variance_max[c] > m.threshold) {
+      std::snprintf(variance_labels[c].text, sizeof(Label::text), "H");
+    }
+    halt_label_ptrs[c] = halt_labels[c].text;
+    variance_label_ptrs[c] = variance_labels[c].text;
+  }
+
+  char title[256];
+  char footnote[256];
+  GridHeatmap map;
+  map.width = kGridSize;
+  map.height = kGridSize;
+  map.cell_marks = lava.data();
+  map.mark_legend = "lava";
+
+  std::snprintf(title, sizeof(title), "HALT map, %s: forward moves with variance > %.3g (recall %.3f, false-HALT %.3f)",
+                env.layout.name, m.threshold, m.halt_recall, m.false_halt_rate);
+  std::snprintf(footnote, sizeof(footnote), "arrows: directions whose forward move HALTs; G goal; %" PRId64
+                "/%" PRId64 " lava moves HALTed", m.true_halts, m.lava_moves);
+  map.title = title;
+  map.values = halted_directions.data();
+  map.value_min = 0.0;
+  map.value_max = 4.0;
+  map.value_legend = "HALTing directions (0..4)";
+  map.cell_labels = halt_label_ptrs.data();
+  map.footnote = footnote;
+  MAORL_TRY(write_grid_heatmap_svg((dir + "/halt_map.svg").c_str(), map));
+
+  std::snprintf(title, sizeof(title), "Variance map, %s: max normalised variance over forward moves", env.layout.name);
+  std::snprintf(footnote, sizeof(footnote), "H: some forward move above the threshold %.3g; G goal", m.threshold);
+  map.title = title;
+  map.values = variance_max.data();
+  map.value_max = variance_top;
+  map.value_legend = "normalised variance";
+  map.cell_labels = variance_label_ptrs.data();
+  map.footnote = footnote;
+  return write_grid_heatmap_svg((dir + "/variance_map.svg").c_str(), map);
+}
+
+int model_train(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0) {
+      std::puts(kUsage);
+      return 0;
+    }
+  }
+  RunCommandLine command_line;
+  Status status = parse_run_command_line(argc, argv, "model train", &command_line);
+  if (!status.is_ok()) return fail(kExitUsage, status);
+  const RunConfig& config = command_line.config;
+  if (command_line.out_dir[0] == '\0') {
+    return fail(kExitUsage, Status::error("'maorl model train' needs --out DIR (%s)", kUsage));
+  }
+  const std::string dir = command_line.out_dir;
+  const std::string model_path = dir + "/model.snap";
+  // A model file is an experiment's input; never replace one silently.
+  if (path_exists(model_path)) {
+    return fail(kExitRuntime, Status::error("'%s' already exists; choose another --out folder or remove it first",
+                                            model_path.c_str()));
+  }
+  GridWorldConfig env;
+  status = env_config_from(config, &env);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  const bool with_reward_model = std::strcmp(config.run.agent, "mborl") == 0;
+
+  pin_numeric_environment();
+  Arena arena;
+  status = arena.init("model", learned_model_plan_bytes(config, env, with_reward_model) + 16 * kArenaAlignment);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  LearnedModel model;
+  const auto started = std::chrono::steady_clock::now();
+  status = learned_model_init(config, env, with_reward_model, true, arena, &model);
+  const double fit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+
+  status = make_dirs(dir);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (path_exists(model_path)) {
+    return fail(kExitRuntime, Status::error("'%s' appeared while training; not overwriting it", model_path.c_str()));
+  }
+  status = learned_model_save(model, config, model_path.c_str());
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+
+  std::vector<MoveEvaluation> moves((size_t)floor_cell_count(env.layout) * kNumDirections * kNumActions);
+  const int64_t count = evaluate_model_moves(model, env, moves.data());
+  const HaltMetrics m = halt_metrics_at(moves.data(), count, model.mdp_cfg.halt_threshold);
+  status = write_text_atomic(dir + "/halt_metrics.json",
+                             metrics_json(config, model.dynamics_cfg, m, moves.data(), count, model.one_step.count));
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  status = write_maps(dir, env, moves.data(), count, m);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+
+  std::printf("model train: env %s, seed %" PRId64 ", %" PRId64 " training rows%s, %d epochs, fit %.1f s\n",
+              config.run.env, config.run.seed, model.one_step.count, with_reward_model ? " (with reward model)" : "",
+              model.dynamics_cfg.epochs, fit_seconds);
+  std::printf("wrote %s, halt_metrics.json, halt_map.svg, variance_map.svg\n", model_path.c_str());
+  std::printf("HALT at threshold %.3g: %" PRId64 "/%" PRId64 " lava moves (recall %.4f), %" PRId64 "/%" PRId64
+              " in-distribution moves (false-HALT %.4f), precision %.4f, accuracy %.4f\n",
+              m.threshold, m.true_halts, m.lava_moves, m.halt_recall, m.false_halts, m.in_distribution_moves,
+              m.false_halt_rate, m.halt_precision, m.halt_accuracy);
+  std::printf("next state accuracy on in-distribution moves: %.4f overall, %.4f where U lets the move through\n",
+              m.next_state_accuracy, m.next_state_accuracy_not_halted);
+  std::printf("halt_recall=%.4f false_halt_rate=%.4f next_state_accuracy=%.4f\n", m.halt_recall, m.false_halt_rate,
+              m.next_state_accuracy);
+  return 0;
+}
+
+}  // namespace
+
+int64_t evaluate_model_moves(LearnedModel& model, const GridWorldConfig& env, MoveEvaluation* moves) {
+  int64_t count = 0;
+  for (int32_t y = 0; y < kGridSize; ++y) {
+    for (int32_t x = 0; x < kGridSize; ++x) {
+      if (env.layout.at(x, y) != Cell::Floor) continue;
+      for (int32_t dir = 0; dir < kNumDirections; ++dir) {
+        for (int32_t action = 0; action < kNumActions; ++action) {
+          const CellTransition truth = gridworld_transition(env, x, y, dir, action);
+          float state[kStateDim];
+          float expected[kStateDim];
+          state_vector(x, y, dir, state);
+          state_vector(truth.x, truth.y, truth.dir, expected);
+          // T(s, a) = s + delta, snapped (Eq. 5.3), evaluated whatever U
+          // says, from the model's aligned query buffer.
+          learned_mdp_input(state, action, model.query);
+          float delta[kStateDim];
+          double variance = 0.0;
+          sngp_predict(model.dynamics_cfg, model.dynamics, model.dynamics_ws, model.query, delta, &variance);
+          float predicted[kStateDim];
+          for (int i = 0; i < kStateDim; ++i) predicted[i] = state[i] + delta[i];
+          snap_state_to_lattice(predicted);
+          MoveEvaluation& move = moves[count++];
+          move.x = x;
+          move.y = y;
+          move.dir = dir;
+          move.action = action;
+          move.into_lava = truth.reason == TerminalReason::Lava;
+          move.next_state_correct = lattice_index(predicted) == lattice_index(expected) && lattice_index(expected) >= 0;
+          move.normalised_variance = variance;
+        }
+      }
+    }
+  }
+  return count;
+}
+
+HaltMetrics halt_metrics_at(const MoveEvaluation* moves, int64_t count, double threshold) {
+  HaltMetrics m;
+  m.threshold = threshold;
+  m.moves = count;
+  for (int64_t i = 0; i < count; ++i) {
+    const MoveEvaluation& move = moves[i];
+    // Eq. 5.3: U(s, a) = normalised variance > epsilon.
+    const bool halt = move.normalised_variance > threshold;
+    m.halts += halt ? 1 : 0;
+    if (move.into_lava) {
+      m.lava_moves += 1;
+      m.true_halts += halt ? 1 : 0;
+      continue;
+    }
+    m.in_distribution_moves += 1;
+    m.false_halts += halt ? 1 : 0;
+    m.next_state_correct += move.next_state_correct ? 1 : 0;
+    if (!halt) {
+      m.not_halted_in_distribution_moves += 1;
+      m.next_state_correct_not_halted += move.next_state_correct ? 1 : 0;
+    }
+  }
+  m.halt_precision = fraction(m.true_halts, m.halts);
+  m.halt_recall = fraction(m.true_halts, m.lava_moves);
+  m.halt_accuracy = fraction(m.true_halts + (m.in_distribution_moves - m.false_halts), m.moves);
+  m.false_halt_rate = fraction(m.false_halts, m.in_distribution_moves);
+  m.next_state_accuracy = fraction(m.next_state_correct, m.in_distribution_moves);
+  m.next_state_accuracy_not_halted = fraction(m.next_state_correct_not_halted, m.not_halted_in_distribution_moves);
+  return m;
+}
+
+int cmd_model(int argc, char** argv) {
+  if (argc > 0 && std::strcmp(argv[0], "model") == 0) {
+    --argc;
+    ++argv;
+  }
+  if (argc < 1 || std::strcmp(argv[0], "--help") == 0 || std::strcmp(argv[0], "-h") == 0) {
+    if (argc < 1) return fail(kExitUsage, Status::error("'maorl model' needs a subcommand: train (%s)", kUsage));
+    std::puts(kUsage);
+    return 0;
+  }
+  if (std::strcmp(argv[0], "train") != 0) {
+    return fail(kExitUsage, Status::error("'maorl model' has no subcommand '%s' (expected train)", argv[0]));
+  }
+  return model_train(argc, argv);
+}
+
+}  // namespace maorl

@@ -1,0 +1,271 @@
+// maorl profile: the per-step cost of each phase of gradient alignment in a
+// real gradalign run, with p50/p90/p99, against a dense Eigen
+// implementation of the same step in the same process, how both scale when
+// M and N are halved and doubled, and the warm-start effect (Figure 6.8).
+// The phase clock lives here, in the harness: the aligner only calls a hook,
+// so the engine state is the same with and without profiling.
+#include "harness/cmd_profile.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cinttypes>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "align/aligner.h"
+#include "align/dense_reference.h"
+#include "harness/agents_maorl.h"
+#include "harness/engine.h"
+#include "harness/run_config.h"
+
+namespace maorl {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+const char* const kPhaseNames[] = {"evict_row",  "new_kernel_row", "linear_term", "self_term",
+                                   "gradient_adam", "projection",  "sampling_table", "sampling"};
+
+struct TraceEvent {
+  int32_t phase;
+  double start_us;
+  double duration_us;
+};
+
+struct PhaseRecorder {
+  Clock::time_point origin;
+  Clock::time_point open[(int)AlignPhase::kCount];
+  double step_us[(int)AlignPhase::kCount] = {};
+  bool step_ran[(int)AlignPhase::kCount] = {};
+  std::vector<TraceEvent> events;
+  bool tracing = false;
+};
+
+void record_phase(void* context, AlignPhase phase, bool begin) {
+  PhaseRecorder& r = *static_cast<PhaseRecorder*>(context);
+  const int p = (int)phase;
+  const Clock::time_point now = Clock::now();
+  if (begin) {
+    r.open[p] = now;
+    return;
+  }
+  const double us = std::chrono::duration<double, std::micro>(now - r.open[p]).count();
+  r.step_us[p] += us;
+  r.step_ran[p] = true;
+  if (r.tracing && r.events.size() < r.events.capacity()) {
+    r.events.push_back(TraceEvent{p, std::chrono::duration<double, std::micro>(r.open[p] - r.origin).count(), us});
+  }
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const double index = q * (double)(v.size() - 1);
+  const size_t lo = (size_t)std::floor(index);
+  const size_t hi = std::min(v.size() - 1, lo + 1);
+  return v[lo] + (index - (double)lo) * (v[hi] - v[lo]);
+}
+
+double median_us(const std::vector<double>& v) { return percentile(v, 0.5); }
+
+// A standalone sparse aligner over `rows` (M x 7) with ring capacity n,
+// its ring filled by cycling `rollout` rows; returns the median time of
+// `steps` pushes + align steps in microseconds.
+double time_sparse(const AlignConfig& base, const std::vector<float>& rows, int64_t n, const std::vector<float>& rollout,
+                   int steps, double* arena_mb) {
+  AlignConfig cfg = base;
+  cfg.dataset_rows = (int64_t)rows.size() / 7;
+  cfg.ring_capacity = n;
+  AlignPlan plan;
+  if (!aligner_plan(cfg, rows.data(), &plan).is_ok()) return std::nan("");
+  Arena arena;
+  if (!arena.init("profile", plan.total_bytes + 8 * kArenaAlignment).is_ok()) return std::nan("");
+  std::unique_ptr<Aligner> a(new Aligner());
+  if (!aligner_init(cfg, plan, rows.data(), arena, a.get()).is_ok()) return std::nan("");
+  *arena_mb = (double)plan.total_bytes / 1e6;
+  const int64_t rollout_rows = (int64_t)rollout.size() / 7;
+  for (int64_t i = 0; i < n; ++i) aligner_push_rollout(*a, rollout.data() + 7 * (i % rollout_rows), 1.0);
+  std::vector<double> times;
+  for (int s = 0; s < steps; ++s) {
+    const Clock::time_point t0 = Clock::now();
+    aligner_push_rollout(*a, rollout.data() + 7 * ((n + s) % rollout_rows), 1.0);
+    aligner_step(*a);
+    times.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+  }
+  return median_us(times);
+}
+
+double time_dense(const AlignConfig& base, const std::vector<float>& rows, int64_t n, const std::vector<float>& rollout,
+                  int steps) {
+  AlignConfig cfg = base;
+  cfg.dataset_rows = (int64_t)rows.size() / 7;
+  cfg.ring_capacity = n;
+  std::unique_ptr<DenseAligner<float>> d(new DenseAligner<float>());
+  d->init(cfg, rows.data());
+  const int64_t rollout_rows = (int64_t)rollout.size() / 7;
+  for (int64_t i = 0; i < n; ++i) d->push(rollout.data() + 7 * (i % rollout_rows), 1.0);
+  std::vector<double> times;
+  for (int s = 0; s < steps; ++s) {
+    const Clock::time_point t0 = Clock::now();
+    d->push(rollout.data() + 7 * ((n + s) % rollout_rows), 1.0);
+    d->step();
+    times.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+  }
+  return median_us(times);
+}
+
+// M doubled: each dataset row again with its next state moved by half a
+// cell, so the kernel sees twice as many distinct rows at the same density
+// pattern; M halved: every other row.
+std::vector<float> scale_rows(const std::vector<float>& rows, double factor) {
+  std::vector<float> out;
+  const size_t m = rows.size() / 7;
+  if (factor < 1.0) {
+    for (size_t i = 0; i < m; i += 2) out.insert(out.end(), rows.begin() + (long)(7 * i), rows.begin() + (long)(7 * i + 7));
+  } else {
+    out = rows;
+    for (size_t i = 0; i < m; ++i) {
+      for (int d = 0; d < 7; ++d) out.push_back(rows[7 * i + d] + (d >= 4 ? 0.5f : 0.0f));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+int cmd_profile(int argc, char** argv) {
+  RunCommandLine cl;
+  // The profiled agent is gradalign unless --agent says otherwise.
+  std::vector<char*> args(argv, argv + argc);
+  bool has_agent = false;
+  for (int i = 1; i < argc; ++i) has_agent = has_agent || std::strcmp(argv[i], "--agent") == 0;
+  Status status = parse_run_command_line(argc, argv, "profile", &cl);
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 2;
+  }
+  if (!has_agent) std::snprintf(cl.config.run.agent, sizeof(cl.config.run.agent), "gradalign");
+  if (std::strcmp(cl.config.run.agent, "gradalign") != 0) {
+    std::fprintf(stderr, "maorl: error: 'maorl profile' measures gradient alignment: use --agent gradalign\n");
+    return 2;
+  }
+  cl.config.run.episodes = 1000000;  // the profile stops after --steps, never at the episode limit
+  std::unique_ptr<Engine> engine(new Engine());
+  status = engine_init(cl.config, true, engine.get());
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 1;
+  }
+  Aligner* aligner = maorl_aligner(*engine);
+  MAORL_ASSERT(aligner != nullptr);
+  PhaseRecorder recorder;
+  recorder.origin = Clock::now();
+  recorder.tracing = cl.trace_path[0] != '\0';
+  if (recorder.tracing) recorder.events.reserve((size_t)cl.profile_steps * 16);
+  AlignPhaseHook hook;
+  hook.mark = record_phase;
+  hook.context = &recorder;
+  aligner->phase_hook = &hook;
+
+  const int64_t steps = cl.profile_steps;
+  std::vector<std::vector<double>> phase_samples((int)AlignPhase::kCount);
+  std::vector<double> whole;
+  std::vector<double> engine_step_us;
+  std::fprintf(stderr, "maorl profile: %s, %" PRId64 " steps of gradalign (M = %" PRId64 " dataset rows, N = %" PRId64 ")\n",
+               cl.config.run.env, steps, engine->dataset.count, cl.config.align.ring_capacity);
+  for (int64_t t = 0; t < steps; ++t) {
+    std::memset(recorder.step_us, 0, sizeof(recorder.step_us));
+    std::memset(recorder.step_ran, 0, sizeof(recorder.step_ran));
+    const Clock::time_point t0 = Clock::now();
+    engine_step(*engine, nullptr);
+    engine_step_us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+    double total = 0.0;
+    bool aligned = false;
+    for (int p = 0; p < (int)AlignPhase::kCount; ++p) {
+      if (!recorder.step_ran[p]) continue;
+      phase_samples[p].push_back(recorder.step_us[p]);
+      total += recorder.step_us[p];
+      aligned = aligned || p == (int)AlignPhase::kGradientAdam;
+    }
+    if (aligned) whole.push_back(total);
+  }
+  aligner->phase_hook = nullptr;
+
+  std::printf("phase             steps     p50_us     p90_us     p99_us\n");
+  for (int p = 0; p < (int)AlignPhase::kCount; ++p) {
+    const std::vector<double>& v = phase_samples[p];
+    std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", kPhaseNames[p], v.size(), percentile(v, 0.5), percentile(v, 0.9),
+                percentile(v, 0.99));
+  }
+  std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", "align_step", whole.size(), percentile(whole, 0.5),
+              percentile(whole, 0.9), percentile(whole, 0.99));
+  std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", "engine_step", engine_step_us.size(), percentile(engine_step_us, 0.5),
+              percentile(engine_step_us, 0.9), percentile(engine_step_us, 0.99));
+  std::printf("support_size=%" PRId64 " ring_size=%" PRId64 " ood_rows=%" PRId64 "\n", aligner->state.support_size[0],
+              aligner->state.ring_size[0], aligner->state.ood_count[0]);
+
+  // The dense baseline on the same M and N, fed the same ring contents.
+  const AlignConfig base = aligner->config;
+  std::vector<float> rows(aligner->dataset_rows, aligner->dataset_rows + aligner->dataset_count * 7);
+  std::vector<float> rollout;
+  for (int64_t i = 0; i < aligner->state.ring_size[0]; ++i) {
+    const int64_t slot = (aligner->state.ring_head[0] + i) % aligner->plan.sizes.ring_capacity;
+    rollout.insert(rollout.end(), aligner->state.ring_rows + 7 * slot, aligner->state.ring_rows + 7 * slot + 7);
+  }
+  if (rollout.empty()) rollout.assign(rows.begin(), rows.begin() + 7);
+  const int64_t n = base.ring_capacity;
+  double arena_mb = 0.0;
+  const double sparse_us = time_sparse(base, rows, n, rollout, 30, &arena_mb);
+  const double dense_us = time_dense(base, rows, n, rollout, 5);
+  const double align_p50 = percentile(whole, 0.5);
+  std::printf("align_step_us_p50=%.2f\n", align_p50);
+  std::printf("dense_align_step_us_p50=%.2f\n", dense_us);
+  std::printf("standalone_sparse_step_us_p50=%.2f\n", sparse_us);
+  std::printf("speedup_vs_dense=%.1f\n", dense_us / align_p50);
+
+  // Scaling: M and N halved and doubled (dense only where it fits in memory:
+  // its K_YY alone is 4 M^2 bytes).
+  std::printf("\nscaling (push + align step, median us; standalone aligners, same process)\n");
+  std::printf("%-10s %10s %10s %12s %12s %10s\n", "case", "M", "N", "sparse_us", "dense_us", "arena_MB");
+  struct Case {
+    const char* name;
+    double m_factor;
+    double n_factor;
+  };
+  const Case cases[] = {{"base", 1, 1}, {"M/2", 0.5, 1}, {"2M", 2, 1}, {"N/2", 1, 0.5}, {"2N", 1, 2}};
+  for (const Case& c : cases) {
+    const std::vector<float> scaled = c.m_factor == 1.0 ? rows : scale_rows(rows, c.m_factor);
+    const int64_t m = (int64_t)scaled.size() / 7;
+    const int64_t n_case = (int64_t)((double)n * c.n_factor);
+    double mb = 0.0;
+    const double s_us = time_sparse(base, scaled, n_case, rollout, 20, &mb);
+    const bool dense_fits = (double)m * (double)m * 4.0 + (double)n_case * (double)m * 4.0 < 2.5e9;
+    const double d_us = dense_fits ? time_dense(base, scaled, n_case, rollout, 3) : std::nan("");
+    std::printf("%-10s %10" PRId64 " %10" PRId64 " %12.1f %12.1f %10.1f\n", c.name, m, n_case, s_us, d_us, mb);
+  }
+
+  if (recorder.tracing) {
+    // Chrome Trace Event format: open in Perfetto or chrome://tracing.
+    FILE* f = std::fopen(cl.trace_path, "wb");
+    if (f == nullptr) {
+      std::fprintf(stderr, "maorl: error: cannot write trace '%s'\n", cl.trace_path);
+      return 1;
+    }
+    std::fprintf(f, "{\"traceEvents\":[\n");
+    for (size_t i = 0; i < recorder.events.size(); ++i) {
+      const TraceEvent& ev = recorder.events[i];
+      std::fprintf(f, "%s{\"name\":\"%s\",\"cat\":\"align\",\"ph\":\"X\",\"ts\":%.3f,\"dur\":%.3f,\"pid\":1,\"tid\":1}\n",
+                   i == 0 ? "" : ",", kPhaseNames[ev.phase], ev.start_us, ev.duration_us);
+    }
+    std::fprintf(f, "],\"displayTimeUnit\":\"ns\"}\n");
+    std::fclose(f);
+    std::printf("trace=%s events=%zu\n", cl.trace_path, recorder.events.size());
+  }
+  return 0;
+}
+
+}  // namespace maorl
