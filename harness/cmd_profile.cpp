@@ -14,6 +14,7 @@
 #include <cstring>
 #include <memory>
 #include <string>
+#include <sys/stat.h>
 #include <vector>
 
 #include "align/aligner.h"
@@ -135,6 +136,78 @@ std::vector<float> scale_rows(const std::vector<float>& rows, double factor) {
   return out;
 }
 
+// Figure 6.8: the time (and PGD iterations) of successive priority
+// optimisations, each run to a tolerance, when starting from the previous
+// optimum (warm, §4.3.5) versus from uniform priorities with fresh Adam
+// moments (cold). Same rows, same arriving rollout rows, same process.
+Status warm_start_table(const AlignConfig& base, const std::vector<float>& rows, const std::vector<float>& rollout,
+                        int optimisations, const std::string& path, double* warm_median, double* cold_median,
+                        double* warm_iterations, double* cold_iterations) {
+  AlignConfig cfg = base;
+  cfg.dataset_rows = (int64_t)rows.size() / 7;
+  cfg.iterations = 2000;
+  cfg.tolerance = 1e-3;
+  const int64_t rollout_rows = (int64_t)rollout.size() / 7;
+  cfg.ring_capacity = std::max<int64_t>(1, std::min<int64_t>(cfg.ring_capacity, rollout_rows));
+  AlignPlan plan;
+  MAORL_TRY(aligner_plan(cfg, rows.data(), &plan));
+  Arena warm_arena, cold_arena;
+  MAORL_TRY(warm_arena.init("warm", plan.total_bytes + 8 * kArenaAlignment));
+  MAORL_TRY(cold_arena.init("cold", plan.total_bytes + 8 * kArenaAlignment));
+  std::unique_ptr<Aligner> warm(new Aligner()), cold(new Aligner());
+  MAORL_TRY(aligner_init(cfg, plan, rows.data(), warm_arena, warm.get()));
+  MAORL_TRY(aligner_init(cfg, plan, rows.data(), cold_arena, cold.get()));
+  const int64_t prefill = std::max<int64_t>(1, rollout_rows - optimisations);
+  for (int64_t i = 0; i < prefill; ++i) {
+    aligner_push_rollout(*warm, rollout.data() + 7 * i, 1.0);
+    aligner_push_rollout(*cold, rollout.data() + 7 * i, 1.0);
+  }
+  std::string text = "optimisation,warm_us,cold_us,warm_iterations,cold_iterations\n";
+  std::vector<double> warm_us, cold_us, warm_it, cold_it;
+  const int64_t m = aligner_active_rows(*cold);
+  for (int k = 0; k < optimisations; ++k) {
+    const float* row = rollout.data() + 7 * ((prefill + k) % rollout_rows);
+    aligner_push_rollout(*warm, row, 1.0);
+    aligner_push_rollout(*cold, row, 1.0);
+    AlignState& c = cold->state;
+    const double uniform = aligner_capacity_sum(*cold) / (double)m;
+    for (int64_t i = 0; i < m; ++i) {
+      c.priorities[i] = uniform;
+      c.adam_first_moment[i] = 0.0;
+      c.adam_second_moment[i] = 0.0;
+      c.support_rows[i] = (int32_t)i;
+    }
+    c.support_size[0] = m;
+    c.adam_step[0] = 0;
+    c.adam_beta_powers[0] = 1.0;
+    c.adam_beta_powers[1] = 1.0;
+    Clock::time_point t0 = Clock::now();
+    const AlignStepStats ws = aligner_step(*warm);
+    const double w_us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+    t0 = Clock::now();
+    const AlignStepStats cs = aligner_step(*cold);
+    const double c_us = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+    char line[128];
+    std::snprintf(line, sizeof(line), "%d,%.1f,%.1f,%d,%d\n", k + 1, w_us, c_us, ws.iterations_run, cs.iterations_run);
+    text += line;
+    if (k > 0) {  // the first optimisation starts cold in both
+      warm_us.push_back(w_us);
+      cold_us.push_back(c_us);
+      warm_it.push_back(ws.iterations_run);
+      cold_it.push_back(cs.iterations_run);
+    }
+  }
+  *warm_median = median_us(warm_us);
+  *cold_median = median_us(cold_us);
+  *warm_iterations = median_us(warm_it);
+  *cold_iterations = median_us(cold_it);
+  FILE* f = std::fopen(path.c_str(), "wb");
+  if (f == nullptr) return Status::error("cannot write '%s'", path.c_str());
+  std::fwrite(text.data(), 1, text.size(), f);
+  std::fclose(f);
+  return Status::ok();
+}
+
 }  // namespace
 
 int cmd_profile(int argc, char** argv) {
@@ -246,6 +319,21 @@ int cmd_profile(int argc, char** argv) {
     const bool dense_fits = (double)m * (double)m * 4.0 + (double)n_case * (double)m * 4.0 < 2.5e9;
     const double d_us = dense_fits ? time_dense(base, scaled, n_case, rollout, 3) : std::nan("");
     std::printf("%-10s %10" PRId64 " %10" PRId64 " %12.1f %12.1f %10.1f\n", c.name, m, n_case, s_us, d_us, mb);
+  }
+
+  if (cl.out_dir[0] != '\0') {
+    double warm = 0, cold = 0, warm_it = 0, cold_it = 0;
+    ::mkdir(cl.out_dir, 0755);
+    const std::string path = std::string(cl.out_dir) + "/warm_start.csv";
+    status = warm_start_table(base, rows, rollout, 40, path, &warm, &cold, &warm_it, &cold_it);
+    if (!status.is_ok()) {
+      std::fprintf(stderr, "maorl: error: %s\n", status.message());
+      return 1;
+    }
+    std::printf("\nwarm start (Figure 6.8, 40 optimisations to relative change 1e-3, medians after the first)\n");
+    std::printf("warm_start_us_p50=%.1f warm_start_iterations_p50=%.0f\n", warm, warm_it);
+    std::printf("uniform_start_us_p50=%.1f uniform_start_iterations_p50=%.0f\n", cold, cold_it);
+    std::printf("warm_start_table=%s\n", path.c_str());
   }
 
   if (recorder.tracing) {
