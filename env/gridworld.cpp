@@ -1,5 +1,7 @@
 #include "env/gridworld.h"
 
+#include <cmath>
+
 #include <cstring>
 
 namespace maorl {
@@ -128,6 +130,13 @@ StepResult gridworld_step(const GridWorldConfig& cfg, GridWorldState& state, int
   result.truncated = !next.terminal && steps >= cfg.max_steps;
   result.reason = result.truncated ? TerminalReason::Truncated : next.reason;
   return result;
+}
+
+int32_t state_cell_index(const float state[kStateDim]) {
+  const int32_t x = (int32_t)std::lround((double)state[0]) + 10;
+  const int32_t y = (int32_t)std::lround((double)state[1]) + 10;
+  if (x < 0 || x >= kGridSize || y < 0 || y >= kGridSize) return -1;
+  return y * kGridSize + x;
 }
 
 }  // namespace maorl

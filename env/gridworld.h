@@ -79,6 +79,10 @@ void state_vector(int32_t x, int32_t y, int32_t dir, float out[kStateDim]);
 // ignoring walls, lava and orientation (see docs/environment.md).
 int32_t manhattan_distance_to_goal(const Layout& layout, int32_t x, int32_t y);
 
+// The cell (y * kGridSize + x) of a state vector, rounding to the lattice;
+// -1 when it lies off the grid (a learned model may predict such a state).
+int32_t state_cell_index(const float state[kStateDim]);
+
 // The environment's mutable state. episode_index is -1 after seeding and
 // counts up at each reset, so the first episode is episode 0.
 #define MAORL_GRIDWORLD_STATE(X)   \

@@ -158,10 +158,9 @@ bool agent_sample_minibatch(Engine& e) {
   return false;
 }
 
-static void add_cell_mass(const float* state, double weight, double* mass) {
-  const int32_t x = (int32_t)std::lround((double)state[0]) + 10;
-  const int32_t y = (int32_t)std::lround((double)state[1]) + 10;
-  if (x >= 0 && x < kGridSize && y >= 0 && y < kGridSize) mass[y * kGridSize + x] += weight;
+void add_cell_mass(const float* state, double weight, double* mass) {
+  const int32_t cell = state_cell_index(state);
+  if (cell >= 0) mass[cell] += weight;
 }
 
 void agent_sampling_mass(const Engine& e, double* mass) {

@@ -47,5 +47,7 @@ AgentDiagnostics agent_end_episode(Engine& engine);
 Status agents_check_finite(const Engine& engine);
 // Adds the sampling distribution's mass per start cell into mass[21 * 21].
 void agent_sampling_mass(const Engine& engine, double* mass);
+// mass[cell of state] += weight (states off the grid are dropped).
+void add_cell_mass(const float* state, double weight, double* mass);
 
 }  // namespace maorl

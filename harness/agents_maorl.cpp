@@ -344,11 +344,7 @@ Aligner* maorl_aligner(Engine& e) {
 
 void maorl_sampling_mass(const Engine& e, double* mass) {
   const MaorlExtras& x = extras_of(e);
-  auto add = [&](const float* state, double weight) {
-    const int32_t cx = (int32_t)std::lround((double)state[0]) + 10;
-    const int32_t cy = (int32_t)std::lround((double)state[1]) + 10;
-    if (cx >= 0 && cx < kGridSize && cy >= 0 && cy < kGridSize) mass[cy * kGridSize + cx] += weight;
-  };
+  auto add = [&](const float* state, double weight) { add_cell_mass(state, weight, mass); };
   if (x.has_aligner) {
     const Aligner& a = x.aligner;
     const double c = aligner_capacity_sum(a);

@@ -1,5 +1,6 @@
 // maorl model train (see cmd_model.h). The wall clock is read only for the
 // fit time printed in the summary; nothing it measures reaches a file.
+#include "harness/files.h"
 #include "harness/cmd_model.h"
 
 #include <algorithm>
@@ -38,25 +39,6 @@ const char* const kUsage =
 int fail(int code, const Status& status) {
   std::fprintf(stderr, "maorl: error: %s\n", status.message());
   return code;
-}
-
-bool path_exists(const std::string& path) {
-  struct stat info;
-  return ::stat(path.c_str(), &info) == 0;
-}
-
-Status make_dirs(const std::string& path) {
-  size_t start = 0;
-  while (start <= path.size()) {
-    size_t slash = path.find('/', start);
-    if (slash == std::string::npos) slash = path.size();
-    const std::string partial = path.substr(0, slash);
-    if (!partial.empty() && !path_exists(partial) && ::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST) {
-      return Status::error("cannot create folder '%s': %s", partial.c_str(), std::strerror(errno));
-    }
-    start = slash + 1;
-  }
-  return Status::ok();
 }
 
 Status write_text_atomic(const std::string& path, const std::string& text) {

@@ -2,6 +2,7 @@
 // summary.json, snapshots and their replay. This is the only place that
 // reads the wall clock, and only for the progress line and the wall-time
 // column: neither feeds back into the engine.
+#include "harness/files.h"
 #include "harness/cmd_run.h"
 
 #include <algorithm>
@@ -28,48 +29,6 @@ using Clock = std::chrono::steady_clock;
 int fail(const Status& status) {
   std::fprintf(stderr, "maorl: error: %s\n", status.message());
   return 1;
-}
-
-bool path_exists(const std::string& path) {
-  struct stat info;
-  return ::stat(path.c_str(), &info) == 0;
-}
-
-Status make_dirs(const std::string& path) {
-  std::string partial;
-  size_t start = 0;
-  while (start <= path.size()) {
-    size_t slash = path.find('/', start);
-    if (slash == std::string::npos) slash = path.size();
-    partial = path.substr(0, slash);
-    if (!partial.empty() && !path_exists(partial)) {
-      if (::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST) {
-        return Status::error("cannot create folder '%s': %s", partial.c_str(), std::strerror(errno));
-      }
-    }
-    start = slash + 1;
-  }
-  return Status::ok();
-}
-
-// Writes a whole file atomically (temp + rename) so a crash never leaves a
-// half-written file under the real name.
-Status write_file_atomic(const std::string& path, const std::string& text) {
-  const std::string temp = path + ".tmp";
-  FILE* f = std::fopen(temp.c_str(), "wb");
-  if (f == nullptr) return Status::error("cannot write '%s': %s", temp.c_str(), std::strerror(errno));
-  const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-  const bool flushed = std::fflush(f) == 0 && ::fsync(fileno(f)) == 0;
-  std::fclose(f);
-  if (!ok || !flushed) {
-    ::unlink(temp.c_str());
-    return Status::error("cannot write '%s' (disk full?)", path.c_str());
-  }
-  if (::rename(temp.c_str(), path.c_str()) != 0) {
-    ::unlink(temp.c_str());
-    return Status::error("cannot move '%s' into place: %s", path.c_str(), std::strerror(errno));
-  }
-  return Status::ok();
 }
 
 const char* kMetricsHeader =

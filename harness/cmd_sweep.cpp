@@ -7,6 +7,7 @@
 //
 // Like cmd_run.cpp this file reads the wall clock, but only for the progress
 // line: nothing it measures feeds back into a run.
+#include "harness/files.h"
 #include "harness/cmd_sweep.h"
 
 #include <algorithm>
@@ -131,39 +132,9 @@ int runtime_error(const Status& status) {
   return 1;
 }
 
-bool path_exists(const std::string& path) {
-  struct stat info;
-  return ::stat(path.c_str(), &info) == 0;
-}
-
 bool is_regular_file(const std::string& path) {
   struct stat info;
   return ::stat(path.c_str(), &info) == 0 && S_ISREG(info.st_mode);
-}
-
-Status make_dirs(const std::string& path) {
-  size_t start = 0;
-  while (start <= path.size()) {
-    size_t slash = path.find('/', start);
-    if (slash == std::string::npos) slash = path.size();
-    const std::string partial = path.substr(0, slash);
-    if (!partial.empty() && !path_exists(partial) && ::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST) {
-      return Status::error("cannot create folder '%s': %s", partial.c_str(), std::strerror(errno));
-    }
-    start = slash + 1;
-  }
-  return Status::ok();
-}
-
-bool read_text_file(const std::string& path, std::string* text) {
-  FILE* f = std::fopen(path.c_str(), "rb");
-  if (f == nullptr) return false;
-  char chunk[4096];
-  size_t n;
-  text->clear();
-  while ((n = std::fread(chunk, 1, sizeof(chunk), f)) > 0) text->append(chunk, n);
-  std::fclose(f);
-  return true;
 }
 
 // Table and script files are rewritten whole on every sweep; temp + rename

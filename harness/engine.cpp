@@ -333,9 +333,8 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   std::memcpy(r.rng_explore, explore.s, sizeof(explore.s));
 
   // Step the rollout MDP (true or learned, per agent).
-  const int32_t cell_x = (int32_t)std::lround((double)r.obs[0]) + 10;
-  const int32_t cell_y = (int32_t)std::lround((double)r.obs[1]) + 10;
-  if (cell_x >= 0 && cell_x < kGridSize && cell_y >= 0 && cell_y < kGridSize) r.cell_visits[cell_y * kGridSize + cell_x] += 1;
+  const int32_t cell = state_cell_index(r.obs);
+  if (cell >= 0) r.cell_visits[cell] += 1;
   const RolloutStep step = agent_rollout_step(e, r.obs, action);
   r.episode_steps[0] += 1;
   r.global_step[0] += 1;
