@@ -177,6 +177,26 @@ void agent_sampling_mass(const Engine& e, double* mass) {
   }
 }
 
+void agent_buffer_rows(const Engine& e, MmdProbe& probe) {
+  float row[7];
+  auto add = [&](const float* s, int32_t a, const float* ns) {
+    std::memcpy(row, s, 3 * sizeof(float));
+    row[3] = (float)a;
+    std::memcpy(row + 4, ns, 3 * sizeof(float));
+    mmd_probe_add(probe, row, 1.0);
+  };
+  if (e.agent == AgentKind::Online || e.agent == AgentKind::Mborl) {
+    for (int64_t i = 0; i < e.replay.size[0]; ++i) {
+      const int64_t slot = (e.replay.head[0] + i) % e.replay_cfg.capacity;
+      add(e.replay.state + 3 * slot, e.replay.action[slot], e.replay.next_state + 3 * slot);
+    }
+  } else if (e.agent == AgentKind::Offline) {
+    for (int64_t i = 0; i < e.dataset.count; ++i) add(e.dataset.state + 3 * i, e.dataset.action[i], e.dataset.next_state + 3 * i);
+  } else if (e.agent == AgentKind::Nsa) {
+    maorl_nsa_buffer_rows(e, probe);
+  }
+}
+
 Status agents_check_finite(const Engine& e) {
   return is_maorl_family(e.agent) ? maorl_check_finite(e) : Status::ok();
 }

@@ -49,5 +49,7 @@ Status agents_check_finite(const Engine& engine);
 void agent_sampling_mass(const Engine& engine, double* mass);
 // mass[cell of state] += weight (states off the grid are dropped).
 void add_cell_mass(const float* state, double weight, double* mass);
+// Adds the agent's buffer (what it samples from) to the probe's B side.
+void agent_buffer_rows(const Engine& engine, MmdProbe& probe);
 
 }  // namespace maorl

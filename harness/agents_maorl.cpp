@@ -337,6 +337,15 @@ bool maorl_sample_minibatch(Engine& e) {
   return sampled;
 }
 
+void maorl_nsa_buffer_rows(const Engine& e, MmdProbe& probe) {
+  const MaorlExtras& x = extras_of(e);
+  if (!x.has_nsa) return;
+  const Nsa& n = x.nsa;
+  for (int64_t i = 0; i < n.state.queue_size[0]; ++i) {
+    mmd_probe_add(probe, nsa_row(n, n.state.queue_rows[(n.state.queue_head[0] + i) % n.config.queue_capacity]), 1.0);
+  }
+}
+
 Aligner* maorl_aligner(Engine& e) {
   if (e.extras.maorl == nullptr || !e.extras.maorl->has_aligner) return nullptr;
   return &e.extras.maorl->aligner;

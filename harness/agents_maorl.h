@@ -29,5 +29,6 @@ void maorl_sampling_mass(const Engine& e, double* mass);
 // The gradient aligner of a gradalign engine, or nullptr (maorl profile).
 struct Aligner;
 Aligner* maorl_aligner(Engine& e);
+void maorl_nsa_buffer_rows(const Engine& e, MmdProbe& probe);
 
 }  // namespace maorl

@@ -1,5 +1,6 @@
 #include "harness/engine.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -81,6 +82,19 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   return Status::ok();
 }
 
+static int64_t greedy_trace_bytes(const GridWorldConfig& env) {
+  return align_up(((int64_t)env.max_steps + 1) * 3 * 4, kArenaAlignment) + align_up((int64_t)env.max_steps * 4, kArenaAlignment);
+}
+
+// Rows on each side of the MMD probe: the buffer's capacity, or the greedy
+// rollout's length limit if that is larger.
+static int64_t mmd_probe_capacity(const Engine& e) {
+  int64_t buffer = e.replay_cfg.capacity;
+  if (e.agent == AgentKind::Offline) buffer = dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg);
+  if (e.agent == AgentKind::Nsa) buffer = e.config.nsa.queue_capacity;
+  return std::max<int64_t>(buffer, e.env_cfg.max_steps);
+}
+
 static int64_t minibatch_bytes(int32_t batch) {
   const int64_t b = batch;
   return 9 * kArenaAlignment + b * (3 * 4 + 4 + 4 + 3 * 4 + 1 + 4 + 8);
@@ -93,7 +107,9 @@ Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
   if (status.is_ok()) {
     *plan = MemoryPlan();
     const bool needs_replay = e->agent == AgentKind::Online || e->agent == AgentKind::Mborl;
-    plan->add("run", RunState::plan_bytes(e->run_cfg) + minibatch_bytes(e->dqn_cfg.batch_size));
+    plan->add("run", RunState::plan_bytes(e->run_cfg) + minibatch_bytes(e->dqn_cfg.batch_size) +
+                         greedy_trace_bytes(e->env_cfg) +
+                         (e->agent == AgentKind::GradAlign ? 0 : mmd_probe_plan_bytes(mmd_probe_capacity(*e))));
     plan->add("env", 2 * GridWorldState::plan_bytes(e->env_cfg));
     plan->add("dataset", e->agent == AgentKind::Online ? 0 : dataset_plan_bytes(e->env_cfg.layout, e->dataset_cfg));
     plan->add("dqn", DqnState::plan_bytes(e->dqn_cfg) + dqn_workspace_bytes(e->dqn_cfg));
@@ -134,6 +150,12 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   MAORL_TRY(a.run.allocate(b, &mb.index));
   MAORL_TRY(a.run.allocate(kStateDim, &mb.obs));
   MAORL_TRY(a.run.allocate(kNumActions, &mb.q));
+  MAORL_TRY(a.run.allocate(((int64_t)e->env_cfg.max_steps + 1) * 3, &e->greedy_states));
+  MAORL_TRY(a.run.allocate((int64_t)e->env_cfg.max_steps, &e->greedy_actions));
+  if (e->agent != AgentKind::GradAlign) {
+    MAORL_TRY(mmd_probe_init(&e->mmd_probe, mmd_probe_capacity(*e), config.align.lengthscale, config.align.truncation, a.run));
+    e->has_mmd_probe = true;
+  }
   MAORL_TRY(e->train_env.allocate(a.env, e->env_cfg));
   MAORL_TRY(e->eval_env.allocate(a.env, e->env_cfg));
   MAORL_TRY(e->dqn.allocate(a.dqn, e->dqn_cfg));
@@ -248,6 +270,11 @@ EvalResult engine_evaluate(Engine& e, double epsilon) {
   float* obs = e.batch.obs;
   float* q = e.batch.q;
   gridworld_reset(e.env_cfg, e.eval_env, obs);
+  const bool record = epsilon == 0.0;
+  if (record) {
+    std::memcpy(e.greedy_states, obs, 3 * sizeof(float));
+    e.greedy_length = 0;
+  }
   Rng rng;
   std::memcpy(rng.s, e.run.rng_eval_explore, sizeof(rng.s));
   for (int64_t t = 0; t < e.env_cfg.max_steps; ++t) {
@@ -259,6 +286,11 @@ EvalResult engine_evaluate(Engine& e, double epsilon) {
       action = argmax_action(q, kNumActions);
     }
     const StepResult step = gridworld_step(e.env_cfg, e.eval_env, action);
+    if (record) {
+      e.greedy_actions[t] = action;
+      std::memcpy(e.greedy_states + 3 * (t + 1), step.obs, 3 * sizeof(float));
+      e.greedy_length = t + 1;
+    }
     result.episode_return += (double)step.reward;
     result.length = t + 1;
     std::memcpy(obs, step.obs, kStateDim * sizeof(float));
@@ -270,6 +302,28 @@ EvalResult engine_evaluate(Engine& e, double epsilon) {
   result.distance_to_goal = manhattan_distance_to_goal(e.env_cfg.layout, e.eval_env.x[0], e.eval_env.y[0]);
   std::memcpy(e.run.rng_eval_explore, rng.s, sizeof(rng.s));
   return result;
+}
+
+// §3.5.2, Figure 3.11: the weighted MMD^2 between the argmax policy's
+// rollout (as n-step rows, like the buffer's) and what the agent samples from.
+static double greedy_rollout_mmd(Engine& e) {
+  MmdProbe& probe = e.mmd_probe;
+  const int64_t length = e.greedy_length;
+  const int32_t n = e.run_cfg.n_step;
+  float row[7];
+  mmd_probe_begin(probe);
+  for (int64_t t = 0; t < length; ++t) {
+    const int64_t end = std::min<int64_t>(t + n, length);
+    std::memcpy(row, e.greedy_states + 3 * t, 3 * sizeof(float));
+    row[3] = (float)e.greedy_actions[t];
+    std::memcpy(row + 4, e.greedy_states + 3 * end, 3 * sizeof(float));
+    mmd_probe_add(probe, row, 1.0);
+  }
+  mmd_probe_end(probe, 0);
+  mmd_probe_begin(probe);
+  agent_buffer_rows(e, probe);
+  mmd_probe_end(probe, 1);
+  return mmd_probe_value(probe, e.agent == AgentKind::Offline);
 }
 
 // ---- the step loop ----------------------------------------------------------------
@@ -399,6 +453,7 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   EvalResult greedy = engine_evaluate(e, 0.0);
   EvalResult explore_eval = engine_evaluate(e, e.config.run.eval_epsilon);
   AgentDiagnostics diagnostics = agent_end_episode(e);
+  if (e.has_mmd_probe) diagnostics.mmd = greedy_rollout_mmd(e);
   // Once per episode, a full scan of the weights and the agent's priorities.
   for (int64_t i = 0; i < e.dqn.online_count && e.fault.is_ok(); ++i) {
     if (!std::isfinite(e.dqn.online[i]) || !std::isfinite(e.dqn.target[i])) {

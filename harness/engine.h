@@ -15,6 +15,7 @@
 #include "env/dataset.h"
 #include "env/gridworld.h"
 #include "harness/agent_state.h"
+#include "harness/mmd_probe.h"
 #include "harness/run_config.h"
 #include "models/dqn.h"
 
@@ -82,6 +83,13 @@ struct Engine {
   // ---- scratch, fully rewritten before it is read every step ----
   DqnWorkspace dqn_ws;
   MinibatchBuffers batch;
+  // The greedy evaluation's trajectory and the Figure 3.11 MMD probe
+  // (agents other than gradalign, whose aligner has its own MMD).
+  float* greedy_states = nullptr;   // (max_steps + 1) x 3
+  int32_t* greedy_actions = nullptr;  // max_steps
+  int64_t greedy_length = 0;
+  MmdProbe mmd_probe;
+  bool has_mmd_probe = false;
 
   ArenaSet arenas;
   MemoryPlan plan;
