@@ -101,3 +101,7 @@ add_subdirectory(harness)
 
 enable_testing()
 add_subdirectory(tests)
+option(MAORL_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+if(MAORL_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()

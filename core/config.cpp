@@ -150,6 +150,139 @@ void format_where(char* out, size_t capacity, const char* source, const toml::so
                 (unsigned)region.begin.column);
 }
 
+// toml++ 3.3.0 (the Debian 12 package) reaches __builtin_unreachable() when
+// it asks whether some non-ASCII characters are whitespace (upstream
+// marzer/tomlplusplus#190 and #295, found here by tests/fuzz/fuzz_config).
+// It asks that of every character outside strings and comments, of every
+// character of an unquoted value up to its terminator (quotes and '=' do not
+// end one: `6"…"`), of the byte after a backslash in a string, and of the
+// first character after a line-ending backslash in a """ string. So a
+// non-ASCII byte is refused in all of those places before the parser sees
+// the text. Only the last case is ever valid TOML, and it only matters for
+// non-ASCII there.
+Status refuse_unsafe_non_ascii(const char* text, size_t length, const char* source) {
+  enum class Lex { Between, Bare, Comment, Basic, Literal, MultiBasic, MultiLiteral };
+  Lex lex = Lex::Between;
+  bool in_value = false;          // after '=' on this line (a key otherwise)
+  unsigned char last = '\n';      // the last non-blank byte outside strings and comments
+  unsigned line = 1;
+  size_t line_start = 0;
+  auto at = [&](size_t i, char c) { return i < length && text[i] == c; };
+  auto blank = [](unsigned char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; };
+  // Escapes are ASCII, and the parser classifies the byte after a backslash
+  // (after any spaces) before it knows whether the escape is valid.
+  auto refuse_after_backslash = [&](size_t backslash) -> Status {
+    size_t j = backslash + 1;
+    while (j < length && (text[j] == ' ' || text[j] == '\t')) ++j;
+    if (j < length && (unsigned char)text[j] >= 0x80) {
+      return Status::error("%s: line %u, column %u: non-ASCII character after a backslash", source, line,
+                           (unsigned)(j - line_start + 1));
+    }
+    return Status::ok();
+  };
+  for (size_t i = 0; i < length; ++i) {
+    const unsigned char c = (unsigned char)text[i];
+    if ((lex == Lex::Between || lex == Lex::Bare) && c >= 0x80) {
+      return Status::error("%s: line %u, column %u: non-ASCII character outside a string or comment", source, line,
+                           (unsigned)(i - line_start + 1));
+    }
+    if (c == '\n') {
+      ++line;
+      line_start = i + 1;
+    }
+    switch (lex) {
+      case Lex::Bare:
+        // A key ends at '=', '.' and blanks; a value only at a terminator.
+        if (blank(c) || c == ']' || c == '}' || c == ',' || c == '#' || (!in_value && (c == '=' || c == '.'))) {
+          lex = Lex::Between;
+        } else {
+          last = c;
+          break;
+        }
+        [[fallthrough]];
+      case Lex::Between:
+        if (c == '\n') in_value = false;
+        if (blank(c)) break;
+        if (c == '#') {
+          lex = Lex::Comment;
+        } else if ((c == '"' || c == '\'') && (!in_value || std::strchr("=[,{", (char)last) != nullptr)) {
+          const bool multi = at(i + 1, (char)c) && at(i + 2, (char)c);
+          lex = c == '"' ? (multi ? Lex::MultiBasic : Lex::Basic) : (multi ? Lex::MultiLiteral : Lex::Literal);
+          if (multi) i += 2;
+          last = '"';
+        } else if (c == '=' || c == '[' || c == ']' || c == '{' || c == '}' || c == ',' || c == '.') {
+          if (c == '=') in_value = true;
+          last = c;
+        } else {
+          lex = Lex::Bare;  // also a quote where no string can start
+          last = c;
+        }
+        break;
+      case Lex::Comment:
+        if (c == '\n') {
+          lex = Lex::Between;
+          in_value = false;
+          last = '\n';
+        }
+        break;
+      case Lex::Basic:
+        if (c == '\\') MAORL_TRY(refuse_after_backslash(i));
+        if (c == '\\' && !at(i + 1, '\n')) {
+          ++i;  // an escaped character, possibly a quote
+        } else if (c == '"' || c == '\n') {
+          lex = Lex::Between;
+          if (c == '\n') in_value = false;
+        }
+        break;
+      case Lex::Literal:
+        if (c == '\'' || c == '\n') {
+          lex = Lex::Between;
+          if (c == '\n') in_value = false;
+        }
+        break;
+      case Lex::MultiBasic:
+        if (c == '\\') {
+          MAORL_TRY(refuse_after_backslash(i));
+          size_t j = i + 1;
+          while (j < length && (text[j] == ' ' || text[j] == '\t')) ++j;
+          if (at(j, '\r')) ++j;
+          if (at(j, '\n')) {
+            // A line-ending backslash: the parser skips the blanks that
+            // follow and classifies the first other character.
+            while (j < length && blank((unsigned char)text[j])) {
+              if (text[j] == '\n') {
+                ++line;
+                line_start = j + 1;
+              }
+              ++j;
+            }
+            if (j < length && (unsigned char)text[j] >= 0x80) {
+              return Status::error("%s: line %u, column %u: non-ASCII character right after a line-ending backslash", source,
+                                   line, (unsigned)(j - line_start + 1));
+            }
+            i = j - 1;
+          } else {
+            ++i;  // an escaped character
+          }
+        } else if (c == '"' && at(i + 1, '"') && at(i + 2, '"')) {
+          i += 2;
+          // Up to two more quotes belong to the string (TOML 1.0).
+          for (int extra = 0; extra < 2 && at(i + 1, '"'); ++extra) ++i;
+          lex = Lex::Between;
+        }
+        break;
+      case Lex::MultiLiteral:
+        if (c == '\'' && at(i + 1, '\'') && at(i + 2, '\'')) {
+          i += 2;
+          for (int extra = 0; extra < 2 && at(i + 1, '\''); ++extra) ++i;
+          lex = Lex::Between;
+        }
+        break;
+    }
+  }
+  return Status::ok();
+}
+
 // Appends printf-formatted text to a fixed buffer, remembering overflow.
 struct TextSink {
   char* out;
@@ -169,6 +302,7 @@ struct TextSink {
 
 Status config_apply_toml(const char* text, size_t length, const char* source_name, const ConfigBinding* bindings,
                          int binding_count) {
+  MAORL_TRY(refuse_unsafe_non_ascii(text, length, source_name));
   toml::parse_result result = toml::parse(std::string_view(text, length), std::string_view(source_name));
   if (!result) {
     const toml::parse_error& error = result.error();
@@ -294,8 +428,13 @@ int64_t config_write_toml(const ConfigBinding* bindings, int binding_count, char
       case ConfigType::Choice: {
         sink.append("%s = \"", b.key);
         for (const char* c = static_cast<const char*>(b.target); *c != '\0'; ++c) {
+          const unsigned char u = (unsigned char)*c;
           if (*c == '"' || *c == '\\') {
             sink.append("\\%c", *c);
+          } else if ((u < 0x20 && u != '\t') || u == 0x7f) {
+            // A TOML basic string cannot hold control characters; escaped,
+            // the value reads back unchanged (found by tests/fuzz/fuzz_config).
+            sink.append("\\u%04X", (unsigned)u);
           } else {
             sink.append("%c", *c);
           }

@@ -241,13 +241,15 @@ Status SnapshotReader::open_bytes(const unsigned char* data, uint64_t bytes, con
     SnapshotSectionView& view = sections_[i];
     std::memcpy(view.name, cursor, name_length);
     view.name[name_length] = '\0';
+    char shown[64];  // the name as messages show it
+    printable_name_for_message(cursor, name_length, shown);
     cursor += name_length;
     uint64_t payload_bytes = 0;
     std::memcpy(&payload_bytes, cursor, 8);
     cursor += 8;
     const unsigned char* section_start = cursor - 12 - name_length;
     if ((uint64_t)(end - cursor) < 8 || payload_bytes > (uint64_t)(end - cursor) - 8) {
-      return Status::error("snapshot '%s' is truncated in section '%s'", src, view.name);
+      return Status::error("snapshot '%s' is truncated in section '%s'", src, shown);
     }
     view.payload = cursor;
     view.payload_bytes = payload_bytes;
@@ -258,10 +260,10 @@ Status SnapshotReader::open_bytes(const unsigned char* data, uint64_t bytes, con
     Hasher hasher;
     hasher.update(section_start, (size_t)(view.payload - section_start) + (size_t)payload_bytes);
     if (hasher.digest() != checksum) {
-      return Status::error("snapshot '%s' is corrupt: checksum mismatch in section '%s'", src, view.name);
+      return Status::error("snapshot '%s' is corrupt: checksum mismatch in section '%s'", src, shown);
     }
     for (uint32_t j = 0; j < i; ++j) {
-      if (std::strcmp(sections_[j].name, view.name) == 0) return Status::error("snapshot '%s' repeats section '%s'", src, view.name);
+      if (std::strcmp(sections_[j].name, view.name) == 0) return Status::error("snapshot '%s' repeats section '%s'", src, shown);
     }
   }
   if (cursor != end) return Status::error("snapshot '%s' is corrupt: %lld stray bytes after the last section", src, (long long)(end - cursor));

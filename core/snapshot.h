@@ -107,6 +107,16 @@ class SnapshotReader {
 
 // ---- state tables <-> sections -----------------------------------------------
 
+// Copies a name read from a file into `out` for an error message, showing
+// bytes that are not printable ASCII as '?', so a corrupt file cannot put
+// line breaks or terminal control codes into a message (found by
+// tests/fuzz/fuzz_snapshot).
+inline void printable_name_for_message(const unsigned char* bytes, uint64_t length, char (&out)[64]) {
+  const uint64_t n = length < sizeof(out) - 1 ? length : sizeof(out) - 1;
+  for (uint64_t i = 0; i < n; ++i) out[i] = bytes[i] >= 0x20 && bytes[i] < 0x7f ? (char)bytes[i] : '?';
+  out[n] = '\0';
+}
+
 template <typename State>
 uint64_t state_section_bytes(const State& state) {
   uint64_t bytes = 0;
@@ -163,8 +173,10 @@ Status read_state_section(const SnapshotReader& reader, State& state, const char
       return;
     }
     if (name_length != std::strlen(name) || std::memcmp(cursor, name, name_length) != 0) {
-      status = Status::error("section '%s' has field '%.*s' where '%s' was expected (snapshot of a different engine version)",
-                             section_name, (int)name_length, (const char*)cursor, name);
+      char stored[64];
+      printable_name_for_message(cursor, name_length, stored);
+      status = Status::error("section '%s' has field '%s' where '%s' was expected (snapshot of a different engine version)",
+                             section_name, stored, name);
       return;
     }
     cursor += name_length;

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Builds ./build-asan with AddressSanitizer + UndefinedBehaviorSanitizer
+# (-DMAORL_SANITIZE=ON, the default compiler) and runs the whole test suite
+# there. Extra arguments go to ctest, e.g. `scripts/sanitize.sh -R harness`.
+#
+# Release optimisation is kept so the golden state hashes (pinned for the
+# Release flags) still apply; the sanitizers do not change floating-point
+# results. The heap counter (alloc/heap_counter) is disabled under ASan, so
+# the zero-allocation tests skip there; they run in the normal build.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+jobs="${MAORL_JOBS:-2}"
+# gcc 12 with -fsanitize=address at -O3 reports a false "null destination
+# pointer" -Wformat-truncation in env/dataset.cpp (format_float_exact); the
+# sanitizer instrumentation confuses its range analysis. It stays a warning
+# here; the normal build keeps it an error.
+cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release -DMAORL_SANITIZE=ON -DMAORL_BUILD_BENCHMARKS=OFF \
+  -DCMAKE_CXX_FLAGS="-Wno-error=format-truncation" >/dev/null
+cmake --build build-asan -j"$jobs"
+# Any report fails the test that produced it.
+export ASAN_OPTIONS="${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1:check_initialization_order=1}"
+export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
+start="$(date +%s)"
+status=0
+ctest --test-dir build-asan --output-on-failure -j"$jobs" "$@" || status=$?
+echo "sanitize.sh: ctest under ASan+UBSan took $(( $(date +%s) - start )) s (exit $status)"
+exit "$status"

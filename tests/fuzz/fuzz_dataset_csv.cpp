@@ -1,0 +1,104 @@
+// libFuzzer target for the dataset CSV reader (env/dataset.h:
+// count_dataset_csv_rows + read_dataset_csv). `maorl align` reads both its
+// --dataset and its --rollout file with these two functions, so this one
+// target covers the dataset file and the rollout file.
+//
+// The reader takes a path, so every input is written to an anonymous
+// in-memory file (memfd) and read through /proc/self/fd/N: nothing touches
+// the disk. The arena is sized exactly as the callers size it
+// (dataset_plan_bytes_for_rows of the counted rows), so an accepted file that
+// writes past its rows fails loudly under AddressSanitizer or the arena.
+//
+// An accepted file must hold only rows the engine can use: actions 0..2,
+// finite rewards, done 0/1, step counts 1..kDatasetStepsMax, grid-pose states.
+//
+// tests/test_harness_corpus.cpp includes this file with
+// MAORL_FUZZ_NO_ENTRY defined and replays tests/corpus/fuzz_dataset_csv/.
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <sys/mman.h>
+#include <unistd.h>
+
+#include "alloc/arena.h"
+#include "env/dataset.h"
+
+#ifndef MAORL_FUZZ_CHECK
+#define MAORL_FUZZ_CHECK(cond, what)                                   \
+  do {                                                                 \
+    if (!(cond)) {                                                     \
+      std::fprintf(stderr, "fuzz invariant violated: %s\n", what);    \
+      std::abort();                                                    \
+    }                                                                  \
+  } while (0)
+#endif
+
+namespace maorl::fuzz {
+
+// An in-memory file holding `size` bytes, named by a /proc/self/fd path.
+struct MemoryFile {
+  int fd = -1;
+  char path[64] = {0};
+
+  MemoryFile(const uint8_t* data, size_t size, const char* name) {
+    fd = memfd_create(name, MFD_CLOEXEC);
+    MAORL_FUZZ_CHECK(fd >= 0, "memfd_create failed");
+    size_t done = 0;
+    while (done < size) {
+      const ssize_t n = ::write(fd, data + done, size - done);
+      MAORL_FUZZ_CHECK(n > 0, "writing the memfd failed");
+      done += (size_t)n;
+    }
+    std::snprintf(path, sizeof(path), "/proc/self/fd/%d", fd);
+  }
+  ~MemoryFile() {
+    if (fd >= 0) ::close(fd);
+  }
+  MemoryFile(const MemoryFile&) = delete;
+  MemoryFile& operator=(const MemoryFile&) = delete;
+};
+
+inline bool is_grid_pose(const float* s) {
+  for (int k = 0; k < 3; ++k) {
+    if (!std::isfinite(s[k]) || s[k] != std::nearbyint(s[k])) return false;
+  }
+  return s[0] >= -10 && s[0] <= 10 && s[1] >= -10 && s[1] <= 10 && s[2] >= -1 && s[2] <= 2;
+}
+
+// Reads `data` as a dataset CSV the way `maorl align` and `maorl env` do;
+// `path_out` (optional) receives the path named in messages.
+inline Status fuzz_dataset_csv_one(const uint8_t* data, size_t size, char* path_out = nullptr, size_t path_capacity = 0) {
+  MemoryFile file(data, size, "fuzz.csv");
+  if (path_out != nullptr) std::snprintf(path_out, path_capacity, "%s", file.path);
+  int64_t rows = 0;
+  Status status = count_dataset_csv_rows(file.path, &rows);
+  if (!status.is_ok()) return status;
+  MAORL_FUZZ_CHECK(rows >= 0 && (size_t)rows <= size, "count_dataset_csv_rows counted more rows than bytes");
+  Arena arena;
+  status = arena.init("fuzz dataset", dataset_plan_bytes_for_rows(rows));
+  MAORL_FUZZ_CHECK(status.is_ok(), "the arena for the counted rows could not be reserved");
+  Dataset d;
+  status = read_dataset_csv(file.path, arena, &d);
+  if (!status.is_ok()) return status;
+  MAORL_FUZZ_CHECK(d.count == rows, "an accepted file has a different row count than counted");
+  for (int64_t i = 0; i < d.count; ++i) {
+    MAORL_FUZZ_CHECK(is_grid_pose(d.state + 3 * i) && is_grid_pose(d.next_state + 3 * i), "an accepted row has a non-pose state");
+    MAORL_FUZZ_CHECK(d.action[i] >= 0 && d.action[i] <= 2, "an accepted row has an invalid action");
+    MAORL_FUZZ_CHECK(std::isfinite(d.reward[i]), "an accepted row has a non-finite reward");
+    MAORL_FUZZ_CHECK(d.done[i] <= 1, "an accepted row has an invalid done flag");
+    MAORL_FUZZ_CHECK(d.steps[i] >= 1 && d.steps[i] <= kDatasetStepsMax, "an accepted row has an invalid step count");
+  }
+  return status;
+}
+
+}  // namespace maorl::fuzz
+
+#ifndef MAORL_FUZZ_NO_ENTRY
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  (void)maorl::fuzz::fuzz_dataset_csv_one(data, size);
+  return 0;
+}
+#endif
