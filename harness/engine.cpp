@@ -182,6 +182,8 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
 
 Engine::~Engine() { maorl_extras_destroy(extras.maorl); }
 
+static Status engine_restore_sections(Engine& e, const SnapshotReader& reader, const char* path);
+
 bool engine_finished(const Engine& e) { return e.run.episode[0] >= e.config.run.episodes; }
 
 // ---- the state hash and snapshots ------------------------------------------------
@@ -234,6 +236,14 @@ Status snapshot_read_config(const char* path, RunConfig* config) {
 Status engine_restore_snapshot(Engine& e, const char* path) {
   SnapshotReader reader;
   MAORL_TRY(reader.open(path));
+  // Field-level errors from the state-table reader do not know the file;
+  // name it unless the message already does.
+  Status restored = engine_restore_sections(e, reader, path);
+  if (!restored.is_ok() && std::strstr(restored.message(), path) == nullptr) restored.with_context("snapshot '%s'", path);
+  return restored;
+}
+
+static Status engine_restore_sections(Engine& e, const SnapshotReader& reader, const char* path) {
   if (reader.config_hash() != e.config_hash) {
     return Status::error("snapshot '%s' was written by a run with a different configuration (config hash %016llx, expected %016llx)",
                          path, (unsigned long long)reader.config_hash(), (unsigned long long)e.config_hash);

@@ -4,7 +4,8 @@
 // the same path every 100 steps, resuming from that path first, exactly as
 // `maorl run --snapshot-every` followed by `maorl resume` does. The parent
 // SIGKILLs it after a pseudo-random delay of up to three measured
-// step+write cycles (so kills land before, between and inside writes) and then checks what a resume would see: the file at
+// step+write cycles, or 0..150 us after the child's .tmp appears (so kills
+// land before, between and inside writes) and then checks what a resume would see: the file at
 // the final path is either absent (no commit yet) or a complete snapshot
 // that restores and whose state hash matches its header; a leftover
 // "<path>.tmp" is never complete-looking unless it really is complete.
@@ -135,10 +136,20 @@ TEST(HarnessCrash, SigkillDuringSnapshotWritesNeverLeavesAPartialFile) {
   int complete_temp_files = 0;  // kills between the fsync and the rename
   int steps_advanced = 0;       // kills after which the snapshot had moved on
   for (int kill_index = 0; kill_index < kKills; ++kill_index) {
-    const int64_t delay = (int64_t)rng.uniform_u64((uint64_t)max_delay_us + 1);
+    // Even kills: a delay anywhere in the cycle. Odd kills: aimed at a
+    // write, whose data part takes only ~0.1-1 ms of a cycle: wait until the
+    // child creates its .tmp, then kill within the next 0..150 us.
+    const bool aim_at_write = kill_index % 2 == 1;
+    const int64_t delay = (int64_t)rng.uniform_u64((uint64_t)(aim_at_write ? 150 : max_delay_us) + 1);
+    ::unlink(temp_path.c_str());  // checked after the previous kill; a new one means a new write
     const pid_t child = fork();
     ASSERT_GE(child, 0);
     if (child == 0) snapshot_writer_child(*child_engine, path);
+    if (aim_at_write) {
+      const auto start = std::chrono::steady_clock::now();
+      while (!file_exists(temp_path) && std::chrono::steady_clock::now() - start < std::chrono::microseconds(max_delay_us)) {
+      }
+    }
     sleep_microseconds(delay);
     ::kill(child, SIGKILL);
     int wait_status = 0;
@@ -198,6 +209,10 @@ TEST(HarnessCrash, SigkillDuringSnapshotWritesNeverLeavesAPartialFile) {
     engine_step(*reference, &b);
   }
   EXPECT_EQ(engine_state_hash(*checker), engine_state_hash(*reference));
+  for (const std::string& file : {path, temp_path, dir + "/calibration.snap", dir + "/calibration.snap.tmp"}) {
+    ::unlink(file.c_str());
+  }
+  ::rmdir(dir.c_str());
 }
 
 // Writes one snapshot with the file-size limit `limit_bytes` in a child and
@@ -265,6 +280,8 @@ TEST(HarnessCrash, DiskFullGivesAClearErrorAndKeepsThePreviousSnapshot) {
     EXPECT_EQ(step, 200u);
     EXPECT_EQ(engine_state_hash(*checker), good_hash);
   }
+  ::unlink(path.c_str());
+  ::rmdir(dir.c_str());
 }
 
 }  // namespace

@@ -256,6 +256,7 @@ TEST(Mlp, ForwardAndBackwardDoNotAllocate) {
 }
 
 TEST(HeapCounter, SeesAnAllocation) {
+  if (!heap_counter_available()) GTEST_SKIP() << "heap counter disabled under AddressSanitizer";
   HeapCounterScope scope;
   std::vector<float>* v = new std::vector<float>(10);
   EXPECT_GE(scope.allocations(), 2);
