@@ -341,8 +341,14 @@ TEST(Dataset, RefusesBadConfigurationAndTooSmallArena) {
 
 // ---- CSV ----------------------------------------------------------------------
 
+// CTest runs each test as its own process, several at once, so every test gets
+// its own directory (named after it); a shared one let two tests race on the
+// same file name.
 std::string temp_dir() {
-  const std::string directory = std::string(MAORL_BINARY_DIR) + "/test_env_dataset_tmp";
+  const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  const std::string root = std::string(MAORL_BINARY_DIR) + "/test_env_dataset_tmp";
+  ::mkdir(root.c_str(), 0755);
+  const std::string directory = root + "/" + info->test_suite_name() + "." + info->name();
   ::mkdir(directory.c_str(), 0755);
   return directory;
 }

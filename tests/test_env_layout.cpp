@@ -209,7 +209,10 @@ TEST(Layout, ValidateRefusesStartOnLava) {
 }
 
 TEST(Layout, LoadsMapFilesAndNamesMissingOnes) {
-  const std::string directory = std::string(MAORL_BINARY_DIR) + "/test_env_layout_tmp";
+  // One directory per test: CTest runs tests as concurrent processes.
+  const std::string root = std::string(MAORL_BINARY_DIR) + "/test_env_layout_tmp";
+  ::mkdir(root.c_str(), 0755);
+  const std::string directory = root + "/LoadsMapFilesAndNamesMissingOnes";
   ::mkdir(directory.c_str(), 0755);
   const std::string path = directory + "/swapped.txt";
   // v1 with start and goal exchanged.
