@@ -13,11 +13,30 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 # The instruction-set level is a pinned build setting: Eigen's vector code,
-# and therefore every golden state hash, depends on it. x86-64-v3 (AVX2, FMA,
-# BMI2; Haswell and later) is the default; "native" is allowed on request but
-# its hashes are not the pinned ones. See docs/architecture.md.
-set(MAORL_ISA "x86-64-v3" CACHE STRING "Target ISA level passed to -march (x86-64, x86-64-v2, x86-64-v3, x86-64-v4, native)")
-set_property(CACHE MAORL_ISA PROPERTY STRINGS x86-64 x86-64-v2 x86-64-v3 x86-64-v4 native)
+# and therefore every golden state hash, depends on it. Two levels have
+# pinned golden hashes: x86-64-v4 (AVX-512; 1.8-1.9x faster SNGP training on
+# the machine of record) and x86-64-v3 (AVX2, FMA; Haswell and later). "auto"
+# (the default) picks v4 when the CPU configuring the build has it and v3
+# otherwise, so a build always runs where it was configured; pin a level
+# explicitly to build for other machines. "native" is allowed on request but
+# has no pinned hashes. See docs/architecture.md.
+set(MAORL_ISA "auto" CACHE STRING "Target ISA level passed to -march (auto, x86-64, x86-64-v2, x86-64-v3, x86-64-v4, native)")
+set_property(CACHE MAORL_ISA PROPERTY STRINGS auto x86-64 x86-64-v2 x86-64-v3 x86-64-v4 native)
+if(MAORL_ISA STREQUAL "auto")
+  include(CheckCXXSourceRuns)
+  set(CMAKE_REQUIRED_FLAGS "-march=x86-64")
+  check_cxx_source_runs("int main() { __builtin_cpu_init(); return __builtin_cpu_supports(\"x86-64-v4\") ? 0 : 1; }"
+                        MAORL_CPU_HAS_X86_64_V4)
+  unset(CMAKE_REQUIRED_FLAGS)
+  if(MAORL_CPU_HAS_X86_64_V4)
+    set(MAORL_ISA_RESOLVED "x86-64-v4")
+  else()
+    set(MAORL_ISA_RESOLVED "x86-64-v3")
+  endif()
+  message(STATUS "MAORL_ISA=auto: building for ${MAORL_ISA_RESOLVED} (pin with -DMAORL_ISA=...)")
+else()
+  set(MAORL_ISA_RESOLVED "${MAORL_ISA}")
+endif()
 option(MAORL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(MAORL_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 
@@ -62,12 +81,22 @@ endif()
 # ---- flags -------------------------------------------------------------------
 # Determinism: no fused multiply-add contraction by the compiler, no fast-math,
 # a pinned -march. Eigen's explicit FMA intrinsics are governed by MAORL_ISA.
+# -fno-math-errno changes no result; it lets GCC vectorise std::sqrt.
 add_library(maorl_flags INTERFACE)
 target_compile_options(maorl_flags INTERFACE
-  -march=${MAORL_ISA} -ffp-contract=off -fno-fast-math
+  -march=${MAORL_ISA_RESOLVED} -ffp-contract=off -fno-fast-math -fno-math-errno
   -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align -Wunused -Wnull-dereference
   -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough -Werror)
 target_include_directories(maorl_flags INTERFACE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(maorl_flags INTERFACE MAORL_ISA_NAME="${MAORL_ISA_RESOLVED}")
+# GCC 12's own AVX-512 headers trip -Wuninitialized and
+# -Wmaybe-uninitialized through their _mm512_undefined_* helpers (GCC bug
+# 105593, fixed in GCC 13), so with AVX-512 enabled those two warnings are
+# off; the x86-64-v3 build, which .ci/run also compiles, keeps them.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13 AND
+   (MAORL_ISA_RESOLVED STREQUAL "x86-64-v4" OR MAORL_ISA_RESOLVED STREQUAL "native"))
+  target_compile_options(maorl_flags INTERFACE -Wno-uninitialized -Wno-maybe-uninitialized)
+endif()
 if(MAORL_SANITIZE)
   target_compile_options(maorl_flags INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   target_link_options(maorl_flags INTERFACE -fsanitize=address,undefined)

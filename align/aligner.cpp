@@ -724,10 +724,12 @@ void aligner_compute_gradient(Aligner& a) {
 
 namespace {
 
-// Adam (Eq. 4.4 with Adam's moments) over Eigen maps: Eigen's packet sqrt is
-// the IEEE square root 4 lanes at a time (std::sqrt in a plain loop is not
-// vectorised because of errno). Element-wise, the same operations in the same
-// order as the scalar formula, so bit for bit the same result.
+// Adam (Eq. 4.4 with Adam's moments), element-wise, the same operations in
+// the same order as the scalar formula, so bit for bit the same result. A
+// plain loop rather than Eigen arrays: Eigen's packet square root is an
+// approximation (rsqrt14 and Newton steps) when AVX-512 is enabled, while
+// GCC vectorises std::sqrt to the IEEE square root (the build passes
+// -fno-math-errno, which changes no result, only errno).
 void adam_arrays(Aligner& a, double learning_rate) {
   AlignState& s = a.state;
   const AlignConfig& c = a.config;
@@ -736,14 +738,19 @@ void adam_arrays(Aligner& a, double learning_rate) {
   s.adam_beta_powers[1] *= c.adam_beta2;
   const double correction1 = 1.0 / (1.0 - s.adam_beta_powers[0]);
   const double correction2 = 1.0 / (1.0 - s.adam_beta_powers[1]);
-  const Eigen::Index active = (Eigen::Index)aligner_active_rows(a);
-  Eigen::Map<Eigen::ArrayXd> p(s.priorities, active);
-  Eigen::Map<Eigen::ArrayXd> m(s.adam_first_moment, active);
-  Eigen::Map<Eigen::ArrayXd> v(s.adam_second_moment, active);
-  const Eigen::Map<const Eigen::ArrayXd> g(a.gradient, active);
-  m = c.adam_beta1 * m + (1.0 - c.adam_beta1) * g;
-  v = c.adam_beta2 * v + ((1.0 - c.adam_beta2) * g) * g;
-  p -= learning_rate * (m * correction1) / ((v * correction2).sqrt() + c.adam_epsilon);
+  const int64_t active = aligner_active_rows(a);
+  double* __restrict p = s.priorities;
+  double* __restrict m = s.adam_first_moment;
+  double* __restrict v = s.adam_second_moment;
+  const double* __restrict g = a.gradient;
+  const double beta1 = c.adam_beta1, beta2 = c.adam_beta2, epsilon = c.adam_epsilon;
+  for (int64_t i = 0; i < active; ++i) {
+    const double mi = beta1 * m[i] + (1.0 - beta1) * g[i];
+    const double vi = beta2 * v[i] + ((1.0 - beta2) * g[i]) * g[i];
+    m[i] = mi;
+    v[i] = vi;
+    p[i] -= learning_rate * (mi * correction1) / (std::sqrt(vi * correction2) + epsilon);
+  }
 }
 
 // aligner_compute_gradient then aligner_adam_update (the same operations on

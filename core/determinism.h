@@ -9,8 +9,21 @@
 // Called once by engine_init; harmless to call again.
 #pragma once
 
+#include "core/status.h"
+
 namespace maorl {
 
 void pin_numeric_environment();
+
+// The -march level this binary was built for (CMake's MAORL_ISA, with
+// "auto" resolved at configure time), e.g. "x86-64-v4". Golden state hashes
+// are pinned per level.
+const char* build_isa_name();
+
+// Fails with a one-line message when the CPU running the binary lacks the
+// instruction-set level it was built for, so a build moved to an older
+// machine stops with an explanation instead of an illegal instruction.
+// "native" and unknown names are not checked.
+Status check_cpu_supports_build_isa();
 
 }  // namespace maorl

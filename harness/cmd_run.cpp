@@ -18,6 +18,7 @@
 #include <unistd.h>
 #include <vector>
 
+#include "core/determinism.h"
 #include "harness/engine.h"
 #include "harness/run_config.h"
 
@@ -180,12 +181,12 @@ Status write_summary(const std::string& dir, const Engine& engine, double wall_s
   char text[2048];
   std::snprintf(text, sizeof(text),
                 "{\n  \"env\": \"%s\",\n  \"agent\": \"%s\",\n  \"seed\": %" PRId64 ",\n  \"episodes\": %" PRId64
-                ",\n  \"steps\": %" PRId64 ",\n  \"state_hash\": \"0x%016" PRIx64 "\",\n  \"final_greedy_return\": %.6f,\n"
+                ",\n  \"steps\": %" PRId64 ",\n  \"state_hash\": \"0x%016" PRIx64 "\",\n  \"isa\": \"%s\",\n  \"final_greedy_return\": %.6f,\n"
                 "  \"greedy_success_rate_last50\": %.4f,\n  \"explore_success_rate_last50\": %.4f,\n"
                 "  \"train_success_rate_last50\": %.4f,\n  \"first_greedy_success_episode\": %" PRId64 ",\n"
                 "  \"metrics_rows\": %" PRId64 ",\n  \"wall_seconds\": %.3f\n}\n",
                 engine.config.run.env, engine.config.run.agent, engine.config.run.seed, engine.run.episode[0],
-                engine.run.global_step[0], engine_state_hash(engine), totals.final_greedy_return,
+                engine.run.global_step[0], engine_state_hash(engine), build_isa_name(), totals.final_greedy_return,
                 (double)totals.greedy_successes_last50 / n, (double)totals.explore_successes_last50 / n,
                 (double)totals.train_successes_last50 / n, totals.first_success_episode, rows, wall_seconds);
   return write_file_atomic(dir + "/summary.json", text);

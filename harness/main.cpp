@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <cstring>
 
+#include "core/determinism.h"
 #include "harness/commands.h"
 
 namespace {
@@ -31,11 +32,17 @@ void print_help() {
       "  help                                     this text\n"
       "\n"
       "See README.md and docs/ for details.");
+  std::printf("\nbuilt for %s (golden state hashes are pinned per instruction-set level)\n", maorl::build_isa_name());
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
+  const maorl::Status isa = maorl::check_cpu_supports_build_isa();
+  if (!isa.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", isa.message());
+    return 2;
+  }
   if (argc < 2) {
     // No arguments: the embedded default experiment (README quick start).
     char program[] = "run";

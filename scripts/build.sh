@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Configures and builds the Release tree in ./build (pinned ISA x86-64-v3).
+# Configures and builds the Release tree in ./build (MAORL_ISA=auto: x86-64-v4
+# on a CPU with AVX-512, x86-64-v3 otherwise; docs/architecture.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
