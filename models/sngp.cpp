@@ -139,16 +139,51 @@ Status carve_workspace(const SngpConfig& cfg, int64_t max_train_rows, Arena* are
   MAORL_TRY(carve(arena, d * batch, &ws->feature_grad, bytes));
   MAORL_TRY(carve(arena, cfg.output_dim * batch, &ws->output, bytes));
   MAORL_TRY(carve(arena, cfg.output_dim * batch, &ws->output_grad, bytes));
+  MAORL_TRY(carve(arena, d * cfg.output_dim, &ws->beta_rows, bytes));
+  MAORL_TRY(carve(arena, d * cfg.output_dim, &ws->beta_rows_grad, bytes));
   MAORL_TRY(carve(arena, h * batch, &ws->hidden_grad, bytes));
   MAORL_TRY(carve(arena, h * batch, &ws->preactivation_grad, bytes));
   MAORL_TRY(carve(arena, sngp_parameter_count(cfg), &ws->gradients, bytes));
   MAORL_TRY(carve(arena, h, &ws->power_scratch, bytes));
   MAORL_TRY(carve(arena, d * batch, &ws->features_double, bytes));
   MAORL_TRY(carve(arena, d * d, &ws->precision, bytes));
-  MAORL_TRY(carve(arena, d, &ws->covariance_times_phi, bytes));
+  MAORL_TRY(carve(arena, d * d, &ws->inverse, bytes));
   MAORL_TRY(carve(arena, max_train_rows, &ws->training_variance, bytes));
   MAORL_TRY(carve(arena, d * cfg.output_dim, &ws->feature_targets, bytes));
   return Status::ok();
+}
+
+// phi^T Sigma phi for a symmetric d x d Sigma stored as its lower triangle
+// packed by rows (sngp_covariance_count), in one front-to-back pass:
+//   phi^T Sigma phi = sum_i phi_i (Sigma_ii phi_i + 2 sum_{j<i} Sigma_ij phi_j).
+// A query is bound by memory traffic: the packed triangle of a D = 1024
+// double matrix is 4 MiB, ~50 us just to stream on the machine of record,
+// and one contiguous pass stays within ~15% of that, where a symmetric
+// matrix-vector product on the full matrix took more than twice as long
+// (docs/performance.md). Sigma stays in double: its condition number reaches
+// ~1e11 after full training, in-distribution variances are ~1e-7 while
+// Sigma's entries are O(1), and a float copy gave variances off by a factor
+// of 100.
+double packed_quadratic_form(const double* sigma_rows, const double* phi, Index d) {
+  double total = 0.0;
+  const double* row = sigma_rows;
+  for (Index i = 0; i < d; ++i) {
+    const double off_diagonal =
+        i > 0 ? Eigen::Map<const Eigen::VectorXd>(row, i).dot(Eigen::Map<const Eigen::VectorXd>(phi, i)) : 0.0;
+    total += phi[i] * (row[i] * phi[i] + 2.0 * off_diagonal);
+    row += i + 1;
+  }
+  return total;
+}
+
+// beta (output_dim x D, column-major, so one output's weights are strided)
+// into D x output_dim, where they are contiguous.
+void copy_beta_rows(const SngpConfig& cfg, const float* params, float* beta_rows) {
+  const float* beta = params + sngp_beta_offset(cfg);
+  const int64_t d = cfg.features;
+  for (int64_t i = 0; i < d; ++i) {
+    for (int32_t k = 0; k < cfg.output_dim; ++k) beta_rows[k * d + i] = beta[i * cfg.output_dim + k];
+  }
 }
 
 // Forward pass of n <= batch_size columns of ws.batch_input. Leaves h_0..h_L
@@ -191,9 +226,18 @@ void forward(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, i
   if (keep_sin) MatrixMap(ws.rff_sin, cfg.features, n).array() = z.array().sin();
   z.array() = z.array().cos();
 
-  ConstMatrixMap beta(params + sngp_beta_offset(cfg), cfg.output_dim, cfg.features);
-  MatrixMap y(ws.output, cfg.output_dim, n);
-  blocked_product(y, beta, z, false);
+  // mean = beta phi. beta has only output_dim (3) rows, far too few for a
+  // matrix-product kernel (which spent more time packing phi than
+  // multiplying), so each output is a dot product along the D features with
+  // a contiguous copy of beta's row.
+  copy_beta_rows(cfg, params, ws.beta_rows);
+  const Index d = cfg.features;
+  for (int32_t j = 0; j < n; ++j) {
+    ConstVectorMap phi_j(ws.features + (int64_t)j * d, d);
+    for (int32_t k = 0; k < cfg.output_dim; ++k) {
+      ws.output[(int64_t)j * cfg.output_dim + k] = ConstVectorMap(ws.beta_rows + (int64_t)k * d, d).dot(phi_j);
+    }
+  }
 }
 
 float prior_scale(const SngpConfig& cfg) {
@@ -201,14 +245,14 @@ float prior_scale(const SngpConfig& cfg) {
                             : cfg.beta_prior_weight / (float)((int64_t)cfg.output_dim * cfg.features);
 }
 
-// One minibatch: forward, loss, backward into ws.gradients, Adam, spectral
-// normalisation. Returns the minibatch loss.
-float train_batch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, int32_t n) {
+// Forward and backward of the minibatch in ws.batch_input/batch_target:
+// returns the loss and leaves d loss / d parameters in ws.gradients.
+float loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n) {
   const int32_t h = cfg.hidden;
   const int32_t d = cfg.features;
   const int32_t o = cfg.output_dim;
   const int64_t block = (int64_t)h * cfg.batch_size;
-  float* params = state.parameters;
+  const float* params = state.parameters;
   float* grads = ws.gradients;
 
   forward(cfg, state, ws, n, true);
@@ -226,16 +270,31 @@ float train_batch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, in
   const float scale = prior_scale(cfg);
   const float loss = mse + scale * beta.squaredNorm();
 
-  // d loss / d beta = dy phi^T + 2 scale beta.
-  ConstMatrixMap phi(ws.features, d, n);
+  // d loss / d beta = dy phi^T + 2 scale beta, and through the cosine
+  // dz = -sin(z) * (beta^T dy). Both have the output_dim (3) rows of beta as
+  // one dimension, so they are written as vector operations along the D
+  // features (contiguous in phi, dz and the transposed copy of beta that the
+  // forward pass left in ws.beta_rows), summing over the minibatch in
+  // column order.
+  MatrixMap grad_rows(ws.beta_rows_grad, d, o);
+  grad_rows.setZero();
+  for (int32_t j = 0; j < n; ++j) {
+    ConstVectorMap phi_j(ws.features + (int64_t)j * d, d);
+    VectorMap dz_j(ws.feature_grad + (int64_t)j * d, d);
+    for (int32_t k = 0; k < o; ++k) {
+      const float dy_kj = dy(k, j);
+      grad_rows.col(k) += dy_kj * phi_j;
+      if (k == 0) {
+        dz_j = dy_kj * ConstVectorMap(ws.beta_rows, d);
+      } else {
+        dz_j += dy_kj * ConstVectorMap(ws.beta_rows + (int64_t)k * d, d);
+      }
+    }
+    dz_j.array() = -(ConstVectorMap(ws.rff_sin + (int64_t)j * d, d).array() * dz_j.array());
+  }
   MatrixMap grad_beta(grads + sngp_beta_offset(cfg), o, d);
-  blocked_product(grad_beta, dy, phi.transpose(), false);
-  grad_beta += (2.0f * scale) * beta;
-
-  // Through the cosine: dz = -sin(z) * (beta^T dy).
+  grad_beta = grad_rows.transpose() + (2.0f * scale) * beta;
   MatrixMap dz(ws.feature_grad, d, n);
-  blocked_product(dz, beta.transpose(), dy, false);
-  dz.array() = -(MatrixMap(ws.rff_sin, d, n).array() * dz.array());
 
   // Into the last hidden layer: dh_L = W_rff^T dz (the fixed features get no
   // gradient of their own).
@@ -260,11 +319,18 @@ float train_batch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, in
   MatrixMap grad_w_in(grads + sngp_input_weight_offset(cfg), h, cfg.input_dim);
   blocked_product(grad_w_in, dh, x.transpose(), false);
   VectorMap(grads + sngp_input_bias_offset(cfg), h) = dh.rowwise().sum();
+  return loss;
+}
 
+// One minibatch: forward, loss, backward into ws.gradients, Adam, spectral
+// normalisation. Returns the minibatch loss.
+float train_batch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, int32_t n) {
+  const float loss = loss_and_gradient(cfg, state, ws, n);
+  float* params = state.parameters;
   AdamConfig adam;
   adam.lr = cfg.lr;
   state.adam_step[0] += 1;
-  adam_step(adam, sngp_parameter_count(cfg), params, grads, state.adam_m, state.adam_v, state.adam_step[0]);
+  adam_step(adam, sngp_parameter_count(cfg), params, ws.gradients, state.adam_m, state.adam_v, state.adam_step[0]);
 
   // §2.3.3: spectral normalisation after every gradient step.
   sngp_spectral_normalise(cfg, state, ws, cfg.power_iterations);
@@ -302,6 +368,7 @@ int64_t sngp_beta_offset(const SngpConfig& cfg) { return sngp_hidden_weight_offs
 int64_t sngp_parameter_count(const SngpConfig& cfg) {
   return sngp_beta_offset(cfg) + (int64_t)cfg.output_dim * cfg.features;
 }
+int64_t sngp_covariance_count(const SngpConfig& cfg) { return (int64_t)cfg.features * (cfg.features + 1) / 2; }
 int64_t sngp_power_u_count(const SngpConfig& cfg) { return (int64_t)normalised_weight_count(cfg) * cfg.hidden; }
 int64_t sngp_power_v_count(const SngpConfig& cfg) {
   return (cfg.normalise_input_layer ? cfg.input_dim : 0) + (int64_t)cfg.residual_layers * cfg.hidden;
@@ -416,7 +483,7 @@ void sngp_init(const SngpConfig& cfg, SngpState& state, Rng& init_rng) {
   }
   state.adam_step[0] = 0;
   state.epochs_done[0] = 0;
-  for (int64_t i = 0; i < (int64_t)cfg.features * cfg.features; ++i) state.covariance[i] = 0.0;
+  for (int64_t i = 0; i < sngp_covariance_count(cfg); ++i) state.covariance[i] = 0.0;
   state.variance_max[0] = 0.0;
   state.trained[0] = 0;
 
@@ -494,17 +561,15 @@ Status sngp_finalize(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws,
         "the ridge",
         (long long)d, (long long)d, cfg.ridge, (long long)rows);
   }
-  MatrixDMap covariance(state.covariance, d, d);
-  covariance.setIdentity();
-  covariance *= cfg.ridge;
-  llt.solveInPlace(covariance);
-  // Symmetrise so the quadratic form does not depend on which triangle is read.
-  for (Index j = 0; j < d; ++j) {
-    for (Index i = j + 1; i < d; ++i) {
-      const double mean = 0.5 * (covariance(i, j) + covariance(j, i));
-      covariance(i, j) = mean;
-      covariance(j, i) = mean;
-    }
+  MatrixDMap inverse(ws.inverse, d, d);
+  inverse.setIdentity();
+  inverse *= cfg.ridge;
+  llt.solveInPlace(inverse);
+  // Pack the lower triangle by rows, averaging the two triangles so the
+  // stored Sigma is exactly symmetric.
+  int64_t packed = 0;
+  for (Index i = 0; i < d; ++i) {
+    for (Index j = 0; j <= i; ++j) state.covariance[packed++] = 0.5 * (inverse(i, j) + inverse(j, i));
   }
 
   // The normaliser: a high quantile (by default the largest) of
@@ -604,6 +669,14 @@ Status sngp_refit_beta(const SngpConfig& cfg, SngpState& state, SngpWorkspace& w
   return Status::ok();
 }
 
+float sngp_loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws,
+                             const float* batch_input, const float* batch_target, int32_t rows) {
+  MAORL_ASSERT(rows >= 1 && rows <= cfg.batch_size);
+  for (int64_t i = 0; i < (int64_t)rows * cfg.input_dim; ++i) ws.batch_input[i] = cfg.input_scale * batch_input[i];
+  for (int64_t i = 0; i < (int64_t)rows * cfg.output_dim; ++i) ws.batch_target[i] = batch_target[i];
+  return loss_and_gradient(cfg, state, ws, rows);
+}
+
 void sngp_forward_batch(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* batch_input,
                         int32_t rows) {
   MAORL_ASSERT(rows >= 1 && rows <= cfg.batch_size);
@@ -621,15 +694,9 @@ void sngp_predict(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& 
   if (normalised_variance_out == nullptr) return;
   MAORL_ASSERT(state.trained[0] == 1 && "sngp_predict: variance requested before sngp_finalize");
   const Index d = cfg.features;
-  // Sigma is symmetric: reading one triangle halves the memory traffic,
-  // which bounds the cost of a query (4 MiB of doubles for D = 1024). Sigma
-  // stays in double: after full training its condition number reaches
-  // ~1e11 and a float copy gave variances off by a factor of 100.
   VectorDMap phi(ws.features_double, d);
   phi = ConstVectorMap(ws.features, d).cast<double>();
-  VectorDMap sigma_phi(ws.covariance_times_phi, d);
-  sigma_phi.noalias() = ConstMatrixDMap(state.covariance, d, d).selfadjointView<Eigen::Lower>() * phi;
-  *normalised_variance_out = phi.dot(sigma_phi) / state.variance_max[0];
+  *normalised_variance_out = packed_quadratic_form(state.covariance, ws.features_double, d) / state.variance_max[0];
 }
 
 }  // namespace maorl

@@ -74,12 +74,17 @@ int64_t sngp_beta_offset(const SngpConfig& cfg);
 // and one right vector of that weight's column count.
 int64_t sngp_power_u_count(const SngpConfig& cfg);
 int64_t sngp_power_v_count(const SngpConfig& cfg);
+// The posterior covariance Sigma is symmetric and stored as its lower
+// triangle packed by rows: row i (Sigma_i0 .. Sigma_ii) starts at i(i+1)/2,
+// D(D+1)/2 doubles in all. A variance query streams it once, front to back.
+int64_t sngp_covariance_count(const SngpConfig& cfg);
 
 // Everything that changes while a model is trained or loaded. Matrices are
 // column-major (Eigen's default). `parameters` holds, in order: W_in (H x I),
 // b_in (H), then per residual layer W_l (H x H), b_l (H), then beta
 // (output_dim x D). The random features are state, not configuration: they
-// come from the run's RNG and a restored model must reuse them.
+// come from the run's RNG and a restored model must reuse them. `covariance`
+// is packed (sngp_covariance_count).
 #define MAORL_SNGP_STATE(X)                                      \
   X(float, parameters, ::maorl::sngp_parameter_count(cfg))       \
   X(float, adam_m, ::maorl::sngp_parameter_count(cfg))           \
@@ -90,7 +95,7 @@ int64_t sngp_power_v_count(const SngpConfig& cfg);
   X(float, power_v, ::maorl::sngp_power_v_count(cfg))            \
   X(float, rff_weight, (int64_t)cfg.features * cfg.hidden)       \
   X(float, rff_phase, cfg.features)                              \
-  X(double, covariance, (int64_t)cfg.features * cfg.features)    \
+  X(double, covariance, ::maorl::sngp_covariance_count(cfg))     \
   X(double, variance_max, 1)                                     \
   X(uint8_t, trained, 1)
 MAORL_DECLARE_STATE(SngpState, SngpConfig, MAORL_SNGP_STATE)
@@ -108,13 +113,15 @@ struct SngpWorkspace {
   float* feature_grad = nullptr;   // D x B: dloss/dz
   float* output = nullptr;         // O x B
   float* output_grad = nullptr;    // O x B
+  float* beta_rows = nullptr;      // D x O: beta transposed, so each output's row is contiguous
+  float* beta_rows_grad = nullptr; // D x O: dloss/dbeta transposed
   float* hidden_grad = nullptr;    // H x B
   float* preactivation_grad = nullptr;  // H x B
   float* gradients = nullptr;      // sngp_parameter_count
   float* power_scratch = nullptr;  // H
   double* features_double = nullptr;  // D x B, for the precision matrix
   double* precision = nullptr;        // D x D, used by sngp_finalize only
-  double* covariance_times_phi = nullptr;  // D
+  double* inverse = nullptr;               // D x D: ridge P^{-1} before packing, used by sngp_finalize only
   double* training_variance = nullptr;     // max_train_rows, used by sngp_finalize only
   double* feature_targets = nullptr;       // D x output_dim: Phi^T Y, used by sngp_refit_beta only
 };
@@ -169,6 +176,13 @@ void sngp_predict(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& 
 // into ws.output and ws.features; exposed for tests.
 void sngp_forward_batch(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* batch_input,
                         int32_t rows);
+
+// The training loss of one minibatch (input_dim x rows and output_dim x
+// rows, column-major, rows <= batch_size, inputs in input units) and its
+// gradient with respect to SngpState::parameters, left in ws.gradients
+// (same layout); nothing is updated. Exposed for tests.
+float sngp_loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws,
+                             const float* batch_input, const float* batch_target, int32_t rows);
 
 // Power iteration for the largest singular value of the rows x cols
 // column-major `weight`, updating the persistent unit vectors u (rows) and

@@ -177,6 +177,53 @@ double worst_spectral_ratio(int32_t power_iterations, double tolerance) {
   return worst_ratio;
 }
 
+// The backward pass against central finite differences of the loss, for
+// every parameter (backbone, biases and beta) of a small model with a
+// non-zero beta (at beta = 0 no gradient reaches the backbone).
+TEST(SngpGradient, MatchesCentralFiniteDifferencesForEveryParameter) {
+  SngpConfig cfg;
+  cfg.input_dim = 3;
+  cfg.output_dim = 2;
+  cfg.hidden = 6;
+  cfg.features = 20;
+  cfg.residual_layers = 2;
+  cfg.batch_size = 5;
+  cfg.input_scale = 0.7f;
+  Model model(cfg, cfg.batch_size);
+  Rng init_rng = Rng::from_seed(41);
+  sngp_init(cfg, model.state, init_rng);
+  Rng rng = Rng::from_seed(42);
+  float* beta = model.state.parameters + sngp_beta_offset(cfg);
+  for (int64_t i = 0; i < (int64_t)cfg.output_dim * cfg.features; ++i) beta[i] = (float)(0.5 * rng.normal());
+  std::vector<float> input((size_t)cfg.input_dim * cfg.batch_size), target((size_t)cfg.output_dim * cfg.batch_size);
+  for (float& v : input) v = (float)(2.0 * rng.normal());
+  for (float& v : target) v = (float)rng.normal();
+
+  const int64_t count = sngp_parameter_count(cfg);
+  sngp_loss_and_gradient(cfg, model.state, model.ws, input.data(), target.data(), cfg.batch_size);
+  const std::vector<float> analytic(model.ws.gradients, model.ws.gradients + count);
+  double largest = 0.0;
+  for (float g : analytic) largest = std::max(largest, (double)std::fabs(g));
+  ASSERT_GT(largest, 1e-3);
+
+  int checked_backbone = 0;
+  for (int64_t i = 0; i < count; ++i) {
+    float* p = model.state.parameters + i;
+    const float saved = *p;
+    const float step = 1e-2f;
+    *p = saved + step;
+    const double up = sngp_loss_and_gradient(cfg, model.state, model.ws, input.data(), target.data(), cfg.batch_size);
+    *p = saved - step;
+    const double down =
+        sngp_loss_and_gradient(cfg, model.state, model.ws, input.data(), target.data(), cfg.batch_size);
+    *p = saved;
+    const double numeric = (up - down) / (2.0 * (double)step);
+    EXPECT_NEAR(analytic[(size_t)i], numeric, 2e-3 * largest + 2e-2 * std::fabs(numeric)) << "parameter " << i;
+    if (i < sngp_beta_offset(cfg) && std::fabs(numeric) > 1e-2 * largest) ++checked_backbone;
+  }
+  EXPECT_GT(checked_backbone, 20) << "the backbone must receive gradient through the features";
+}
+
 TEST(SngpSpectralNormalisation, EveryBackboneWeightStaysNearCAfterEveryStep) {
   // One persistent power iteration per step (the default, as in
   // torch.nn.utils.spectral_norm) estimates from below and lags the moving
@@ -265,7 +312,15 @@ TEST(SngpCovariance, MatchesDirectDenseComputation) {
   const Eigen::MatrixXd precision =
       cfg.ridge * Eigen::MatrixXd::Identity(cfg.features, cfg.features) + phi.transpose() * phi;
   const Eigen::MatrixXd expected = cfg.ridge * precision.fullPivLu().inverse();
-  const Eigen::Map<const Eigen::MatrixXd> covariance(model.state.covariance, cfg.features, cfg.features);
+  // The state holds the lower triangle packed by rows.
+  ASSERT_EQ(sngp_covariance_count(cfg), (int64_t)cfg.features * (cfg.features + 1) / 2);
+  Eigen::MatrixXd covariance(cfg.features, cfg.features);
+  for (int i = 0, packed = 0; i < cfg.features; ++i) {
+    for (int j = 0; j <= i; ++j, ++packed) {
+      covariance(i, j) = model.state.covariance[packed];
+      covariance(j, i) = model.state.covariance[packed];
+    }
+  }
   EXPECT_LT((covariance - expected).cwiseAbs().maxCoeff(), 1e-8 * expected.cwiseAbs().maxCoeff());
 
   double expected_max = 0.0;

@@ -3,6 +3,8 @@
 // variance query in at most 50 us).
 #include <benchmark/benchmark.h>
 
+#include <Eigen/Core>
+
 #include <cstdio>
 #include <vector>
 
@@ -128,6 +130,39 @@ void BM_SngpVarianceQuery(benchmark::State& bench) {
   }
 }
 BENCHMARK(BM_SngpVarianceQuery)->Unit(benchmark::kMicrosecond);
+
+// The same query without the variance: the forward pass alone (mean only).
+void BM_SngpMeanQuery(benchmark::State& bench) {
+  SngpConfig cfg;
+  BenchModel model(cfg);
+  Rng init_rng = Rng::from_seed(1), shuffle_rng = Rng::from_seed(2);
+  sngp_init(cfg, model.state, init_rng);
+  sngp_train_epoch(cfg, model.state, model.ws, model.inputs.data(), model.targets.data(), model.rows, shuffle_rng);
+  int64_t row = 0;
+  float mean[3];
+  for (auto _ : bench) {
+    sngp_predict(cfg, model.state, model.ws, model.inputs.data() + row * 4, mean, nullptr);
+    benchmark::DoNotOptimize(mean);
+    row = (row + 97) % model.rows;
+  }
+}
+BENCHMARK(BM_SngpMeanQuery)->Unit(benchmark::kMicrosecond);
+
+// The floor under a variance query, in the same process: streaming the
+// packed covariance once (a plain sum over its D(D+1)/2 doubles, 4 MiB for
+// D = 1024) with no arithmetic to speak of.
+void BM_SngpCovarianceStreamFloor(benchmark::State& bench) {
+  SngpConfig cfg;
+  BenchModel model(cfg);
+  const int64_t count = sngp_covariance_count(cfg);
+  for (int64_t i = 0; i < count; ++i) model.state.covariance[i] = 1.0 / (double)(i + 1);
+  for (auto _ : bench) {
+    double sum = Eigen::Map<const Eigen::VectorXd>(model.state.covariance, count).sum();
+    benchmark::DoNotOptimize(sum);
+  }
+  bench.counters["bytes"] = (double)count * sizeof(double);
+}
+BENCHMARK(BM_SngpCovarianceStreamFloor)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace maorl
