@@ -133,9 +133,11 @@ std::string metrics_json(const RunConfig& config, const SngpConfig& sngp, const 
   append(out,
          "  \"sngp\": {\"hidden\": %d, \"features\": %d, \"epochs\": %d, \"lr\": %.6g, \"batch_size\": %d, "
          "\"ridge\": %.6g, \"input_scale\": %.6g, \"normalise_input_layer\": %s, "
-         "\"variance_normaliser_quantile\": %.6g},\n",
+         "\"variance_normaliser_quantile\": %.6g, \"spectral_c\": %.6g, \"train_input_layer\": %s, "
+         "\"refit_beta\": %s},\n",
          sngp.hidden, sngp.features, sngp.epochs, (double)sngp.lr, sngp.batch_size, sngp.ridge,
-         (double)sngp.input_scale, sngp.normalise_input_layer ? "true" : "false", sngp.variance_normaliser_quantile);
+         (double)sngp.input_scale, sngp.normalise_input_layer ? "true" : "false", sngp.variance_normaliser_quantile,
+         (double)sngp.spectral_c, sngp.train_input_layer ? "true" : "false", sngp.refit_beta ? "true" : "false");
   append(out, "  \"moves\": %" PRId64 ",\n  \"lava_moves\": %" PRId64 ",\n  \"in_distribution_moves\": %" PRId64 ",\n",
          m.moves, m.lava_moves, m.in_distribution_moves);
   append_metrics_fields(out, m, "  ");

@@ -33,6 +33,8 @@ SngpConfig dynamics_config_from(const RunConfig& config) {
   c.refit_beta = config.sngp.refit_beta;
   c.variance_normaliser_quantile = config.sngp.variance_quantile;
   c.normalise_input_layer = config.sngp.normalise_input_layer;
+  c.spectral_c = (float)config.sngp.spectral_c;
+  c.train_input_layer = config.sngp.train_input_layer;
   return c;
 }
 
@@ -168,12 +170,14 @@ static int model_identity_text(const RunConfig& config, bool reward_model, char*
   return std::snprintf(text, capacity,
                        "env = \"%s\"\nhidden = %d\nfeatures = %d\nepochs = %d\nlr = %.17g\nbatch_size = %d\n"
                        "ridge = %.17g\nreward_model = %s\ninput_scale = %.17g\nrefit_beta = %s\n"
-                       "variance_quantile = %.17g\nnormalise_input_layer = %s\nexclude_lava_neighbours = %s\n",
+                       "variance_quantile = %.17g\nnormalise_input_layer = %s\nexclude_lava_neighbours = %s\n"
+                       "spectral_c = %.17g\ntrain_input_layer = %s\n",
                        config.run.env, config.sngp.hidden, config.sngp.features, config.sngp.epochs, config.sngp.lr,
                        config.sngp.batch_size, config.sngp.ridge, reward_model ? "true" : "false",
                        config.sngp.input_scale, config.sngp.refit_beta ? "true" : "false", config.sngp.variance_quantile,
                        config.sngp.normalise_input_layer ? "true" : "false",
-                       config.dataset.exclude_lava_neighbours ? "true" : "false");
+                       config.dataset.exclude_lava_neighbours ? "true" : "false", config.sngp.spectral_c,
+                       config.sngp.train_input_layer ? "true" : "false");
 }
 
 Status learned_model_save(const LearnedModel& m, const RunConfig& config, const char* path) {

@@ -67,6 +67,8 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("sngp", "refit_beta", T::Bool, &c->sngp.refit_beta, 0, 0, nullptr, 0, "refit the output layer exactly after training");
   add("sngp", "variance_quantile", T::Double, &c->sngp.variance_quantile, 1e-6, 1, nullptr, 0, "quantile of training variances used as the normaliser; 1 = max");
   add("sngp", "normalise_input_layer", T::Bool, &c->sngp.normalise_input_layer, 0, 0, nullptr, 0, "spectrally normalise the input layer too");
+  add("sngp", "spectral_c", T::Double, &c->sngp.spectral_c, 1e-3, 1e3, nullptr, 0, "spectral norm bound c of the backbone weights");
+  add("sngp", "train_input_layer", T::Bool, &c->sngp.train_input_layer, 0, 0, nullptr, 0, "train the input layer (false: fixed c-scaled isometry)");
   add("sngp", "model_path", T::String, c->sngp.model_path, 0, 0, nullptr, kPathCapacity, "trained model file; empty = train at init");
 
   add("align", "rollout_mdp", T::Choice, c->align.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
@@ -89,16 +91,18 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
 
 void apply_layout_defaults(RunConfig* config) {
   // Appendix A.1 and Appendix C: v1 has no step penalty, a smaller replay
-  // buffer and a lower starting epsilon; its HALT threshold is 0.4 (Fig 5.4).
+  // buffer and a lower starting epsilon.
   const bool v1 = std::strcmp(config->run.env, "v1") == 0;
   config->env.step_penalty = v1 ? 0.0 : -0.005;
   config->dqn.epsilon_start = v1 ? 0.6 : 0.7;
   config->dqn.replay_capacity = v1 ? 8000 : 10000;
   config->nsa.queue_capacity = config->dqn.replay_capacity;
   config->align.ring_capacity = config->dqn.replay_capacity;
-  // The report thresholds 0.5 (v0) and 0.4 (v1) apply at input_scale 1; at
-  // the tuned input_scale 3 the measured best are 0.95 and 0.8.
-  config->sngp.halt_threshold = v1 ? 0.8 : 0.95;
+  // The report's thresholds are 0.5 (v0) and 0.4 (v1) for its model; with
+  // the GridWorld model (fixed isometric input layer, input_scale 1.5,
+  // docs/sngp.md "HALT quality") 0.9 separates lava moves on both layouts:
+  // recall 1 with at most 3.1% false HALTs over seeds 0-7.
+  config->sngp.halt_threshold = 0.9;
 }
 
 bool agent_uses_learned_model(const RunConfig& config) {

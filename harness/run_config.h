@@ -63,11 +63,15 @@ struct SngpSettings {
   double halt_penalty = -1.764;
   bool snap_to_lattice = true;
   // Tuned for GridWorld (docs/sngp.md "HALT quality"): with the report's
-  // settings no threshold separates lava moves from in-distribution ones.
-  double input_scale = 3.0;
+  // settings no threshold separates lava moves from in-distribution ones;
+  // a fixed isometric input layer at input_scale 1.5 with the exact beta
+  // refit separates them on every seed measured (0-7, v0 and v1).
+  double input_scale = 1.5;
   bool refit_beta = true;
   double variance_quantile = 1.0;
   bool normalise_input_layer = true;
+  double spectral_c = 0.9;
+  bool train_input_layer = false;
   char model_path[kPathCapacity] = "";  // empty: train at init from the run seed
 };
 

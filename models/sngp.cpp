@@ -327,6 +327,11 @@ float loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorks
 float train_batch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, int32_t n) {
   const float loss = loss_and_gradient(cfg, state, ws, n);
   float* params = state.parameters;
+  if (!cfg.train_input_layer) {
+    // Zero gradients leave Adam's moments and the parameters unchanged.
+    const int64_t end = sngp_hidden_weight_offset(cfg, 0);
+    for (int64_t i = sngp_input_weight_offset(cfg); i < end; ++i) ws.gradients[i] = 0.0f;
+  }
   AdamConfig adam;
   adam.lr = cfg.lr;
   state.adam_step[0] += 1;
@@ -465,6 +470,26 @@ void sngp_init(const SngpConfig& cfg, SngpState& state, Rng& init_rng) {
   for (int32_t l = 0; l < cfg.residual_layers; ++l) {
     linear_init(params + sngp_hidden_weight_offset(cfg, l), params + sngp_hidden_bias_offset(cfg, l), h, h,
                 init_rng);
+  }
+  if (!cfg.train_input_layer) {
+    // A fixed input layer: Gram-Schmidt on the columns just drawn (in
+    // double, in column order), scaled to c, so W_in^T W_in = c^2 I.
+    float* w_in = params + sngp_input_weight_offset(cfg);
+    MAORL_ASSERT(cfg.input_dim <= h);
+    for (int32_t col = 0; col < cfg.input_dim; ++col) {
+      float* v = w_in + (int64_t)col * h;
+      for (int32_t prev = 0; prev < col; ++prev) {
+        const float* u = w_in + (int64_t)prev * h;
+        double dot = 0.0;
+        for (int32_t i = 0; i < h; ++i) dot += (double)u[i] * (double)v[i];
+        dot /= (double)cfg.spectral_c * (double)cfg.spectral_c;
+        for (int32_t i = 0; i < h; ++i) v[i] = (float)((double)v[i] - dot * (double)u[i]);
+      }
+      double norm = 0.0;
+      for (int32_t i = 0; i < h; ++i) norm += (double)v[i] * (double)v[i];
+      const double scale = (double)cfg.spectral_c / std::sqrt(norm);
+      for (int32_t i = 0; i < h; ++i) v[i] = (float)((double)v[i] * scale);
+    }
   }
   for (int64_t i = 0; i < (int64_t)cfg.features * h; ++i) state.rff_weight[i] = (float)init_rng.normal();
   for (int32_t i = 0; i < cfg.features; ++i) state.rff_phase[i] = (float)(kTwoPi * init_rng.uniform_double());

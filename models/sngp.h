@@ -36,6 +36,12 @@ struct SngpConfig {
   int32_t power_iterations = 1;        // per optimiser step, with persistent vectors
   int32_t init_power_iterations = 100;  // at init, so the bound holds from the first step
   bool normalise_input_layer = true;   // the reference library normalises the input layer too
+  // When false the input layer stays at its initial value, a random
+  // projection with orthonormal columns scaled to spectral_c: an exact
+  // multiple of an isometry, so training cannot contract an input direction
+  // (spectral normalisation bounds only the largest singular value).
+  // docs/sngp.md, "HALT quality".
+  bool train_input_layer = true;
   float lr = 1e-3f;             // Adam, as the reference trainer's default
   int32_t batch_size = 64;
   int32_t epochs = 300;         // Appendix A.2: "Training Epochs 300"
