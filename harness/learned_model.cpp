@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include <algorithm>
+#include <string_view>
 
 #include "core/hash.h"
 #include "core/snapshot.h"
@@ -195,6 +196,50 @@ Status learned_model_save(const LearnedModel& m, const RunConfig& config, const 
   return writer.commit();
 }
 
+// The value of `key = ...` in a block of "key = value" lines, or an empty
+// view when the key is absent.
+static std::string_view setting_value(std::string_view block, std::string_view key) {
+  size_t at = 0;
+  while (at < block.size()) {
+    size_t end = block.find('\n', at);
+    if (end == std::string_view::npos) end = block.size();
+    const std::string_view line = block.substr(at, end - at);
+    if (line.size() > key.size() + 3 && line.substr(0, key.size()) == key && line.substr(key.size(), 3) == " = ") {
+      return line.substr(key.size() + 3);
+    }
+    at = end + 1;
+  }
+  return {};
+}
+
+// One line naming the first setting in which the model file and this run
+// differ (a model file written by an older build may lack a key).
+static Status model_mismatch_error(const char* path, const char* ours, size_t ours_length, const char* theirs,
+                                   uint64_t theirs_length) {
+  const std::string_view mine(ours, ours_length);
+  const std::string_view file(theirs, (size_t)std::min<uint64_t>(theirs_length, 1u << 14));
+  size_t at = 0;
+  while (at < mine.size()) {
+    size_t end = mine.find('\n', at);
+    if (end == std::string_view::npos) end = mine.size();
+    const std::string_view line = mine.substr(at, end - at);
+    const size_t equals = line.find(" = ");
+    if (equals != std::string_view::npos) {
+      const std::string_view key = line.substr(0, equals);
+      const std::string_view value = line.substr(equals + 3);
+      const std::string_view stored = setting_value(file, key);
+      if (stored != value) {
+        return Status::error("model '%s' does not match this run: %.*s is %.*s in the model and %.*s here (the layout "
+                             "and sngp.* settings must match; retrain with maorl model train)",
+                             path, (int)key.size(), key.data(), stored.empty() ? 9 : (int)stored.size(),
+                             stored.empty() ? "(missing)" : stored.data(), (int)value.size(), value.data());
+      }
+    }
+    at = end + 1;
+  }
+  return Status::error("model '%s' was trained for another layout or other sngp.* settings than this run", path);
+}
+
 Status learned_model_load(LearnedModel& m, const RunConfig& config, const char* path) {
   SnapshotReader reader;
   MAORL_TRY(reader.open(path).with_context("loading model"));
@@ -203,8 +248,7 @@ Status learned_model_load(LearnedModel& m, const RunConfig& config, const char* 
   char text[1 << 14];
   const int len = model_identity_text(config, m.has_reward_model, text, sizeof(text));
   if (hash_bytes(text, (size_t)len) != reader.config_hash()) {
-    return Status::error("model '%s' was trained for another layout or other sngp.* settings than this run (its settings: %.*s)",
-                         path, (int)std::min<uint64_t>(view->payload_bytes, 160), (const char*)view->payload);
+    return model_mismatch_error(path, text, (size_t)len, (const char*)view->payload, view->payload_bytes);
   }
   MAORL_TRY(read_state_section(reader, m.dynamics, "SngpDynamics").with_context("model '%s' does not fit sngp.* settings", path));
   if (m.has_reward_model) {

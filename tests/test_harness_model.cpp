@@ -218,6 +218,20 @@ TEST_F(ModelTrainCommand, RefusesToOverwriteAModel) {
   EXPECT_TRUE(read_text(path) == before);
 }
 
+// A run whose sngp.* settings differ from the model's is refused with one
+// line naming the first differing setting and both values.
+TEST_F(ModelTrainCommand, ARunWithOtherSettingsRefusesTheModelNamingTheSetting) {
+  ASSERT_EQ(result_->exit_code, 0) << result_->output;
+  const std::string out = temp_dir("model_mismatch") + "/run";
+  const CommandResult run = run_maorl("run --env v0 --agent gradalign --episodes 1 --set sngp.epochs=" +
+                                      std::to_string(kEpochs) + " --set sngp.input_scale=2 --set sngp.model_path=" +
+                                      *dir_ + "/model.snap --out " + out);
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_EQ(run.output.rfind("maorl: error: ", 0), 0u) << run.output;
+  EXPECT_EQ(count_lines(run.output), 1) << run.output;
+  EXPECT_NE(run.output.find("input_scale is 1.5 in the model and 2 here"), std::string::npos) << run.output;
+}
+
 TEST(ModelTrainErrors, BadUsageIsOneErrorLineAndExitTwo) {
   const std::string dir = temp_dir("model_usage") + "/out";
   for (const char* args : {"model", "model fit --env v0", "model train --env v0", "model train --bogus --out X",
