@@ -71,6 +71,14 @@ struct BenchModel {
       std::abort();
     }
   }
+
+  // A model past its first epoch (trained enough to be non-trivial; the
+  // query and finalize costs do not depend on how well it fits).
+  void init_and_train_one_epoch() {
+    Rng init_rng = Rng::from_seed(1), shuffle_rng = Rng::from_seed(2);
+    sngp_init(cfg, state, init_rng);
+    sngp_train_epoch(cfg, state, ws, inputs.data(), targets.data(), rows, shuffle_rng);
+  }
 };
 
 void BM_SngpTrainEpochV0(benchmark::State& bench) {
@@ -102,9 +110,7 @@ BENCHMARK(BM_SngpFit300EpochsV0)->Iterations(1)->Unit(benchmark::kSecond);
 void BM_SngpFinalizeV0(benchmark::State& bench) {
   SngpConfig cfg;
   BenchModel model(cfg);
-  Rng init_rng = Rng::from_seed(1), shuffle_rng = Rng::from_seed(2);
-  sngp_init(cfg, model.state, init_rng);
-  sngp_train_epoch(cfg, model.state, model.ws, model.inputs.data(), model.targets.data(), model.rows, shuffle_rng);
+  model.init_and_train_one_epoch();
   for (auto _ : bench) {
     const Status s = sngp_finalize(cfg, model.state, model.ws, model.inputs.data(), model.rows);
     if (!s.is_ok()) bench.SkipWithError(s.message());
@@ -116,9 +122,7 @@ BENCHMARK(BM_SngpFinalizeV0)->Unit(benchmark::kMillisecond);
 void BM_SngpVarianceQuery(benchmark::State& bench) {
   SngpConfig cfg;
   BenchModel model(cfg);
-  Rng init_rng = Rng::from_seed(1), shuffle_rng = Rng::from_seed(2);
-  sngp_init(cfg, model.state, init_rng);
-  sngp_train_epoch(cfg, model.state, model.ws, model.inputs.data(), model.targets.data(), model.rows, shuffle_rng);
+  model.init_and_train_one_epoch();
   if (!sngp_finalize(cfg, model.state, model.ws, model.inputs.data(), model.rows).is_ok()) std::abort();
   int64_t row = 0;
   float mean[3];
@@ -135,9 +139,7 @@ BENCHMARK(BM_SngpVarianceQuery)->Unit(benchmark::kMicrosecond);
 void BM_SngpMeanQuery(benchmark::State& bench) {
   SngpConfig cfg;
   BenchModel model(cfg);
-  Rng init_rng = Rng::from_seed(1), shuffle_rng = Rng::from_seed(2);
-  sngp_init(cfg, model.state, init_rng);
-  sngp_train_epoch(cfg, model.state, model.ws, model.inputs.data(), model.targets.data(), model.rows, shuffle_rng);
+  model.init_and_train_one_epoch();
   int64_t row = 0;
   float mean[3];
   for (auto _ : bench) {
