@@ -224,6 +224,46 @@ TEST(SngpGradient, MatchesCentralFiniteDifferencesForEveryParameter) {
   EXPECT_GT(checked_backbone, 20) << "the backbone must receive gradient through the features";
 }
 
+// train_input_layer = false: W_in starts as c times an isometry (orthonormal
+// columns scaled to c) and no training step moves it or b_in.
+TEST(SngpFixedInputLayer, IsAScaledIsometryAndTrainingLeavesItUnchanged) {
+  SngpConfig cfg;
+  cfg.input_dim = 3;
+  cfg.output_dim = 2;
+  cfg.hidden = 16;
+  cfg.features = 32;
+  cfg.batch_size = 8;
+  cfg.train_input_layer = false;
+  const int rows = 40;
+  std::vector<float> inputs, targets;
+  toy_data(rows, cfg.input_dim, cfg.output_dim, 5, &inputs, &targets);
+  Model model(cfg, rows);
+  Rng init_rng = Rng::from_seed(3), shuffle_rng = Rng::from_seed(4);
+  sngp_init(cfg, model.state, init_rng);
+  const Eigen::MatrixXd w_in =
+      Eigen::Map<const Eigen::MatrixXf>(model.state.parameters + sngp_input_weight_offset(cfg), cfg.hidden,
+                                        cfg.input_dim)
+          .cast<double>();
+  const double c2 = (double)cfg.spectral_c * (double)cfg.spectral_c;
+  EXPECT_LT((w_in.transpose() * w_in - c2 * Eigen::MatrixXd::Identity(cfg.input_dim, cfg.input_dim))
+                .cwiseAbs()
+                .maxCoeff(),
+            1e-6);
+  const int64_t input_end = sngp_hidden_weight_offset(cfg, 0);
+  const std::vector<float> before(model.state.parameters, model.state.parameters + input_end);
+  const std::vector<float> hidden_before(model.state.parameters + input_end,
+                                         model.state.parameters + sngp_parameter_count(cfg));
+  for (int epoch = 0; epoch < 3; ++epoch) {
+    sngp_train_epoch(cfg, model.state, model.ws, inputs.data(), targets.data(), rows, shuffle_rng);
+  }
+  for (int64_t i = 0; i < input_end; ++i) EXPECT_EQ(model.state.parameters[i], before[(size_t)i]) << i;
+  int moved = 0;
+  for (int64_t i = input_end; i < sngp_parameter_count(cfg); ++i) {
+    moved += model.state.parameters[i] != hidden_before[(size_t)(i - input_end)] ? 1 : 0;
+  }
+  EXPECT_GT(moved, 100) << "the rest of the network still trains";
+}
+
 TEST(SngpSpectralNormalisation, EveryBackboneWeightStaysNearCAfterEveryStep) {
   // One persistent power iteration per step (the default, as in
   // torch.nn.utils.spectral_norm) estimates from below and lags the moving
