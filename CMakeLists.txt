@@ -25,8 +25,16 @@ set_property(CACHE MAORL_ISA PROPERTY STRINGS auto x86-64 x86-64-v2 x86-64-v3 x8
 if(MAORL_ISA STREQUAL "auto")
   include(CheckCXXSourceRuns)
   set(CMAKE_REQUIRED_FLAGS "-march=x86-64")
-  check_cxx_source_runs("int main() { __builtin_cpu_init(); return __builtin_cpu_supports(\"x86-64-v4\") ? 0 : 1; }"
-                        MAORL_CPU_HAS_X86_64_V4)
+  # Feature by feature (the set core/determinism.cpp checks at run time):
+  # clang 14 does not know the level names.
+  check_cxx_source_runs("
+    int main() {
+      __builtin_cpu_init();
+      return __builtin_cpu_supports(\"avx2\") && __builtin_cpu_supports(\"fma\") && __builtin_cpu_supports(\"bmi2\") &&
+             __builtin_cpu_supports(\"avx512f\") && __builtin_cpu_supports(\"avx512bw\") &&
+             __builtin_cpu_supports(\"avx512cd\") && __builtin_cpu_supports(\"avx512dq\") &&
+             __builtin_cpu_supports(\"avx512vl\") ? 0 : 1;
+    }" MAORL_CPU_HAS_X86_64_V4)
   unset(CMAKE_REQUIRED_FLAGS)
   if(MAORL_CPU_HAS_X86_64_V4)
     set(MAORL_ISA_RESOLVED "x86-64-v4")

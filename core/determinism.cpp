@@ -14,17 +14,25 @@ void pin_numeric_environment() {
 const char* build_isa_name() { return MAORL_ISA_NAME; }
 
 // Compiled for the baseline ISA so the check itself cannot fault on the CPU
-// it is checking.
+// it is checking. Feature by feature rather than by level name: GCC 12
+// knows __builtin_cpu_supports("x86-64-v4"), clang 14 does not.
 __attribute__((target("arch=x86-64"))) Status check_cpu_supports_build_isa() {
   const char* isa = MAORL_ISA_NAME;
   __builtin_cpu_init();
+  const bool v2 = __builtin_cpu_supports("sse4.2") && __builtin_cpu_supports("ssse3") &&
+                  __builtin_cpu_supports("popcnt");
+  const bool v3 = v2 && __builtin_cpu_supports("avx") && __builtin_cpu_supports("avx2") &&
+                  __builtin_cpu_supports("fma") && __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2");
+  const bool v4 = v3 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                  __builtin_cpu_supports("avx512cd") && __builtin_cpu_supports("avx512dq") &&
+                  __builtin_cpu_supports("avx512vl");
   bool supported = true;
   if (std::strcmp(isa, "x86-64-v4") == 0) {
-    supported = __builtin_cpu_supports("x86-64-v4");
+    supported = v4;
   } else if (std::strcmp(isa, "x86-64-v3") == 0) {
-    supported = __builtin_cpu_supports("x86-64-v3");
+    supported = v3;
   } else if (std::strcmp(isa, "x86-64-v2") == 0) {
-    supported = __builtin_cpu_supports("x86-64-v2");
+    supported = v2;
   }
   if (!supported) {
     return Status::error("this maorl was built for %s, which this CPU does not support; rebuild in a fresh build "
