@@ -26,15 +26,7 @@
 #include "alloc/arena.h"
 #include "env/dataset.h"
 
-#ifndef MAORL_FUZZ_CHECK
-#define MAORL_FUZZ_CHECK(cond, what)                                   \
-  do {                                                                 \
-    if (!(cond)) {                                                     \
-      std::fprintf(stderr, "fuzz invariant violated: %s\n", what);    \
-      std::abort();                                                    \
-    }                                                                  \
-  } while (0)
-#endif
+#include "tests/fuzz/fuzz_check.h"
 
 namespace maorl::fuzz {
 

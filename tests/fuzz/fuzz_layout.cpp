@@ -16,17 +16,7 @@
 
 #include "env/layout.h"
 
-#ifndef MAORL_FUZZ_CHECK
-// A broken invariant is a bug, not bad input: stop loudly so libFuzzer
-// records the input as a crash.
-#define MAORL_FUZZ_CHECK(cond, what)                                   \
-  do {                                                                 \
-    if (!(cond)) {                                                     \
-      std::fprintf(stderr, "fuzz invariant violated: %s\n", what);    \
-      std::abort();                                                    \
-    }                                                                  \
-  } while (0)
-#endif
+#include "tests/fuzz/fuzz_check.h"
 
 namespace maorl::fuzz {
 

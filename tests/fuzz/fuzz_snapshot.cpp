@@ -38,15 +38,7 @@
 #include "harness/engine.h"
 #include "harness/run_config.h"
 
-#ifndef MAORL_FUZZ_CHECK
-#define MAORL_FUZZ_CHECK(cond, what)                                   \
-  do {                                                                 \
-    if (!(cond)) {                                                     \
-      std::fprintf(stderr, "fuzz invariant violated: %s\n", what);    \
-      std::abort();                                                    \
-    }                                                                  \
-  } while (0)
-#endif
+#include "tests/fuzz/fuzz_check.h"
 
 namespace maorl::fuzz {
 
