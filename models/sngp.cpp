@@ -359,6 +359,40 @@ void gather_batch(const SngpConfig& cfg, SngpWorkspace& ws, const float* inputs,
   }
 }
 
+// Zeroes `gram` (and `feature_targets` when not null), then passes over the
+// training inputs in row order, one minibatch at a time, adding Phi^T Phi to
+// gram's lower triangle in double, 128-blocks in a fixed order, and, with
+// targets, Phi^T Y to feature_targets (D x output_dim). sngp_finalize's
+// precision and sngp_refit_beta's system share it, so both see the same sums.
+void accumulate_feature_gram(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* inputs,
+                             const float* targets, int64_t rows, MatrixDMap& gram, MatrixDMap* feature_targets) {
+  const Index d = cfg.features;
+  const int32_t o = cfg.output_dim;
+  gram.setZero();
+  if (feature_targets != nullptr) feature_targets->setZero();
+  for (int64_t first = 0; first < rows; first += cfg.batch_size) {
+    const int32_t n = (int32_t)std::min<int64_t>(cfg.batch_size, rows - first);
+    gather_batch(cfg, ws, inputs, feature_targets != nullptr ? targets : nullptr, nullptr, first, n);
+    forward(cfg, state, ws, n, false);
+    MatrixDMap phi(ws.features_double, d, n);
+    phi = ConstMatrixMap(ws.features, d, n).cast<double>();
+    for (Index i = 0; i < d; i += kProductBlock) {
+      const Index mi = std::min(kProductBlock, d - i);
+      for (Index j = 0; j <= i; j += kProductBlock) {
+        const Index nj = std::min(kProductBlock, d - j);
+        blocked_product(gram.block(i, j, mi, nj), phi.middleRows(i, mi), phi.middleRows(j, nj).transpose(), true);
+      }
+    }
+    if (feature_targets == nullptr) continue;
+    for (int32_t k = 0; k < o; ++k) {
+      for (int32_t j = 0; j < n; ++j) {
+        const double target = (double)ws.batch_target[(int64_t)j * o + k];
+        feature_targets->col(k) += target * phi.col(j);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 int64_t sngp_input_weight_offset(const SngpConfig&) { return 0; }
@@ -557,25 +591,9 @@ Status sngp_finalize(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws,
   if (rows < 1) return Status::error("SNGP finalize needs at least one training input (got %lld)", (long long)rows);
   const Index d = cfg.features;
   MatrixDMap precision(ws.precision, d, d);
-  precision.setZero();
   // P = ridge I + sum over training inputs of phi phi^T (shared by all
-  // outputs, as in the reference library), accumulated in double in the
-  // lower triangle block by block in a fixed order.
-  for (int64_t first = 0; first < rows; first += cfg.batch_size) {
-    const int32_t n = (int32_t)std::min<int64_t>(cfg.batch_size, rows - first);
-    gather_batch(cfg, ws, inputs, nullptr, nullptr, first, n);
-    forward(cfg, state, ws, n, false);
-    MatrixDMap phi(ws.features_double, d, n);
-    phi = ConstMatrixMap(ws.features, d, n).cast<double>();
-    for (Index i = 0; i < d; i += kProductBlock) {
-      const Index mi = std::min(kProductBlock, d - i);
-      for (Index j = 0; j <= i; j += kProductBlock) {
-        const Index nj = std::min(kProductBlock, d - j);
-        blocked_product(precision.block(i, j, mi, nj), phi.middleRows(i, mi), phi.middleRows(j, nj).transpose(),
-                        true);
-      }
-    }
-  }
+  // outputs, as in the reference library).
+  accumulate_feature_gram(cfg, state, ws, inputs, nullptr, rows, precision, nullptr);
   precision.diagonal().array() += cfg.ridge;
 
   // Sigma = ridge P^{-1} from the Cholesky factor, computed in place.
@@ -653,30 +671,8 @@ Status sngp_refit_beta(const SngpConfig& cfg, SngpState& state, SngpWorkspace& w
   const int32_t o = cfg.output_dim;
   MatrixDMap gram(ws.precision, d, d);
   MatrixDMap feature_targets(ws.feature_targets, d, o);
-  gram.setZero();
-  feature_targets.setZero();
-  // Phi^T Phi (lower triangle) and Phi^T Y over the training inputs, in the
-  // same fixed block order as sngp_finalize.
-  for (int64_t first = 0; first < rows; first += cfg.batch_size) {
-    const int32_t n = (int32_t)std::min<int64_t>(cfg.batch_size, rows - first);
-    gather_batch(cfg, ws, inputs, targets, nullptr, first, n);
-    forward(cfg, state, ws, n, false);
-    MatrixDMap phi(ws.features_double, d, n);
-    phi = ConstMatrixMap(ws.features, d, n).cast<double>();
-    for (Index i = 0; i < d; i += kProductBlock) {
-      const Index mi = std::min(kProductBlock, d - i);
-      for (Index j = 0; j <= i; j += kProductBlock) {
-        const Index nj = std::min(kProductBlock, d - j);
-        blocked_product(gram.block(i, j, mi, nj), phi.middleRows(i, mi), phi.middleRows(j, nj).transpose(), true);
-      }
-    }
-    for (int32_t k = 0; k < o; ++k) {
-      for (int32_t j = 0; j < n; ++j) {
-        const double target = (double)ws.batch_target[(int64_t)j * o + k];
-        feature_targets.col(k) += target * phi.col(j);
-      }
-    }
-  }
+  // Phi^T Phi (lower triangle) and Phi^T Y over the training inputs.
+  accumulate_feature_gram(cfg, state, ws, inputs, targets, rows, gram, &feature_targets);
   // The loss mean((y - t)^2) + s |beta|^2 over rows x o entries has its
   // minimum where (Phi^T Phi + s rows o I) beta^T = Phi^T Y.
   const double lambda = (double)prior_scale(cfg) * (double)rows * (double)o;
