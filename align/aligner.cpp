@@ -123,7 +123,8 @@ void fill_cells(const AlignGrid& grid, const float* dataset_rows, int64_t count,
 int64_t workspace_bytes(const AlignSizes& sizes, int64_t max_row_nnz) {
   const int64_t y = sizes.y_capacity;
   int64_t bytes = 0;
-  bytes += 3 * align_up(y * (int64_t)sizeof(double), kArenaAlignment);  // product, gradient, previous
+  bytes += 4 * align_up(y * (int64_t)sizeof(double), kArenaAlignment);  // product, gradient, previous, extrapolated
+  bytes += align_up(y * (int64_t)sizeof(int32_t), kArenaAlignment);       // extrapolated_rows
   bytes += align_up(simplex_condat_scratch_count(y) * (int64_t)sizeof(double), kArenaAlignment);
   bytes += align_up(y * (int64_t)sizeof(KernelEntry), kArenaAlignment);
   bytes += align_up(max_row_nnz * (int64_t)sizeof(int32_t), kArenaAlignment);
@@ -187,6 +188,9 @@ void push_extension(Aligner& a, int32_t row, int32_t column, float value) {
   s.extension_values[entry] = value;
   s.extension_next[entry] = s.extension_head[row];
   s.extension_head[row] = (int32_t)entry;
+  // The Gershgorin bound of the pgd / solve step grows with the new entry.
+  s.kyy_row_abs_sum[row] += std::fabs((double)value);
+  s.kyy_row_abs_sum_max[0] = std::max(s.kyy_row_abs_sum_max[0], s.kyy_row_abs_sum[row]);
 }
 
 }  // namespace
@@ -228,6 +232,9 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
     return Status::error("align: truncation must be in [0, 1), got %g", config.truncation);
   }
   if (config.iterations < 1) return Status::error("align: iterations must be >= 1, got %d", config.iterations);
+  if (config.solve_iterations_max < 1) {
+    return Status::error("align: solve_iterations_max must be >= 1, got %d", config.solve_iterations_max);
+  }
   if (!(config.gamma_dup > 0.0 && config.gamma_dup < 1.0)) {
     return Status::error("align: gamma_dup must be in (0, 1), got %g", config.gamma_dup);
   }
@@ -333,6 +340,8 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.product));
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.gradient));
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.previous));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.extrapolated));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.extrapolated_rows));
   MAORL_TRY(arena.allocate(simplex_condat_scratch_count(sizes.y_capacity), &a.projection_scratch));
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.candidates));
   MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_columns));
@@ -418,6 +427,12 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   for (int64_t i = 0; i < sizes.y_capacity; ++i) s.extension_head[i] = -1;
   s.adam_beta_powers[0] = 1.0;
   s.adam_beta_powers[1] = 1.0;
+  for (int64_t i = 0; i < m; ++i) {
+    double sum = 0.0;
+    for (int64_t e = a.kyy_row_start[i]; e < a.kyy_row_start[i + 1]; ++e) sum += std::fabs((double)a.kyy_values[e]);
+    s.kyy_row_abs_sum[i] = sum;
+    s.kyy_row_abs_sum_max[0] = std::max(s.kyy_row_abs_sum_max[0], sum);
+  }
   // Uniform start: C / M each (the fixed p_0 of Figure 6.8).
   const double uniform = aligner_capacity_sum(a) / (double)m;
   for (int64_t i = 0; i < m; ++i) {
@@ -672,18 +687,18 @@ double aligner_learning_rate(const Aligner& a) {
   return std::max(0.001, 0.1 * (1.0 - seen / aligner_capacity_sum(a)));
 }
 
-void aligner_compute_product(Aligner& a) {
+void aligner_compute_product_of(Aligner& a, const double* v, const int32_t* rows, int64_t count) {
   const AlignState& s = a.state;
   const int64_t active = aligner_active_rows(a);
   double* product = a.product;
   for (int64_t i = 0; i < active; ++i) product[i] = 0.0;
   const bool compact = a.config.compact_product;
   const double* __restrict palette = a.plan.kyy_palette_size > 0 ? a.kyy_palette : nullptr;
-  // K_YY p = sum over the support of p_j K_YY[:, j]; K_YY is symmetric, so
-  // column j is the stored row j.
-  for (int64_t si = 0; si < s.support_size[0]; ++si) {
-    const int32_t j = s.support_rows[si];
-    const double pj = s.priorities[j];
+  // K_YY v = sum over v's nonzero entries of v_j K_YY[:, j]; K_YY is
+  // symmetric, so column j is the stored row j.
+  for (int64_t si = 0; si < count; ++si) {
+    const int32_t j = rows[si];
+    const double pj = v[j];
     if (j < a.dataset_count && compact) {
       // Columns within a row are distinct, so the stores of one row never
       // alias and the same terms are added in the same order as below.
@@ -713,13 +728,30 @@ void aligner_compute_product(Aligner& a) {
   }
 }
 
+void aligner_compute_product(Aligner& a) {
+  aligner_compute_product_of(a, a.state.priorities, a.state.support_rows, a.state.support_size[0]);
+}
+
+double aligner_rollout_mass_scale(const Aligner& a) {
+  if (!a.config.rollout_mass_match) return 1.0;
+  const double weight_sum = aligner_rollout_weight_sum(a);
+  return weight_sum > 0.0 ? aligner_capacity_sum(a) / weight_sum : 1.0;
+}
+
+double aligner_fixed_step(const Aligner& a) {
+  // The gradient 2 (K p - s b) is 2 lambda_max(K)-Lipschitz and lambda_max
+  // <= G; at least the diagonal 1 is always in G.
+  return 1.0 / (2.0 * std::max(1.0, a.state.kyy_row_abs_sum_max[0]));
+}
+
 void aligner_compute_gradient(Aligner& a) {
   aligner_compute_product(a);
   const int64_t active = aligner_active_rows(a);
   const double* __restrict b = a.state.linear_term;
   const double* __restrict product = a.product;
   double* __restrict gradient = a.gradient;
-  for (int64_t i = 0; i < active; ++i) gradient[i] = 2.0 * (product[i] - b[i]);  // Eq. 4.3
+  const double scale = aligner_rollout_mass_scale(a);
+  for (int64_t i = 0; i < active; ++i) gradient[i] = 2.0 * (product[i] - scale * b[i]);  // Eq. 4.3
 }
 
 namespace {
@@ -755,32 +787,30 @@ void adam_arrays(Aligner& a, double learning_rate) {
 
 // aligner_compute_gradient then aligner_adam_update (the same operations on
 // the same values, so the same p, moments and gradient).
-void gradient_and_adam_update(Aligner& a, double learning_rate) {
+void gradient_and_adam_update(Aligner& a, double learning_rate, double scale) {
   aligner_compute_product(a);
   const Eigen::Index active = (Eigen::Index)aligner_active_rows(a);
+  // scale is exactly 1 unless rollout_mass_match, and x * 1.0 == x.
   Eigen::Map<Eigen::ArrayXd>(a.gradient, active) =
       2.0 * (Eigen::Map<const Eigen::ArrayXd>(a.product, active) -
-             Eigen::Map<const Eigen::ArrayXd>(a.state.linear_term, active));  // Eq. 4.3
+             scale * Eigen::Map<const Eigen::ArrayXd>(a.state.linear_term, active));  // Eq. 4.3
   adam_arrays(a, learning_rate);
 }
 
-}  // namespace
+// Eq. 4.4 with the fixed step: p <- P(p - eta * 2 (K p - s b)).
+void fixed_step_update(Aligner& a, double step, double scale) {
+  aligner_compute_product(a);
+  const int64_t active = aligner_active_rows(a);
+  double* __restrict p = a.state.priorities;
+  const double* __restrict product = a.product;
+  const double* __restrict b = a.state.linear_term;
+  for (int64_t i = 0; i < active; ++i) p[i] -= step * (2.0 * (product[i] - scale * b[i]));
+}
 
-void aligner_adam_update(Aligner& a, double learning_rate) { adam_arrays(a, learning_rate); }
-
-void aligner_project(Aligner& a) {
+// Rebuilds the ascending list of p's nonzero entries after a projection.
+void rebuild_support(Aligner& a) {
   AlignState& s = a.state;
   const int64_t active = aligner_active_rows(a);
-  const double total = aligner_capacity_sum(a);
-  if (a.config.projection == SimplexProjection::kSort) {
-    simplex_project_sort(s.priorities, active, total, a.projection_scratch, s.priorities);
-  } else if (a.config.projection == SimplexProjection::kCondat) {
-    simplex_project_condat(s.priorities, active, total, a.projection_scratch, s.priorities);
-  } else {
-    simplex_project_michelot(s.priorities, active, total, a.projection_scratch, s.priorities);
-  }
-  // The projection is sparsifying; the support list is what K_YY p and the
-  // sampler iterate over.
   int64_t count = 0;
   int32_t* __restrict support = s.support_rows;
   const double* __restrict p = s.priorities;
@@ -790,6 +820,82 @@ void aligner_project(Aligner& a) {
   }
   s.support_size[0] = count;
 }
+
+void project_priorities(Aligner& a, const double* in) {
+  AlignState& s = a.state;
+  const int64_t active = aligner_active_rows(a);
+  const double total = aligner_capacity_sum(a);
+  if (a.config.projection == SimplexProjection::kSort) {
+    simplex_project_sort(in, active, total, a.projection_scratch, s.priorities);
+  } else if (a.config.projection == SimplexProjection::kCondat) {
+    simplex_project_condat(in, active, total, a.projection_scratch, s.priorities);
+  } else {
+    simplex_project_michelot(in, active, total, a.projection_scratch, s.priorities);
+  }
+  rebuild_support(a);
+}
+
+double relative_change(const double* now, const double* before, int64_t count) {
+  double change_sq = 0.0;
+  double norm_sq = 0.0;
+  for (int64_t i = 0; i < count; ++i) {
+    const double d = now[i] - before[i];
+    change_sq += d * d;
+    norm_sq += before[i] * before[i];
+  }
+  return std::sqrt(change_sq / norm_sq);
+}
+
+// FISTA from the warm start (the momentum restarts at every aligner_step,
+// so it is workspace, not state): y_0 = p_0, t_0 = 1, and per iteration
+//   p_k = P(y_{k-1} - eta grad(y_{k-1})),  t_k = (1 + sqrt(1 + 4 t_{k-1}^2)) / 2,
+//   y_k = p_k + ((t_{k-1} - 1) / t_k) (p_k - p_{k-1}).
+int32_t solve_to_tolerance(Aligner& a, double scale, AlignStepStats* stats) {
+  AlignState& s = a.state;
+  const int64_t active = aligner_active_rows(a);
+  const double step = aligner_fixed_step(a);
+  double* __restrict y = a.extrapolated;
+  double* __restrict before = a.previous;
+  const double* __restrict b = s.linear_term;
+  std::memcpy(y, s.priorities, sizeof(double) * (size_t)active);
+  int64_t y_count = 0;
+  for (int64_t i = 0; i < active; ++i) {
+    a.extrapolated_rows[y_count] = (int32_t)i;
+    y_count += y[i] != 0.0 ? 1 : 0;
+  }
+  double t = 1.0;
+  int32_t iterations = 0;
+  while (iterations < a.config.solve_iterations_max) {
+    MAORL_ALIGN_PHASE(a, kGradientAdam, true);
+    aligner_compute_product_of(a, y, a.extrapolated_rows, y_count);
+    std::memcpy(before, s.priorities, sizeof(double) * (size_t)active);
+    double* __restrict z = a.gradient;  // the gradient step, projected next
+    for (int64_t i = 0; i < active; ++i) z[i] = y[i] - step * (2.0 * (a.product[i] - scale * b[i]));
+    MAORL_ALIGN_PHASE(a, kGradientAdam, false);
+    MAORL_ALIGN_PHASE(a, kProjection, true);
+    project_priorities(a, z);
+    MAORL_ALIGN_PHASE(a, kProjection, false);
+    ++iterations;
+    const double t_next = 0.5 * (1.0 + std::sqrt(1.0 + 4.0 * t * t));
+    const double momentum = (t - 1.0) / t_next;
+    t = t_next;
+    y_count = 0;
+    for (int64_t i = 0; i < active; ++i) {
+      y[i] = s.priorities[i] + momentum * (s.priorities[i] - before[i]);
+      a.extrapolated_rows[y_count] = (int32_t)i;
+      y_count += y[i] != 0.0 ? 1 : 0;
+    }
+    stats->relative_change = relative_change(s.priorities, before, active);
+    if (stats->relative_change < a.config.tolerance) break;
+  }
+  return iterations;
+}
+
+}  // namespace
+
+void aligner_adam_update(Aligner& a, double learning_rate) { adam_arrays(a, learning_rate); }
+
+void aligner_project(Aligner& a) { project_priorities(a, a.state.priorities); }
 
 void aligner_build_sampling_table(Aligner& a) {
   AlignState& s = a.state;
@@ -804,27 +910,30 @@ AlignStepStats aligner_step(Aligner& a) {
   AlignStepStats stats;
   AlignState& s = a.state;
   const int64_t active = aligner_active_rows(a);
-  const double learning_rate = aligner_learning_rate(a);
+  const double scale = aligner_rollout_mass_scale(a);
+  const AlignOptimizer optimizer = a.config.optimizer;
+  const double learning_rate = optimizer == AlignOptimizer::kAdam ? aligner_learning_rate(a) : aligner_fixed_step(a);
   stats.learning_rate = learning_rate;
-  for (int32_t it = 0; it < a.config.iterations; ++it) {
+  if (optimizer == AlignOptimizer::kSolve) {
+    stats.iterations_run = solve_to_tolerance(a, scale, &stats);
+  }
+  for (int32_t it = 0; optimizer != AlignOptimizer::kSolve && it < a.config.iterations; ++it) {
     if (a.config.tolerance > 0.0) std::memcpy(a.previous, s.priorities, sizeof(double) * (size_t)active);
-    // Eq. 4.3, then Eq. 4.4's first line (with Adam in place of plain GD).
+    // Eq. 4.3, then Eq. 4.4's first line (with Adam in place of plain GD
+    // unless the optimiser is pgd).
     MAORL_ALIGN_PHASE(a, kGradientAdam, true);
-    gradient_and_adam_update(a, learning_rate);
+    if (optimizer == AlignOptimizer::kAdam) {
+      gradient_and_adam_update(a, learning_rate, scale);
+    } else {
+      fixed_step_update(a, learning_rate, scale);
+    }
     MAORL_ALIGN_PHASE(a, kGradientAdam, false);
     MAORL_ALIGN_PHASE(a, kProjection, true);
     aligner_project(a);                     // Eq. 4.4, second line
     MAORL_ALIGN_PHASE(a, kProjection, false);
     ++stats.iterations_run;
     if (a.config.tolerance > 0.0) {
-      double change_sq = 0.0;
-      double norm_sq = 0.0;
-      for (int64_t i = 0; i < active; ++i) {
-        const double d = s.priorities[i] - a.previous[i];
-        change_sq += d * d;
-        norm_sq += a.previous[i] * a.previous[i];
-      }
-      stats.relative_change = std::sqrt(change_sq / norm_sq);
+      stats.relative_change = relative_change(s.priorities, a.previous, active);
       if (stats.relative_change < a.config.tolerance) break;
     }
   }
@@ -905,7 +1014,8 @@ double aligner_objective(Aligner& a, const double* p) {
     quadratic += p[j] * column;
     linear += s.linear_term[j] * p[j];
   }
-  return quadratic + aligner_rollout_self_term(a) - 2.0 * linear;
+  const double scale = aligner_rollout_mass_scale(a);  // p_pi -> scale p_pi
+  return quadratic + scale * scale * aligner_rollout_self_term(a) - 2.0 * scale * linear;
 }
 
 double aligner_mmd(Aligner& a, bool normalised) {
@@ -921,7 +1031,10 @@ double aligner_mmd(Aligner& a, bool normalised) {
     priority_sum += s.priorities[j];
   }
   const double self_term = aligner_rollout_self_term(a);
-  if (!normalised) return quadratic + self_term - 2.0 * linear;  // Eq. 4.1
+  if (!normalised) {
+    const double scale = aligner_rollout_mass_scale(a);  // p_pi -> scale p_pi
+    return quadratic + scale * scale * self_term - 2.0 * scale * linear;  // Eq. 4.1
+  }
   // Eq. 3.7 with both weight vectors normalised to sum 1.
   const double weight_sum = aligner_rollout_weight_sum(a);
   if (weight_sum == 0.0) return quadratic / (priority_sum * priority_sum);

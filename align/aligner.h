@@ -48,6 +48,19 @@ namespace maorl {
 // faster at M = 13k (docs/alignment.md).
 enum class SimplexProjection : int32_t { kCondat = 0, kSort = 1, kMichelot = 2 };
 
+// How aligner_step moves p (docs/alignment.md "Optimisers"):
+// kAdam   projected Adam with the §4.3.7 learning-rate schedule (the report's
+//         implementation), `iterations` steps;
+// kPgd    Eq. 4.4 literally: fixed-step projected gradient, step 1 / L with
+//         L = 2 G, G the largest absolute row sum of K_YY (Gershgorin, so
+//         G >= lambda_max(K_YY) and the step is safe after OOD rows are added);
+//         `iterations` steps;
+// kSolve  accelerated projected gradient (FISTA, Beck and Teboulle 2009) from
+//         the warm start, same step, until the relative change of p is below
+//         `tolerance` or `solve_iterations_max` iterations: the exact
+//         constrained optimum the report only speculates about (§6.1.3).
+enum class AlignOptimizer : int32_t { kAdam = 0, kPgd = 1, kSolve = 2 };
+
 struct AlignConfig {
   int64_t dataset_rows = 0;        // M
   int64_t ood_capacity = 1024;     // most OOD rows Algorithm 5 may append
@@ -65,6 +78,11 @@ struct AlignConfig {
   bool track_rollout_self_term = true;    // keep p_pi^T K_XX p_pi incrementally (for the MMD)
   bool compact_product = true;            // K_YY p from the compact copy (false: the float CSR, same values)
   SimplexProjection projection = SimplexProjection::kMichelot;
+  AlignOptimizer optimizer = AlignOptimizer::kAdam;
+  int32_t solve_iterations_max = 200;
+  // p_pi = 1 per rollout row (false, the report's Eq. 4.1), or scaled by
+  // C / sum(p_pi) so both sides of the MMD carry the same mass (true).
+  bool rollout_mass_match = false;
   double adam_beta1 = 0.9;
   double adam_beta2 = 0.999;
   double adam_epsilon = 1e-8;
@@ -114,7 +132,9 @@ struct AlignSizes {
   X(int64_t, support_size, 1)                                                        \
   X(double, sampling_cumulative, cfg.y_capacity)  /* prefix sums of p over support */ \
   X(int64_t, align_steps, 1)                                                          \
-  X(int64_t, iterations_total, 1)
+  X(int64_t, iterations_total, 1)                                                     \
+  X(double, kyy_row_abs_sum, cfg.y_capacity)      /* sum_j |K_ij|, for the pgd/solve step */ \
+  X(double, kyy_row_abs_sum_max, 1)               /* G, Gershgorin bound on lambda_max */
 MAORL_DECLARE_STATE(AlignState, AlignSizes, MAORL_ALIGN_STATE)
 
 // The grid over the start position (s0, s1): cells at least as wide as the
@@ -204,7 +224,9 @@ struct Aligner {
   // Workspace, rewritten before every read.
   double* product = nullptr;          // K_YY p
   double* gradient = nullptr;
-  double* previous = nullptr;         // p before the iteration (tolerance test)
+  double* previous = nullptr;         // p before the iteration (tolerance test; FISTA's p_{k-1})
+  double* extrapolated = nullptr;     // FISTA's y_k
+  int32_t* extrapolated_rows = nullptr;  // nonzero entries of y_k, ascending
   double* projection_scratch = nullptr;
   KernelEntry* candidates = nullptr;  // a kernel row before the nnz bound is applied
   int32_t* row_columns = nullptr;     // one kernel row (max_row_nnz), for OOD inserts and recomputation
@@ -257,7 +279,13 @@ AlignStepStats aligner_step(Aligner& aligner);
 // Phases of one step.
 double aligner_learning_rate(const Aligner& aligner);  // §4.3.7
 void aligner_compute_product(Aligner& aligner);        // product = K_YY p over p's support
-void aligner_compute_gradient(Aligner& aligner);       // gradient = 2 (K_YY p - b), Eq. 4.3
+// product = K_YY v for any v whose nonzero entries are rows[0 .. count).
+void aligner_compute_product_of(Aligner& aligner, const double* v, const int32_t* rows, int64_t count);
+void aligner_compute_gradient(Aligner& aligner);       // gradient = 2 (K_YY p - s b), Eq. 4.3
+// s of the gradient: 1, or C / sum(p_pi) with rollout_mass_match.
+double aligner_rollout_mass_scale(const Aligner& aligner);
+// The pgd / solve step 1 / (2 G) (see AlignOptimizer).
+double aligner_fixed_step(const Aligner& aligner);
 void aligner_adam_update(Aligner& aligner, double learning_rate);
 void aligner_project(Aligner& aligner);                // onto {p >= 0, sum p = C}, rebuilds the support
 void aligner_build_sampling_table(Aligner& aligner);

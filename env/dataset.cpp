@@ -151,7 +151,8 @@ bool is_integer_in(float value, int lowest, int highest) {
 
 int64_t dataset_capacity_bound(const Layout& layout, const DatasetConfig& cfg) {
   MAORL_ASSERT(cfg.n_step >= 1 && cfg.n_step <= kDatasetStepsMax);
-  return (int64_t)floor_cell_count(layout) * kNumDirections * power_of_three(cfg.n_step);
+  const int64_t start_cells = (int64_t)floor_cell_count(layout) + (cfg.goal_start_rows ? 1 : 0);
+  return start_cells * kNumDirections * power_of_three(cfg.n_step);
 }
 
 int64_t dataset_plan_bytes_for_rows(int64_t rows) {
@@ -166,10 +167,11 @@ int64_t dataset_plan_bytes(const Layout& layout, const DatasetConfig& cfg) {
          align_up(dedupe_slot_count(cfg.n_step) * (int64_t)sizeof(int64_t), kArenaAlignment);
 }
 
-// Listing D.1, with two departures SPEC §1 records: a sequence whose end is
-// lava is dropped unless include_lava_actions (the fork skipped the lava step
-// and went on), and `done` is set exactly when the sequence terminated (the
-// fork cleared it on the last step of multi-step sequences).
+// Listing D.1, with two departures (docs/decisions.md): a sequence whose end
+// is lava is dropped unless include_lava_actions (the fork skipped the lava
+// step and went on), and `done` is set exactly when the sequence terminated
+// (the fork cleared it on the last step of multi-step sequences, kept as
+// bootstrap_last_step; its start cells include the goal, goal_start_rows).
 Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Arena& arena, Dataset* out) {
   MAORL_TRY(check_config(cfg));
   Dataset d;
@@ -184,7 +186,8 @@ Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Ar
   const Layout& layout = env.layout;
   for (int32_t y = 0; y < kGridSize; ++y) {
     for (int32_t x = 0; x < kGridSize; ++x) {
-      if (layout.at(x, y) != Cell::Floor) continue;
+      const bool goal_start = cfg.goal_start_rows && layout.at(x, y) == Cell::Goal;
+      if (layout.at(x, y) != Cell::Floor && !goal_start) continue;
       if (cfg.exclude_lava_neighbours && next_to_lava(layout, x, y)) continue;
       for (int32_t dir = 0; dir < kNumDirections; ++dir) {
         if (cfg.deduplicate) {
@@ -224,7 +227,8 @@ Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Ar
           d.action[row] = first_action;
           d.reward[row] = (float)reward_sum;
           state_vector(px, py, pdir, d.next_state + kStateDim * row);
-          d.done[row] = reason != TerminalReason::None;
+          const bool bootstraps = cfg.bootstrap_last_step && cfg.n_step > 1 && steps == cfg.n_step;
+          d.done[row] = reason != TerminalReason::None && !bootstraps;
           d.steps[row] = steps;
           d.end_reason[row] = (uint8_t)reason;
 

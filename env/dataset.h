@@ -35,6 +35,14 @@ struct DatasetConfig {
   // Remove rows identical in (s, a, r, s', done), keeping the first.
   bool deduplicate = true;
   double gamma = 0.98;
+  // The report author's dataset (Listing D.1), for the naive offline
+  // baseline: also enumerate rows that start on the goal cell (its offline
+  // cells include the goal; forward moves leave it, rotations stay on it
+  // with no reward), and clear `done` when an n-step sequence (n > 1)
+  // terminates on its last action, so such rows bootstrap from the
+  // terminal state ("if i == len - 1 and n_step > 1: done = False").
+  bool goal_start_rows = false;
+  bool bootstrap_last_step = false;
 };
 
 // Structure of arrays in arena memory; row i is state[3i..3i+2], action[i], ...

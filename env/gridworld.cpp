@@ -31,7 +31,11 @@ inline CellTransition transition_from_floor(const GridWorldConfig& cfg, int32_t 
   const int32_t forward = action == kActionForward;
   const int32_t target_x = x + kMoveX[dir] * forward;
   const int32_t target_y = y + kMoveY[dir] * forward;
-  const Cell target = cfg.layout.cells[cell_index(target_x, target_y)];
+  // A rotation arrives on the cell the agent stands on, which is floor in
+  // every episode; only a dataset row that starts on the goal
+  // (goal_start_rows) stands elsewhere, and rotating there earns nothing,
+  // as in MiniGrid.
+  const Cell target = forward != 0 ? cfg.layout.cells[cell_index(target_x, target_y)] : Cell::Floor;
   const bool bump = target == Cell::Wall;
   const int32_t target_type = (int32_t)target;
 
@@ -47,10 +51,11 @@ inline CellTransition transition_from_floor(const GridWorldConfig& cfg, int32_t 
 }
 
 inline void check_pose(const GridWorldConfig& cfg, int32_t x, int32_t y, int32_t dir, int32_t action) {
-  // The border is wall and nothing starts from wall, lava or goal, so a pose
-  // on a floor cell can never index outside the grid.
+  // The border is wall and nothing starts from wall or lava, so a pose on a
+  // floor cell can never index outside the grid. Only the dataset's
+  // goal_start_rows option starts from the goal (the episode never does).
   MAORL_ASSERT((uint32_t)x < (uint32_t)kGridSize && (uint32_t)y < (uint32_t)kGridSize);
-  MAORL_ASSERT(cfg.layout.at(x, y) == Cell::Floor);
+  MAORL_ASSERT(cfg.layout.at(x, y) == Cell::Floor || cfg.layout.at(x, y) == Cell::Goal);
   MAORL_ASSERT((uint32_t)dir < (uint32_t)kNumDirections);
   MAORL_ASSERT((uint32_t)action < (uint32_t)kNumActions);
 }

@@ -129,7 +129,17 @@ void agent_begin_episode(Engine& e, float obs_out[3]) {
 
 RolloutStep agent_rollout_step(Engine& e, const float obs[3], int32_t action) {
   if (e.uses_learned_mdp) return maorl_learned_step(e, obs, action);
-  if (is_maorl_family(e.agent)) return maorl_true_step_as_halt(e, true_env_step(e, action));
+  if (is_maorl_family(e.agent)) {
+    const RolloutStep step = maorl_true_step_as_halt(e, true_env_step(e, action));
+    if (step.halt && !e.config.sngp.halt_ends_episode) {
+      // The OOD move is not executed (Algorithm 2, line 8): the true
+      // environment goes back to the pose it had before it.
+      e.train_env.x[0] = (int32_t)obs[0] + 10;
+      e.train_env.y[0] = (int32_t)obs[1] + 10;
+      e.train_env.dir[0] = (int32_t)obs[2] + 1;
+    }
+    return step;
+  }
   return true_env_step(e, action);
 }
 

@@ -77,6 +77,11 @@ static AlignConfig align_config_from(const RunConfig& c, int64_t dataset_rows) {
   a.tolerance = c.align.tolerance;
   a.reward_boost = c.align.reward_boost;
   a.gamma_dup = c.align.gamma_dup;
+  a.optimizer = std::strcmp(c.align.optimizer, "pgd") == 0     ? AlignOptimizer::kPgd
+                : std::strcmp(c.align.optimizer, "solve") == 0 ? AlignOptimizer::kSolve
+                                                                : AlignOptimizer::kAdam;
+  a.solve_iterations_max = c.align.solve_iterations_max;
+  a.rollout_mass_match = std::strcmp(c.align.rollout_mass, "match") == 0;
   return a;
 }
 
@@ -271,8 +276,14 @@ void maorl_note_halt(Engine& e, const float state[3], int32_t action, const floa
   if (x.has_aligner) {
     bool inserted = false;
     // Algorithm 5: appended with priority 0 unless a near-duplicate is stored.
+    // A full OOD store is an operating limit of this configuration, not a
+    // programmer error: the run stops with the key to raise and keeps its
+    // last snapshot (the driver reports e.fault).
     const Status status = aligner_add_ood(x.aligner, x.row, &inserted);
-    MAORL_ASSERT(status.is_ok());  // capacity is planned; exceeding it is an init-time error
+    if (!status.is_ok() && e.fault.is_ok()) {
+      e.fault = Status::error("at step %lld (episode %lld): %s", (long long)e.run.global_step[0],
+                              (long long)e.run.episode[0] + 1, status.message());
+    }
   } else if (x.has_nsa) {
     nsa_push_synthetic(x.nsa, x.row, (float)e.config.sngp.halt_penalty);  // §4.2.1
   }
@@ -349,6 +360,15 @@ void maorl_nsa_buffer_rows(const Engine& e, MmdProbe& probe) {
 Aligner* maorl_aligner(Engine& e) {
   if (e.extras.maorl == nullptr || !e.extras.maorl->has_aligner) return nullptr;
   return &e.extras.maorl->aligner;
+}
+
+LearnedModel* maorl_learned_model(Engine& e) {
+  if (e.extras.maorl == nullptr || !e.extras.maorl->has_model) return nullptr;
+  return &e.extras.maorl->model;
+}
+
+int64_t maorl_halts_total(const Engine& e) {
+  return e.extras.maorl == nullptr ? 0 : e.extras.maorl->state.halts_total[0];
 }
 
 void maorl_sampling_mass(const Engine& e, double* mass) {

@@ -29,6 +29,11 @@ void maorl_sampling_mass(const Engine& e, double* mass);
 // The gradient aligner of a gradalign engine, or nullptr (maorl profile).
 struct Aligner;
 Aligner* maorl_aligner(Engine& e);
+// The learned MDP of an engine that has one, or nullptr (tests, model maps).
+struct LearnedModel;
+LearnedModel* maorl_learned_model(Engine& e);
+// HALTs since the start of the run (0 for agents without a HALT rule).
+int64_t maorl_halts_total(const Engine& e);
 void maorl_nsa_buffer_rows(const Engine& e, MmdProbe& probe);
 
 }  // namespace maorl

@@ -150,6 +150,13 @@ std::string metrics_json(const RunConfig& config, const SngpConfig& sngp, const 
          best_recall, best_threshold);
   append(out, "  \"lava_variance_min\": %.6g,\n  \"in_distribution_variance_max\": %.6g,\n", lava_min,
          in_distribution_max);
+  const RunHaltMetrics run = run_halt_metrics(moves, count, m.threshold);
+  append(out,
+         "  \"run_detector\": {\"halt_unknown_states\": %s, \"recall\": %.6f, \"true_halts\": %" PRId64
+         ", \"false_halts_data\": %" PRId64 ", \"false_halt_rate_data\": %.6f, \"shortest_path_moves\": %" PRId64
+         ", \"false_halts_path\": %" PRId64 ", \"variance_false_halts_path\": %" PRId64 "},\n",
+         config.sngp.halt_unknown_states ? "true" : "false", run.recall, run.true_halts, run.false_halts_data,
+         run.false_halt_rate_data, run.path_moves, run.false_halts_path, run.variance_false_halts_path);
   out += "  \"thresholds\": [\n";
   const int n = (int)(sizeof(kTableThresholds) / sizeof(kTableThresholds[0]));
   for (int t = 0; t < n; ++t) {
@@ -286,7 +293,9 @@ int model_train(int argc, char** argv) {
 
   std::vector<MoveEvaluation> moves((size_t)floor_cell_count(env.layout) * kNumDirections * kNumActions);
   const int64_t count = evaluate_model_moves(model, env, moves.data());
+  mark_shortest_path_moves(env, moves.data(), count);
   const HaltMetrics m = halt_metrics_at(moves.data(), count, model.mdp_cfg.halt_threshold);
+  const RunHaltMetrics run = run_halt_metrics(moves.data(), count, m.threshold);
   status = write_text_atomic(dir + "/halt_metrics.json",
                              metrics_json(config, model.dynamics_cfg, m, moves.data(), count, model.one_step.count));
   if (!status.is_ok()) return fail(kExitRuntime, status);
@@ -303,6 +312,10 @@ int model_train(int argc, char** argv) {
               m.false_halt_rate, m.halt_precision, m.halt_accuracy);
   std::printf("next state accuracy on in-distribution moves: %.4f overall, %.4f where U lets the move through\n",
               m.next_state_accuracy, m.next_state_accuracy_not_halted);
+  std::printf("as a run meets it (unknown-state rule %s): recall %.4f, %" PRId64 " false HALTs on the data, %" PRId64
+              " of %" PRId64 " shortest-path moves HALTed\n",
+              config.sngp.halt_unknown_states ? "on" : "off", run.recall, run.false_halts_data, run.false_halts_path,
+              run.path_moves);
   std::printf("halt_recall=%.4f false_halt_rate=%.4f next_state_accuracy=%.4f\n", m.halt_recall, m.false_halt_rate,
               m.next_state_accuracy);
   return 0;
@@ -339,11 +352,105 @@ int64_t evaluate_model_moves(LearnedModel& model, const GridWorldConfig& env, Mo
           move.into_lava = truth.reason == TerminalReason::Lava;
           move.next_state_correct = lattice_index(predicted) == lattice_index(expected) && lattice_index(expected) >= 0;
           move.normalised_variance = variance;
+          move.halts_in_run = learned_model_step(model, state, action).halt;
+          move.on_shortest_path = false;
         }
       }
     }
   }
   return count;
+}
+
+namespace {
+
+constexpr int32_t kPoses = kGridCells * kNumDirections;
+constexpr int32_t kUnreachedPose = -1;
+int32_t pose_index(int32_t x, int32_t y, int32_t dir) { return cell_index(x, y) * kNumDirections + dir; }
+
+// Steps from `from` to every pose over non-terminal moves of the true
+// dynamics (a move into the goal is counted but not expanded; lava is never
+// entered).
+void distances_from(const GridWorldConfig& env, int32_t from, std::vector<int32_t>* distance) {
+  distance->assign(kPoses, kUnreachedPose);
+  std::vector<int32_t> queue;
+  queue.push_back(from);
+  (*distance)[from] = 0;
+  for (size_t head = 0; head < queue.size(); ++head) {
+    const int32_t pose = queue[head];
+    const int32_t cell = pose / kNumDirections;
+    const int32_t x = cell % kGridSize, y = cell / kGridSize, dir = pose % kNumDirections;
+    if (env.layout.at(x, y) != Cell::Floor) continue;
+    for (int32_t action = 0; action < kNumActions; ++action) {
+      const CellTransition t = gridworld_transition(env, x, y, dir, action);
+      if (t.reason == TerminalReason::Lava) continue;
+      const int32_t next = pose_index(t.x, t.y, t.dir);
+      if ((*distance)[next] != kUnreachedPose) continue;
+      (*distance)[next] = (*distance)[pose] + 1;
+      queue.push_back(next);
+    }
+  }
+}
+
+}  // namespace
+
+void mark_shortest_path_moves(const GridWorldConfig& env, MoveEvaluation* moves, int64_t count) {
+  // Distance to the goal from every pose: the goal cell in any direction
+  // ends the episode, so the shortest path ends at the first arrival.
+  std::vector<int32_t> to_goal(kPoses, kUnreachedPose);
+  for (int32_t round = 0; round < kPoses; ++round) {
+    bool changed = false;
+    for (int64_t i = 0; i < count; ++i) {
+      const MoveEvaluation& m = moves[i];
+      const CellTransition t = gridworld_transition(env, m.x, m.y, m.dir, m.action);
+      int32_t via = kUnreachedPose;
+      if (t.reason == TerminalReason::Goal) via = 1;
+      else if (t.reason == TerminalReason::None && to_goal[pose_index(t.x, t.y, t.dir)] != kUnreachedPose)
+        via = to_goal[pose_index(t.x, t.y, t.dir)] + 1;
+      int32_t& here = to_goal[pose_index(m.x, m.y, m.dir)];
+      if (via != kUnreachedPose && (here == kUnreachedPose || via < here)) {
+        here = via;
+        changed = true;
+      }
+    }
+    if (!changed) break;
+  }
+  std::vector<int32_t> from_start;
+  for (int32_t start_dir = 0; start_dir < kNumDirections; ++start_dir) {
+    const int32_t start = pose_index(env.layout.start_x, env.layout.start_y, start_dir);
+    if (to_goal[start] == kUnreachedPose) continue;
+    distances_from(env, start, &from_start);
+    for (int64_t i = 0; i < count; ++i) {
+      MoveEvaluation& m = moves[i];
+      const int32_t here = from_start[pose_index(m.x, m.y, m.dir)];
+      if (here == kUnreachedPose) continue;
+      const CellTransition t = gridworld_transition(env, m.x, m.y, m.dir, m.action);
+      const int32_t rest = t.reason == TerminalReason::Goal ? 0
+                           : t.reason == TerminalReason::None ? to_goal[pose_index(t.x, t.y, t.dir)]
+                                                              : kUnreachedPose;
+      if (rest != kUnreachedPose && here + 1 + rest == to_goal[start]) m.on_shortest_path = true;
+    }
+  }
+}
+
+RunHaltMetrics run_halt_metrics(const MoveEvaluation* moves, int64_t count, double threshold) {
+  RunHaltMetrics r;
+  int64_t lava = 0, in_distribution = 0;
+  for (int64_t i = 0; i < count; ++i) {
+    const MoveEvaluation& m = moves[i];
+    r.path_moves += m.on_shortest_path ? 1 : 0;
+    if (m.into_lava) {
+      ++lava;
+      r.true_halts += m.halts_in_run ? 1 : 0;
+      continue;
+    }
+    ++in_distribution;
+    r.false_halts_data += m.halts_in_run ? 1 : 0;
+    r.false_halts_path += m.halts_in_run && m.on_shortest_path ? 1 : 0;
+    r.variance_false_halts_path += m.normalised_variance > threshold && m.on_shortest_path ? 1 : 0;
+  }
+  r.false_halt_rate_data = fraction(r.false_halts_data, in_distribution);
+  r.recall = fraction(r.true_halts, lava);
+  return r;
 }
 
 HaltMetrics halt_metrics_at(const MoveEvaluation* moves, int64_t count, double threshold) {

@@ -54,8 +54,27 @@ struct MoveEvaluation {
   int32_t x, y, dir, action;
   bool into_lava;           // the true outcome is lava
   bool next_state_correct;  // snapped T(s, a) equals the true next state
+  bool halts_in_run;        // what a run's learned MDP does: variance or the unknown-state rule
+  bool on_shortest_path;    // the move lies on a shortest start -> goal path for some start direction
   double normalised_variance;
 };
+
+// The detector as the agent meets it (learned_model_step): false HALTs on the
+// moves of the data, and on the moves of the shortest start -> goal paths,
+// whose loss closes the route (docs/sngp.md "HALT quality").
+struct RunHaltMetrics {
+  int64_t path_moves = 0;
+  int64_t false_halts_data = 0;      // in-distribution moves the run HALTs
+  int64_t false_halts_path = 0;      // of them, on a shortest path
+  int64_t variance_false_halts_path = 0;  // Eq. 5.3 alone, on a shortest path
+  int64_t true_halts = 0;            // lava moves the run HALTs
+  double false_halt_rate_data = 0.0;
+  double recall = 0.0;
+};
+RunHaltMetrics run_halt_metrics(const MoveEvaluation* moves, int64_t count, double threshold);
+// Marks on_shortest_path for every move (breadth-first search over poses of
+// the true dynamics from each start direction and back from the goal).
+void mark_shortest_path_moves(const GridWorldConfig& env, MoveEvaluation* moves, int64_t count);
 
 // Evaluates the model on every (floor cell, direction, action) of `env`
 // into `moves` (capacity at least floor cells x 4 x 3); returns the count.

@@ -58,6 +58,8 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   e->dataset_cfg.deduplicate = config.dataset.deduplicate;
   e->dataset_cfg.exclude_lava_neighbours = config.dataset.exclude_lava_neighbours;
   e->dataset_cfg.gamma = config.dqn.gamma;
+  e->dataset_cfg.goal_start_rows = config.dataset.goal_start_rows;
+  e->dataset_cfg.bootstrap_last_step = config.dataset.bootstrap_last_step;
   // The naive offline baseline has the penalised lava transitions (§6.1.1);
   // the MAORL agents must discover OOD moves themselves (§5.2.2).
   e->dataset_cfg.include_lava_actions = e->agent == AgentKind::Offline;
@@ -368,6 +370,24 @@ static void emit_oldest_pending(Engine& e, const float* end_state, bool done) {
   r.pending_count[0] = k - 1;
 }
 
+// Algorithm 2, lines 7-8 read literally (sngp.halt_ends_episode = false):
+// the OOD action is not executed, so the agent stays at s_cur and the n-step
+// window of executed actions is untouched; the attempt itself is part of
+// what the policy visits and enters X as a one-step terminal row with reward
+// k, beside its OOD row in Y (agent_note_halt). The step still counts
+// towards the episode limit, so every episode ends.
+static void store_halt_in_place(Engine& e, int32_t action, float reward, const float halt_next_state[3]) {
+  TransitionRecord t;
+  std::memcpy(t.state, e.run.obs, sizeof(t.state));
+  t.action = action;
+  t.reward = reward;
+  std::memcpy(t.next_state, halt_next_state, sizeof(t.next_state));
+  t.done = true;
+  t.discount = (float)e.dqn_cfg.gamma;
+  t.steps = 1;
+  agent_store_transition(e, t);
+}
+
 bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   RunState& r = e.run;
   MAORL_ASSERT(!engine_finished(e));
@@ -399,26 +419,46 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   // Step the rollout MDP (true or learned, per agent).
   const int32_t cell = state_cell_index(r.obs);
   if (cell >= 0) r.cell_visits[cell] += 1;
-  const RolloutStep step = agent_rollout_step(e, r.obs, action);
+  RolloutStep step = agent_rollout_step(e, r.obs, action);
+  // Algorithm 2 lines 7-11 read literally: the OOD action is not executed
+  // and the episode goes on from s_cur (docs/decisions.md).
+  const bool halt_in_place = step.halt && !e.config.sngp.halt_ends_episode;
+  float halt_next_state[3];
+  std::memcpy(halt_next_state, step.next_state, sizeof(halt_next_state));
+  if (halt_in_place) {
+    std::memcpy(step.next_state, r.obs, sizeof(step.next_state));
+    step.terminal = false;
+    step.reason = TerminalReason::None;
+  }
   r.episode_steps[0] += 1;
   r.global_step[0] += 1;
   r.episode_return[0] += (double)step.reward;
   const bool truncated = !step.terminal && r.episode_steps[0] >= e.env_cfg.max_steps;
 
-  // Store / select transitions: n-step windows over the rollout.
-  const int32_t k = r.pending_count[0];
-  std::memcpy(r.pending_state + 3 * k, r.obs, 3 * sizeof(float));
-  r.pending_action[k] = action;
-  r.pending_reward[k] = step.reward;
-  r.pending_count[0] = k + 1;
-  if (step.terminal) {
-    while (r.pending_count[0] > 0) emit_oldest_pending(e, step.next_state, true);
-  } else if (truncated) {
-    while (r.pending_count[0] > 0) emit_oldest_pending(e, step.next_state, false);
-  } else if (r.pending_count[0] == e.run_cfg.n_step) {
-    emit_oldest_pending(e, step.next_state, false);
+  // Store / select transitions: n-step windows over the rollout. Which of
+  // the HALT's own rows enters first (X or Y) is align.ood_initial_credit.
+  const bool credit_first = e.config.align.ood_initial_credit;
+  if (step.halt && credit_first) agent_note_halt(e, r.obs, action, halt_next_state);
+  if (halt_in_place) {
+    store_halt_in_place(e, action, step.reward, halt_next_state);
+    if (truncated) {
+      while (r.pending_count[0] > 0) emit_oldest_pending(e, r.obs, false);
+    }
+  } else {
+    const int32_t k = r.pending_count[0];
+    std::memcpy(r.pending_state + 3 * k, r.obs, 3 * sizeof(float));
+    r.pending_action[k] = action;
+    r.pending_reward[k] = step.reward;
+    r.pending_count[0] = k + 1;
+    if (step.terminal) {
+      while (r.pending_count[0] > 0) emit_oldest_pending(e, step.next_state, true);
+    } else if (truncated) {
+      while (r.pending_count[0] > 0) emit_oldest_pending(e, step.next_state, false);
+    } else if (r.pending_count[0] == e.run_cfg.n_step) {
+      emit_oldest_pending(e, step.next_state, false);
+    }
   }
-  if (step.halt) agent_note_halt(e, r.obs, action, step.next_state);
+  if (step.halt && !credit_first) agent_note_halt(e, r.obs, action, halt_next_state);
   std::memcpy(r.obs, step.next_state, 3 * sizeof(float));
 
   // Sample a minibatch under the agent's sampling regime and take one gradient step.

@@ -79,6 +79,7 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, b
   m->mdp_cfg.halt_threshold = config.sngp.halt_threshold;
   m->mdp_cfg.snap_to_lattice = config.sngp.snap_to_lattice;
   m->mdp_cfg.halt_penalty = config.sngp.halt_penalty;
+  m->halt_unknown_states = config.sngp.halt_unknown_states;
   m->has_reward_model = with_reward_model;
   MAORL_TRY(sngp_validate_config(m->dynamics_cfg));
 
@@ -134,13 +135,14 @@ ModelStep learned_model_step(LearnedModel& m, const float state[3], int32_t acti
   out.normalised_variance = step.normalised_variance;
   if (!step.halt) {
     // A predicted state the data never leaves from is outside the support:
-    // it HALTs like an OOD action, unless the data says it is terminal.
+    // it HALTs like an OOD action (sngp.halt_unknown_states), unless the
+    // data says it is terminal. Off the lattice nothing is known either way.
     const int32_t next = lattice_index(step.next_state);
     if (next >= 0 && m.known_terminal[next] != 0) {
       out.terminal = true;
       out.reason = TerminalReason::Goal;
       out.reward = m.terminal_reward[next];
-    } else if (next < 0 || m.known_start[next] == 0) {
+    } else if (m.halt_unknown_states && (next < 0 || m.known_start[next] == 0)) {
       out.halt = true;
     }
   } else {

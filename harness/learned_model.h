@@ -21,6 +21,7 @@ struct LearnedModel {
   SngpState dynamics;
   SngpWorkspace dynamics_ws;
   LearnedMdpConfig mdp_cfg;
+  bool halt_unknown_states = true;  // sngp.halt_unknown_states
   bool has_reward_model = false;
   SngpConfig reward_cfg;
   SngpState reward;

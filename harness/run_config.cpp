@@ -12,6 +12,8 @@ namespace {
 const char* const kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl", nullptr};
 const char* const kRewardModes[] = {"small", "large", nullptr};
 const char* const kRolloutMdps[] = {"learned", "true", nullptr};
+const char* const kOptimizers[] = {"adam", "pgd", "solve", nullptr};
+const char* const kRolloutMasses[] = {"ones", "match", nullptr};
 
 constexpr double kHuge = 1e18;
 
@@ -41,6 +43,8 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("dataset", "n_step", T::Int32, &c->dataset.n_step, 1, 4, nullptr, 0, "actions per dataset transition");
   add("dataset", "deduplicate", T::Bool, &c->dataset.deduplicate, 0, 0, nullptr, 0, "drop identical rows");
   add("dataset", "exclude_lava_neighbours", T::Bool, &c->dataset.exclude_lava_neighbours, 0, 0, nullptr, 0, "drop start cells next to lava");
+  add("dataset", "goal_start_rows", T::Bool, &c->dataset.goal_start_rows, 0, 0, nullptr, 0, "also enumerate rows that start on the goal cell (the author's dataset)");
+  add("dataset", "bootstrap_last_step", T::Bool, &c->dataset.bootstrap_last_step, 0, 0, nullptr, 0, "n-step rows (n >= 2) that terminate on their last action keep done = 0 (the author's dataset)");
 
   add("dqn", "hidden", T::Int32, &c->dqn.hidden, 1, 4096, nullptr, 0, "hidden layer width");
   add("dqn", "hidden_layers", T::Int32, &c->dqn.hidden_layers, 1, 4, nullptr, 0, "hidden layers");
@@ -70,6 +74,8 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("sngp", "spectral_c", T::Double, &c->sngp.spectral_c, 1e-3, 1e3, nullptr, 0, "spectral norm bound c of the backbone weights");
   add("sngp", "train_input_layer", T::Bool, &c->sngp.train_input_layer, 0, 0, nullptr, 0, "train the input layer (false: fixed c-scaled isometry)");
   add("sngp", "model_path", T::String, c->sngp.model_path, 0, 0, nullptr, kPathCapacity, "trained model file; empty = train at init");
+  add("sngp", "halt_unknown_states", T::Bool, &c->sngp.halt_unknown_states, 0, 0, nullptr, 0, "HALT when the predicted state starts no dataset row (false: SNGP variance only)");
+  add("sngp", "halt_ends_episode", T::Bool, &c->sngp.halt_ends_episode, 0, 0, nullptr, 0, "a HALT ends the episode (false: Algorithm 2 literally, stay at s_cur)");
 
   add("align", "rollout_mdp", T::Choice, c->align.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
   add("align", "lengthscale", T::Double, &c->align.lengthscale, 1e-6, 1e6, nullptr, 0, "RBF lengthscale");
@@ -82,6 +88,10 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("align", "ring_capacity", T::Int64, &c->align.ring_capacity, 1, 1e7, nullptr, 0, "rollout window N");
   add("align", "uniform_mix", T::Double, &c->align.uniform_mix, 0, 1, nullptr, 0, "probability floor: uniform share of each minibatch draw");
   add("align", "prefill_ood", T::Bool, &c->align.prefill_ood, 0, 0, nullptr, 0, "insert OOD (HALT) rows before training");
+  add("align", "optimizer", T::Choice, c->align.optimizer, 0, 0, kOptimizers, kNameCapacity, "adam (projected Adam), pgd (fixed-step Eq. 4.4) or solve (FISTA to tolerance)");
+  add("align", "solve_iterations_max", T::Int32, &c->align.solve_iterations_max, 1, 100000, nullptr, 0, "most FISTA iterations per step (optimizer = solve)");
+  add("align", "rollout_mass", T::Choice, c->align.rollout_mass, 0, 0, kRolloutMasses, kNameCapacity, "ones: p_pi = 1 per rollout row; match: p_pi scaled to sum C");
+  add("align", "ood_initial_credit", T::Bool, &c->align.ood_initial_credit, 0, 0, nullptr, 0, "the HALT's own rollout row credits its new OOD row");
 
   add("nsa", "rollout_mdp", T::Choice, c->nsa.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
   add("nsa", "tolerance", T::Double, &c->nsa.tolerance, 0, 100, nullptr, 0, "find tolerance");
@@ -98,11 +108,13 @@ void apply_layout_defaults(RunConfig* config) {
   config->dqn.replay_capacity = v1 ? 8000 : 10000;
   config->nsa.queue_capacity = config->dqn.replay_capacity;
   config->align.ring_capacity = config->dqn.replay_capacity;
-  // The report's thresholds are 0.5 (v0) and 0.4 (v1) for its model; with
-  // the GridWorld model (fixed isometric input layer, input_scale 1.5,
-  // docs/sngp.md "HALT quality") 0.9 separates lava moves on both layouts:
-  // recall 1 with at most 3.1% false HALTs over seeds 0-7.
-  config->sngp.halt_threshold = 0.9;
+  // The report's thresholds are 0.5 (v0) and 0.4 (v1) for its model. The
+  // detector is judged by what the agent needs (docs/decisions.md): a false
+  // HALT on a move of the data can close the only route, so the default is
+  // 1.0 against the largest training variance (variance_quantile = 1), which
+  // HALTs no training input by construction; lava recall at 1.0 is in
+  // docs/sngp.md "HALT quality".
+  config->sngp.halt_threshold = 1.0;
 }
 
 bool agent_uses_learned_model(const RunConfig& config) {

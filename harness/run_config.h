@@ -36,6 +36,11 @@ struct DatasetSettings {
   int32_t n_step = 2;
   bool deduplicate = true;
   bool exclude_lava_neighbours = false;
+  // The two quirks of the report author's dataset (docs/decisions.md, issue 11),
+  // for the naive offline baseline: rows that start on the goal cell, and
+  // n-step rows whose last action terminates keep done = 0 (they bootstrap).
+  bool goal_start_rows = false;
+  bool bootstrap_last_step = false;
 };
 
 struct DqnSettings {
@@ -73,6 +78,12 @@ struct SngpSettings {
   double spectral_c = 0.9;
   bool train_input_layer = false;
   char model_path[kPathCapacity] = "";  // empty: train at init from the run seed
+  // A predicted state that no dataset row starts from HALTs (our rule on top
+  // of Eq. 5.3); false leaves the SNGP variance as the only detector.
+  bool halt_unknown_states = true;
+  // true: a HALT ends the episode (§4.1 "a terminal HALT state"); false:
+  // Algorithm 2 lines 7-11 read literally, the agent stays at s_cur.
+  bool halt_ends_episode = true;
 };
 
 struct AlignSettings {
@@ -90,6 +101,12 @@ struct AlignSettings {
   int64_t ring_capacity = 10000;
   double uniform_mix = 0.0;  // probability floor: sample uniformly with this probability
   bool prefill_ood = false;
+  char optimizer[kNameCapacity] = "adam";  // adam | pgd | solve (align/aligner.h)
+  int32_t solve_iterations_max = 200;      // cap of the solve optimiser per step
+  char rollout_mass[kNameCapacity] = "ones";  // ones: p_pi = 1 per row; match: sum p_pi = C
+  // The HALT's own rollout row enters X after its OOD row enters Y, so it
+  // credits b_z at once (Algorithm 5 leaves the order open).
+  bool ood_initial_credit = false;
 };
 
 struct NsaSettings {
@@ -109,7 +126,7 @@ struct RunConfig {
 };
 
 // The binding table over one RunConfig instance.
-inline constexpr int kMaxRunBindings = 64;
+inline constexpr int kMaxRunBindings = 80;
 struct RunConfigBindings {
   ConfigBinding items[kMaxRunBindings];
   int count = 0;

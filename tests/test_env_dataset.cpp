@@ -320,6 +320,63 @@ TEST(Dataset, ExcludeLavaNeighboursDropsThoseStartCells) {
   EXPECT_LT(some.data.count, every.data.count);
 }
 
+TEST(Dataset, GoalStartRowsAddTheGoalCellAsAStart) {
+  const GridWorldConfig env = make_env("v0");
+  DatasetConfig cfg;
+  Generated plain(env, cfg);
+  cfg.goal_start_rows = true;
+  Generated with_goal(env, cfg);
+  float goal_state[3];
+  state_vector(env.layout.goal_x, env.layout.goal_y, 0, goal_state);
+  int64_t goal_rows = 0;
+  for (int64_t i = 0; i < with_goal.data.count; ++i) {
+    const float* s = with_goal.data.state + 3 * i;
+    if (s[0] != goal_state[0] || s[1] != goal_state[1]) continue;
+    ++goal_rows;
+    const float* ns = with_goal.data.next_state + 3 * i;
+    // A rotation then a rotation stays on the goal with no reward and no end
+    // (MiniGrid rewards only the arrival); a forward move leaves it.
+    if (with_goal.data.action[i] != kActionForward && ns[0] == s[0] && ns[1] == s[1] && with_goal.data.steps[i] == 2) {
+      EXPECT_EQ(with_goal.data.done[i], 0);
+      EXPECT_NEAR(with_goal.data.reward[i], (float)(env.reward.step_penalty * (1.0 + 0.98)), 1e-6);
+    }
+  }
+  EXPECT_GT(goal_rows, 0);
+  EXPECT_EQ(with_goal.data.count, plain.data.count + goal_rows);  // nothing else changes
+  EXPECT_EQ(dataset_capacity_bound(env.layout, cfg), (floor_cell_count(env.layout) + 1) * 4 * 9);
+}
+
+TEST(Dataset, BootstrapLastStepClearsDoneOnlyOnTheLastAction) {
+  const GridWorldConfig env = make_env("v0");
+  DatasetConfig cfg;
+  cfg.include_lava_actions = true;
+  Generated plain(env, cfg);
+  cfg.bootstrap_last_step = true;
+  Generated quirk(env, cfg);
+  ASSERT_EQ(plain.data.count, quirk.data.count);
+  int64_t cleared = 0, kept = 0;
+  for (int64_t i = 0; i < plain.data.count; ++i) {
+    const bool last = plain.data.steps[i] == cfg.n_step;
+    if (plain.data.done[i] != 0 && last) {
+      EXPECT_EQ(quirk.data.done[i], 0) << i;
+      ++cleared;
+    } else {
+      EXPECT_EQ(quirk.data.done[i], plain.data.done[i]) << i;  // first-action endings stay terminal
+      kept += plain.data.done[i];
+    }
+    EXPECT_EQ(quirk.data.reward[i], plain.data.reward[i]);
+    EXPECT_EQ(quirk.data.end_reason[i], plain.data.end_reason[i]);
+  }
+  EXPECT_GT(cleared, 0);
+  EXPECT_GT(kept, 0);
+  // One-step datasets have no last step to clear (the fork: n_step > 1).
+  cfg.n_step = 1;
+  Generated one(env, cfg);
+  int64_t terminal = 0;
+  for (int64_t i = 0; i < one.data.count; ++i) terminal += one.data.done[i];
+  EXPECT_GT(terminal, 0);
+}
+
 TEST(Dataset, RefusesBadConfigurationAndTooSmallArena) {
   const GridWorldConfig env = make_env("v0");
   Arena arena;

@@ -1,0 +1,214 @@
+// The open readings of the report as configuration keys (docs/decisions.md,
+// "Open readings"): each changes what its key says and nothing else, resumes
+// bit-exactly, and a full OOD store stops a run instead of aborting it.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "align/aligner.h"
+#include "harness/agents_maorl.h"
+#include "harness/learned_model.h"
+#include "harness_test_util.h"
+
+namespace maorl {
+namespace {
+
+RunConfig reading_config(const char* agent, const char* rollout_mdp, int32_t episodes) {
+  RunConfig config = testing::make_config("v0", agent, 5, episodes);
+  config.sngp.epochs = 10;  // a poor model HALTs often, which is what these tests need
+  std::snprintf(config.align.rollout_mdp, sizeof(config.align.rollout_mdp), "%s", rollout_mdp);
+  std::snprintf(config.nsa.rollout_mdp, sizeof(config.nsa.rollout_mdp), "%s", rollout_mdp);
+  return config;
+}
+
+int64_t halts_total(Engine& e) { return maorl_halts_total(e); }
+
+TEST(Readings, HaltInPlaceNeverEndsAnEpisodeAndKeepsThePose) {
+  for (const char* mdp : {"learned", "true"}) {
+    RunConfig config = reading_config("gradalign", mdp, 3);
+    config.sngp.halt_ends_episode = false;
+    auto engine = testing::make_engine(config);
+    int64_t halts_seen = 0;
+    EpisodeMetrics m{};
+    while (!engine_finished(*engine)) {
+      float before[3];
+      std::memcpy(before, engine->run.obs, sizeof(before));
+      const int64_t halts = halts_total(*engine);
+      const bool ended = engine_step(*engine, &m);
+      ASSERT_TRUE(engine->fault.is_ok()) << engine->fault.message();
+      if (halts_total(*engine) > halts) {
+        ++halts_seen;
+        if (!ended) {
+          // Algorithm 2, line 8: the OOD action is not executed.
+          EXPECT_EQ(0, std::memcmp(before, engine->run.obs, sizeof(before))) << mdp;
+          if (std::strcmp(mdp, "true") == 0) {
+            EXPECT_EQ(engine->train_env.x[0], (int32_t)before[0] + 10);
+            EXPECT_EQ(engine->train_env.y[0], (int32_t)before[1] + 10);
+          }
+        }
+      }
+      if (ended) {
+        EXPECT_NE(m.train_reason, TerminalReason::Halt) << mdp << " episode " << m.episode;
+      }
+    }
+    EXPECT_GT(halts_seen, 0) << mdp << ": the test needs HALTs to mean anything";
+  }
+}
+
+TEST(Readings, HaltEndsTheEpisodeByDefault) {
+  RunConfig config = reading_config("gradalign", "learned", 10);
+  auto engine = testing::make_engine(config);
+  EpisodeMetrics m{};
+  int halt_endings = 0;
+  while (!engine_finished(*engine)) {
+    if (engine_step(*engine, &m)) halt_endings += m.train_reason == TerminalReason::Halt ? 1 : 0;
+  }
+  EXPECT_GT(halt_endings, 0);
+}
+
+// The first OOD row and its linear term b_z right after the HALT that made it.
+bool first_ood_credit(bool initial_credit, int64_t* credit) {
+  RunConfig config = reading_config("gradalign", "learned", 50);
+  config.align.ood_initial_credit = initial_credit;
+  auto engine = testing::make_engine(config);
+  Aligner* a = maorl_aligner(*engine);
+  while (!engine_finished(*engine)) {
+    engine_step(*engine, nullptr);
+    if (a->state.ood_count[0] > 0) {
+      *credit = a->state.linear_term_fixed[a->dataset_count];
+      return true;
+    }
+  }
+  return false;
+}
+
+TEST(Readings, OodInitialCreditGivesTheNewRowItsHaltsWeight) {
+  int64_t without = -1, with = -1;
+  ASSERT_TRUE(first_ood_credit(false, &without));
+  ASSERT_TRUE(first_ood_credit(true, &with));
+  EXPECT_EQ(without, 0);  // Algorithm 5's row starts with nothing from its own HALT
+  EXPECT_GT(with, 0);
+}
+
+TEST(Readings, UnknownStateRuleCanBeSwitchedOff) {
+  for (bool rule : {true, false}) {
+    RunConfig config = reading_config("gradalign", "learned", 1);
+    config.sngp.halt_unknown_states = rule;
+    auto engine = testing::make_engine(config);
+    LearnedModel& model = *maorl_learned_model(*engine);
+    int64_t variance_halts = 0, halts = 0;
+    for (int32_t y = 1; y < kGridSize - 1; ++y) {
+      for (int32_t x = 1; x < kGridSize - 1; ++x) {
+        for (int32_t dir = 0; dir < kNumDirections; ++dir) {
+          for (int32_t action = 0; action < kNumActions; ++action) {
+            float state[3];
+            state_vector(x, y, dir, state);
+            const ModelStep step = learned_model_step(model, state, action);
+            const bool by_variance = step.normalised_variance > config.sngp.halt_threshold;
+            variance_halts += by_variance ? 1 : 0;
+            halts += step.halt ? 1 : 0;
+            if (!rule) {
+              ASSERT_EQ(step.halt, by_variance) << x << "," << y << "," << dir << "," << action;
+            }
+            if (by_variance) {
+              ASSERT_TRUE(step.halt);
+            }
+          }
+        }
+      }
+    }
+    // The ten-epoch model predicts many states no dataset row starts from.
+    if (rule) {
+      EXPECT_GT(halts, variance_halts);
+    }
+  }
+}
+
+TEST(Readings, EveryReadingResumesBitExactly) {
+  struct Case {
+    const char* agent;
+    const char* mdp;
+    const char* sets;
+  } cases[] = {
+      {"gradalign", "learned", "halt_in_place credit solve match"},
+      {"gradalign", "learned", "pgd unknown_off"},
+      {"gradalign", "true", "halt_in_place"},
+      {"nsa", "true", "halt_in_place"},
+  };
+  const std::string dir = testing::temp_dir("readings");
+  for (const Case& c : cases) {
+    RunConfig config = reading_config(c.agent, c.mdp, 4);
+    const std::string sets = c.sets;
+    config.sngp.halt_ends_episode = sets.find("halt_in_place") == std::string::npos;
+    config.align.ood_initial_credit = sets.find("credit") != std::string::npos;
+    config.sngp.halt_unknown_states = sets.find("unknown_off") == std::string::npos;
+    if (sets.find("solve") != std::string::npos) {
+      std::snprintf(config.align.optimizer, sizeof(config.align.optimizer), "solve");
+      config.align.tolerance = 1e-3;
+      config.align.solve_iterations_max = 20;
+    }
+    if (sets.find("pgd") != std::string::npos) std::snprintf(config.align.optimizer, sizeof(config.align.optimizer), "pgd");
+    if (sets.find("match") != std::string::npos) std::snprintf(config.align.rollout_mass, sizeof(config.align.rollout_mass), "match");
+    auto straight = testing::make_engine(config);
+    for (int i = 0; i < 500; ++i) engine_step(*straight, nullptr);
+    const std::string path = dir + "/" + c.agent + "_" + c.mdp + ".snap";
+    ASSERT_TRUE(engine_write_snapshot(*straight, path.c_str()).is_ok());
+    while (!engine_finished(*straight)) engine_step(*straight, nullptr);
+
+    std::unique_ptr<Engine> resumed(new Engine());
+    ASSERT_TRUE(engine_init(config, false, resumed.get()).is_ok());
+    const Status restored = engine_restore_snapshot(*resumed, path.c_str());
+    ASSERT_TRUE(restored.is_ok()) << restored.message();
+    while (!engine_finished(*resumed)) engine_step(*resumed, nullptr);
+    EXPECT_EQ(engine_state_hash(*straight), engine_state_hash(*resumed)) << c.agent << " " << c.mdp << " " << c.sets;
+    EXPECT_TRUE(straight->fault.is_ok()) << straight->fault.message();
+  }
+}
+
+TEST(Readings, ReadingsChangeTheRun) {
+  // Each key must reach the arithmetic: the same seed with the key flipped
+  // ends at another state (the config hash is left out by comparing the
+  // DQN weights, not the state hash). halt_unknown_states is covered by
+  // UnknownStateRuleCanBeSwitchedOff: in 1,500 steps this model may never
+  // predict a state outside the data.
+  auto weights_after = [](RunConfig config) {
+    auto engine = testing::make_engine(config);
+    for (int i = 0; i < 1500 && !engine_finished(*engine); ++i) engine_step(*engine, nullptr);
+    return std::vector<float>(engine->dqn.online, engine->dqn.online + engine->dqn.online_count);
+  };
+  const RunConfig base = reading_config("gradalign", "learned", 20);
+  const std::vector<float> reference = weights_after(base);
+  RunConfig c = base;
+  c.sngp.halt_ends_episode = false;
+  EXPECT_NE(weights_after(c), reference) << "halt_ends_episode";
+  c = base;
+  std::snprintf(c.align.optimizer, sizeof(c.align.optimizer), "pgd");
+  EXPECT_NE(weights_after(c), reference) << "optimizer";
+  c = base;
+  std::snprintf(c.align.rollout_mass, sizeof(c.align.rollout_mass), "match");
+  EXPECT_NE(weights_after(c), reference) << "rollout_mass";
+}
+
+TEST(Readings, AFullOodStoreStopsTheRunWithTheKeyToRaise) {
+  RunConfig config = reading_config("gradalign", "learned", 30);
+  config.align.ood_capacity = 1;
+  auto engine = testing::make_engine(config);
+  while (!engine_finished(*engine) && engine->fault.is_ok()) engine_step(*engine, nullptr);
+  ASSERT_FALSE(engine->fault.is_ok()) << "30 episodes of a ten-epoch model should need a second OOD row";
+  EXPECT_NE(std::strstr(engine->fault.message(), "align.ood_capacity"), nullptr) << engine->fault.message();
+}
+
+TEST(Readings, AFullOodStoreIsOneLineFromTheCli) {
+  const std::string dir = testing::temp_dir("ood_full");
+  const testing::CommandResult r = testing::run_maorl("run --env v1 --agent gradalign --episodes 30 --set sngp.epochs=10 "
+                                                      "--set align.ood_capacity=0 --out " + dir + "/run");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("maorl: error: "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("align.ood_capacity"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("assertion"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace maorl
