@@ -34,6 +34,8 @@
 
 #include "env/layout.h"
 #include "harness/run_config.h"
+#include "harness/stats.h"
+#include "harness/sweep_variants.h"
 
 extern char** environ;
 
@@ -67,6 +69,8 @@ constexpr ReportNumber kReportNumbers[] = {
     {"v1", "offline", 0.0},    {"v1", "gradalign", 0.42},   {"v1", "online", 0.39},
 };
 constexpr const char* kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl"};
+// The window of the per-run scores, as summary.json's *_last50 rates.
+constexpr size_t kLastEvaluations = 50;
 
 struct SweepOptions {
   std::vector<std::string> envs{"v0", "v1"};
@@ -80,6 +84,7 @@ struct SweepOptions {
   std::vector<std::string> sets;
   std::string config_path;
   std::string out_dir;
+  std::string variants_path;  // --variants FILE.toml; empty: one sweep
   bool emit_slurm = false;
   bool aggregate_only = false;
 };
@@ -92,6 +97,17 @@ struct RunSpec {
   int64_t seed = 0;
   std::string name;  // <env_label>-<agent>-seed<seed>
   std::string dir;   // <out>/runs/<name>
+  std::vector<std::string> args;  // its `maorl run` arguments (a variant's runs differ in their --set options)
+};
+
+// One variant of a --variants sweep (or the whole sweep without one): its
+// options as the equivalent plain sweep would have them, and its runs' range
+// in the sweep's list of runs.
+struct SubSweep {
+  std::string variant;  // empty without --variants
+  SweepOptions options;
+  size_t first_run;
+  size_t run_count;
 };
 
 // What a run folder holds when the sweep starts, and so what to do with it.
@@ -120,6 +136,11 @@ struct RunResult {
   double wall_seconds = 0.0;
   double final_explore_return = 0.0;
   double final_greedy_distance = 0.0;
+  // The two per-run scores of the rliable statistics, from metrics.csv: the
+  // mean greedy return and the share of greedy evaluations that reached the
+  // goal, over the last kLastEvaluations episodes (all, in shorter runs).
+  double last50_return = 0.0;
+  double last50_success = 0.0;
 };
 
 int usage_error(const Status& status) {
@@ -311,6 +332,9 @@ Status parse_sweep_options(int argc, char** argv, SweepOptions* out) {
       if (value == nullptr || *value == '\0') return Status::error("--out needs a folder");
       out->out_dir = value;
       while (out->out_dir.size() > 1 && out->out_dir.back() == '/') out->out_dir.pop_back();
+    } else if (take_value(argc, argv, &i, "--variants", &value)) {
+      if (value == nullptr || *value == '\0') return Status::error("--variants needs a TOML file of [variant.NAME] tables");
+      out->variants_path = value;
     } else if (take_value(argc, argv, &i, "--emit", &value)) {
       if (value == nullptr || std::strcmp(value, "slurm") != 0) {
         return Status::error("--emit knows only 'slurm', got '%s'", value == nullptr ? "" : value);
@@ -326,6 +350,9 @@ Status parse_sweep_options(int argc, char** argv, SweepOptions* out) {
   }
   if (out->out_dir.empty()) return Status::error("'maorl sweep' needs --out DIR for the run folders and the table");
   if (out->emit_slurm && out->aggregate_only) return Status::error("--emit slurm and --aggregate-only exclude each other");
+  if (out->emit_slurm && !out->variants_path.empty()) {
+    return Status::error("--emit slurm does not support --variants; emit one array per variant with --out OUT/<variant> and its --set options");
+  }
   if (out->jobs == 0) {
     const long cores = ::sysconf(_SC_NPROCESSORS_ONLN);
     out->jobs = cores > 0 ? cores : 1;
@@ -364,8 +391,8 @@ std::vector<std::string> run_arguments(const SweepOptions& options, const RunSpe
 
 // Resolves a run's configuration exactly as its `maorl run` process will, so
 // a bad --set, --config or --env stops the sweep before anything starts.
-Status resolve_run_config(const SweepOptions& options, const RunSpec& run, RunConfig* config) {
-  std::vector<std::string> args = run_arguments(options, run);
+Status resolve_run_config(const RunSpec& run, RunConfig* config) {
+  std::vector<std::string> args = run.args;
   std::vector<char*> argv;
   for (std::string& arg : args) argv.push_back(arg.data());
   argv.push_back(nullptr);
@@ -389,6 +416,7 @@ std::vector<RunSpec> make_runs(const SweepOptions& options) {
         run.seed = seed;
         run.name = run.env_label + "-" + agent + "-seed" + std::to_string(seed);
         run.dir = options.out_dir + "/runs/" + run.name;
+        run.args = run_arguments(options, run);
         runs.push_back(run);
       }
     }
@@ -564,19 +592,50 @@ RunResult read_run_result(const RunSpec& run, std::string* problem) {
     return result;
   }
   const std::vector<std::string> header = split_csv_line(metrics.substr(0, header_end));
-  const std::vector<std::string> last = split_csv_line(metrics.substr(line_start + 1));
   int greedy_distance_column = -1;
   int explore_return_column = -1;
+  int greedy_return_column = -1;
+  int greedy_reason_column = -1;
   for (int i = 0; i < (int)header.size(); ++i) {
     if (header[(size_t)i] == "greedy_distance") greedy_distance_column = i;
     if (header[(size_t)i] == "explore_return") explore_return_column = i;
+    if (header[(size_t)i] == "greedy_return") greedy_return_column = i;
+    if (header[(size_t)i] == "greedy_reason") greedy_reason_column = i;
   }
-  if (greedy_distance_column < 0 || explore_return_column < 0 || last.size() != header.size()) {
-    *problem = run.dir + "/metrics.csv does not have the columns greedy_distance and explore_return";
+  if (greedy_distance_column < 0 || explore_return_column < 0 || greedy_return_column < 0 || greedy_reason_column < 0) {
+    *problem = run.dir + "/metrics.csv does not have the columns greedy_return, greedy_reason, greedy_distance and explore_return";
     return result;
   }
+  // The last kLastEvaluations rows, found from the end so a long run's file
+  // is scanned only once.
+  std::vector<std::vector<std::string>> rows;
+  size_t end = metrics.size();
+  while (rows.size() < kLastEvaluations && end > header_end + 1) {
+    const size_t newline = metrics.find_last_of('\n', end - 1);
+    const size_t begin = newline == std::string::npos || newline < header_end ? header_end + 1 : newline + 1;
+    rows.push_back(split_csv_line(metrics.substr(begin, end - begin)));
+    if (rows.back().size() != header.size()) {
+      *problem = run.dir + "/metrics.csv has a row whose column count differs from its header";
+      return result;
+    }
+    end = begin - 1;
+  }
+  const std::vector<std::string>& last = rows.front();
   result.final_greedy_distance = std::atof(last[(size_t)greedy_distance_column].c_str());
   result.final_explore_return = std::atof(last[(size_t)explore_return_column].c_str());
+  // metrics.csv holds returns with 6 decimals; summing them as whole
+  // millionths is exact, so the mean is the correctly rounded value of the
+  // true mean and two runs with equal means tie exactly in P(X > Y), however
+  // many episodes each averaged (a floating-point sum would let 30 and 50
+  // evaluations of -8.82 differ in the last bit).
+  int64_t micro_sum = 0;
+  size_t goals = 0;
+  for (const std::vector<std::string>& row : rows) {
+    micro_sum += std::llround(std::atof(row[(size_t)greedy_return_column].c_str()) * 1e6);
+    goals += row[(size_t)greedy_reason_column] == "goal" ? 1 : 0;
+  }
+  result.last50_return = (double)micro_sum / (double)rows.size() / 1e6;
+  result.last50_success = (double)goals / (double)rows.size();
   result.present = true;
   return result;
 }
@@ -694,7 +753,7 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
         } else {
           event = "start " + run.name;
         }
-        args = run_arguments(options, run);
+        args = run.args;
       }
       pid_t pid = -1;
       if (status.is_ok()) status = make_dirs(run.dir);
@@ -770,7 +829,8 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
 }
 
 // ---------------------------------------------------------------------------
-// Aggregation: the report's §6.1.3 table with its spread over seeds.
+// Aggregation: the report's §6.1.3 table with its spread over seeds, and the
+// rliable statistics (harness/stats.h) of the per-run last-50 scores.
 
 struct CellStatistics {
   size_t seeds = 0;
@@ -785,6 +845,23 @@ struct CellStatistics {
   double wall_seconds_mean = kUndefined;
   double final_explore_return_mean = kUndefined;
   double final_greedy_distance_mean = kUndefined;
+  // The per-run scores of the runs present, in seed order, and their IQM
+  // with its bootstrap interval.
+  std::vector<double> last50_return;
+  std::vector<double> last50_success;
+  double iqm_last50_return = kUndefined;
+  stats::Interval iqm_last50_return_ci{kUndefined, kUndefined};
+  double iqm_last50_success = kUndefined;
+  stats::Interval iqm_last50_success_ci{kUndefined, kUndefined};
+};
+
+// One row of a table: a cell of the grid, and the variant it belongs to
+// (empty in a sweep without --variants).
+struct TableCell {
+  std::string variant;
+  std::string env;  // the env label
+  std::string agent;
+  CellStatistics stats;
 };
 
 double mean_of(const std::vector<double>& values) {
@@ -817,6 +894,8 @@ CellStatistics cell_statistics(const std::vector<RunResult>& results) {
     explore_return.push_back(r.final_explore_return);
     distance.push_back(r.final_greedy_distance);
     if (r.first_success_episode >= 1) first_success.push_back((double)r.first_success_episode);
+    cell.last50_return.push_back(r.last50_return);
+    cell.last50_success.push_back(r.last50_success);
   }
   cell.final_return_mean = mean_of(final_return);
   cell.final_return_std = sample_std_of(final_return);
@@ -828,6 +907,12 @@ CellStatistics cell_statistics(const std::vector<RunResult>& results) {
   cell.wall_seconds_mean = mean_of(wall);
   cell.final_explore_return_mean = mean_of(explore_return);
   cell.final_greedy_distance_mean = mean_of(distance);
+  cell.iqm_last50_return = stats::iqm(cell.last50_return);
+  cell.iqm_last50_return_ci =
+      stats::bootstrap_iqm_interval(cell.last50_return, stats::kBootstrapResamples, stats::kBootstrapSeed, stats::kBootstrapStream);
+  cell.iqm_last50_success = stats::iqm(cell.last50_success);
+  cell.iqm_last50_success_ci =
+      stats::bootstrap_iqm_interval(cell.last50_success, stats::kBootstrapResamples, stats::kBootstrapSeed, stats::kBootstrapStream);
   return cell;
 }
 
@@ -845,6 +930,12 @@ std::string md_number(double value, int decimals) {
   return csv_number(value, decimals);
 }
 
+// "IQM [low, high]" for table.md.
+std::string md_estimate(double point, const stats::Interval& interval, int decimals) {
+  if (std::isnan(point)) return "–";
+  return md_number(point, decimals) + " [" + md_number(interval.low, decimals) + ", " + md_number(interval.high, decimals) + "]";
+}
+
 const ReportNumber* report_number(const std::string& env, const std::string& agent) {
   for (const ReportNumber& r : kReportNumbers) {
     if (env == r.env && agent == r.agent) return &r;
@@ -852,17 +943,10 @@ const ReportNumber* report_number(const std::string& env, const std::string& age
   return nullptr;
 }
 
-Status write_tables(const SweepOptions& options, const std::vector<RunSpec>& runs, size_t* missing_runs) {
-  std::string csv =
-      "env,agent,seeds,final_return_mean,final_return_std,success_rate,episodes_to_first_success_mean,wall_seconds_mean,"
-      "explore_success_rate,train_success_rate,first_success_seeds,seeds_expected,final_explore_return_mean,"
-      "final_greedy_distance_mean,report_final_return_mean\n";
-  std::string md = "# Final performance (report §6.1.3)\n\nGenerated by `" + sweep_command_line(options, "maorl", false) + "`.\n\n";
-  md +=
-      "| env | agent | seeds | final greedy return (mean ± sd) | report §6.1.3 | greedy success | ε=0.05 success | "
-      "training success | episodes to first greedy success | final ε=0.05 return | final greedy distance | wall s |\n"
-      "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
-  *missing_runs = 0;
+// Reads every run of a (sub-)sweep and computes its cells, in the order
+// --envs x --agents. Runs without a usable summary are counted in *missing_runs.
+std::vector<TableCell> aggregate_cells(const SweepOptions& options, const std::vector<RunSpec>& runs, size_t* missing_runs) {
+  std::vector<TableCell> cells;
   size_t index = 0;
   for (const std::string& env : options.envs) {
     for (const std::string& agent : options.agents) {
@@ -873,36 +957,165 @@ Status write_tables(const SweepOptions& options, const std::vector<RunSpec>& run
         if (!problem.empty()) std::fprintf(stderr, "maorl sweep: warning: %s; run left out of the table\n", problem.c_str());
         if (!results.back().present) ++*missing_runs;
       }
-      const CellStatistics cell = cell_statistics(results);
-      const std::string label = env_label(env);
-      const ReportNumber* report = report_number(label, agent);
-      const double report_value = report != nullptr ? report->final_return_mean : kUndefined;
-      csv += label + "," + agent + "," + std::to_string(cell.seeds) + "," + csv_number(cell.final_return_mean, 6) + "," +
-             csv_number(cell.final_return_std, 6) + "," + csv_number(cell.success_rate, 4) + "," +
-             csv_number(cell.episodes_to_first_success_mean, 2) + "," + csv_number(cell.wall_seconds_mean, 3) + "," +
-             csv_number(cell.explore_success_rate, 4) + "," + csv_number(cell.train_success_rate, 4) + "," +
-             std::to_string(cell.first_success_seeds) + "," + std::to_string(cell.seeds_expected) + "," +
-             csv_number(cell.final_explore_return_mean, 6) + "," + csv_number(cell.final_greedy_distance_mean, 3) + "," +
-             csv_number(report_value, 3) + "\n";
-      const std::string spread = std::isnan(cell.final_return_std) ? "" : " ± " + md_number(cell.final_return_std, 3);
-      const std::string first = cell.first_success_seeds == 0
-                                    ? "none"
-                                    : md_number(cell.episodes_to_first_success_mean, 1) + " (" +
-                                          std::to_string(cell.first_success_seeds) + " of " + std::to_string(cell.seeds) + " seeds)";
-      md += "| " + label + " | " + agent + " | " + std::to_string(cell.seeds) + "/" + std::to_string(cell.seeds_expected) + " | " +
-            md_number(cell.final_return_mean, 3) + spread + " | " + md_number(report_value, 3) + " | " +
-            md_number(cell.success_rate, 2) + " | " + md_number(cell.explore_success_rate, 2) + " | " +
-            md_number(cell.train_success_rate, 2) + " | " + first + " | " + md_number(cell.final_explore_return_mean, 3) +
-            " | " + md_number(cell.final_greedy_distance_mean, 1) + " | " + md_number(cell.wall_seconds_mean, 2) + " |\n";
+      cells.push_back({"", env_label(env), agent, cell_statistics(results)});
     }
   }
-  md +=
-      "\nFinal greedy return: the greedy evaluation after the last training episode (summary.json `final_greedy_return`), "
-      "mean and sample standard deviation over seeds. Success rates: the share of the last 50 evaluations (or all, in shorter "
-      "runs) whose rollout reached the goal — greedy, epsilon-0.05, and the training episode itself — averaged over seeds. "
-      "Episodes to first greedy success: averaged over the seeds that had one. Final greedy distance: Manhattan cells from the "
-      "greedy rollout's last state to the goal. The report column is its §6.1.3 mean over 7 seeds, with its own layouts and "
-      "settings (SPEC §8).\n";
+  return cells;
+}
+
+const char* kCsvColumns =
+    "env,agent,seeds,final_return_mean,final_return_std,success_rate,episodes_to_first_success_mean,wall_seconds_mean,"
+    "explore_success_rate,train_success_rate,first_success_seeds,seeds_expected,final_explore_return_mean,"
+    "final_greedy_distance_mean,report_final_return_mean,iqm_last50_return,iqm_last50_return_ci_low,iqm_last50_return_ci_high,"
+    "iqm_last50_success,iqm_last50_success_ci_low,iqm_last50_success_ci_high";
+
+std::string csv_row(const TableCell& row) {
+  const CellStatistics& cell = row.stats;
+  const ReportNumber* report = report_number(row.env, row.agent);
+  const double report_value = report != nullptr ? report->final_return_mean : kUndefined;
+  return row.env + "," + row.agent + "," + std::to_string(cell.seeds) + "," + csv_number(cell.final_return_mean, 6) + "," +
+         csv_number(cell.final_return_std, 6) + "," + csv_number(cell.success_rate, 4) + "," +
+         csv_number(cell.episodes_to_first_success_mean, 2) + "," + csv_number(cell.wall_seconds_mean, 3) + "," +
+         csv_number(cell.explore_success_rate, 4) + "," + csv_number(cell.train_success_rate, 4) + "," +
+         std::to_string(cell.first_success_seeds) + "," + std::to_string(cell.seeds_expected) + "," +
+         csv_number(cell.final_explore_return_mean, 6) + "," + csv_number(cell.final_greedy_distance_mean, 3) + "," +
+         csv_number(report_value, 3) + "," + csv_number(cell.iqm_last50_return, 6) + "," +
+         csv_number(cell.iqm_last50_return_ci.low, 6) + "," + csv_number(cell.iqm_last50_return_ci.high, 6) + "," +
+         csv_number(cell.iqm_last50_success, 6) + "," + csv_number(cell.iqm_last50_success_ci.low, 6) + "," +
+         csv_number(cell.iqm_last50_success_ci.high, 6) + "\n";
+}
+
+const char* kMdColumns =
+    "env | agent | seeds | final greedy return (mean ± sd) | report §6.1.3 | greedy success | ε=0.05 success | "
+    "training success | episodes to first greedy success | final ε=0.05 return | final greedy distance | wall s | "
+    "last-50 greedy return, IQM [95% CI] | last-50 greedy success, IQM [95% CI] |\n";
+const char* kMdRule = "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+
+std::string md_row(const TableCell& row) {
+  const CellStatistics& cell = row.stats;
+  const ReportNumber* report = report_number(row.env, row.agent);
+  const double report_value = report != nullptr ? report->final_return_mean : kUndefined;
+  const std::string spread = std::isnan(cell.final_return_std) ? "" : " ± " + md_number(cell.final_return_std, 3);
+  const std::string first = cell.first_success_seeds == 0
+                                ? "none"
+                                : md_number(cell.episodes_to_first_success_mean, 1) + " (" + std::to_string(cell.first_success_seeds) +
+                                      " of " + std::to_string(cell.seeds) + " seeds)";
+  return "| " + (row.variant.empty() ? "" : row.variant + " | ") + row.env + " | " + row.agent + " | " + std::to_string(cell.seeds) +
+         "/" + std::to_string(cell.seeds_expected) + " | " + md_number(cell.final_return_mean, 3) + spread + " | " +
+         md_number(report_value, 3) + " | " + md_number(cell.success_rate, 2) + " | " + md_number(cell.explore_success_rate, 2) +
+         " | " + md_number(cell.train_success_rate, 2) + " | " + first + " | " + md_number(cell.final_explore_return_mean, 3) +
+         " | " + md_number(cell.final_greedy_distance_mean, 1) + " | " + md_number(cell.wall_seconds_mean, 2) + " | " +
+         md_estimate(cell.iqm_last50_return, cell.iqm_last50_return_ci, 3) + " | " +
+         md_estimate(cell.iqm_last50_success, cell.iqm_last50_success_ci, 2) + " |\n";
+}
+
+const char* kMdFootnote =
+    "\nFinal greedy return: the greedy evaluation after the last training episode (summary.json `final_greedy_return`), "
+    "mean and sample standard deviation over seeds. Success rates: the share of the last 50 evaluations (or all, in shorter "
+    "runs) whose rollout reached the goal — greedy, epsilon-0.05, and the training episode itself — averaged over seeds. "
+    "Episodes to first greedy success: averaged over the seeds that had one. Final greedy distance: Manhattan cells from the "
+    "greedy rollout's last state to the goal. The report column is its §6.1.3 mean over 7 seeds, with its own layouts and "
+    "settings (SPEC §8).\n\n"
+    "IQM: the interquartile mean over seeds (25% trimmed mean, scipy.stats.trim_mean(x, 0.25): floor(n/4) seeds cut at each "
+    "end) of each run's mean greedy return, or greedy goal share, over its last 50 evaluations (all, in shorter runs). "
+    "The interval is the 95% percentile bootstrap over the cell's seeds; P(X > Y) is rliable's probability of improvement "
+    "with its stratified bootstrap interval (improvement.csv). Definitions, resamples and random stream: docs/results.md, "
+    "\"Statistics\".\n";
+
+// The score a comparison in improvement.csv uses, by its column name.
+struct ImprovementScore {
+  const char* name;
+  const std::vector<double> CellStatistics::*values;
+};
+constexpr ImprovementScore kImprovementScores[] = {
+    {"last50_success", &CellStatistics::last50_success},
+    {"last50_return", &CellStatistics::last50_return},
+};
+
+// P(X > Y) with its interval for every ordered pair of rows in the same env
+// that `compare` admits, greedy success first, then return. With variants
+// the rows carry their variant in the variant_x and variant_y columns.
+template <typename Admit>
+std::string improvement_csv(const std::vector<TableCell>& rows, bool with_variant, Admit compare) {
+  std::string csv = with_variant ? "env,variant_x,agent_x,variant_y,agent_y,p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n"
+                                 : "env,agent_x,agent_y,p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n";
+  std::vector<std::string> envs;
+  for (const TableCell& row : rows) {
+    if (std::find(envs.begin(), envs.end(), row.env) == envs.end()) envs.push_back(row.env);
+  }
+  for (const std::string& env : envs) {
+    for (const ImprovementScore& score : kImprovementScores) {
+      for (const TableCell& x : rows) {
+        for (const TableCell& y : rows) {
+          if (&x == &y || x.env != env || y.env != env || !compare(x, y)) continue;
+          const std::vector<double>& xs = x.stats.*score.values;
+          const std::vector<double>& ys = y.stats.*score.values;
+          const double p = stats::probability_of_improvement(xs, ys);
+          const stats::Interval ci = stats::bootstrap_improvement_interval(xs, ys, stats::kBootstrapResamples,
+                                                                           stats::kBootstrapSeed, stats::kBootstrapStream);
+          csv += env + "," + (with_variant ? x.variant + "," + x.agent + "," + y.variant + "," + y.agent : x.agent + "," + y.agent) +
+                 "," + csv_number(p, 6) + "," + csv_number(ci.low, 6) + "," + csv_number(ci.high, 6) + "," + score.name + "," +
+                 std::to_string(xs.size()) + "," + std::to_string(ys.size()) + "\n";
+        }
+      }
+    }
+  }
+  return csv;
+}
+
+// table.md's short list of P(X > Y) in greedy success for the pairs `compare` admits.
+template <typename Admit>
+std::string improvement_md(const std::vector<TableCell>& rows, bool with_variant, Admit compare) {
+  std::string md = "\n## Probability of improvement, last-50 greedy success\n\n";
+  md += "| env | X | Y | P(X > Y) [95% CI] |\n|---|---|---|---|\n";
+  for (const TableCell& x : rows) {
+    for (const TableCell& y : rows) {
+      if (&x == &y || x.env != y.env || !compare(x, y)) continue;
+      const double p = stats::probability_of_improvement(x.stats.last50_success, y.stats.last50_success);
+      const stats::Interval ci = stats::bootstrap_improvement_interval(
+          x.stats.last50_success, y.stats.last50_success, stats::kBootstrapResamples, stats::kBootstrapSeed, stats::kBootstrapStream);
+      const std::string x_name = with_variant ? x.agent + " (" + x.variant + ")" : x.agent;
+      const std::string y_name = with_variant ? y.agent + " (" + y.variant + ")" : y.agent;
+      md += "| " + x.env + " | " + x_name + " | " + y_name + " | " + md_estimate(p, ci, 2) + " |\n";
+    }
+  }
+  return md;
+}
+
+// table.csv, table.md and improvement.csv of one sweep (or one variant's sub-sweep).
+Status write_tables(const SweepOptions& options, const std::vector<TableCell>& cells) {
+  std::string csv = std::string(kCsvColumns) + "\n";
+  std::string md = "# Final performance (report §6.1.3)\n\nGenerated by `" + sweep_command_line(options, "maorl", false) + "`.\n\n";
+  md += std::string("| ") + kMdColumns + kMdRule;
+  for (const TableCell& cell : cells) {
+    csv += csv_row(cell);
+    md += md_row(cell);
+  }
+  md += kMdFootnote;
+  const auto every_pair = [](const TableCell&, const TableCell&) { return true; };
+  md += improvement_md(cells, false, every_pair);
+  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement_csv(cells, false, every_pair), 0644));
+  MAORL_TRY(write_text_file(options.out_dir + "/table.csv", csv, 0644));
+  return write_text_file(options.out_dir + "/table.md", md, 0644);
+}
+
+// The top-level tables of a --variants sweep: every variant's rows with a
+// variant column, and improvement.csv over every (agent, variant) pair of an
+// env. table.md lists only the ablation pairs (one agent, two variants).
+Status write_variant_tables(const SweepOptions& options, const std::vector<TableCell>& cells) {
+  std::string csv = std::string("variant,") + kCsvColumns + "\n";
+  std::string md = "# Final performance by variant\n\nGenerated by `" + sweep_command_line(options, "maorl", false) +
+                   "`; each variant's own table is in its folder.\n\n";
+  md += std::string("| variant | ") + kMdColumns + "|---" + kMdRule;
+  for (const TableCell& cell : cells) {
+    csv += cell.variant + "," + csv_row(cell);
+    md += md_row(cell);
+  }
+  md += kMdFootnote;
+  md += improvement_md(cells, true, [](const TableCell& x, const TableCell& y) { return x.agent == y.agent; });
+  const std::string improvement =
+      improvement_csv(cells, true, [](const TableCell&, const TableCell&) { return true; });
+  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement, 0644));
   MAORL_TRY(write_text_file(options.out_dir + "/table.csv", csv, 0644));
   return write_text_file(options.out_dir + "/table.md", md, 0644);
 }
@@ -954,6 +1167,7 @@ std::string sweep_command_line(const SweepOptions& options, const char* binary, 
   }
   for (const std::string& set : options.sets) args.insert(args.end(), {"--set", set});
   if (!options.config_path.empty()) args.insert(args.end(), {"--config", options.config_path});
+  if (!options.variants_path.empty()) args.insert(args.end(), {"--variants", options.variants_path});
   args.insert(args.end(), {"--out", options.out_dir});
   if (aggregate_only) args.push_back("--aggregate-only");
   std::string line;
@@ -1094,21 +1308,52 @@ int cmd_sweep(int argc, char** argv) {
     delete layout;
     if (!status.is_ok()) return usage_error(status.with_context("--envs"));
   }
-  const std::vector<RunSpec> runs = make_runs(options);
+  // With --variants each variant is the sweep `--out OUT/<variant>` with the
+  // variant's settings appended to --set: the same run folders, arguments
+  // and tables, so a sub-sweep run by hand is picked up and resumed here.
+  std::vector<SubSweep> subs;
+  if (options.variants_path.empty()) {
+    subs.push_back({"", options, 0, 0});
+  } else {
+    std::vector<SweepVariant> variants;
+    status = load_sweep_variants(options.variants_path, &variants);
+    if (!status.is_ok()) return usage_error(status);
+    for (const SweepVariant& variant : variants) {
+      SubSweep sub{variant.name, options, 0, 0};
+      sub.options.variants_path.clear();
+      sub.options.sets.insert(sub.options.sets.end(), variant.sets.begin(), variant.sets.end());
+      sub.options.out_dir = options.out_dir + "/" + variant.name;
+      subs.push_back(sub);
+    }
+  }
+  std::vector<RunSpec> runs;
+  for (SubSweep& sub : subs) {
+    const std::vector<RunSpec> sub_runs = make_runs(sub.options);
+    sub.first_run = runs.size();
+    sub.run_count = sub_runs.size();
+    runs.insert(runs.end(), sub_runs.begin(), sub_runs.end());
+  }
   for (size_t i = 0; i < runs.size(); ++i) {
     for (size_t j = 0; j < i; ++j) {
-      if (runs[i].name == runs[j].name) {
+      if (runs[i].dir == runs[j].dir) {
         return usage_error(Status::error("--envs '%s' and '%s' would share run folders named '%s'", runs[j].env.c_str(),
                                          runs[i].env.c_str(), runs[i].name.c_str()));
       }
     }
   }
   // Resolve every run's configuration now, as its process will: one bad
-  // --set, --config or --env is one error line before any process starts,
-  // and the resolved configurations are what existing run folders are
-  // checked against.
+  // --set, --config, --env or variant setting is one error line before any
+  // process starts, and the resolved configurations are what existing run
+  // folders are checked against.
   std::vector<RunConfig> configs(runs.size());
-  for (size_t i = 0; i < runs.size() && status.is_ok(); ++i) status = resolve_run_config(options, runs[i], &configs[i]);
+  for (size_t i = 0; i < runs.size() && status.is_ok(); ++i) {
+    status = resolve_run_config(runs[i], &configs[i]);
+    if (!status.is_ok() && !options.variants_path.empty()) {
+      for (const SubSweep& sub : subs) {
+        if (i >= sub.first_run && i < sub.first_run + sub.run_count) status.with_context("variant '%s'", sub.variant.c_str());
+      }
+    }
+  }
   if (!status.is_ok()) return usage_error(status);
   const std::string binary = self_binary();
   if (binary.empty()) return runtime_error(Status::error("cannot find this program's own path (/proc/self/exe)"));
@@ -1125,31 +1370,47 @@ int cmd_sweep(int argc, char** argv) {
     }
   }
   if (!status.is_ok()) return runtime_error(status);
-  status = make_dirs(options.out_dir + "/runs");
+  for (size_t s = 0; s < subs.size() && status.is_ok(); ++s) status = make_dirs(subs[s].options.out_dir + "/runs");
   if (!status.is_ok()) return runtime_error(status);
 
   size_t failed = 0;
   if (!options.aggregate_only) {
     // Two sweeps starting the same run in one folder would interleave their
-    // files; the lock is released when this process exits.
-    const std::string lock_path = options.out_dir + "/.sweep.lock";
-    const int lock = ::open(lock_path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC, 0644);
-    if (lock < 0 || ::flock(lock, LOCK_EX | LOCK_NB) != 0) {
-      return runtime_error(Status::error("another maorl sweep is running in '%s' (lock file %s)", options.out_dir.c_str(),
-                                         lock_path.c_str()));
+    // files; the locks are released when this process exits. A variants
+    // sweep also takes each variant folder's lock, which is the lock a
+    // sweep run by hand with --out OUT/<variant> takes.
+    std::vector<std::string> lock_dirs{options.out_dir};
+    if (!options.variants_path.empty()) {
+      for (const SubSweep& sub : subs) lock_dirs.push_back(sub.options.out_dir);
+    }
+    for (const std::string& dir : lock_dirs) {
+      const std::string lock_path = dir + "/.sweep.lock";
+      const int lock = ::open(lock_path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC, 0644);
+      if (lock < 0 || ::flock(lock, LOCK_EX | LOCK_NB) != 0) {
+        return runtime_error(Status::error("another maorl sweep is running in '%s' (lock file %s)", dir.c_str(), lock_path.c_str()));
+      }
     }
     failed = execute_runs(options, runs, folders, binary);
   }
   size_t missing = 0;
-  status = write_tables(options, runs, &missing);
+  std::vector<TableCell> all_cells;
+  for (size_t s = 0; s < subs.size() && status.is_ok(); ++s) {
+    const SubSweep& sub = subs[s];
+    const std::vector<RunSpec> sub_runs(runs.begin() + (long)sub.first_run, runs.begin() + (long)(sub.first_run + sub.run_count));
+    std::vector<TableCell> cells = aggregate_cells(sub.options, sub_runs, &missing);
+    status = write_tables(sub.options, cells);
+    for (TableCell& cell : cells) cell.variant = sub.variant;
+    all_cells.insert(all_cells.end(), cells.begin(), cells.end());
+  }
+  if (status.is_ok() && !options.variants_path.empty()) status = write_variant_tables(options, all_cells);
   if (!status.is_ok()) return runtime_error(status);
   std::fprintf(stderr, "maorl sweep: table of %zu of %zu runs in %s/table.md and %s/table.csv\n", runs.size() - missing, runs.size(),
                options.out_dir.c_str(), options.out_dir.c_str());
   if (missing > 0 && options.aggregate_only) {
     std::fprintf(stderr, "maorl sweep: warning: %zu runs have no summary.json yet; their cells count fewer seeds\n", missing);
   }
-  std::printf("table_csv=%s/table.csv\ntable_md=%s/table.md\nruns=%zu\nfailed=%zu\n", options.out_dir.c_str(),
-              options.out_dir.c_str(), runs.size(), failed);
+  std::printf("table_csv=%s/table.csv\ntable_md=%s/table.md\nimprovement_csv=%s/improvement.csv\nruns=%zu\nfailed=%zu\n",
+              options.out_dir.c_str(), options.out_dir.c_str(), options.out_dir.c_str(), runs.size(), failed);
   if (g_stop_signal != 0) return 128 + (int)g_stop_signal;  // the shell's convention for "stopped by a signal"
   return failed == 0 ? 0 : 1;
 }

@@ -37,3 +37,22 @@ if(MAORL_BUILD_BENCHMARKS)
     target_compile_definitions(${name} PRIVATE MAORL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   endforeach()
 endif()
+
+# The sweep statistics cross-checked against numpy (tests/test_harness_stats.py
+# drives stats_probe and the maorl binary). Debian's python3-numpy belongs to
+# /usr/bin/python3, so that interpreter is preferred over any other python3 on
+# PATH; without numpy the script exits 77 and CTest reports the test skipped.
+add_executable(stats_probe stats_probe.cpp)
+target_link_libraries(stats_probe PRIVATE maorl_harness)
+if(EXISTS /usr/bin/python3)
+  set(MAORL_TEST_PYTHON /usr/bin/python3)
+else()
+  find_program(MAORL_TEST_PYTHON python3)
+endif()
+if(MAORL_TEST_PYTHON)
+  add_test(NAME HarnessStats.NumpyCrossCheck
+           COMMAND ${MAORL_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_harness_stats.py $<TARGET_FILE:stats_probe> $<TARGET_FILE:maorl>)
+  set_tests_properties(HarnessStats.NumpyCrossCheck PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+else()
+  message(STATUS "python3 not found: the numpy cross-check of the sweep statistics (HarnessStats.NumpyCrossCheck) is not registered")
+endif()

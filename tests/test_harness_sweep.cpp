@@ -132,8 +132,8 @@ void write_fake_run(const std::string& dir, double final_return, double greedy_r
   std::fclose(f);
   f = std::fopen((dir + "/metrics.csv").c_str(), "wb");
   ASSERT_NE(f, nullptr);
-  std::fputs("episode,greedy_return,greedy_distance,explore_return,wall_seconds\n1,0,30,-8.8,0.1\n", f);
-  std::fprintf(f, "2,%.6f,%d,%.6f,%.3f\n", final_return, distance, explore_return, wall);
+  std::fputs("episode,greedy_return,greedy_reason,greedy_distance,explore_return,wall_seconds\n1,0,truncated,30,-8.8,0.1\n", f);
+  std::fprintf(f, "2,%.6f,%s,%d,%.6f,%.3f\n", final_return, distance == 0 ? "goal" : "truncated", distance, explore_return, wall);
   std::fclose(f);
 }
 
@@ -169,6 +169,15 @@ TEST(HarnessSweep, AggregationComputesMeanSampleSpreadAndSuccessStatistics) {
   EXPECT_NEAR(std::atof(cell("final_greedy_distance_mean").c_str()), 3.0, 1e-9);
   EXPECT_NEAR(std::atof(cell("final_explore_return_mean").c_str()), -0.5, 1e-9);
   EXPECT_NEAR(std::atof(cell("report_final_return_mean").c_str()), 0.42, 1e-9);
+  // Last-50 scores from metrics.csv: seed 0 returns (0 + 1) / 2 with one goal
+  // in two evaluations, seed 1 (0 - 2) / 2 with none; n = 2 cuts nothing, so
+  // the IQM is the mean, and the bootstrap interval spans the two runs.
+  EXPECT_NEAR(std::atof(cell("iqm_last50_return").c_str()), -0.25, 1e-9);
+  EXPECT_NEAR(std::atof(cell("iqm_last50_return_ci_low").c_str()), -1.0, 1e-9);
+  EXPECT_NEAR(std::atof(cell("iqm_last50_return_ci_high").c_str()), 0.5, 1e-9);
+  EXPECT_NEAR(std::atof(cell("iqm_last50_success").c_str()), 0.25, 1e-9);
+  EXPECT_NEAR(std::atof(cell("iqm_last50_success_ci_low").c_str()), 0.0, 1e-9);
+  EXPECT_NEAR(std::atof(cell("iqm_last50_success_ci_high").c_str()), 0.5, 1e-9);
   const std::string md = read_text(out + "/table.md");
   EXPECT_NE(md.find("| v1 | gradalign | 2/3 | -0.500 ± 2.121 | 0.420 |"), std::string::npos) << md;
   EXPECT_NE(md.find("10.0 (1 of 2 seeds)"), std::string::npos) << md;
