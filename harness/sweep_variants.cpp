@@ -67,11 +67,11 @@ Status collect_sets(const std::string& path, const std::string& variant, const s
     }
     std::string value;
     if (!value_text(node, &value)) {
-      return Status::error("%s: variant '%s': '%s' must be a number, true/false or a string", where(path, node.source()).c_str(),
+      return Status::error("--variants: %s: variant '%s': '%s' must be a number, true/false or a string", where(path, node.source()).c_str(),
                            variant.c_str(), name.c_str());
     }
     if (value.find('\0') != std::string::npos || value.find('\n') != std::string::npos) {
-      return Status::error("%s: variant '%s': '%s' holds a NUL or newline character", where(path, node.source()).c_str(),
+      return Status::error("--variants: %s: variant '%s': '%s' holds a NUL or newline character", where(path, node.source()).c_str(),
                            variant.c_str(), name.c_str());
     }
     sets->push_back({node.source().begin, name + "=" + value});
