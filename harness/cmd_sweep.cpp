@@ -1032,13 +1032,19 @@ constexpr ImprovementScore kImprovementScores[] = {
     {"last50_return", &CellStatistics::last50_return},
 };
 
-// P(X > Y) with its interval for every ordered pair of rows in the same env
-// that `compare` admits, greedy success first, then return. With variants
-// the rows carry their variant in the variant_x and variant_y columns.
-template <typename Admit>
-std::string improvement_csv(const std::vector<TableCell>& rows, bool with_variant, Admit compare) {
-  std::string csv = with_variant ? "env,variant_x,agent_x,variant_y,agent_y,p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n"
-                                 : "env,agent_x,agent_y,p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n";
+// P(X > Y) with its interval for one ordered pair of rows and one score.
+struct Comparison {
+  const TableCell* x;
+  const TableCell* y;
+  const ImprovementScore* score;
+  double p;
+  stats::Interval ci;
+};
+
+// Every ordered pair of rows in the same env, greedy success first, then
+// return; env by env in the rows' order.
+std::vector<Comparison> compare_rows(const std::vector<TableCell>& rows) {
+  std::vector<Comparison> comparisons;
   std::vector<std::string> envs;
   for (const TableCell& row : rows) {
     if (std::find(envs.begin(), envs.end(), row.env) == envs.end()) envs.push_back(row.env);
@@ -1047,37 +1053,42 @@ std::string improvement_csv(const std::vector<TableCell>& rows, bool with_varian
     for (const ImprovementScore& score : kImprovementScores) {
       for (const TableCell& x : rows) {
         for (const TableCell& y : rows) {
-          if (&x == &y || x.env != env || y.env != env || !compare(x, y)) continue;
+          if (&x == &y || x.env != env || y.env != env) continue;
           const std::vector<double>& xs = x.stats.*score.values;
           const std::vector<double>& ys = y.stats.*score.values;
-          const double p = stats::probability_of_improvement(xs, ys);
-          const stats::Interval ci = stats::bootstrap_improvement_interval(xs, ys, stats::kBootstrapResamples,
-                                                                           stats::kBootstrapSeed, stats::kBootstrapStream);
-          csv += env + "," + (with_variant ? x.variant + "," + x.agent + "," + y.variant + "," + y.agent : x.agent + "," + y.agent) +
-                 "," + csv_number(p, 6) + "," + csv_number(ci.low, 6) + "," + csv_number(ci.high, 6) + "," + score.name + "," +
-                 std::to_string(xs.size()) + "," + std::to_string(ys.size()) + "\n";
+          comparisons.push_back({&x, &y, &score, stats::probability_of_improvement(xs, ys),
+                                 stats::bootstrap_improvement_interval(xs, ys, stats::kBootstrapResamples, stats::kBootstrapSeed,
+                                                                       stats::kBootstrapStream)});
         }
       }
     }
   }
+  return comparisons;
+}
+
+// improvement.csv; with variants the rows carry theirs in variant_x and variant_y.
+std::string improvement_csv(const std::vector<Comparison>& comparisons, bool with_variant) {
+  std::string csv = with_variant ? "env,variant_x,agent_x,variant_y,agent_y,p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n"
+                                 : "env,agent_x,agent_y,p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n";
+  for (const Comparison& c : comparisons) {
+    const TableCell& x = *c.x;
+    const TableCell& y = *c.y;
+    csv += x.env + "," + (with_variant ? x.variant + "," + x.agent + "," + y.variant + "," + y.agent : x.agent + "," + y.agent) + "," +
+           csv_number(c.p, 6) + "," + csv_number(c.ci.low, 6) + "," + csv_number(c.ci.high, 6) + "," + c.score->name + "," +
+           std::to_string((x.stats.*c.score->values).size()) + "," + std::to_string((y.stats.*c.score->values).size()) + "\n";
+  }
   return csv;
 }
 
-// table.md's short list of P(X > Y) in greedy success for the pairs `compare` admits.
+// table.md's list of P(X > Y) in greedy success for the pairs `admit` lets through.
 template <typename Admit>
-std::string improvement_md(const std::vector<TableCell>& rows, bool with_variant, Admit compare) {
-  std::string md = "\n## Probability of improvement, last-50 greedy success\n\n";
-  md += "| env | X | Y | P(X > Y) [95% CI] |\n|---|---|---|---|\n";
-  for (const TableCell& x : rows) {
-    for (const TableCell& y : rows) {
-      if (&x == &y || x.env != y.env || !compare(x, y)) continue;
-      const double p = stats::probability_of_improvement(x.stats.last50_success, y.stats.last50_success);
-      const stats::Interval ci = stats::bootstrap_improvement_interval(
-          x.stats.last50_success, y.stats.last50_success, stats::kBootstrapResamples, stats::kBootstrapSeed, stats::kBootstrapStream);
-      const std::string x_name = with_variant ? x.agent + " (" + x.variant + ")" : x.agent;
-      const std::string y_name = with_variant ? y.agent + " (" + y.variant + ")" : y.agent;
-      md += "| " + x.env + " | " + x_name + " | " + y_name + " | " + md_estimate(p, ci, 2) + " |\n";
-    }
+std::string improvement_md(const std::vector<Comparison>& comparisons, bool with_variant, Admit admit) {
+  std::string md = "\n## Probability of improvement, last-50 greedy success\n\n| env | X | Y | P(X > Y) [95% CI] |\n|---|---|---|---|\n";
+  for (const Comparison& c : comparisons) {
+    if (c.score != &kImprovementScores[0] || !admit(*c.x, *c.y)) continue;
+    const std::string x_name = with_variant ? c.x->agent + " (" + c.x->variant + ")" : c.x->agent;
+    const std::string y_name = with_variant ? c.y->agent + " (" + c.y->variant + ")" : c.y->agent;
+    md += "| " + c.x->env + " | " + x_name + " | " + y_name + " | " + md_estimate(c.p, c.ci, 2) + " |\n";
   }
   return md;
 }
@@ -1092,9 +1103,9 @@ Status write_tables(const SweepOptions& options, const std::vector<TableCell>& c
     md += md_row(cell);
   }
   md += kMdFootnote;
-  const auto every_pair = [](const TableCell&, const TableCell&) { return true; };
-  md += improvement_md(cells, false, every_pair);
-  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement_csv(cells, false, every_pair), 0644));
+  const std::vector<Comparison> comparisons = compare_rows(cells);
+  md += improvement_md(comparisons, false, [](const TableCell&, const TableCell&) { return true; });
+  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement_csv(comparisons, false), 0644));
   MAORL_TRY(write_text_file(options.out_dir + "/table.csv", csv, 0644));
   return write_text_file(options.out_dir + "/table.md", md, 0644);
 }
@@ -1112,10 +1123,9 @@ Status write_variant_tables(const SweepOptions& options, const std::vector<Table
     md += md_row(cell);
   }
   md += kMdFootnote;
-  md += improvement_md(cells, true, [](const TableCell& x, const TableCell& y) { return x.agent == y.agent; });
-  const std::string improvement =
-      improvement_csv(cells, true, [](const TableCell&, const TableCell&) { return true; });
-  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement, 0644));
+  const std::vector<Comparison> comparisons = compare_rows(cells);
+  md += improvement_md(comparisons, true, [](const TableCell& x, const TableCell& y) { return x.agent == y.agent; });
+  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement_csv(comparisons, true), 0644));
   MAORL_TRY(write_text_file(options.out_dir + "/table.csv", csv, 0644));
   return write_text_file(options.out_dir + "/table.md", md, 0644);
 }
