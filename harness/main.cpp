@@ -28,7 +28,8 @@ void print_help() {
       "  figures  DIR                             SVG figures from a sweep or run folder (DIR/figures)\n"
       "  profile  [run options] [--steps N]       per-phase cost of the alignment step\n"
       "  sweep    --envs v0,v1 --agents A,B --seeds 0-6 [--episodes N] [--jobs J] [--set ...] [--config F] --out DIR\n"
-      "           [--aggregate-only | --emit slurm]  every (env, agent, seed) as a resumable run; table.md/table.csv\n"
+      "           [--variants FILE.toml] [--aggregate-only | --emit slurm]  every (env, agent, seed) as a resumable run;\n"
+      "                                           table.md/table.csv with IQM [95% CI], improvement.csv with P(X > Y)\n"
       "  help                                     this text\n"
       "\n"
       "See README.md and docs/ for details.");
