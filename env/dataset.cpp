@@ -166,7 +166,7 @@ int64_t dataset_plan_bytes(const Layout& layout, const DatasetConfig& cfg) {
          align_up(dedupe_slot_count(cfg.n_step) * (int64_t)sizeof(int64_t), kArenaAlignment);
 }
 
-// Listing D.1, with two departures SPEC §1 records: a sequence whose end is
+// Listing D.1, with two departures (docs/decisions.md D5, D6): a sequence whose end is
 // lava is dropped unless include_lava_actions (the fork skipped the lava step
 // and went on), and `done` is set exactly when the sequence terminated (the
 // fork cleared it on the last step of multi-step sequences).

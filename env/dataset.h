@@ -1,4 +1,4 @@
-// The offline dataset (SPEC §1 "Offline dataset", report §3.1 and
+// The offline dataset (docs/decisions.md D5-D8, report §3.1 and
 // Appendix D, Listing D.1): every transition an online agent could ever
 // experience, generated exhaustively from the true GridWorld.
 //

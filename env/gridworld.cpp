@@ -98,7 +98,7 @@ void gridworld_seed(GridWorldState& state, uint64_t run_seed, const char* stream
 void gridworld_reset(const GridWorldConfig& cfg, GridWorldState& state, float obs[kStateDim]) {
   Rng rng;
   std::memcpy(rng.s, state.rng, sizeof(rng.s));
-  // SPEC §1: the start direction is uniform over the four directions.
+  // docs/decisions.md D2: the start direction is uniform over the four directions.
   const int32_t dir = (int32_t)rng.uniform_u64(kNumDirections);
   std::memcpy(state.rng, rng.s, sizeof(rng.s));
   *state.x = cfg.layout.start_x;
@@ -125,7 +125,7 @@ StepResult gridworld_step(const GridWorldConfig& cfg, GridWorldState& state, int
   state_vector(next.x, next.y, next.dir, result.obs);
   result.reward = (float)next.reward;
   result.terminal = next.terminal;
-  // SPEC §1: reaching the episode limit is a truncation, not a terminal; a
+  // docs/decisions.md D4: reaching the episode limit is a truncation, not a terminal; a
   // terminal on the last allowed step stays a terminal.
   result.truncated = !next.terminal && steps >= cfg.max_steps;
   result.reason = result.truncated ? TerminalReason::Truncated : next.reason;

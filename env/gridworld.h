@@ -1,4 +1,4 @@
-// GridWorld v0/v1 (SPEC §1, report §3.1 and Appendix C), with MiniGrid
+// GridWorld v0/v1 (docs/decisions.md D1-D4, report §3.1 and Appendix C), with MiniGrid
 // semantics as in the report author's fork of gym-minigrid.
 //
 // The constant description is GridWorldConfig (layout, rewards, episode
@@ -30,7 +30,7 @@ inline constexpr int kStateDim = 3;
 inline constexpr int32_t kActionRotateLeft = 0;
 inline constexpr int32_t kActionRotateRight = 1;
 inline constexpr int32_t kActionForward = 2;
-// SPEC §1: 4 * 21 * 21 steps, after which the episode is truncated.
+// docs/decisions.md D4: 4 * 21 * 21 steps, after which the episode is truncated.
 inline constexpr int32_t kEpisodeStepsMax = 4 * kGridSize * kGridSize;
 
 // Reward constants of Appendix C, Figure C.2 ("reward on arrival").
@@ -48,7 +48,7 @@ struct RewardConfig {
   double wall_penalty = 0.0;  // added when forward bumps into a wall (the fork used -0.1)
 };
 
-// SPEC §1 defaults: small mode, step penalty -0.005 on v0 and 0 on v1 (and
+// docs/decisions.md D3 defaults: small mode, step penalty -0.005 on v0 and 0 on v1 (and
 // on user maps), no wall penalty. The two-argument form gives the large-mode
 // default, which has no step penalty because every step already costs -0.12.
 RewardConfig default_reward_config(const char* layout_name);
@@ -72,7 +72,7 @@ struct CellTransition {
 // floor cell (lava and goal are absorbing: nothing starts from them).
 CellTransition gridworld_transition(const GridWorldConfig& cfg, int32_t x, int32_t y, int32_t dir, int32_t action);
 
-// The observation of SPEC §1: (x - 10, y - 10, dir - 1).
+// The observation of docs/decisions.md D2: (x - 10, y - 10, dir - 1).
 void state_vector(int32_t x, int32_t y, int32_t dir, float out[kStateDim]);
 
 // The "distance to goal" diagnostic: Manhattan distance |x - gx| + |y - gy|,
@@ -99,7 +99,7 @@ MAORL_DECLARE_STATE(GridWorldState, GridWorldConfig, MAORL_GRIDWORLD_STATE)
 void gridworld_seed(GridWorldState& state, uint64_t run_seed, const char* stream_name);
 
 // Starts a new episode at the layout's start cell with a direction drawn
-// uniformly from {0, 1, 2, 3} by the state's generator (SPEC §1).
+// uniformly from {0, 1, 2, 3} by the state's generator (docs/decisions.md D2).
 void gridworld_reset(const GridWorldConfig& cfg, GridWorldState& state, float obs[kStateDim]);
 
 struct StepResult {

@@ -7,7 +7,7 @@
 namespace maorl {
 namespace {
 
-// The two maps of SPEC §1, in the same text format a user's map file uses,
+// The two maps of docs/decisions.md D1, in the same text format a user's map file uses,
 // so the built-in maps go through exactly the parser and checks a file does.
 constexpr const char kLayoutV0[] =
     "#####################\n"

@@ -1,4 +1,4 @@
-// GridWorld layouts (SPEC §1, report Appendix C): a 21 x 21 grid of cells,
+// GridWorld layouts (docs/decisions.md D1, report Appendix C): a 21 x 21 grid of cells,
 // the agent's start cell and the goal cell. A layout is constant data: the
 // two built-in maps v0 and v1, or any map in the same text format, so users
 // can add their own without recompiling.
@@ -35,7 +35,7 @@ struct Layout {
   Cell at(int32_t x, int32_t y) const { return cells[cell_index(x, y)]; }
 };
 
-// The built-in maps of SPEC §1: "v0" and "v1".
+// The built-in maps of docs/decisions.md D1: "v0" and "v1".
 Status builtin_layout(const char* name, Layout* out);
 
 // Parses a text map. Every error names `source_name` and the line and

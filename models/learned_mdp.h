@@ -20,7 +20,7 @@ struct LearnedMdpConfig {
   // directions, so the learned MDP visits the same states as the dataset.
   bool snap_to_lattice = true;
   // Reward k of a HALT transition. The default equals the small-mode lava
-  // reward (SPEC §1), the penalty the naive offline baseline sees for the
+  // reward (Appendix C, Figure C.2), the penalty the naive offline baseline sees for the
   // same OOD moves, so both agents are punished on one scale.
   double halt_penalty = -1.764;
 };
