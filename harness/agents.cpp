@@ -137,7 +137,7 @@ void agent_store_transition(Engine& e, const TransitionRecord& t) {
   switch (e.agent) {
     case AgentKind::Online:
     case AgentKind::Mborl: replay_push(e.replay, e.replay_cfg.capacity, t); break;
-    case AgentKind::Offline: break;  // paced by the true environment, never learns from it (SPEC §3)
+    case AgentKind::Offline: break;  // paced by the true environment, never learns from it (docs/decisions.md D15)
     case AgentKind::GradAlign:
     case AgentKind::Nsa: maorl_store_transition(e, t); break;
   }

@@ -1,6 +1,6 @@
 // The agents: what differs between online, offline, gradalign, nsa and mborl
 // is only (1) the MDP the rollout steps in and (2) where the minibatch comes
-// from (SPEC §3). engine_step() calls these hooks in the order of
+// from (docs/decisions.md D15). engine_step() calls these hooks in the order of
 // Algorithm 2; each agent's implementation reads like its algorithm box.
 #pragma once
 

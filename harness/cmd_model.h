@@ -1,5 +1,5 @@
 // maorl model train: trains the SNGP dynamics model of the learned MDP
-// (report Chapter 5, SPEC §5) on the one-step dataset without lava
+// (report Chapter 5, docs/decisions.md D28-D34) on the one-step dataset without lava
 // transitions, saves it for `maorl run --set sngp.model_path=...`, and
 // measures the HALT detector U and the dynamics T against the true
 // GridWorld over every (floor cell, direction, action):

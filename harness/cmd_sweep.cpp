@@ -56,7 +56,7 @@ constexpr int64_t kMaxSeeds = 100000;
 // A statistic that is undefined (no seeds, or a spread of one seed).
 constexpr double kUndefined = std::numeric_limits<double>::quiet_NaN();
 constexpr int kMaxSets = 64;
-// The report's §6.1.3 final greedy returns (mean over 7 seeds), SPEC §8.
+// The report's §6.1.3 final greedy returns (mean over 7 seeds); docs/decisions.md D42.
 struct ReportNumber {
   const char* env;
   const char* agent;
@@ -902,7 +902,7 @@ Status write_tables(const SweepOptions& options, const std::vector<RunSpec>& run
       "runs) whose rollout reached the goal — greedy, epsilon-0.05, and the training episode itself — averaged over seeds. "
       "Episodes to first greedy success: averaged over the seeds that had one. Final greedy distance: Manhattan cells from the "
       "greedy rollout's last state to the goal. The report column is its §6.1.3 mean over 7 seeds, with its own layouts and "
-      "settings (SPEC §8).\n";
+      "settings (docs/decisions.md D42).\n";
   MAORL_TRY(write_text_file(options.out_dir + "/table.csv", csv, 0644));
   return write_text_file(options.out_dir + "/table.md", md, 0644);
 }

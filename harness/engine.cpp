@@ -273,7 +273,7 @@ static void engine_cell_maps(Engine& e, double* mass, double* visits) {
   agent_sampling_mass(e, mass);
 }
 
-// ---- evaluation (SPEC §2) ---------------------------------------------------------
+// ---- evaluation (§6.1.3, docs/decisions.md D12) -----------------------------------
 
 EvalResult engine_evaluate(Engine& e, double epsilon) {
   EvalResult result{0.0, 0, TerminalReason::Truncated, 0};

@@ -3,7 +3,7 @@
 // tables that a snapshot holds and the state hash covers. A step is
 // engine_step(Engine&): act -> step the rollout MDP -> store / select
 // transitions -> sample a minibatch -> gradient step -> target sync. Agents
-// differ only in their rollout MDP and their sampling regime (SPEC §3).
+// differ only in their rollout MDP and their sampling regime (docs/decisions.md D15).
 #pragma once
 
 #include <cstdint>
@@ -25,7 +25,7 @@ enum class AgentKind : int32_t { Online = 0, Offline = 1, GradAlign = 2, Nsa = 3
 const char* agent_name(AgentKind kind);
 const char* terminal_reason_name(TerminalReason reason);
 
-// What one evaluation rollout in the true environment measured (SPEC §2).
+// What one evaluation rollout in the true environment measured (§6.1.3, docs/decisions.md D12).
 struct EvalResult {
   double episode_return;
   int64_t length;
@@ -94,7 +94,7 @@ struct Engine {
   ArenaSet arenas;
   MemoryPlan plan;
 
-  // Set by engine_step when a number went non-finite (SPEC §6 numeric
+  // Set by engine_step when a number went non-finite (docs/decisions.md D35 numeric
   // faults); the driver stops the run and points at the last good snapshot.
   Status fault;
 

@@ -47,7 +47,7 @@ static SngpConfig reward_config_from(const RunConfig& config) {
 
 static DatasetConfig one_step_dataset_config(const RunConfig& config) {
   // The dynamics model learns T(s, a) from one-step transitions that do not
-  // end on lava (§5.2.2, SPEC §5): lava is what it must discover as OOD.
+  // end on lava (§5.2.2, docs/decisions.md D34): lava is what it must discover as OOD.
   DatasetConfig d;
   d.n_step = 1;
   d.include_lava_actions = false;

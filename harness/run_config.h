@@ -116,7 +116,7 @@ struct RunConfigBindings {
 };
 void bind_run_config(RunConfig* config, RunConfigBindings* out);
 
-// Defaults that depend on the layout (SPEC §1, §2, §5): step penalty, epsilon
+// Defaults that depend on the layout (docs/decisions.md D3, D9, D32): step penalty, epsilon
 // start, replay capacity, HALT threshold.
 void apply_layout_defaults(RunConfig* config);
 
