@@ -436,7 +436,7 @@ TEST(Aligner, WarmStartNeedsFewerIterations) {
 namespace maorl {
 namespace {
 
-// SPEC §4: the truncation's effect on p, against the untruncated kernel.
+// docs/decisions.md D20: the truncation's effect on p, against the untruncated kernel.
 TEST(Aligner, TruncationBarelyChangesPriorities) {
   std::vector<float> rows = align_test::gridworld_rows(2, 2);  // 900 rows
   std::printf("| truncation | total variation of p/C vs tau = 0 | K_YY nnz | normalised MMD |\n|---|---|---|---|\n");

@@ -1,4 +1,4 @@
-// The offline dataset (SPEC §1, Appendix D): exact row counts pinned and
+// The offline dataset (docs/decisions.md D5-D7, Appendix D): exact row counts pinned and
 // re-derived by an independent brute-force enumerator, rows checked by hand,
 // and the CSV file format (round trip, malformed and truncated files).
 #include <gtest/gtest.h>
@@ -35,7 +35,7 @@ struct Generated {
 };
 
 // ---- an independent enumerator --------------------------------------------
-// Written from SPEC §1 directly: the map as characters, the moves as a
+// Written from docs/decisions.md D1-D7 directly: the map as characters, the moves as a
 // switch, sequences by recursion, de-duplication by a std::set. It shares no
 // code with env/ except the map text.
 
@@ -260,7 +260,7 @@ TEST(Dataset, RowsCheckedByHand) {
   rows = rows_from(d, 3, 16, 1, 2);
   ASSERT_EQ(rows.size(), 1u);
   EXPECT_TRUE(has_row(d, rows, 3, 17, 1, 3.528 + p, true, 1));
-  // Facing lava: sequences that step in are gone (SPEC §1, MAORL data).
+  // Facing lava: sequences that step in are gone (docs/decisions.md D6, MAORL data).
   EXPECT_EQ(rows_from(d, 5, 8, 1, 2).size(), 0u);
   rows = rows_from(d, 5, 8, 0, 1);  // turn right to face lava, then...
   ASSERT_EQ(rows.size(), 2u);       // ...left or right survive, forward does not

@@ -1,4 +1,4 @@
-// GridWorld dynamics and episodes (SPEC §1, Appendix C): transitions checked
+// GridWorld dynamics and episodes (docs/decisions.md D2-D4, Appendix C): transitions checked
 // by hand, reward modes, truncation versus termination, the start-direction
 // stream, and a step loop without heap traffic.
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-// Layouts: the built-in maps are exactly SPEC §1's, and every kind of
+// Layouts: the built-in maps are exactly docs/decisions.md D1's, and every kind of
 // malformed map is refused with the line and column of the problem.
 #include <gtest/gtest.h>
 #include <sys/stat.h>
@@ -12,7 +12,7 @@
 namespace maorl {
 namespace {
 
-// SPEC §1, copied character for character.
+// The maps of docs/decisions.md D1 (its appendix), copied character for character.
 const char* const kSpecV0 =
     "#####################\n"
     "#...................#\n"
@@ -112,7 +112,7 @@ TEST(Layout, V1MatchesSpec) {
   EXPECT_EQ(layout.start_y, 3);
   EXPECT_EQ(layout.goal_x, 16);
   EXPECT_EQ(layout.goal_y, 15);
-  // Lava per row of the SPEC picture, rows 1..19: 1,3,3,2,1,0,0,0,0,1,2,4,6,2,1,1,3,3,4.
+  // Lava per row of the docs/decisions.md D1 picture, rows 1..19: 1,3,3,2,1,0,0,0,0,1,2,4,6,2,1,1,3,3,4.
   EXPECT_EQ(count_cells(layout, Cell::Lava), 37);
   EXPECT_EQ(layout.at(1, 1), Cell::Lava);
   EXPECT_EQ(layout.at(19, 17), Cell::Lava);

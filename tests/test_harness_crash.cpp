@@ -1,4 +1,4 @@
-// Crash safety and disk-full behaviour of run snapshots (issue 8, SPEC §6).
+// Crash safety and disk-full behaviour of run snapshots (issue 8, docs/decisions.md D39).
 //
 // Crash safety: a child process runs a real engine and writes a snapshot to
 // the same path every 100 steps, resuming from that path first, exactly as

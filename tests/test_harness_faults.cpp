@@ -1,4 +1,4 @@
-// Numeric faults (SPEC §6): a NaN in the network stops the step loop with a
+// Numeric faults (docs/decisions.md D35): a NaN in the network stops the step loop with a
 // message naming the step and the component; the last good snapshot resumes.
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-// Determinism soak (SPEC §6, issue 8): across agents, snapshot the running
+// Determinism soak (docs/decisions.md D37, D39, issue 8): across agents, snapshot the running
 // engine at many pseudo-random steps, restore each snapshot into a fresh
 // engine, advance both by the same number of steps and require identical
 // state hashes every time. The original keeps running, so the cuts land

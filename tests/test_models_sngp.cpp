@@ -19,7 +19,7 @@
 namespace maorl {
 namespace {
 
-// ---- GridWorld-v0 one-step data (SPEC §1), generated here so this test
+// ---- GridWorld-v0 one-step data (docs/decisions.md D1, D6), generated here so this test
 // does not depend on env/. Rows y = 0..20.
 const char* const kV0Layout[21] = {
     "#####################", "#...................#", "#......S............#", "#...................#",

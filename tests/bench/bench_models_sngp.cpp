@@ -1,5 +1,5 @@
 // Speed of the SNGP dynamics model on the GridWorld-v0 one-step dataset
-// (SPEC §5; targets: 300 training epochs in at most 10 s on one core, a
+// (docs/decisions.md D28; targets: 300 training epochs in at most 10 s on one core, a
 // variance query in at most 50 us).
 #include <benchmark/benchmark.h>
 
@@ -14,7 +14,7 @@
 namespace maorl {
 namespace {
 
-// GridWorld-v0 (SPEC §1), generated here so the benchmark does not depend on env/.
+// GridWorld-v0 (docs/decisions.md D1, D6), generated here so the benchmark does not depend on env/.
 const char* const kV0Layout[21] = {
     "#####################", "#...................#", "#......S............#", "#...................#",
     "#...................#", "#...................#", "#...................#", "#...................#",
