@@ -58,7 +58,7 @@ constexpr int64_t kMaxSeeds = 100000;
 // A statistic that is undefined (no seeds, or a spread of one seed).
 constexpr double kUndefined = std::numeric_limits<double>::quiet_NaN();
 constexpr int kMaxSets = 64;
-// The report's §6.1.3 final greedy returns (mean over 7 seeds), SPEC §8.
+// The report's §6.1.3 final greedy returns (mean over 7 seeds); docs/decisions.md D42.
 struct ReportNumber {
   const char* env;
   const char* agent;
@@ -1015,7 +1015,7 @@ const char* kMdFootnote =
     "runs) whose rollout reached the goal — greedy, epsilon-0.05, and the training episode itself — averaged over seeds. "
     "Episodes to first greedy success: averaged over the seeds that had one. Final greedy distance: Manhattan cells from the "
     "greedy rollout's last state to the goal. The report column is its §6.1.3 mean over 7 seeds, with its own layouts and "
-    "settings (SPEC §8).\n\n"
+    "settings (docs/decisions.md D42).\n\n"
     "IQM: the interquartile mean over seeds (25% trimmed mean, scipy.stats.trim_mean(x, 0.25): floor(n/4) seeds cut at each "
     "end) of each run's mean greedy return, or greedy goal share, over its last 50 evaluations (all, in shorter runs). "
     "The interval is the 95% percentile bootstrap over the cell's seeds; P(X > Y) is rliable's probability of improvement "
