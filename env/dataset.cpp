@@ -143,6 +143,21 @@ bool parse_float_field(const char* begin, const char* end, float* out) {
   return true;
 }
 
+// The field starting at `begin` (up to ',' or the end) reads as a number that
+// is not finite ("nan", "inf", "1e999"), for a message that says so.
+bool field_is_non_finite_number(const char* begin) {
+  const char* end = std::strchr(begin, ',');
+  if (!end) end = begin + std::strlen(begin);
+  char buffer[64];
+  const size_t length = (size_t)(end - begin);
+  if (length == 0 || length >= sizeof(buffer)) return false;
+  std::memcpy(buffer, begin, length);
+  buffer[length] = '\0';
+  char* parsed_end = nullptr;
+  const double value = std::strtod(buffer, &parsed_end);
+  return parsed_end == buffer + length && (!std::isfinite(value) || !std::isfinite((float)value));
+}
+
 bool is_integer_in(float value, int lowest, int highest) {
   return value == std::floor(value) && value >= (float)lowest && value <= (float)highest;
 }
@@ -331,6 +346,10 @@ Status count_dataset_csv_rows(const char* path, int64_t* rows) {
 }
 
 Status read_dataset_csv(const char* path, Arena& arena, Dataset* out) {
+  return read_dataset_csv(path, arena, out, DatasetReadOptions());
+}
+
+Status read_dataset_csv(const char* path, Arena& arena, Dataset* out, const DatasetReadOptions& options) {
   int64_t rows = 0;
   MAORL_TRY(count_dataset_csv_rows(path, &rows));
   std::FILE* file = std::fopen(path, "rb");
@@ -397,6 +416,11 @@ Status read_dataset_csv(const char* path, Arena& arena, Dataset* out) {
       if (*end == '\0') break;
       begin = end + 1;
     }
+    if (!parsed && column < kCsvColumns && field_is_non_finite_number(begin)) {
+      status = Status::error("dataset '%s', line %lld, column %d: expected a number, got a non-finite value (NaN and infinity are refused)",
+                             path, (long long)line_number, column + 1);
+      break;
+    }
     if (!parsed || column != kCsvColumns) {
       status = column >= kCsvColumns
                    ? Status::error("dataset '%s', line %lld: more than %d columns", path, (long long)line_number,
@@ -408,7 +432,8 @@ Status read_dataset_csv(const char* path, Arena& arena, Dataset* out) {
     const bool states_valid = is_integer_in(field[0], -10, 10) && is_integer_in(field[1], -10, 10) &&
                               is_integer_in(field[2], -1, 2) && is_integer_in(field[5], -10, 10) &&
                               is_integer_in(field[6], -10, 10) && is_integer_in(field[7], -1, 2);
-    if (!states_valid) {
+    const bool on_lattice = states_valid;
+    if (!states_valid && options.require_grid_poses) {
       status = Status::error("dataset '%s', line %lld: a state is not a grid pose (x - 10 and y - 10 must be integers in -10..10, dir - 1 an integer in -1..2)",
                              path, (long long)line_number);
       break;
@@ -435,6 +460,11 @@ Status read_dataset_csv(const char* path, Arena& arena, Dataset* out) {
     // and on lava otherwise (docs/dataset_format.md).
     d.end_reason[row] = (uint8_t)(!done ? TerminalReason::None
                                         : field[4] > 0.0f ? TerminalReason::Goal : TerminalReason::Lava);
+    if (!on_lattice) {
+      d.steps[row] = 1;  // off-lattice: no pose change to count actions for
+      d.count = row + 1;
+      continue;
+    }
     // Fewest actions explaining the pose change; walls can only add actions.
     const int dx = (int)(field[5] - field[0]);
     const int dy = (int)(field[6] - field[1]);

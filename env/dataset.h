@@ -87,4 +87,14 @@ Status count_dataset_csv_rows(const char* path, int64_t* rows);
 // inferred as docs/dataset_format.md describes.
 Status read_dataset_csv(const char* path, Arena& arena, Dataset* out);
 
+// What a reader of transition rows may accept besides the dataset rules.
+struct DatasetReadOptions {
+  // false: a state (s or s') may be any finite triple, on the lattice or off
+  // it (rollouts of a learned model; `maorl align --rollout`). The action and
+  // done columns keep their rules; NaN and infinity stay refused. An
+  // off-lattice row does not count when n_step is inferred.
+  bool require_grid_poses = true;
+};
+Status read_dataset_csv(const char* path, Arena& arena, Dataset* out, const DatasetReadOptions& options);
+
 }  // namespace maorl

@@ -2,7 +2,10 @@
 // file's priorities to a rollout file, for use outside the step loop.
 #include "harness/cmd_align.h"
 
+#include <algorithm>
 #include <cerrno>
+#include <climits>
+#include <cmath>
 #include <cstdarg>
 #include <cstdio>
 #include <cstdlib>
@@ -11,6 +14,7 @@
 #include <string>
 #include <sys/stat.h>
 #include <unistd.h>
+#include <vector>
 
 #include "align/aligner.h"
 #include "core/determinism.h"
@@ -38,11 +42,16 @@ bool parse_double(const char* text, double* out) {
   return true;
 }
 
-Status load_rows(const char* path, Arena& arena, Dataset* d, float** rows) {
+// Reads a transition file into 7-float rows. The rollout may hold
+// off-lattice states (a learned model's rollouts); the dataset is a dataset
+// file, whose states are grid poses.
+Status load_rows(const char* path, bool require_grid_poses, Arena& arena, Dataset* d, float** rows) {
   int64_t count = 0;
   MAORL_TRY(count_dataset_csv_rows(path, &count));
   MAORL_TRY(arena.init(path, dataset_plan_bytes_for_rows(count) + align_up(count * 7 * 4, kArenaAlignment) + 8 * kArenaAlignment));
-  MAORL_TRY(read_dataset_csv(path, arena, d));
+  DatasetReadOptions options;
+  options.require_grid_poses = require_grid_poses;
+  MAORL_TRY(read_dataset_csv(path, arena, d, options));
   MAORL_TRY(arena.allocate(d->count * 7, rows));
   for (int64_t i = 0; i < d->count; ++i) {
     float* r = *rows + 7 * i;
@@ -54,6 +63,79 @@ Status load_rows(const char* path, Arena& arena, Dataset* d, float** rows) {
 }
 
 }  // namespace
+
+Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRowsResult* result) {
+  if (request.dataset_count <= 0 || request.rollout_count <= 0) {
+    return Status::error("the dataset and the rollout must each hold at least one transition");
+  }
+  if (request.dataset_count > INT32_MAX || request.rollout_count > INT32_MAX) {
+    return Status::error("align: at most %d rows per side", INT32_MAX);
+  }
+  if (!(request.lengthscale > 0.0) || !std::isfinite(request.lengthscale)) {
+    return Status::error("lengthscale must be a positive number, got %g", request.lengthscale);
+  }
+  if (!(request.truncation >= 0.0 && request.truncation < 1.0)) {
+    return Status::error("truncate must be a number in [0, 1), got %g", request.truncation);
+  }
+  if (request.iterations < 1 || request.iterations > 1000000) {
+    return Status::error("iterations must be an integer in [1, 1000000], got %d", request.iterations);
+  }
+  if (request.capacity_sum != 0.0 && !(request.capacity_sum > 0.0 && std::isfinite(request.capacity_sum))) {
+    return Status::error("capacity_sum must be a positive number, got %g", request.capacity_sum);
+  }
+  for (int64_t i = 0; i < 7 * request.dataset_count; ++i) {
+    if (!std::isfinite(request.dataset_rows[i])) {
+      return Status::error("dataset row %lld, column %lld is not a finite number (NaN and infinity are refused)",
+                           (long long)(i / 7), (long long)(i % 7));
+    }
+  }
+  for (int64_t i = 0; i < 7 * request.rollout_count; ++i) {
+    if (!std::isfinite(request.rollout_rows[i])) {
+      return Status::error("rollout row %lld, column %lld is not a finite number (NaN and infinity are refused)",
+                           (long long)(i / 7), (long long)(i % 7));
+    }
+  }
+  AlignConfig cfg;
+  cfg.dataset_rows = request.dataset_count;
+  cfg.ood_capacity = 0;
+  cfg.ring_capacity = request.rollout_count;
+  cfg.lengthscale = request.lengthscale;
+  cfg.truncation = request.truncation;
+  cfg.iterations = request.iterations;
+  cfg.capacity_sum = request.capacity_sum;
+  if (request.rollout_weights != nullptr) {
+    // The largest weight sets the range the exact accumulators must cover
+    // (aligner_plan checks it); reward_boost is only that bound here.
+    double largest = 1.0;
+    for (int64_t i = 0; i < request.rollout_count; ++i) {
+      const double w = request.rollout_weights[i];
+      if (!(w > 0.0) || !std::isfinite(w)) {
+        return Status::error("rollout weight %lld is %g; weights must be finite and > 0", (long long)i, w);
+      }
+      largest = std::max(largest, w);
+    }
+    cfg.reward_boost = largest;
+  }
+  pin_numeric_environment();
+  AlignPlan plan;
+  Aligner aligner;
+  Arena align_arena;
+  MAORL_TRY(aligner_plan(cfg, request.dataset_rows, &plan));
+  MAORL_TRY(align_arena.init("align", plan.total_bytes + 8 * kArenaAlignment));
+  MAORL_TRY(aligner_init(cfg, plan, request.dataset_rows, align_arena, &aligner));
+  // X: every rollout row with its weight p_pi (1 unless given).
+  for (int64_t i = 0; i < request.rollout_count; ++i) {
+    aligner_push_rollout(aligner, request.rollout_rows + 7 * i, request.rollout_weights != nullptr ? request.rollout_weights[i] : 1.0);
+  }
+  result->mmd_before = aligner_mmd(aligner, true);  // uniform priorities: C / M each
+  const AlignStepStats stats = aligner_step(aligner);  // K iterations of PGD from uniform
+  result->mmd_after = aligner_mmd(aligner, true);
+  result->iterations_run = stats.iterations_run;
+  result->nonzero_priorities = stats.support_size;
+  result->capacity_sum = aligner_capacity_sum(aligner);
+  std::memcpy(priorities, aligner.state.priorities, (size_t)request.dataset_count * sizeof(double));
+  return Status::ok();
+}
 
 int cmd_align(int argc, char** argv) {
   enum { kDataset = 1000, kRollout, kLengthscale, kTruncate, kIterations, kCapacity, kBoost, kOut };
@@ -115,44 +197,42 @@ int cmd_align(int argc, char** argv) {
     std::fprintf(stderr, "maorl: error: '%s' already exists; choose another --out\n", out_path);
     return 1;
   }
-  pin_numeric_environment();
-  Arena dataset_arena, rollout_arena, align_arena;
+  Arena dataset_arena, rollout_arena;
   Dataset dataset, rollout;
   float* y = nullptr;
   float* x = nullptr;
-  Status status = load_rows(dataset_path, dataset_arena, &dataset, &y);
-  if (status.is_ok()) status = load_rows(rollout_path, rollout_arena, &rollout, &x);
-  if (status.is_ok() && (dataset.count == 0 || rollout.count == 0)) status = Status::error("the dataset and the rollout must each hold at least one transition");
-  AlignConfig cfg;
-  cfg.dataset_rows = dataset.count;
-  cfg.ood_capacity = 0;
-  cfg.ring_capacity = rollout.count;
-  cfg.lengthscale = lengthscale;
-  cfg.truncation = truncation;
-  cfg.iterations = (int32_t)iterations;
-  cfg.reward_boost = boost;
-  cfg.capacity_sum = capacity_sum;
-  AlignPlan plan;
-  Aligner aligner;
-  if (status.is_ok()) status = aligner_plan(cfg, y, &plan);
-  if (status.is_ok()) status = align_arena.init("align", plan.total_bytes + 8 * kArenaAlignment);
-  if (status.is_ok()) status = aligner_init(cfg, plan, y, align_arena, &aligner);
+  Status status = load_rows(dataset_path, true, dataset_arena, &dataset, &y);
+  if (status.is_ok()) status = load_rows(rollout_path, false, rollout_arena, &rollout, &x);
+  if (status.is_ok() && !(boost > 0.0)) status = Status::error("align: reward_boost must be positive, got %g", boost);
+  // p_pi: weight 1 per rollout row, boosted when rewarding (§4.3.7).
+  AlignConfig weight_cfg;
+  weight_cfg.reward_boost = boost;
+  std::vector<double> weights(status.is_ok() ? (size_t)rollout.count : 0);
+  for (size_t i = 0; i < weights.size(); ++i) weights[i] = aligner_rollout_weight(weight_cfg, (double)rollout.reward[i]);
+  std::vector<double> priorities(status.is_ok() ? (size_t)dataset.count : 0);
+  AlignRowsRequest request;
+  request.dataset_rows = y;
+  request.dataset_count = dataset.count;
+  request.rollout_rows = x;
+  request.rollout_count = rollout.count;
+  request.rollout_weights = weights.data();
+  request.lengthscale = lengthscale;
+  request.truncation = truncation;
+  request.iterations = (int32_t)iterations;
+  request.capacity_sum = capacity_sum;
+  AlignRowsResult result;
+  if (status.is_ok()) status = align_rows(request, priorities.data(), &result);
   if (!status.is_ok()) {
     std::fprintf(stderr, "maorl: error: %s\n", status.message());
     return 1;
   }
-  // X: every rollout row with weight p_pi = 1 (boosted when rewarding, §4.3.7).
-  for (int64_t i = 0; i < rollout.count; ++i) {
-    aligner_push_rollout(aligner, x + 7 * i, aligner_rollout_weight(cfg, (double)rollout.reward[i]));
-  }
-  const double mmd_before = aligner_mmd(aligner, true);  // uniform priorities: C / M each
-  const AlignStepStats stats = aligner_step(aligner);    // K iterations of PGD from uniform
-  const double mmd_after = aligner_mmd(aligner, true);
+  const double mmd_before = result.mmd_before;
+  const double mmd_after = result.mmd_after;
 
   std::string text = "priority\n";
   char line[64];
   for (int64_t i = 0; i < dataset.count; ++i) {
-    std::snprintf(line, sizeof(line), "%.17g\n", aligner.state.priorities[i]);
+    std::snprintf(line, sizeof(line), "%.17g\n", priorities[(size_t)i]);
     text += line;
   }
   const std::string temp = std::string(out_path) + ".tmp";
@@ -165,7 +245,7 @@ int cmd_align(int argc, char** argv) {
     return 1;
   }
   std::printf("dataset_rows=%lld\nrollout_rows=%lld\niterations=%d\nnonzero_priorities=%lld\nmmd_before=%.10g\nmmd_after=%.10g\n",
-              (long long)dataset.count, (long long)rollout.count, stats.iterations_run, (long long)stats.support_size,
+              (long long)dataset.count, (long long)rollout.count, result.iterations_run, (long long)result.nonzero_priorities,
               mmd_before, mmd_after);
   return 0;
 }
