@@ -90,7 +90,8 @@ Status write_heatmap(const std::string& dir, const Engine& engine, int64_t episo
 // Drives an engine to the end of its run, writing metrics rows, snapshots,
 // the progress line and the summary. `metrics` is the open metrics.csv.
 Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_point started,
-             double wall_offset_seconds, RunTotals* totals, std::vector<EpisodeMetrics>* history) {
+             double wall_offset_seconds, RunTotals* totals, std::vector<EpisodeMetrics>* history,
+             const RunControl& control, RunOutcome* outcome) {
   const int64_t snapshot_every = engine.config.run.snapshot_every;
   std::string last_snapshot = "(none: rerun from the seed)";
   Clock::time_point last_progress = Clock::now();
@@ -111,7 +112,7 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
       if (m.heatmap_ready) MAORL_TRY(write_heatmap(dir, engine, m.episode));
       const Clock::time_point now = Clock::now();
       const double since = std::chrono::duration<double>(now - last_progress).count();
-      if (since >= 2.0 || engine_finished(engine)) {
+      if (control.progress && (since >= 2.0 || engine_finished(engine))) {
         const double rate = (double)(engine.run.global_step[0] - last_progress_steps) / (since > 0 ? since : 1.0);
         std::fprintf(stderr, "episode %" PRId64 "/%d  steps/s %.0f  last greedy return %.3f (%s)\n", m.episode,
                      engine.config.run.episodes, rate, m.greedy.episode_return, terminal_reason_name(m.greedy.reason));
@@ -123,9 +124,16 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
     if (snapshot_every > 0 && step % snapshot_every == 0 && !engine_finished(engine)) {
       MAORL_TRY(engine_write_snapshot(engine, snapshot_path(dir, step).c_str()));
       last_snapshot = snapshot_path(dir, step);
+      outcome->last_snapshot = last_snapshot;
+    }
+    if (control.should_stop != nullptr && !engine_finished(engine) && control.should_stop(control.context)) {
+      outcome->stopped = true;
+      break;
     }
   }
-  MAORL_TRY(engine_write_snapshot(engine, snapshot_path(dir, engine.run.global_step[0]).c_str()));
+  const std::string final_snapshot = snapshot_path(dir, engine.run.global_step[0]);
+  if (final_snapshot != last_snapshot) MAORL_TRY(engine_write_snapshot(engine, final_snapshot.c_str()));
+  outcome->last_snapshot = final_snapshot;
   (void)totals;
   return Status::ok();
 }
@@ -239,26 +247,21 @@ double read_wall_offset(const std::string& metrics_path, int64_t keep_rows, std:
 
 }  // namespace
 
-int cmd_run(int argc, char** argv) {
-  RunCommandLine cl;
-  Status status = parse_run_command_line(argc, argv, "run", &cl);
-  if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 2;
-  }
-  const std::string dir = cl.out_dir[0] != '\0' ? std::string(cl.out_dir) : default_out_dir(cl.config);
+Status run_to_folder(const RunConfig& config, const std::string& out_dir, const RunControl& control, RunOutcome* outcome) {
+  *outcome = RunOutcome();
+  const std::string dir = !out_dir.empty() ? out_dir : default_out_dir(config);
+  outcome->dir = dir;
   if (path_exists(dir + "/metrics.csv") || path_exists(dir + "/summary.json")) {
-    std::fprintf(stderr, "maorl: error: run folder '%s' already holds a run; choose another --out, or continue it with 'maorl resume %s/snapshots/<latest>.snap'\n",
-                 dir.c_str(), dir.c_str());
-    return 1;
+    return Status::error("run folder '%s' already holds a run; choose another --out, or continue it with 'maorl resume %s/snapshots/<latest>.snap'",
+                         dir.c_str(), dir.c_str());
   }
   Engine* engine = new (std::nothrow) Engine();
-  if (engine == nullptr) return fail(Status::error("out of memory"));
+  if (engine == nullptr) return Status::error("out of memory");
   const Clock::time_point started = Clock::now();
-  status = engine_init(cl.config, true, engine);
+  Status status = engine_init(config, true, engine);
   if (!status.is_ok()) {
     delete engine;
-    return fail(status);
+    return status;
   }
   status = make_dirs(dir + "/snapshots");
   if (status.is_ok()) status = write_config_file(dir, engine->config);
@@ -268,19 +271,83 @@ int cmd_run(int argc, char** argv) {
     if (metrics == nullptr) status = Status::error("cannot create '%s/metrics.csv': %s", dir.c_str(), std::strerror(errno));
   }
   if (status.is_ok() && std::fputs(kMetricsHeader, metrics) < 0) status = Status::error("cannot write metrics.csv");
-  std::fprintf(stderr, "maorl run: env %s, agent %s, seed %" PRId64 ", %d episodes -> %s\n", engine->config.run.env,
-               engine->config.run.agent, engine->config.run.seed, engine->config.run.episodes, dir.c_str());
-  if (status.is_ok()) status = drive(*engine, dir, metrics, started, 0.0, nullptr, nullptr);
+  if (control.progress) {
+    std::fprintf(stderr, "maorl run: env %s, agent %s, seed %" PRId64 ", %d episodes -> %s\n", engine->config.run.env,
+                 engine->config.run.agent, engine->config.run.seed, engine->config.run.episodes, dir.c_str());
+  }
+  if (status.is_ok()) status = drive(*engine, dir, metrics, started, 0.0, nullptr, nullptr, control, outcome);
   if (metrics != nullptr) std::fclose(metrics);
   const double wall = std::chrono::duration<double>(Clock::now() - started).count();
-  if (status.is_ok()) status = write_summary(dir, *engine, wall);
+  if (status.is_ok() && !outcome->stopped) status = write_summary(dir, *engine, wall);
+  outcome->wall_seconds = wall;
+  outcome->state_hash = engine_state_hash(*engine);
+  delete engine;
+  return status;
+}
+
+int cmd_run(int argc, char** argv) {
+  RunCommandLine cl;
+  Status status = parse_run_command_line(argc, argv, "run", &cl);
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 2;
+  }
+  RunOutcome outcome;
+  status = run_to_folder(cl.config, cl.out_dir, RunControl(), &outcome);
+  if (!status.is_ok()) return fail(status);
+  std::printf("run_dir=%s\nwall_seconds=%.3f\nstate_hash=0x%016" PRIx64 "\n", outcome.dir.c_str(), outcome.wall_seconds,
+              outcome.state_hash);
+  return 0;
+}
+
+Status resume_from_snapshot(const char* snapshot, const std::string& out, const RunControl& control, RunOutcome* outcome) {
+  *outcome = RunOutcome();
+  RunConfig config;
+  MAORL_TRY(snapshot_read_config(snapshot, &config));
+  Engine* engine = new (std::nothrow) Engine();
+  if (engine == nullptr) return Status::error("out of memory");
+  const Clock::time_point started = Clock::now();
+  Status status = engine_init(config, false, engine);
+  if (status.is_ok()) status = engine_restore_snapshot(*engine, snapshot);
   if (!status.is_ok()) {
     delete engine;
-    return fail(status);
+    return status;
   }
-  std::printf("run_dir=%s\nwall_seconds=%.3f\nstate_hash=0x%016" PRIx64 "\n", dir.c_str(), wall, engine_state_hash(*engine));
+  const std::string run_dir = parent_dir(parent_dir(snapshot));
+  const bool in_place = out.empty() || out == run_dir;
+  const std::string dir = in_place ? run_dir : out;
+  outcome->dir = dir;
+  if (!in_place && (path_exists(dir + "/metrics.csv") || path_exists(dir + "/summary.json"))) {
+    delete engine;
+    return Status::error("run folder '%s' already holds a run; choose another --out", dir.c_str());
+  }
+  std::string kept = kMetricsHeader;
+  double wall_offset = 0.0;
+  if (in_place) {
+    kept.clear();
+    wall_offset = read_wall_offset(dir + "/metrics.csv", engine->run.episode[0], &kept);
+    if (kept.empty()) kept = kMetricsHeader;
+  }
+  status = make_dirs(dir + "/snapshots");
+  if (status.is_ok()) status = write_config_file(dir, engine->config);
+  if (status.is_ok()) status = write_file_atomic(dir + "/metrics.csv", kept);
+  FILE* metrics = nullptr;
+  if (status.is_ok()) {
+    metrics = std::fopen((dir + "/metrics.csv").c_str(), "ab");
+    if (metrics == nullptr) status = Status::error("cannot append to '%s/metrics.csv'", dir.c_str());
+  }
+  if (control.progress) {
+    std::fprintf(stderr, "maorl resume: %s at step %" PRId64 " (episode %" PRId64 ") -> %s\n", snapshot,
+                 engine->run.global_step[0], engine->run.episode[0], dir.c_str());
+  }
+  if (status.is_ok()) status = drive(*engine, dir, metrics, started, wall_offset, nullptr, nullptr, control, outcome);
+  if (metrics != nullptr) std::fclose(metrics);
+  const double wall = wall_offset + std::chrono::duration<double>(Clock::now() - started).count();
+  if (status.is_ok() && !outcome->stopped) status = write_summary(dir, *engine, wall);
+  outcome->wall_seconds = wall;
+  outcome->state_hash = engine_state_hash(*engine);
   delete engine;
-  return 0;
+  return status;
 }
 
 int cmd_resume(int argc, char** argv) {
@@ -303,63 +370,18 @@ int cmd_resume(int argc, char** argv) {
     std::fprintf(stderr, "maorl: error: usage: maorl resume SNAPSHOT [--out DIR]\n");
     return 2;
   }
-  RunConfig config;
-  Status status = snapshot_read_config(snapshot, &config);
+  RunOutcome outcome;
+  const Status status = resume_from_snapshot(snapshot, out, RunControl(), &outcome);
   if (!status.is_ok()) return fail(status);
-  Engine* engine = new (std::nothrow) Engine();
-  if (engine == nullptr) return fail(Status::error("out of memory"));
-  const Clock::time_point started = Clock::now();
-  status = engine_init(config, false, engine);
-  if (status.is_ok()) status = engine_restore_snapshot(*engine, snapshot);
-  if (!status.is_ok()) {
-    delete engine;
-    return fail(status);
-  }
-  const std::string run_dir = parent_dir(parent_dir(snapshot));
-  const bool in_place = out.empty() || out == run_dir;
-  const std::string dir = in_place ? run_dir : out;
-  if (!in_place && (path_exists(dir + "/metrics.csv") || path_exists(dir + "/summary.json"))) {
-    delete engine;
-    return fail(Status::error("run folder '%s' already holds a run; choose another --out", dir.c_str()));
-  }
-  std::string kept = kMetricsHeader;
-  double wall_offset = 0.0;
-  if (in_place) {
-    kept.clear();
-    wall_offset = read_wall_offset(dir + "/metrics.csv", engine->run.episode[0], &kept);
-    if (kept.empty()) kept = kMetricsHeader;
-  }
-  status = make_dirs(dir + "/snapshots");
-  if (status.is_ok()) status = write_config_file(dir, engine->config);
-  if (status.is_ok()) status = write_file_atomic(dir + "/metrics.csv", kept);
-  FILE* metrics = nullptr;
-  if (status.is_ok()) {
-    metrics = std::fopen((dir + "/metrics.csv").c_str(), "ab");
-    if (metrics == nullptr) status = Status::error("cannot append to '%s/metrics.csv'", dir.c_str());
-  }
-  std::fprintf(stderr, "maorl resume: %s at step %" PRId64 " (episode %" PRId64 ") -> %s\n", snapshot,
-               engine->run.global_step[0], engine->run.episode[0], dir.c_str());
-  if (status.is_ok()) status = drive(*engine, dir, metrics, started, wall_offset, nullptr, nullptr);
-  if (metrics != nullptr) std::fclose(metrics);
-  const double wall = wall_offset + std::chrono::duration<double>(Clock::now() - started).count();
-  if (status.is_ok()) status = write_summary(dir, *engine, wall);
-  if (!status.is_ok()) {
-    delete engine;
-    return fail(status);
-  }
-  std::printf("run_dir=%s\nstate_hash=0x%016" PRIx64 "\n", dir.c_str(), engine_state_hash(*engine));
-  delete engine;
+  std::printf("run_dir=%s\nstate_hash=0x%016" PRIx64 "\n", outcome.dir.c_str(), outcome.state_hash);
   return 0;
 }
 
-int cmd_verify(int argc, char** argv) {
-  if (argc != 2 || argv[1][0] == '-') {
-    std::fprintf(stderr, "maorl: error: usage: maorl verify RUN_DIR\n");
-    return 2;
-  }
-  const std::string dir = argv[1];
+Status verify_run_folder(const std::string& dir, FILE* echo, std::vector<std::string>* lines, int* verified, int* mismatches_out) {
+  *verified = 0;
+  *mismatches_out = 0;
   DIR* listing = ::opendir((dir + "/snapshots").c_str());
-  if (listing == nullptr) return fail(Status::error("'%s' has no snapshots folder: is it a run folder?", dir.c_str()));
+  if (listing == nullptr) return Status::error("'%s' has no snapshots folder: is it a run folder?", dir.c_str());
   std::vector<std::string> names;
   while (dirent* entry = ::readdir(listing)) {
     const std::string name = entry->d_name;
@@ -367,30 +389,30 @@ int cmd_verify(int argc, char** argv) {
   }
   ::closedir(listing);
   std::sort(names.begin(), names.end());  // zero-padded step numbers sort by step
-  if (names.empty()) return fail(Status::error("'%s/snapshots' holds no snapshots", dir.c_str()));
+  if (names.empty()) return Status::error("'%s/snapshots' holds no snapshots", dir.c_str());
 
   // Segment 0 replays from the seed (config.toml) to the first snapshot;
   // each later segment from one snapshot to the next.
   RunConfig config;
   FILE* f = std::fopen((dir + "/config.toml").c_str(), "rb");
-  if (f == nullptr) return fail(Status::error("cannot read '%s/config.toml'", dir.c_str()));
+  if (f == nullptr) return Status::error("cannot read '%s/config.toml'", dir.c_str());
   std::string text;
   char chunk[4096];
   size_t n;
   while ((n = std::fread(chunk, 1, sizeof(chunk), f)) > 0) text.append(chunk, n);
   std::fclose(f);
-  Status status = parse_run_config_toml(text.data(), text.size(), (dir + "/config.toml").c_str(), &config);
-  if (!status.is_ok()) return fail(status);
+  MAORL_TRY(parse_run_config_toml(text.data(), text.size(), (dir + "/config.toml").c_str(), &config));
 
+  char line[1024];
   int mismatches = 0;
   for (size_t i = 0; i < names.size(); ++i) {
     const std::string target = dir + "/snapshots/" + names[i];
     SnapshotReader target_reader;
-    status = target_reader.open(target.c_str());
-    if (!status.is_ok()) return fail(status);
+    MAORL_TRY(target_reader.open(target.c_str()));
     Engine* engine = new (std::nothrow) Engine();
-    if (engine == nullptr) return fail(Status::error("out of memory"));
+    if (engine == nullptr) return Status::error("out of memory");
     std::string from = "seed";
+    Status status;
     if (i == 0) {
       status = engine_init(config, true, engine);
     } else {
@@ -406,11 +428,14 @@ int cmd_verify(int argc, char** argv) {
     if (!status.is_ok()) {
       delete engine;
       if (std::strstr(status.message(), "hash differs") != nullptr) {
-        std::printf("MISMATCH %s: %s\n", from.c_str(), status.message());
+        std::snprintf(line, sizeof(line), "MISMATCH %s: %s", from.c_str(), status.message());
+        lines->push_back(line);
+        if (echo != nullptr) std::fprintf(echo, "%s\n", line);
         ++mismatches;
         continue;
       }
-      return fail(status);
+      *mismatches_out = mismatches;
+      return status;
     }
     while (!engine_finished(*engine) && (uint64_t)engine->run.global_step[0] < target_reader.step()) {
       engine_step(*engine, nullptr);
@@ -421,13 +446,29 @@ int cmd_verify(int argc, char** argv) {
     const uint64_t named_step = std::strtoull(names[i].c_str() + 5, nullptr, 10);
     const bool ok = (uint64_t)engine->run.global_step[0] == target_reader.step() && named_step == target_reader.step() &&
                     replayed == target_reader.state_hash();
-    std::printf("%s %s -> %s (step %" PRIu64 "): replayed 0x%016" PRIx64 ", recorded 0x%016" PRIx64 "\n",
-                ok ? "ok" : "MISMATCH", i == 0 ? "seed" : names[i - 1].c_str(), names[i].c_str(), target_reader.step(),
-                replayed, target_reader.state_hash());
+    std::snprintf(line, sizeof(line), "%s %s -> %s (step %" PRIu64 "): replayed 0x%016" PRIx64 ", recorded 0x%016" PRIx64,
+                  ok ? "ok" : "MISMATCH", i == 0 ? "seed" : names[i - 1].c_str(), names[i].c_str(), target_reader.step(),
+                  replayed, target_reader.state_hash());
+    lines->push_back(line);
+    if (echo != nullptr) std::fprintf(echo, "%s\n", line);
     mismatches += ok ? 0 : 1;
     delete engine;
   }
-  std::printf("verified=%zu mismatches=%d\n", names.size(), mismatches);
+  *verified = (int)names.size();
+  *mismatches_out = mismatches;
+  return Status::ok();
+}
+
+int cmd_verify(int argc, char** argv) {
+  if (argc != 2 || argv[1][0] == '-') {
+    std::fprintf(stderr, "maorl: error: usage: maorl verify RUN_DIR\n");
+    return 2;
+  }
+  std::vector<std::string> lines;
+  int verified = 0, mismatches = 0;
+  const Status status = verify_run_folder(argv[1], stdout, &lines, &verified, &mismatches);
+  if (!status.is_ok()) return fail(status);
+  std::printf("verified=%d mismatches=%d\n", verified, mismatches);
   return mismatches == 0 ? 0 : 1;
 }
 
