@@ -47,6 +47,14 @@ else()
 endif()
 option(MAORL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(MAORL_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+# The CPython extension module (harness/python, docs/python.md). It links the
+# engine's static libraries into a shared object, so those are compiled as
+# position-independent code when it is on (no effect on results: the golden
+# hashes are the same either way).
+option(MAORL_PYTHON "Build the Python module 'maorl' into build/python (needs pybind11-dev, python3-dev)" ON)
+if(MAORL_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
 
 # ---- dependencies (Debian packages only) ------------------------------------
 find_package(Eigen3 3.4 NO_MODULE QUIET)
@@ -73,6 +81,23 @@ endif()
 find_path(TOMLPP_INCLUDE_DIR toml++/toml.h)
 if(NOT TOMLPP_INCLUDE_DIR)
   message(FATAL_ERROR "toml++ not found. Install it with: apt-get install libtomlplusplus-dev")
+endif()
+
+if(MAORL_PYTHON)
+  # Debian's numpy and pytest belong to /usr/bin/python3; a pyenv (or other)
+  # python first on PATH would otherwise be found and the module would not
+  # import under the interpreter the tests use. Override with
+  # -DPython3_EXECUTABLE=... to build for another interpreter.
+  if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python interpreter the module is built for")
+  endif()
+  find_package(Python3 COMPONENTS Interpreter Development.Module QUIET)
+  find_package(pybind11 CONFIG QUIET)
+  if(NOT Python3_FOUND OR NOT pybind11_FOUND)
+    message(FATAL_ERROR "The Python module needs python3-dev and pybind11-dev. Install them with: "
+                        "apt-get install python3-dev pybind11-dev (or configure with -DMAORL_PYTHON=OFF)")
+  endif()
+  message(STATUS "Python module for ${Python3_EXECUTABLE} (${Python3_VERSION})")
 endif()
 
 find_package(GTest QUIET)
@@ -113,7 +138,10 @@ endif()
 # The engine libraries: no exceptions, no RTTI.
 add_library(maorl_engine_flags INTERFACE)
 target_link_libraries(maorl_engine_flags INTERFACE maorl_flags)
-target_compile_options(maorl_engine_flags INTERFACE -fno-exceptions -fno-rtti)
+# A consumer that sets the target property MAORL_EXCEPTIONS (only the Python
+# module, harness/python) keeps exceptions and RTTI for its own sources; the
+# engine libraries it links are compiled without, as everywhere else.
+target_compile_options(maorl_engine_flags INTERFACE $<$<NOT:$<BOOL:$<TARGET_PROPERTY:MAORL_EXCEPTIONS>>>:-fno-exceptions$<SEMICOLON>-fno-rtti>)
 target_compile_definitions(maorl_engine_flags INTERFACE EIGEN_NO_EXCEPTIONS)
 
 # Adds a component library from every .cpp in the current directory.
@@ -135,6 +163,9 @@ add_subdirectory(env)
 add_subdirectory(models)
 add_subdirectory(align)
 add_subdirectory(harness)
+if(MAORL_PYTHON)
+  add_subdirectory(harness/python)
+endif()
 
 enable_testing()
 add_subdirectory(tests)

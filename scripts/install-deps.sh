@@ -4,7 +4,8 @@
 set -euo pipefail
 
 packages=(g++ cmake ninja-build pkg-config libeigen3-dev libsuitesparse-dev libtomlplusplus-dev
-          libxxhash-dev libgtest-dev libbenchmark-dev)
+          libxxhash-dev libgtest-dev libbenchmark-dev
+          pybind11-dev python3-dev python3-numpy python3-pytest)
 missing=()
 for p in "${packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
