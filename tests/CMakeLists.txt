@@ -37,3 +37,17 @@ if(MAORL_BUILD_BENCHMARKS)
     target_compile_definitions(${name} PRIVATE MAORL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   endforeach()
 endif()
+
+# The Python module's tests (tests/python, pytest under the interpreter the
+# module was built for: /usr/bin/python3 unless configured otherwise), one
+# CTest entry per file: Python.env, Python.dataset_align, Python.runs,
+# Python.errors. They drive the maorl binary for the reference results.
+if(MAORL_PYTHON)
+  foreach(name env dataset_align runs errors)
+    add_test(NAME Python.${name}
+             COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python/test_${name}.py)
+    set_tests_properties(Python.${name} PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MAORL_BIN=$<TARGET_FILE:maorl>;PYTHONDONTWRITEBYTECODE=1"
+      TIMEOUT 600)
+  endforeach()
+endif()
