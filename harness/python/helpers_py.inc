@@ -136,6 +136,19 @@ def transition_rows(dataset):
     return _np.concatenate([s, a[:, None], ns], axis=1)
 
 
+def unpack_lower_triangle(packed):
+    """(D, D) symmetric matrix from its lower triangle packed by rows (D(D+1)/2 values)."""
+    n = packed.shape[0]
+    d = int(round((_np.sqrt(8 * n + 1) - 1) / 2))
+    if d * (d + 1) // 2 != n:
+        raise ValueError("%d values are not a packed triangle" % n)
+    rows, cols = _np.tril_indices(d)
+    out = _np.empty((d, d), dtype=packed.dtype)
+    out[rows, cols] = packed
+    out[cols, rows] = packed
+    return out
+
+
 _METRICS_TEXT = {"train_reason", "greedy_reason", "explore_reason"}
 
 

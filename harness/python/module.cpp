@@ -688,10 +688,12 @@ py::dict read_snapshot_py(const py::object& path_object) {
   alias("replay_ns", "ReplayState.next_state", 3);
   alias("replay_done", "ReplayState.done", 1);
   alias("replay_size", "ReplayState.size", 1);
+  // The SNGP posterior covariance is stored as its lower triangle packed by
+  // rows (models/sngp.h): the packed view is zero-copy, the square matrix a
+  // copy (the one array read_snapshot builds).
   if (out.contains("SngpDynamics.covariance")) {
-    py::array c = out["SngpDynamics.covariance"].cast<py::array>();
-    const py::ssize_t n = (py::ssize_t)std::llround(std::sqrt((double)c.shape(0)));
-    out["sngp_covariance"] = n * n == c.shape(0) ? c.reshape({n, n}) : c;
+    out["sngp_covariance_packed"] = out["SngpDynamics.covariance"];
+    out["sngp_covariance"] = g_helpers.cast<py::dict>()["unpack_lower_triangle"](out["SngpDynamics.covariance"]);
   }
   return out;
 }
@@ -830,9 +832,11 @@ message; a missing one FileNotFoundError). Keys: 'state_hash' (int; summary.json
 snapshot), 'step', 'config_hash', 'config' (the resolved TOML text), 'sections', one read-only
 array per state field as '<Section>.<field>' (e.g. 'DqnState.online', 'AlignState.priorities',
 'SngpDynamics.covariance'), and the named views 'dqn_weights', 'dqn_target_weights', 'p',
-'replay_s', 'replay_a', 'replay_r', 'replay_ns', 'replay_done', 'replay_size', 'sngp_covariance'
-where the run has them. Arrays are views of the file's bytes (no copy); they are not always
-aligned to their element size (numpy handles that; np.array(x) gives an aligned copy).)doc");
+'replay_s', 'replay_a', 'replay_r', 'replay_ns', 'replay_done', 'replay_size',
+'sngp_covariance_packed' (lower triangle packed by rows) where the run has them. Arrays are views
+of the file's bytes (no copy, read-only); they are not always aligned to their element size
+(numpy handles that; np.array(x) gives an aligned copy). The one copy: 'sngp_covariance', the
+(D, D) symmetric matrix unpacked from the packed triangle.)doc");
 
   m.attr("read_metrics") = helpers["read_metrics"];
   m.attr("transition_rows") = helpers["transition_rows"];

@@ -103,3 +103,22 @@ def test_config_reference_lists_every_key():
     for key in ("run.env", "dqn.lr", "align.lengthscale", "sngp.features"):
         assert "`%s`" % key in text
     assert text == cli("config", "--reference").stdout
+
+
+def test_read_snapshot_of_a_gradalign_run_has_priorities_and_the_sngp_covariance(tmp_path):
+    # a short model fit (sngp.epochs = 5) keeps this quick; the CLI gives the same hash
+    printed = cli_values(cli("run", "--env", "v1", "--agent", "gradalign", "--episodes", 1, "--set", "sngp.epochs=5",
+                             "--out", tmp_path / "cli").stdout)
+    summary = maorl.run(env="v1", agent="gradalign", episodes=1, sngp_epochs=5, out=tmp_path / "py")
+    assert summary["state_hash"] == printed["state_hash"]
+    snap = maorl.read_snapshot(final_snapshot(tmp_path / "py"))
+    assert snap["state_hash"] == int(printed["state_hash"], 16)
+    assert {"MaorlState", "SngpDynamics", "AlignState"} <= set(snap["sections"])
+    p = snap["p"]
+    assert p.dtype == np.float64 and not p.flags.owndata and p.min() >= 0.0 and p.sum() > 0.0
+    packed = snap["sngp_covariance_packed"]
+    cov = snap["sngp_covariance"]
+    d = cov.shape[0]
+    assert cov.shape == (d, d) and packed.size == d * (d + 1) // 2 and not packed.flags.owndata
+    assert np.array_equal(cov, cov.T)
+    assert cov[1, 0] == packed[1] and cov[1, 1] == packed[2] and cov[d - 1, d - 1] == packed[-1]
