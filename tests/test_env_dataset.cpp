@@ -482,6 +482,45 @@ TEST(DatasetCsv, RefusesMalformedFilesNamingTheLine) {
   expect_import_refused(good + "\n", "line 3", "column 1");
 }
 
+// `maorl align --rollout` reads with require_grid_poses = false: states may
+// be off the lattice (a learned model's rollouts); NaN/inf, bad actions and
+// bad done flags stay refused.
+TEST(DatasetCsv, LenientReaderAcceptsOffLatticeStatesOnly) {
+  const std::string path = temp_dir() + "/rollout.csv";
+  write_text(path, "s0,s1,s2,a,r,ns0,ns1,ns2,done\n-3.5,-8.25,0.1,2,0,-2.75,12.5,-1,0\n-3,-8,-1,2,-0.005,-2,-8,-1,0\n");
+  DatasetReadOptions lenient;
+  lenient.require_grid_poses = false;
+  Arena arena;
+  ASSERT_TRUE(arena.init("import", 1 << 16).is_ok());
+  Dataset d;
+  const Status status = read_dataset_csv(path.c_str(), arena, &d, lenient);
+  ASSERT_TRUE(status.is_ok()) << status.message();
+  ASSERT_EQ(d.count, 2);
+  EXPECT_EQ(d.state[0], -3.5f);
+  EXPECT_EQ(d.state[1], -8.25f);
+  EXPECT_EQ(d.state[2], 0.1f);
+  EXPECT_EQ(d.next_state[1], 12.5f);
+  EXPECT_EQ(d.action[0], 2);
+  Arena strict_arena;
+  ASSERT_TRUE(strict_arena.init("import", 1 << 16).is_ok());
+  const Status strict = read_dataset_csv(path.c_str(), strict_arena, &d);
+  EXPECT_NE(std::strstr(strict.message(), "grid pose"), nullptr) << strict.message();
+  for (const char* bad : {"-3.5,-8,nan,2,0,-2,-8,-1,0\n", "-3.5,-8,inf,2,0,-2,-8,-1,0\n", "-3.5,-8,1,2,0,-2,-1e999,-1,0\n",
+                          "-3.5,-8,1,3,0,-2,-8,-1,0\n", "-3.5,-8,1,1,0,-2,-8,-1,2\n"}) {
+    write_text(path, std::string("s0,s1,s2,a,r,ns0,ns1,ns2,done\n") + bad);
+    Arena a;
+    ASSERT_TRUE(a.init("import", 1 << 16).is_ok());
+    const Status refused = read_dataset_csv(path.c_str(), a, &d, lenient);
+    EXPECT_FALSE(refused.is_ok()) << bad;
+    EXPECT_NE(std::strstr(refused.message(), "line 2"), nullptr) << refused.message();
+  }
+  write_text(path, "s0,s1,s2,a,r,ns0,ns1,ns2,done\n-3.5,-8,nan,2,0,-2,-8,-1,0\n");
+  Arena a;
+  ASSERT_TRUE(a.init("import", 1 << 16).is_ok());
+  const Status nan = read_dataset_csv(path.c_str(), a, &d, lenient);
+  EXPECT_NE(std::strstr(nan.message(), "column 3: expected a number, got a non-finite value"), nullptr) << nan.message();
+}
+
 TEST(DatasetCsv, RefusesTruncatedFiles) {
   const std::string good = "-3,-8,-1,2,-0.005,-2,-8,-1,0\n";
   // Cut in the middle of the third row.

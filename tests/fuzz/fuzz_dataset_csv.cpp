@@ -72,9 +72,34 @@ inline Status fuzz_dataset_csv_one(const uint8_t* data, size_t size, char* path_
   Arena arena;
   status = arena.init("fuzz dataset", dataset_plan_bytes_for_rows(rows));
   MAORL_FUZZ_CHECK(status.is_ok(), "the arena for the counted rows could not be reserved");
+  // The lenient reader of `maorl align --rollout` (off-lattice states
+  // allowed): what it accepts has finite states and valid other columns.
+  Arena lenient_arena;
+  status = lenient_arena.init("fuzz rollout", dataset_plan_bytes_for_rows(rows));
+  MAORL_FUZZ_CHECK(status.is_ok(), "the arena for the counted rows could not be reserved");
+  Dataset lenient;
+  DatasetReadOptions lenient_options;
+  lenient_options.require_grid_poses = false;
+  const Status lenient_status = read_dataset_csv(file.path, lenient_arena, &lenient, lenient_options);
+  if (lenient_status.is_ok()) {
+    MAORL_FUZZ_CHECK(lenient.count == rows, "a leniently accepted file has a different row count than counted");
+    for (int64_t i = 0; i < 3 * lenient.count; ++i) {
+      MAORL_FUZZ_CHECK(std::isfinite(lenient.state[i]) && std::isfinite(lenient.next_state[i]), "a leniently accepted row has a non-finite state");
+    }
+    for (int64_t i = 0; i < lenient.count; ++i) {
+      MAORL_FUZZ_CHECK(lenient.action[i] >= 0 && lenient.action[i] <= 2, "a leniently accepted row has an invalid action");
+      MAORL_FUZZ_CHECK(std::isfinite(lenient.reward[i]) && lenient.done[i] <= 1, "a leniently accepted row has an invalid reward or done");
+    }
+  }
   Dataset d;
   status = read_dataset_csv(file.path, arena, &d);
   if (!status.is_ok()) return status;
+  MAORL_FUZZ_CHECK(lenient_status.is_ok(), "the lenient reader refuses a file the strict reader accepts");
+  MAORL_FUZZ_CHECK(std::memcmp(d.state, lenient.state, (size_t)d.count * 12) == 0 &&
+                       std::memcmp(d.next_state, lenient.next_state, (size_t)d.count * 12) == 0 &&
+                       std::memcmp(d.action, lenient.action, (size_t)d.count * 4) == 0 &&
+                       std::memcmp(d.steps, lenient.steps, (size_t)d.count * 4) == 0,
+                   "the lenient reader reads a strictly valid file differently");
   MAORL_FUZZ_CHECK(d.count == rows, "an accepted file has a different row count than counted");
   for (int64_t i = 0; i < d.count; ++i) {
     MAORL_FUZZ_CHECK(is_grid_pose(d.state + 3 * i) && is_grid_pose(d.next_state + 3 * i), "an accepted row has a non-pose state");
