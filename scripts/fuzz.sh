@@ -26,7 +26,7 @@ root="$(pwd)"
 
 command -v clang++ >/dev/null || { echo "fuzz.sh: clang++ not found (apt-get install -y clang libclang-rt-14-dev)" >&2; exit 1; }
 CC=clang CXX=clang++ cmake -S . -B "$build" -G Ninja -DMAORL_FUZZ=ON -DMAORL_SANITIZE=ON \
-  -DMAORL_BUILD_BENCHMARKS=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+  -DMAORL_BUILD_BENCHMARKS=OFF -DMAORL_PYTHON=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
 cmake --build "$build" --target fuzz -j2
 
 max_len_for() {

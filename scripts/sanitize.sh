@@ -13,8 +13,10 @@ jobs="${MAORL_JOBS:-2}"
 # gcc 12 with -fsanitize=address at -O3 reports a false "null destination
 # pointer" -Wformat-truncation in env/dataset.cpp (format_float_exact); the
 # sanitizer instrumentation confuses its range analysis. It stays a warning
-# here; the normal build keeps it an error.
-cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release -DMAORL_SANITIZE=ON -DMAORL_BUILD_BENCHMARKS=OFF \
+# here; the normal build keeps it an error. The Python module is not built:
+# an ASan-instrumented extension cannot be imported by an uninstrumented
+# python3 (the ASan runtime must come first).
+cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release -DMAORL_SANITIZE=ON -DMAORL_BUILD_BENCHMARKS=OFF -DMAORL_PYTHON=OFF \
   -DCMAKE_CXX_FLAGS="-Wno-error=format-truncation" >/dev/null
 cmake --build build-asan -j"$jobs"
 # Any report fails the test that produced it.
