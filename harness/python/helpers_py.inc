@@ -121,7 +121,9 @@ maorl.GridWorld(layout="v0", *, reward_mode="small", step_penalty=None,
 
 `layout`: "v0", "v1" or the path of a text map (docs/environment.md). `render()` returns
 the map as text with the agent drawn as >, v, <, ^ (render_mode "ansi").
-An unknown layout or a bad setting raises ValueError (OSError for an unreadable map file).
+An unknown layout raises maorl.LayoutError (a ValueError and a FileNotFoundError), a bad
+setting or a malformed map file ValueError. step() after the episode ended raises ValueError:
+call reset().
 """
 
 

@@ -19,6 +19,7 @@
 #include <cstdio>
 #include <cstring>
 #include <memory>
+#include <mutex>
 #include <random>
 #include <string>
 #include <sys/stat.h>
@@ -239,7 +240,7 @@ PyObject* g_key_pose = nullptr;
 PyObject* g_key_reason = nullptr;
 PyObject* g_reason_names[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
 
-py::object gridworld_step_py(PyGridWorld& env, const py::handle& action_object) {
+py::object gridworld_step_py(PyGridWorld& env, const py::object& action_object) {
   const long action = PyLong_AsLong(action_object.ptr());
   if (action == -1 && PyErr_Occurred()) {
     PyErr_Clear();
@@ -409,6 +410,15 @@ py::tuple align_py(const py::object& dataset, const py::object& rollout, double 
 
 // ---- runs ----------------------------------------------------------------------------------
 
+// The engine's run path keeps some fixed buffers in static storage (the
+// resolved configuration text of the snapshot writer), so two runs in one
+// process take turns: a second thread's run waits (without the GIL) for the
+// first. Separate processes run in parallel.
+std::mutex& run_mutex() {
+  static std::mutex* mutex = new std::mutex();
+  return *mutex;
+}
+
 // Polls Python's signal handlers every few steps with the GIL taken back
 // briefly; a pending exception (KeyboardInterrupt from Ctrl-C) stops the run.
 struct InterruptPoll {
@@ -541,6 +551,7 @@ py::dict run_py(const py::object& config, const py::object& out, bool progress, 
   Status status;
   {
     py::gil_scoped_release release;
+    const std::lock_guard<std::mutex> lock(run_mutex());
     status = run_to_folder(cl.config, dir, control, &outcome);
   }
   return finish_run(status, poll, outcome);
@@ -558,6 +569,7 @@ py::dict resume_py(const py::object& snapshot, const py::object& out, bool progr
   Status status;
   {
     py::gil_scoped_release release;
+    const std::lock_guard<std::mutex> lock(run_mutex());
     status = resume_from_snapshot(path.c_str(), dir, control, &outcome);
   }
   return finish_run(status, poll, outcome);
@@ -570,6 +582,7 @@ bool verify_py(const py::object& run_dir, bool verbose) {
   Status status;
   {
     py::gil_scoped_release release;
+    const std::lock_guard<std::mutex> lock(run_mutex());
     status = verify_run_folder(dir, nullptr, &lines, &verified, &mismatches);
   }
   if (verbose) {

@@ -122,3 +122,20 @@ def test_read_snapshot_of_a_gradalign_run_has_priorities_and_the_sngp_covariance
     assert cov.shape == (d, d) and packed.size == d * (d + 1) // 2 and not packed.flags.owndata
     assert np.array_equal(cov, cov.T)
     assert cov[1, 0] == packed[1] and cov[1, 1] == packed[2] and cov[d - 1, d - 1] == packed[-1]
+
+
+def test_runs_from_two_threads_give_the_single_run_hash(tmp_path):
+    import threading
+    printed = cli_values(cli("run", "--env", "v1", "--agent", "online", "--episodes", 3, "--seed", 4,
+                             "--out", tmp_path / "cli").stdout)
+    results = {}
+
+    def work(name):
+        results[name] = maorl.run(env="v1", agent="online", episodes=3, seed=4, out=tmp_path / name)["state_hash"]
+
+    threads = [threading.Thread(target=work, args=(n,)) for n in ("t1", "t2")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert results == {"t1": printed["state_hash"], "t2": printed["state_hash"]}
