@@ -80,8 +80,10 @@ Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRows
   if (request.iterations < 1 || request.iterations > 1000000) {
     return Status::error("iterations must be an integer in [1, 1000000], got %d", request.iterations);
   }
-  if (request.capacity_sum != 0.0 && !(request.capacity_sum > 0.0 && std::isfinite(request.capacity_sum))) {
-    return Status::error("capacity_sum must be a positive number, got %g", request.capacity_sum);
+  // The bounds keep the priorities and p^T K p representable (a C of 1e-300
+  // underflows the projection, one of 1e300 overflows the objective).
+  if (request.capacity_sum != 0.0 && !(request.capacity_sum >= 1e-6 && request.capacity_sum <= 1e15)) {
+    return Status::error("capacity_sum must be a number in [1e-06, 1e+15], got %g", request.capacity_sum);
   }
   for (int64_t i = 0; i < 7 * request.dataset_count; ++i) {
     if (!std::isfinite(request.dataset_rows[i])) {

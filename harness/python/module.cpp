@@ -89,6 +89,29 @@ void check(const Status& status) {
 
 [[noreturn]] void raise_value_error(const std::string& message) { throw py::value_error(message); }
 
+// A number argument given as a Python object; anything that is not a real
+// number is a ValueError naming the argument (not pybind11's RuntimeError).
+double as_double(const py::handle& value, const char* name) {
+  const double v = PyFloat_AsDouble(value.ptr());
+  if (v == -1.0 && PyErr_Occurred()) {
+    PyErr_Clear();
+    raise_value_error(std::string(name) + " must be a number, got " + py::repr(value).cast<std::string>());
+  }
+  return v;
+}
+
+int64_t as_int(const py::handle& value, const char* name) {
+  const py::object index = py::reinterpret_steal<py::object>(PyNumber_Index(value.ptr()));
+  if (!index) {
+    PyErr_Clear();
+    raise_value_error(std::string(name) + " must be an integer, got " + py::repr(value).cast<std::string>());
+  }
+  int overflow = 0;
+  const long long v = PyLong_AsLongLongAndOverflow(index.ptr(), &overflow);
+  if (overflow != 0) raise_value_error(std::string(name) + " is out of range");
+  return (int64_t)v;
+}
+
 std::string path_text(const py::object& path) { return py::str(py::module_::import("os").attr("fspath")(path)); }
 
 // ---- zero-copy arrays --------------------------------------------------------------
@@ -140,7 +163,7 @@ void load_env_config(const std::string& layout, const std::string& reward_mode, 
   }
   cfg->reward = default_reward_config(cfg->layout.name, reward_mode == "large");
   if (!step_penalty.is_none()) {
-    const double value = step_penalty.cast<double>();
+    const double value = as_double(step_penalty, "step_penalty");
     if (!(value >= -100.0 && value <= 100.0)) raise_value_error("step_penalty must be in [-100, 100]");
     cfg->reward.step_penalty = value;
   }
@@ -188,11 +211,15 @@ std::unique_ptr<PyGridWorld> make_gridworld(const py::object& layout, const std:
 
 py::tuple gridworld_reset_py(PyGridWorld& env, const py::object& seed, const py::object& options) {
   if (!seed.is_none()) {
-    const py::int_ value = seed.cast<py::int_>();
+    const py::object value = py::reinterpret_steal<py::object>(PyNumber_Index(seed.ptr()));
+    if (!value) {
+      PyErr_Clear();
+      raise_value_error("seed must be a non-negative integer, got " + py::repr(seed).cast<std::string>());
+    }
     if (PyObject_RichCompareBool(value.ptr(), py::int_(0).ptr(), Py_LT) == 1) {
       raise_value_error("seed must be a non-negative integer");
     }
-    const uint64_t s = PyLong_AsUnsignedLongLongMask(value.ptr());
+    const uint64_t s = PyLong_AsUnsignedLongLongMask(value.ptr());  // the engine's seeds are 64-bit
     gridworld_seed(env.state, s, "env.train");
     env.seeded = true;
   } else if (!env.seeded) {
@@ -214,9 +241,12 @@ py::tuple gridworld_reset_py(PyGridWorld& env, const py::object& seed, const py:
   if (pose.is_none()) {
     gridworld_reset(env.cfg, env.state, obs);
   } else {
-    const py::tuple p = py::tuple(pose);
-    if (p.size() != 3) raise_value_error("options['pose'] must be (x, y, dir)");
-    const int64_t x = p[0].cast<int64_t>(), y = p[1].cast<int64_t>(), dir = p[2].cast<int64_t>();
+    if (!py::isinstance<py::sequence>(pose) || py::isinstance<py::str>(pose) || py::len(pose) != 3) {
+      raise_value_error("options['pose'] must be (x, y, dir), got " + py::repr(pose).cast<std::string>());
+    }
+    const py::sequence p = pose.cast<py::sequence>();
+    const int64_t x = as_int(p[0], "options['pose'] x"), y = as_int(p[1], "options['pose'] y"),
+                  dir = as_int(p[2], "options['pose'] dir");
     if (x < 0 || x >= kGridSize || y < 0 || y >= kGridSize || dir < 0 || dir >= kNumDirections) {
       raise_value_error("options['pose'] (" + std::to_string(x) + ", " + std::to_string(y) + ", " + std::to_string(dir) +
                         ") is off the grid: x and y in 0..20, dir in 0..3");
@@ -336,7 +366,7 @@ py::dict dataset_py(const py::object& layout, int n_step, bool include_lava_acti
 // ---- align ---------------------------------------------------------------------------------
 
 // (N, 7) float32 C-contiguous rows from an array or a dataset dict.
-py::array_t<float, py::array::c_style> transition_rows(const py::object& value, const char* what) {
+py::array_t<float, py::array::c_style | py::array::forcecast> transition_rows(const py::object& value, const char* what) {
   py::object source = value;
   if (py::isinstance<py::dict>(value)) {
     const py::dict d = value.cast<py::dict>();
@@ -358,7 +388,9 @@ py::array_t<float, py::array::c_style> transition_rows(const py::object& value, 
     raise_value_error(std::string(what) + " must have shape (N, 7): rows [s0, s1, s2, a, ns0, ns1, ns2]; got " + shape);
   }
   if (array.shape(0) == 0) raise_value_error(std::string(what) + " holds no rows; at least one transition is needed");
-  return py::array_t<float, py::array::c_style>::ensure(array);
+  auto rows = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(array);
+  if (!rows) raise_value_error(std::string(what) + " could not be converted to float32 rows");
+  return rows;
 }
 
 py::tuple align_py(const py::object& dataset, const py::object& rollout, double lengthscale, double truncate, int64_t iterations,
@@ -366,7 +398,7 @@ py::tuple align_py(const py::object& dataset, const py::object& rollout, double 
   const auto y = transition_rows(dataset, "dataset");
   const auto x = transition_rows(rollout, "rollout");
   if (iterations < 1 || iterations > 1000000) raise_value_error("iterations must be an integer in [1, 1000000]");
-  py::array_t<double, py::array::c_style> weights;
+  py::array_t<double, py::array::c_style | py::array::forcecast> weights;
   AlignRowsRequest request;
   request.dataset_rows = y.data();
   request.dataset_count = y.shape(0);
@@ -376,8 +408,7 @@ py::tuple align_py(const py::object& dataset, const py::object& rollout, double 
   request.truncation = truncate;
   request.iterations = (int32_t)iterations;
   if (!capacity_sum.is_none()) {
-    request.capacity_sum = capacity_sum.cast<double>();
-    if (!(request.capacity_sum > 0.0) || !std::isfinite(request.capacity_sum)) raise_value_error("capacity_sum must be a positive number");
+    request.capacity_sum = as_double(capacity_sum, "capacity_sum");
   }
   if (!rollout_weights.is_none()) {
     py::array w = py::reinterpret_borrow<py::array>(py::module_::import("numpy").attr("asarray")(rollout_weights));
@@ -387,7 +418,8 @@ py::tuple align_py(const py::object& dataset, const py::object& rollout, double 
     if (w.ndim() != 1 || w.shape(0) != x.shape(0)) {
       raise_value_error("rollout_weights must have shape (" + std::to_string(x.shape(0)) + ",), one weight per rollout row");
     }
-    weights = py::array_t<double, py::array::c_style>::ensure(w);
+    weights = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(w);
+    if (!weights) raise_value_error("rollout_weights could not be converted to float64");
     request.rollout_weights = weights.data();
   }
   py::array_t<double> priorities(y.shape(0));
@@ -803,7 +835,7 @@ PGD steps from uniform priorities C / M minimise the MMD between the dataset wei
 the rollout weighted by rollout_weights (default 1 each), subject to p >= 0 and sum p = C.
 dataset, rollout: (N, 7) float arrays of rows [s0, s1, s2, a, ns0, ns1, ns2] (off-lattice
 allowed; float64 is rounded to float32 as the engine stores rows), or dicts as maorl.dataset
-returns. capacity_sum: C (default: the number of dataset rows).
+returns. capacity_sum: C in [1e-6, 1e15] (default: the number of dataset rows).
 Returns priorities (M,) float64 and info {'mmd_before', 'mmd_after' (normalised MMD, Eq. 3.7),
 'iterations', 'nonzero_priorities', 'capacity_sum'}.
 NaN or infinite values, a wrong shape or a non-float dtype raise ValueError.)doc");

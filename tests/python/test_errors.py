@@ -97,7 +97,9 @@ def test_bad_align_arrays():
             maorl.align(y, good)
         assert "dataset row 3, column 5" in one_line(e)
     for kwargs, text in (({"lengthscale": 0.0}, "lengthscale"), ({"truncate": 1.0}, "truncate"),
-                         ({"iterations": 0}, "iterations"), ({"capacity_sum": -1.0}, "capacity_sum"),
+                         ({"iterations": 0}, "iterations"), ({"capacity_sum": -1.0}, "capacity_sum"), ({"capacity_sum": 1e-300}, "capacity_sum"),
+                         ({"capacity_sum": 1e300}, "capacity_sum"), ({"capacity_sum": np.nan}, "capacity_sum"),
+                         ({"lengthscale": np.inf}, "lengthscale"), ({"truncate": -0.5}, "truncate"),
                          ({"rollout_weights": np.ones(3)}, "rollout_weights"),
                          ({"rollout_weights": np.zeros(50)}, "weight"),
                          ({"rollout_weights": np.full(50, np.nan)}, "weight")):
@@ -159,3 +161,37 @@ def test_bad_run_arguments(tmp_path):
 def test_read_metrics_of_a_missing_folder(tmp_path):
     with pytest.raises(FileNotFoundError):
         maorl.read_metrics(tmp_path / "none")
+
+
+def test_align_converts_any_float_layout_and_never_crashes():
+    rows = maorl.transition_rows(maorl.dataset("v1"))
+    x = rows[:100].astype(np.float64) + 0.123456789
+    p32, _ = maorl.align(rows, x.astype(np.float32), iterations=5)
+    for variant in (x, np.asfortranarray(x), x[:, ::-1][:, ::-1], np.ascontiguousarray(x).astype(np.longdouble)):
+        p, _ = maorl.align(rows, variant, iterations=5)
+        assert np.array_equal(p, p32)  # float64 rows are rounded to float32, as the engine stores them
+    p, _ = maorl.align(rows.astype(np.float16), x[::2], iterations=5, rollout_weights=np.arange(1, 51))
+    assert p.shape == (len(rows),)
+    with pytest.raises(ValueError) as e:
+        maorl.align(rows, x, capacity_sum="big")
+    assert "capacity_sum must be a number" in one_line(e)
+
+
+def test_wrong_python_types_are_value_errors_or_type_errors():
+    env = maorl.GridWorld("v0")
+    for options in ({"pose": ("a", 1, 2)}, {"pose": 5}, {"pose": "abc"}, {"pose": (1, 2)}, [("pose", 1)]):
+        with pytest.raises(ValueError) as e:
+            env.reset(options=options)
+        one_line(e)
+    for seed in ("x", 1.5):
+        with pytest.raises(ValueError) as e:
+            env.reset(seed=seed)
+        one_line(e)
+    env.reset(seed=np.int64(3))
+    with pytest.raises(ValueError) as e:
+        maorl.GridWorld("v0", step_penalty="x")
+    one_line(e)
+    with pytest.raises(TypeError):  # pybind11's argument conversion
+        maorl.GridWorld("v0", max_steps="x")
+    with pytest.raises(TypeError):
+        maorl.dataset("v0", n_step="two")
