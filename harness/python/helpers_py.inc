@@ -5,7 +5,15 @@ R"PYSRC(
 import csv as _csv
 import os as _os
 
-import numpy as _np
+try:
+    import numpy as _np
+except ImportError as _error:
+    import sys as _sys
+    raise ImportError(
+        "maorl needs numpy, which this interpreter (%s) does not have. The module is built for "
+        "/usr/bin/python3 with Debian's python3-numpy (docs/python.md): run it with /usr/bin/python3, "
+        "or configure with -DPython3_EXECUTABLE=%s and install numpy there" % (_sys.executable, _sys.executable)
+    ) from _error
 
 
 class LayoutError(FileNotFoundError, ValueError):
