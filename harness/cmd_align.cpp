@@ -105,6 +105,21 @@ Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRows
   cfg.truncation = request.truncation;
   cfg.iterations = request.iterations;
   cfg.capacity_sum = request.capacity_sum;
+  if (!(request.tolerance >= 0.0 && request.tolerance < 1.0)) {
+    return Status::error("tolerance must be in [0, 1), got %g", request.tolerance);
+  }
+  cfg.tolerance = request.tolerance;
+  if (std::strcmp(request.optimizer, "adam") == 0) {
+    cfg.optimizer = AlignOptimizer::kAdam;
+  } else if (std::strcmp(request.optimizer, "pgd") == 0) {
+    cfg.optimizer = AlignOptimizer::kPgd;
+  } else if (std::strcmp(request.optimizer, "solve") == 0) {
+    // One aligner_step of solve runs up to `iterations` FISTA iterations.
+    cfg.optimizer = AlignOptimizer::kSolve;
+    cfg.solve_iterations_max = request.iterations;
+  } else {
+    return Status::error("optimizer must be adam, pgd or solve, got '%.32s'", request.optimizer);
+  }
   if (request.rollout_weights != nullptr) {
     // The largest weight sets the range the exact accumulators must cover
     // (aligner_plan checks it); reward_boost is only that bound here.
@@ -140,7 +155,7 @@ Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRows
 }
 
 int cmd_align(int argc, char** argv) {
-  enum { kDataset = 1000, kRollout, kLengthscale, kTruncate, kIterations, kCapacity, kBoost, kOut };
+  enum { kDataset = 1000, kRollout, kLengthscale, kTruncate, kIterations, kCapacity, kBoost, kOut, kOptimizer, kTolerance };
   static const option kOptions[] = {{"dataset", required_argument, nullptr, kDataset},
                                     {"rollout", required_argument, nullptr, kRollout},
                                     {"lengthscale", required_argument, nullptr, kLengthscale},
@@ -149,7 +164,11 @@ int cmd_align(int argc, char** argv) {
                                     {"capacity-sum", required_argument, nullptr, kCapacity},
                                     {"reward-boost", required_argument, nullptr, kBoost},
                                     {"out", required_argument, nullptr, kOut},
+                                    {"optimizer", required_argument, nullptr, kOptimizer},
+                                    {"tolerance", required_argument, nullptr, kTolerance},
                                     {nullptr, 0, nullptr, 0}};
+  const char* optimizer = "adam";
+  double tolerance = 0.0;
   const char* dataset_path = nullptr;
   const char* rollout_path = nullptr;
   const char* out_path = nullptr;
@@ -182,6 +201,11 @@ int cmd_align(int argc, char** argv) {
         if (!parse_double(optarg, &value) || !(value > 0)) return usage_error("--capacity-sum expects a positive number, got '%s'", optarg);
         capacity_sum = value;
         break;
+      case kOptimizer: optimizer = optarg; break;
+      case kTolerance:
+        if (!parse_double(optarg, &value) || value < 0 || value >= 1) return usage_error("--tolerance expects a number in [0, 1), got '%s'", optarg);
+        tolerance = value;
+        break;
       case kBoost:
         if (!parse_double(optarg, &value) || value < 0) return usage_error("--reward-boost expects a number >= 0, got '%s'", optarg);
         boost = value;
@@ -192,7 +216,8 @@ int cmd_align(int argc, char** argv) {
   if (optind < argc) return usage_error("'maorl align' takes no positional argument '%s'", argv[optind]);
   if (dataset_path == nullptr || rollout_path == nullptr || out_path == nullptr) {
     return usage_error("%s", "usage: maorl align --dataset FILE --rollout FILE [--lengthscale L] [--truncate T] "
-                             "[--iterations K] [--capacity-sum C] [--reward-boost B] --out PRIORITIES.csv");
+                             "[--iterations K] [--capacity-sum C] [--reward-boost B] [--optimizer adam|pgd|solve] "
+                             "[--tolerance T] --out PRIORITIES.csv");
   }
   struct stat info;
   if (::stat(out_path, &info) == 0) {
@@ -222,6 +247,8 @@ int cmd_align(int argc, char** argv) {
   request.truncation = truncation;
   request.iterations = (int32_t)iterations;
   request.capacity_sum = capacity_sum;
+  request.optimizer = optimizer;
+  request.tolerance = tolerance;
   AlignRowsResult result;
   if (status.is_ok()) status = align_rows(request, priorities.data(), &result);
   if (!status.is_ok()) {

@@ -12,7 +12,8 @@ int cmd_align(int argc, char** argv);
 // What `maorl align` computes, callable on rows in memory (the CLI and the
 // Python module's maorl.align both call it, so the numbers are the same):
 // priorities over the dataset rows Y aligned to the rollout rows X by
-// `iterations` PGD steps from uniform priorities (Eq. 4.2, Algorithm 4).
+// `iterations` steps of the chosen optimiser from uniform priorities
+// (Eq. 4.2, Algorithm 4).
 // Rows are [s0, s1, s2, a, ns0, ns1, ns2]; any finite values (on the
 // lattice or off it). rollout_weights (p_pi) may be null: weight 1 each.
 struct AlignRowsRequest {
@@ -25,6 +26,11 @@ struct AlignRowsRequest {
   double truncation = 1e-3;
   int32_t iterations = 100;
   double capacity_sum = 0.0;  // C; 0 = the number of dataset rows
+  // "adam", "pgd" or "solve" (align.optimizer, docs/alignment.md
+  // "Optimisers"); with solve, `iterations` caps the FISTA iterations and
+  // `tolerance` stops them (relative change of p).
+  const char* optimizer = "adam";
+  double tolerance = 0.0;
 };
 struct AlignRowsResult {
   double mmd_before = 0.0;  // normalised MMD (Eq. 3.7) at uniform priorities

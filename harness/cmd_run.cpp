@@ -285,6 +285,33 @@ Status run_to_folder(const RunConfig& config, const std::string& out_dir, const 
   return status;
 }
 
+// What a reader should look at first (README "Quick start"): how often the
+// learned policies reached the goal at the end of training, from the
+// summary.json just written. stderr, so stdout stays machine-readable.
+static void print_outcome_line(const std::string& dir) {
+  FILE* f = std::fopen((dir + "/summary.json").c_str(), "rb");
+  if (f == nullptr) return;
+  char text[4096];
+  const size_t length = std::fread(text, 1, sizeof(text) - 1, f);
+  std::fclose(f);
+  text[length] = '\0';
+  auto number = [&](const char* key) {
+    const char* at = std::strstr(text, key);
+    return at == nullptr ? -1.0 : std::strtod(at + std::strlen(key), nullptr);
+  };
+  const double greedy = number("\"greedy_success_rate_last50\": ");
+  const double explore = number("\"explore_success_rate_last50\": ");
+  const double train = number("\"train_success_rate_last50\": ");
+  const double first = number("\"first_greedy_success_episode\": ");
+  if (greedy < 0.0 || explore < 0.0 || train < 0.0) return;
+  char first_text[64] = "never";
+  if (first > 0.0) std::snprintf(first_text, sizeof(first_text), "first at episode %.0f", first);
+  std::fprintf(stderr,
+               "maorl run: goal reached in the last 50 evaluations: greedy %.0f%% (%s), epsilon-0.05 %.0f%%, "
+               "training episodes %.0f%%\n",
+               100.0 * greedy, first_text, 100.0 * explore, 100.0 * train);
+}
+
 int cmd_run(int argc, char** argv) {
   RunCommandLine cl;
   Status status = parse_run_command_line(argc, argv, "run", &cl);
@@ -295,6 +322,7 @@ int cmd_run(int argc, char** argv) {
   RunOutcome outcome;
   status = run_to_folder(cl.config, cl.out_dir, RunControl(), &outcome);
   if (!status.is_ok()) return fail(status);
+  print_outcome_line(outcome.dir);
   std::printf("run_dir=%s\nwall_seconds=%.3f\nstate_hash=0x%016" PRIx64 "\n", outcome.dir.c_str(), outcome.wall_seconds,
               outcome.state_hash);
   return 0;

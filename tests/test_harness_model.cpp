@@ -98,7 +98,11 @@ TEST_F(ModelTrainCommand, WritesModelMetricsAndFigures) {
     const double value = json_number(json, key);
     EXPECT_TRUE(value >= 0.0 && value <= 1.0) << key << " = " << value;
   }
-  EXPECT_EQ(json_number(json, "threshold"), 0.9) << "the GridWorld HALT threshold (docs/sngp.md)";
+  EXPECT_EQ(json_number(json, "threshold"), 1.0) << "the GridWorld HALT threshold (docs/sngp.md)";
+  // The moves of the shortest start-goal paths of v0 (four start directions):
+  // a property of the map, independent of the model.
+  EXPECT_EQ(json_number(json, "shortest_path_moves"), 67.0);
+  EXPECT_LE(json_number(json, "false_halts_path"), json_number(json, "false_halts_data"));
   EXPECT_EQ(json_number(json, "lava_moves"), 21.0) << "the lava-adjacent forward moves of v0";
   EXPECT_EQ(json_number(json, "lava_moves") + json_number(json, "in_distribution_moves"), json_number(json, "moves"));
   EXPECT_EQ(json_number(json, "in_distribution_moves"), json_number(json, "training_rows"))
@@ -124,18 +128,22 @@ TEST_F(ModelTrainCommand, WritesModelMetricsAndFigures) {
 // The HALT targets with the default GridWorld model and a full
 // 300-epoch fit, on both layouts: next-state accuracy >= 0.99 on
 // in-distribution moves, HALT recall >= 0.9 on moves into lava, false-HALT
-// rate <= 0.05. Seed 0 only (a fit is the slow part); docs/sngp.md has
-// seeds 0-7.
+// rate <= 0.05, and (threshold 1.0 against the largest training variance)
+// no variance HALT on a training move and none of the run's HALTs on a
+// shortest start-goal path. Seed 0 only (a fit is the slow part);
+// docs/sngp.md has seeds 0-7.
 TEST(ModelTrainDefaults, FullFitMeetsTheHaltTargetsOnV0AndV1) {
   for (const char* env : {"v0", "v1"}) {
     const std::string dir = temp_dir("model_full") + "/out";
     const CommandResult result = run_maorl(std::string("model train --env ") + env + " --seed 0 --out " + dir);
     ASSERT_EQ(result.exit_code, 0) << result.output;
     const std::string json = read_text(dir + "/halt_metrics.json");
-    EXPECT_EQ(json_number(json, "threshold"), 0.9) << env;
+    EXPECT_EQ(json_number(json, "threshold"), 1.0) << env;
     EXPECT_GE(json_number(json, "next_state_accuracy"), 0.99) << env;
     EXPECT_GE(json_number(json, "halt_recall"), 0.9) << env;
-    EXPECT_LE(json_number(json, "false_halt_rate"), 0.05) << env;
+    EXPECT_EQ(json_number(json, "false_halt_rate"), 0.0) << env;
+    EXPECT_EQ(json_number(json, "false_halts_path"), 0.0) << env;
+    EXPECT_EQ(json_number(json, "shortest_path_moves"), std::string(env) == "v0" ? 67.0 : 123.0) << env;
   }
 }
 

@@ -210,5 +210,22 @@ TEST(Readings, AFullOodStoreIsOneLineFromTheCli) {
   EXPECT_EQ(r.output.find("assertion"), std::string::npos) << r.output;
 }
 
+TEST(Readings, ReportPresetsLoadAndSayWhatTheReportSays) {
+  for (const char* name : {"report", "report-v1"}) {
+    const std::string path = std::string(MAORL_SOURCE_DIR) + "/configs/" + name + ".toml";
+    const std::string text = testing::read_text(path);
+    ASSERT_FALSE(text.empty()) << path;
+    RunConfig config = testing::make_config(std::strcmp(name, "report") == 0 ? "v0" : "v1", "gradalign", 0, 1);
+    const Status status = parse_run_config_toml(text.data(), text.size(), path.c_str(), &config);
+    ASSERT_TRUE(status.is_ok()) << status.message();
+    // Figures 5.5 and 5.4; Eq. 5.3 alone; §4.1's terminal HALT state.
+    EXPECT_EQ(config.sngp.halt_threshold, std::strcmp(name, "report") == 0 ? 0.5 : 0.4) << name;
+    EXPECT_FALSE(config.sngp.halt_unknown_states) << name;
+    EXPECT_TRUE(config.sngp.halt_ends_episode) << name;
+    EXPECT_TRUE(config.sngp.train_input_layer) << name;
+    EXPECT_STREQ(config.align.optimizer, "adam") << name;
+  }
+}
+
 }  // namespace
 }  // namespace maorl

@@ -96,7 +96,8 @@ class AlignInfo(TypedDict):
 
 def align(dataset: _Rows, rollout: _Rows, lengthscale: float = 0.5, truncate: float = 1e-3, iterations: int = 100,
           capacity_sum: Optional[float] = None,
-          rollout_weights: Optional[npt.ArrayLike] = None) -> Tuple[npt.NDArray[np.float64], AlignInfo]: ...
+          rollout_weights: Optional[npt.ArrayLike] = None, optimizer: str = "adam",
+          tolerance: float = 0.0) -> Tuple[npt.NDArray[np.float64], AlignInfo]: ...
 
 def run(config: Optional[_Path] = None, *, out: Optional[_Path] = None, progress: bool = False,
         **overrides: Any) -> dict[str, Any]: ...

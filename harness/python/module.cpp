@@ -394,7 +394,8 @@ py::array_t<float, py::array::c_style | py::array::forcecast> transition_rows(co
 }
 
 py::tuple align_py(const py::object& dataset, const py::object& rollout, double lengthscale, double truncate, int64_t iterations,
-                   const py::object& capacity_sum, const py::object& rollout_weights) {
+                   const py::object& capacity_sum, const py::object& rollout_weights, const std::string& optimizer,
+                   double tolerance) {
   const auto y = transition_rows(dataset, "dataset");
   const auto x = transition_rows(rollout, "rollout");
   if (iterations < 1 || iterations > 1000000) raise_value_error("iterations must be an integer in [1, 1000000]");
@@ -407,6 +408,8 @@ py::tuple align_py(const py::object& dataset, const py::object& rollout, double 
   request.lengthscale = lengthscale;
   request.truncation = truncate;
   request.iterations = (int32_t)iterations;
+  request.optimizer = optimizer.c_str();
+  request.tolerance = tolerance;
   if (!capacity_sum.is_none()) {
     request.capacity_sum = as_double(capacity_sum, "capacity_sum");
   }
@@ -827,8 +830,9 @@ The offline dataset, row for row what `maorl dataset export` writes (docs/datase
 
   m.def("align", &align_py, py::arg("dataset"), py::arg("rollout"), py::arg("lengthscale") = 0.5, py::arg("truncate") = 1e-3,
         py::arg("iterations") = 100, py::arg("capacity_sum") = py::none(), py::arg("rollout_weights") = py::none(),
+        py::arg("optimizer") = "adam", py::arg("tolerance") = 0.0,
         R"doc(align(dataset, rollout, lengthscale=0.5, truncate=1e-3, iterations=100, capacity_sum=None,
-      rollout_weights=None) -> (priorities, info)
+      rollout_weights=None, optimizer="adam", tolerance=0.0) -> (priorities, info)
 
 Gradient alignment of buffer priorities (Eq. 4.2, Algorithm 4), as `maorl align`: `iterations`
 PGD steps from uniform priorities C / M minimise the MMD between the dataset weighted by p and
@@ -836,6 +840,9 @@ the rollout weighted by rollout_weights (default 1 each), subject to p >= 0 and 
 dataset, rollout: (N, 7) float arrays of rows [s0, s1, s2, a, ns0, ns1, ns2] (off-lattice
 allowed; float64 is rounded to float32 as the engine stores rows), or dicts as maorl.dataset
 returns. capacity_sum: C in [1e-6, 1e15] (default: the number of dataset rows).
+optimizer: "adam" (projected Adam, the report's), "pgd" (fixed step 1/(2G), Eq. 4.4) or "solve"
+(FISTA until the relative change of p is below tolerance, at most `iterations` iterations: the
+constrained optimum); docs/alignment.md "Optimisers".
 Returns priorities (M,) float64 and info {'mmd_before', 'mmd_after' (normalised MMD, Eq. 3.7),
 'iterations', 'nonzero_priorities', 'capacity_sum'}.
 NaN or infinite values, a wrong shape or a non-float dtype raise ValueError.)doc");

@@ -155,6 +155,34 @@ def test_align_reaches_the_fista_optimum_of_a_small_problem(truncate):
     assert info["iterations"] == 5000
 
 
+@pytest.mark.parametrize("truncate", [0.0, 1e-3])
+def test_solve_reaches_the_optimum_where_the_sum_constraint_binds(truncate):
+    # C = M: the constraint binds, projected Adam stops short (above), and
+    # optimizer="solve" (FISTA in the engine) must reach numpy's FISTA optimum.
+    rows = maorl.transition_rows(maorl.dataset("v0"))
+    rng = np.random.default_rng(1)
+    Y = rows[rng.choice(len(rows), 40, replace=False)]
+    X = random_rollout(Y, 25, seed=3)
+    lengthscale = 0.5
+    K = _kernel(Y, Y, lengthscale, truncate)
+    b = _kernel(X, Y, lengthscale, truncate).T @ np.ones(len(X))
+    const = np.ones(len(X)) @ _kernel(X, X, lengthscale, truncate) @ np.ones(len(X))
+    C = float(len(Y))
+    best = _fista(K, b, lambda v: _simplex_projection(v, C), np.full(len(Y), C / len(Y)), 20000)
+
+    def objective(p):
+        return p @ K @ p - 2.0 * b @ p + const
+
+    p, info = maorl.align(Y, X, lengthscale=lengthscale, truncate=truncate, iterations=20000, capacity_sum=C,
+                          optimizer="solve", tolerance=1e-12)
+    assert p.sum() == pytest.approx(C, rel=1e-12) and p.min() >= 0.0
+    assert objective(p) <= objective(best) * (1 + 1e-4)
+    adam, _ = maorl.align(Y, X, lengthscale=lengthscale, truncate=truncate, iterations=2000, capacity_sum=C)
+    assert objective(adam) > objective(p)
+    with pytest.raises(ValueError, match="optimizer"):
+        maorl.align(Y, X, optimizer="newton")
+
+
 def test_cli_align_refuses_nan_rows_with_a_clear_message(tmp_path):
     cli("dataset", "export", "--env", "v0", "--out", tmp_path / "d.csv")
     with open(tmp_path / "x.csv", "w") as f:
