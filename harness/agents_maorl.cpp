@@ -156,8 +156,11 @@ Status maorl_agents_init(Engine& e, bool fresh) {
   if (e.uses_learned_mdp) {
     const bool reward_model = e.agent == AgentKind::Mborl;
     const bool load = e.config.sngp.model_path[0] != '\0';
-    MAORL_TRY(learned_model_init(e.config, e.env_cfg, reward_model, fresh && !load, e.arenas.model, &x->model));
-    if (fresh && load) MAORL_TRY(learned_model_load(x->model, e.config, e.config.sngp.model_path));
+    {
+      RunPhaseScope phase(e.phase_hook, RunPhase::kSngpFit);
+      MAORL_TRY(learned_model_init(e.config, e.env_cfg, reward_model, fresh && !load, e.arenas.model, &x->model));
+      if (fresh && load) MAORL_TRY(learned_model_load(x->model, e.config, e.config.sngp.model_path));
+    }
     x->has_model = true;
   }
   if (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa) {
@@ -167,17 +170,22 @@ Status maorl_agents_init(Engine& e, bool fresh) {
     fill_dataset_rows(e.dataset, x->dataset_rows);
     for (int64_t i = 0; i < m; ++i) x->goal_row[i] = e.dataset.end_reason[i] == (uint8_t)TerminalReason::Goal;
     if (e.agent == AgentKind::GradAlign) {
+      RunPhaseScope phase(e.phase_hook, RunPhase::kAlignerInit);
       x->align_cfg = align_config_from(e.config, m);
       MAORL_TRY(aligner_plan(x->align_cfg, x->dataset_rows, &x->align_plan));
       MAORL_TRY(aligner_init(x->align_cfg, x->align_plan, x->dataset_rows, arena, &x->aligner));
       x->has_aligner = true;
     } else {
+      RunPhaseScope phase(e.phase_hook, RunPhase::kAlignerInit);
       x->nsa_cfg = nsa_config_from(e.config, m);
       MAORL_TRY(nsa_plan(x->nsa_cfg, x->dataset_rows, &x->nsa_plan));
       MAORL_TRY(nsa_init(x->nsa_cfg, x->nsa_plan, x->dataset_rows, arena, &x->nsa));
       x->has_nsa = true;
     }
-    if (fresh && e.config.align.prefill_ood) MAORL_TRY(prefill_ood(e, *x));
+    if (fresh && e.config.align.prefill_ood) {
+      RunPhaseScope prefill(e.phase_hook, RunPhase::kPrefill);
+      MAORL_TRY(prefill_ood(e, *x));
+    }
   }
   return Status::ok();
 }

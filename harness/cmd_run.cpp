@@ -19,13 +19,47 @@
 #include <vector>
 
 #include "core/determinism.h"
+#include "harness/agents_maorl.h"
 #include "harness/engine.h"
+#include "harness/learned_model.h"
 #include "harness/run_config.h"
 
 namespace maorl {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// maorl run --profile: the hooks the engine and the aligner call at each
+// phase boundary. Only these read the clock.
+struct ProfileRecorder {
+  RunProfile* out = nullptr;
+  Clock::time_point open[(int)RunPhase::kCount];
+  Clock::time_point align_open[(int)AlignPhase::kCount];
+};
+
+void record_run_phase(void* context, RunPhase phase, bool begin) {
+  ProfileRecorder& r = *static_cast<ProfileRecorder*>(context);
+  const int p = (int)phase;
+  const Clock::time_point now = Clock::now();
+  if (begin) {
+    r.open[p] = now;
+    return;
+  }
+  r.out->seconds[p] += std::chrono::duration<double>(now - r.open[p]).count();
+  r.out->calls[p] += 1;
+}
+
+void record_align_phase(void* context, AlignPhase phase, bool begin) {
+  ProfileRecorder& r = *static_cast<ProfileRecorder*>(context);
+  const int p = (int)phase;
+  const Clock::time_point now = Clock::now();
+  if (begin) {
+    r.align_open[p] = now;
+    return;
+  }
+  r.out->align_seconds[p] += std::chrono::duration<double>(now - r.align_open[p]).count();
+  r.out->align_calls[p] += 1;
+}
 
 int fail(const Status& status) {
   std::fprintf(stderr, "maorl: error: %s\n", status.message());
@@ -103,13 +137,19 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
       return Status::error("%s; the run stopped; last good snapshot: %s", engine.fault.message(), last_snapshot.c_str());
     }
     if (episode_ended) {
-      const double wall = wall_offset_seconds + std::chrono::duration<double>(Clock::now() - started).count();
-      const std::string row = format_metrics_row(m, wall);
-      if (std::fputs(row.c_str(), metrics) < 0 || std::fflush(metrics) != 0) {
-        return Status::error("cannot append to '%s/metrics.csv' (disk full?)", dir.c_str());
+      {
+        RunPhaseScope phase(engine.phase_hook, RunPhase::kMetricsIo);
+        const double wall = wall_offset_seconds + std::chrono::duration<double>(Clock::now() - started).count();
+        const std::string row = format_metrics_row(m, wall);
+        if (std::fputs(row.c_str(), metrics) < 0 || std::fflush(metrics) != 0) {
+          return Status::error("cannot append to '%s/metrics.csv' (disk full?)", dir.c_str());
+        }
+        if (history != nullptr) history->push_back(m);
       }
-      if (history != nullptr) history->push_back(m);
-      if (m.heatmap_ready) MAORL_TRY(write_heatmap(dir, engine, m.episode));
+      if (m.heatmap_ready) {
+        RunPhaseScope phase(engine.phase_hook, RunPhase::kHeatmaps);
+        MAORL_TRY(write_heatmap(dir, engine, m.episode));
+      }
       const Clock::time_point now = Clock::now();
       const double since = std::chrono::duration<double>(now - last_progress).count();
       if (control.progress && (since >= 2.0 || engine_finished(engine))) {
@@ -122,6 +162,7 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
     }
     const int64_t step = engine.run.global_step[0];
     if (snapshot_every > 0 && step % snapshot_every == 0 && !engine_finished(engine)) {
+      RunPhaseScope phase(engine.phase_hook, RunPhase::kSnapshots);
       MAORL_TRY(engine_write_snapshot(engine, snapshot_path(dir, step).c_str()));
       last_snapshot = snapshot_path(dir, step);
       outcome->last_snapshot = last_snapshot;
@@ -132,7 +173,10 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
     }
   }
   const std::string final_snapshot = snapshot_path(dir, engine.run.global_step[0]);
-  if (final_snapshot != last_snapshot) MAORL_TRY(engine_write_snapshot(engine, final_snapshot.c_str()));
+  if (final_snapshot != last_snapshot) {
+    RunPhaseScope phase(engine.phase_hook, RunPhase::kSnapshots);
+    MAORL_TRY(engine_write_snapshot(engine, final_snapshot.c_str()));
+  }
   outcome->last_snapshot = final_snapshot;
   (void)totals;
   return Status::ok();
@@ -257,11 +301,27 @@ Status run_to_folder(const RunConfig& config, const std::string& out_dir, const 
   }
   Engine* engine = new (std::nothrow) Engine();
   if (engine == nullptr) return Status::error("out of memory");
+  ProfileRecorder recorder;
+  RunPhaseHook run_hook;
+  AlignPhaseHook align_hook;
+  if (control.profile != nullptr) {
+    *control.profile = RunProfile();
+    recorder.out = control.profile;
+    run_hook.mark = record_run_phase;
+    run_hook.context = &recorder;
+    align_hook.mark = record_align_phase;
+    align_hook.context = &recorder;
+    engine->phase_hook = &run_hook;
+  }
   const Clock::time_point started = Clock::now();
   Status status = engine_init(config, true, engine);
   if (!status.is_ok()) {
     delete engine;
     return status;
+  }
+  if (control.profile != nullptr) {
+    Aligner* aligner = maorl_aligner(*engine);
+    if (aligner != nullptr) aligner->phase_hook = &align_hook;
   }
   status = make_dirs(dir + "/snapshots");
   if (status.is_ok()) status = write_config_file(dir, engine->config);
@@ -278,11 +338,90 @@ Status run_to_folder(const RunConfig& config, const std::string& out_dir, const 
   if (status.is_ok()) status = drive(*engine, dir, metrics, started, 0.0, nullptr, nullptr, control, outcome);
   if (metrics != nullptr) std::fclose(metrics);
   const double wall = std::chrono::duration<double>(Clock::now() - started).count();
-  if (status.is_ok() && !outcome->stopped) status = write_summary(dir, *engine, wall);
+  if (status.is_ok() && !outcome->stopped) {
+    RunPhaseScope phase(engine->phase_hook, RunPhase::kMetricsIo);
+    status = write_summary(dir, *engine, wall);
+  }
   outcome->wall_seconds = wall;
   outcome->state_hash = engine_state_hash(*engine);
+  if (control.profile != nullptr) {
+    RunProfile& p = *control.profile;
+    p.wall_seconds = std::chrono::duration<double>(Clock::now() - started).count();
+    p.steps = engine->run.global_step[0];
+    p.episodes = engine->run.episode[0];
+    if (const LearnedModel* model = maorl_learned_model(*engine)) {
+      p.model_table_hits = model->table_hits;
+      p.model_live_queries = model->live_queries;
+    }
+    Aligner* aligner = maorl_aligner(*engine);
+    if (aligner != nullptr) aligner->phase_hook = nullptr;
+    engine->phase_hook = nullptr;
+  }
   delete engine;
   return status;
+}
+
+std::string format_run_profile(const RunProfile& p) {
+  struct Row {
+    const char* label;
+    int phase;        // RunPhase, or -1
+    int align_phase;  // AlignPhase, or -1
+  };
+  static const Row rows[] = {
+      {"init: memory plan (dataset + K_YY sizing, scratch)", (int)RunPhase::kPlan, -1},
+      {"init: dataset generation", (int)RunPhase::kDataset, -1},
+      {"init: SNGP fit (one-step data, fit/load)", (int)RunPhase::kSngpFit, -1},
+      {"init: model table (lattice inputs)", (int)RunPhase::kModelTable, -1},
+      {"init: K_YY build (aligner plan + init)", (int)RunPhase::kAlignerInit, -1},
+      {"init: OOD prefill", (int)RunPhase::kPrefill, -1},
+      {"step: act (epsilon-greedy Q)", (int)RunPhase::kAct, -1},
+      {"step: rollout model step (HALT incl.)", (int)RunPhase::kRolloutStep, -1},
+      {"step: store (n-step rows, align push)", (int)RunPhase::kStore, -1},
+      {"  align: evict_row", -1, (int)AlignPhase::kEvictRow},
+      {"  align: new_kernel_row", -1, (int)AlignPhase::kNewKernelRow},
+      {"  align: linear_term", -1, (int)AlignPhase::kLinearTerm},
+      {"  align: self_term", -1, (int)AlignPhase::kSelfTerm},
+      {"step: sample (align step + draws)", (int)RunPhase::kSample, -1},
+      {"  align: gradient_adam", -1, (int)AlignPhase::kGradientAdam},
+      {"  align: projection", -1, (int)AlignPhase::kProjection},
+      {"  align: sampling_table", -1, (int)AlignPhase::kSamplingTable},
+      {"  align: sampling (minibatch draws)", -1, (int)AlignPhase::kSampling},
+      {"step: DQN update", (int)RunPhase::kDqnUpdate, -1},
+      {"episode: evaluation rollouts", (int)RunPhase::kEvaluation, -1},
+      {"episode: MMD probe + diagnostics", (int)RunPhase::kMmdProbe, -1},
+      {"episode: finite checks", (int)RunPhase::kEpisodeChecks, -1},
+      {"episode: heatmaps (maps + files)", (int)RunPhase::kHeatmaps, -1},
+      {"episode: state hash (metrics row)", (int)RunPhase::kStateHash, -1},
+      {"driver: snapshots", (int)RunPhase::kSnapshots, -1},
+      {"driver: metrics I/O (rows + summary)", (int)RunPhase::kMetricsIo, -1},
+  };
+  std::string text;
+  char line[256];
+  std::snprintf(line, sizeof(line), "profile: %" PRId64 " steps, %" PRId64 " episodes, wall %.3f s\n", p.steps, p.episodes,
+                p.wall_seconds);
+  text += line;
+  std::snprintf(line, sizeof(line), "%-52s %9s %10s %7s %12s\n", "phase", "calls", "total_s", "share", "per_call_us");
+  text += line;
+  const double wall = p.wall_seconds > 0.0 ? p.wall_seconds : 1.0;
+  double accounted = 0.0;
+  for (const Row& row : rows) {
+    const double seconds = row.phase >= 0 ? p.seconds[row.phase] : p.align_seconds[row.align_phase];
+    const int64_t calls = row.phase >= 0 ? p.calls[row.phase] : p.align_calls[row.align_phase];
+    if (row.phase >= 0) accounted += seconds;
+    std::snprintf(line, sizeof(line), "%-52s %9" PRId64 " %10.3f %6.1f%% %12.2f\n", row.label, calls, seconds,
+                  100.0 * seconds / wall, calls > 0 ? 1e6 * seconds / (double)calls : 0.0);
+    text += line;
+  }
+  std::snprintf(line, sizeof(line), "%-52s %9s %10.3f %6.1f%% %12s\n", "other (outside every phase)", "", p.wall_seconds - accounted,
+                100.0 * (p.wall_seconds - accounted) / wall, "");
+  text += line;
+  const int64_t queries = p.model_table_hits + p.model_live_queries;
+  if (queries > 0) {
+    std::snprintf(line, sizeof(line), "model_table_hits=%" PRId64 " model_live_queries=%" PRId64 "\n", p.model_table_hits,
+                  p.model_live_queries);
+    text += line;
+  }
+  return text;
 }
 
 // What a reader should look at first (README "Quick start"): how often the
@@ -320,9 +459,13 @@ int cmd_run(int argc, char** argv) {
     return 2;
   }
   RunOutcome outcome;
-  status = run_to_folder(cl.config, cl.out_dir, RunControl(), &outcome);
+  RunControl control;
+  RunProfile profile;
+  if (cl.profile) control.profile = &profile;
+  status = run_to_folder(cl.config, cl.out_dir, control, &outcome);
   if (!status.is_ok()) return fail(status);
   print_outcome_line(outcome.dir);
+  if (cl.profile) std::fputs(format_run_profile(profile).c_str(), stdout);
   std::printf("run_dir=%s\nwall_seconds=%.3f\nstate_hash=0x%016" PRIx64 "\n", outcome.dir.c_str(), outcome.wall_seconds,
               outcome.state_hash);
   return 0;

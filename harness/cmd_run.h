@@ -8,7 +8,9 @@
 #include <string>
 #include <vector>
 
+#include "align/aligner.h"
 #include "core/status.h"
+#include "harness/engine.h"
 #include "harness/run_config.h"
 
 namespace maorl {
@@ -23,6 +25,25 @@ int cmd_config(int argc, char** argv);
 // The code paths of those commands as functions, for callers other than the
 // binary (the Python module). cmd_run / cmd_resume / cmd_verify are thin
 // wrappers around them, so the files written and the hashes are the same.
+// `maorl run --profile`: wall time by phase of one whole run, from the
+// engine's RunPhaseHook and the aligner's AlignPhaseHook. The clock is read
+// only in those hooks (cmd_run.cpp); the run's state hash is the same with
+// and without profiling.
+struct RunProfile {
+  double seconds[(int)RunPhase::kCount] = {};
+  int64_t calls[(int)RunPhase::kCount] = {};
+  double align_seconds[(int)AlignPhase::kCount] = {};
+  int64_t align_calls[(int)AlignPhase::kCount] = {};
+  double wall_seconds = 0.0;  // engine_init to summary.json
+  int64_t steps = 0;
+  int64_t episodes = 0;
+  int64_t model_table_hits = 0;     // learned-model steps answered by the table
+  int64_t model_live_queries = 0;   // learned-model steps that ran the SNGP
+};
+// The table `maorl run --profile` prints (one phase per line, seconds,
+// share of the wall time, microseconds per call).
+std::string format_run_profile(const RunProfile& profile);
+
 struct RunControl {
   // Polled once per engine step; returning true stops the run after that
   // step: a snapshot of the stopped state is written (atomically, so the
@@ -30,6 +51,7 @@ struct RunControl {
   bool (*should_stop)(void* context) = nullptr;
   void* context = nullptr;
   bool progress = true;  // the progress line on stderr
+  RunProfile* profile = nullptr;  // when set, run_to_folder times every phase into it
 };
 struct RunOutcome {
   std::string dir;

@@ -130,7 +130,10 @@ static Status init_arena(Arena& arena, const char* name, const MemoryPlan& plan)
 Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   pin_numeric_environment();
   MAORL_TRY(derive_component_configs(config, e));
-  MAORL_TRY(engine_plan(config, &e->plan));
+  {
+    RunPhaseScope phase(e->phase_hook, RunPhase::kPlan);
+    MAORL_TRY(engine_plan(config, &e->plan));
+  }
   ArenaSet& a = e->arenas;
   MAORL_TRY(init_arena(a.run, "run", e->plan));
   MAORL_TRY(init_arena(a.env, "env", e->plan));
@@ -164,7 +167,10 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   MAORL_TRY(dqn_workspace_init(e->dqn_cfg, a.dqn, &e->dqn_ws));
   const bool needs_replay = e->agent == AgentKind::Online || e->agent == AgentKind::Mborl;
   if (needs_replay) MAORL_TRY(e->replay.allocate(a.replay, e->replay_cfg));
-  if (e->agent != AgentKind::Online) MAORL_TRY(generate_dataset(e->env_cfg, e->dataset_cfg, a.dataset, &e->dataset));
+  if (e->agent != AgentKind::Online) {
+    RunPhaseScope phase(e->phase_hook, RunPhase::kDataset);
+    MAORL_TRY(generate_dataset(e->env_cfg, e->dataset_cfg, a.dataset, &e->dataset));
+  }
 
   if (fresh) {
     const uint64_t seed = (uint64_t)e->config.run.seed;
@@ -405,6 +411,8 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   // Act: epsilon-greedy on the online network, epsilon linear over episodes (Appendix A.1).
   const double epsilon = linear_epsilon(e.config.dqn.epsilon_start, e.config.dqn.epsilon_end, r.episode[0],
                                         e.config.run.episodes);
+  const RunPhaseHook* hook = e.phase_hook;
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kAct, true);
   Rng explore;
   std::memcpy(explore.s, r.rng_explore, sizeof(explore.s));
   int32_t action;
@@ -415,11 +423,14 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
     action = argmax_action(e.batch.q, kNumActions);
   }
   std::memcpy(r.rng_explore, explore.s, sizeof(explore.s));
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kAct, false);
 
   // Step the rollout MDP (true or learned, per agent).
   const int32_t cell = state_cell_index(r.obs);
   if (cell >= 0) r.cell_visits[cell] += 1;
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kRolloutStep, true);
   RolloutStep step = agent_rollout_step(e, r.obs, action);
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kRolloutStep, false);
   // Algorithm 2 lines 7-11 read literally: the OOD action is not executed
   // and the episode goes on from s_cur (docs/decisions.md).
   const bool halt_in_place = step.halt && !e.config.sngp.halt_ends_episode;
@@ -437,6 +448,7 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
 
   // Store / select transitions: n-step windows over the rollout. Which of
   // the HALT's own rows enters first (X or Y) is align.ood_initial_credit.
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kStore, true);
   const bool credit_first = e.config.align.ood_initial_credit;
   if (step.halt && credit_first) agent_note_halt(e, r.obs, action, halt_next_state);
   if (halt_in_place) {
@@ -460,9 +472,14 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   }
   if (step.halt && !credit_first) agent_note_halt(e, r.obs, action, halt_next_state);
   std::memcpy(r.obs, step.next_state, 3 * sizeof(float));
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kStore, false);
 
   // Sample a minibatch under the agent's sampling regime and take one gradient step.
-  if (agent_sample_minibatch(e)) {
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kSample, true);
+  const bool sampled = agent_sample_minibatch(e);
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kSample, false);
+  if (sampled) {
+    RunPhaseScope phase(hook, RunPhase::kDqnUpdate);
     DqnBatch batch;
     batch.state = e.batch.state;
     batch.action = e.batch.action;
@@ -500,10 +517,15 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
     metrics->epsilon = epsilon;
     metrics->mean_loss = r.loss_count[0] > 0 ? r.loss_sum[0] / (double)r.loss_count[0] : 0.0;
   }
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kEvaluation, true);
   EvalResult greedy = engine_evaluate(e, 0.0);
   EvalResult explore_eval = engine_evaluate(e, e.config.run.eval_epsilon);
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kEvaluation, false);
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kMmdProbe, true);
   AgentDiagnostics diagnostics = agent_end_episode(e);
   if (e.has_mmd_probe) diagnostics.mmd = greedy_rollout_mmd(e);
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kMmdProbe, false);
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kEpisodeChecks, true);
   // Once per episode, a full scan of the weights and the agent's priorities.
   for (int64_t i = 0; i < e.dqn.online_count && e.fault.is_ok(); ++i) {
     if (!std::isfinite(e.dqn.online[i]) || !std::isfinite(e.dqn.target[i])) {
@@ -518,16 +540,21 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
                               (long long)r.episode[0], agent_status.message());
     }
   }
+  if (hook != nullptr) hook->mark(hook->context, RunPhase::kEpisodeChecks, false);
   // The visit counters restart at every heatmap, whether or not anyone
   // writes it out, so the state does not depend on the output options.
   const int32_t heatmap_every = e.config.run.heatmap_every;
   const bool heatmap_due = heatmap_every > 0 && r.episode[0] % heatmap_every == 0;
-  if (heatmap_due) engine_cell_maps(e, e.heatmap_mass, e.heatmap_visits);
+  if (heatmap_due) {
+    RunPhaseScope phase(hook, RunPhase::kHeatmaps);
+    engine_cell_maps(e, e.heatmap_mass, e.heatmap_visits);
+  }
   if (metrics != nullptr) {
     metrics->heatmap_ready = heatmap_due;
     metrics->greedy = greedy;
     metrics->explore = explore_eval;
     metrics->diagnostics = diagnostics;
+    RunPhaseScope phase(hook, RunPhase::kStateHash);
     metrics->state_hash = engine_state_hash(e);
   }
   return true;

@@ -49,6 +49,53 @@ struct EpisodeMetrics {
   bool heatmap_ready;  // this episode's heatmap is in Engine::heatmap_*
 };
 
+// Profiling only (maorl run --profile, docs/performance.md "Whole run"): the
+// phases of a whole run. The engine and the run driver call the hook at the
+// start and end of each phase when it is set; the clock is read inside the
+// hook (harness/cmd_run.cpp), never by the engine, and nothing flows back, so
+// a run's state is the same with and without it.
+enum class RunPhase : int32_t {
+  kPlan = 0,        // engine_plan: the memory plan (generates the dataset and sizes K_YY in a scratch arena)
+  kDataset,         // the static dataset
+  kSngpFit,         // the learned model: one-step data, SNGP fit (or model file load)
+  kModelTable,      // the frozen model tabulated at the lattice inputs
+  kAlignerInit,     // aligner plan + init (K_YY build) or the NSA index
+  kPrefill,         // §6.1.5 OOD prefill
+  kAct,             // epsilon-greedy action (Q-values of the online network)
+  kRolloutStep,     // one step of the rollout MDP, the HALT check included
+  kStore,           // n-step rows into the agent (aligner push: kernel row, linear term)
+  kSample,          // the agent's sampling: align step (PGD, projection, table) and the minibatch draws
+  kDqnUpdate,       // one Double-DQN gradient step
+  kEvaluation,      // the greedy and epsilon evaluation rollouts in the true environment
+  kMmdProbe,        // end-of-episode MMD and sampling diagnostics
+  kEpisodeChecks,   // the once-per-episode finite scans of weights and priorities
+  kHeatmaps,        // heatmap maps (engine) and files (driver)
+  kStateHash,       // the state hash of every metrics row
+  kSnapshots,       // snapshot files (driver)
+  kMetricsIo,       // metrics.csv rows and summary.json (driver)
+  kCount,
+};
+struct RunPhaseHook {
+  void (*mark)(void* context, RunPhase phase, bool begin) = nullptr;
+  void* context = nullptr;
+};
+// Marks one phase for the lifetime of the scope; a no-op without a hook.
+class RunPhaseScope {
+ public:
+  RunPhaseScope(const RunPhaseHook* hook, RunPhase phase) : hook_(hook), phase_(phase) {
+    if (hook_ != nullptr) hook_->mark(hook_->context, phase_, true);
+  }
+  ~RunPhaseScope() {
+    if (hook_ != nullptr) hook_->mark(hook_->context, phase_, false);
+  }
+  RunPhaseScope(const RunPhaseScope&) = delete;
+  RunPhaseScope& operator=(const RunPhaseScope&) = delete;
+
+ private:
+  const RunPhaseHook* hook_;
+  RunPhase phase_;
+};
+
 struct ArenaSet {
   Arena run;      // run state, minibatch buffers, rollout bookkeeping
   Arena env;      // both environments
@@ -93,6 +140,9 @@ struct Engine {
 
   ArenaSet arenas;
   MemoryPlan plan;
+
+  // Profiling only: set before engine_init to time the init phases too.
+  const RunPhaseHook* phase_hook = nullptr;
 
   // Set by engine_step when a number went non-finite (docs/decisions.md D35 numeric
   // faults); the driver stops the run and points at the last good snapshot.

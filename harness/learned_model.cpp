@@ -129,6 +129,7 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, b
 }
 
 ModelStep learned_model_step(LearnedModel& m, const float state[3], int32_t action) {
+  m.live_queries += 1;
   ModelStep out{};
   const LearnedStep step = learned_mdp_step(m.dynamics_cfg, m.mdp_cfg, m.dynamics, m.dynamics_ws, state, action);
   std::memcpy(out.next_state, step.next_state, sizeof(out.next_state));

@@ -43,6 +43,10 @@ struct LearnedModel {
   float* delta_targets = nullptr;   // rows x 3: s' - s
   float* reward_targets = nullptr;  // rows x 1
   float* query = nullptr;           // aligned scratch: one (s, a) input
+
+  // Diagnostics for maorl run --profile; not state (neither snapshotted nor hashed).
+  int64_t table_hits = 0;    // steps answered from the lattice table
+  int64_t live_queries = 0;  // steps that queried the SNGP
 };
 
 int32_t lattice_index(const float state[3]);  // -1 when off the grid

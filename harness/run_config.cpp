@@ -160,7 +160,7 @@ static Status parse_int64(const char* flag, const char* text, int64_t lo, int64_
 }
 
 Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out) {
-  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp };
+  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile };
   static const option kOptions[] = {
       {"env", required_argument, nullptr, kEnv},           {"agent", required_argument, nullptr, kAgent},
       {"seed", required_argument, nullptr, kSeed},         {"episodes", required_argument, nullptr, kEpisodes},
@@ -168,6 +168,7 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
       {"snapshot-every", required_argument, nullptr, kSnapshotEvery},
       {"set", required_argument, nullptr, kSet},           {"steps", required_argument, nullptr, kSteps},
       {"trace", required_argument, nullptr, kTrace},       {"rollout-mdp", required_argument, nullptr, kRolloutMdp},
+      {"profile", no_argument, nullptr, kProfile},
       {nullptr, 0, nullptr, 0}};
 
   // First pass: collect flags; layout defaults must be applied before the
@@ -204,6 +205,10 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
       case kSteps: MAORL_TRY(parse_int64("--steps", optarg, 1, 100000000, &out->profile_steps)); break;
       case kTrace: std::snprintf(out->trace_path, sizeof(out->trace_path), "%s", optarg); break;
       case kRolloutMdp: rollout_flag = optarg; break;
+      case kProfile:
+        if (std::strcmp(command, "run") != 0) return Status::error("'maorl %s' does not know the option '--profile' (it is 'maorl run --profile')", command);
+        out->profile = true;
+        break;
       case '?':
       default:
         if (optopt != 0) {

@@ -148,6 +148,7 @@ struct RunCommandLine {
   char out_dir[kPathCapacity] = "";
   int64_t profile_steps = 2000;
   char trace_path[kPathCapacity] = "";
+  bool profile = false;  // `maorl run --profile`
 };
 Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out);
 
