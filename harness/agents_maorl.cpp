@@ -161,6 +161,11 @@ Status maorl_agents_init(Engine& e, bool fresh) {
       MAORL_TRY(learned_model_init(e.config, e.env_cfg, reward_model, fresh && !load, e.arenas.model, &x->model));
       if (fresh && load) MAORL_TRY(learned_model_load(x->model, e.config, e.config.sngp.model_path));
     }
+    if (fresh) {
+      // A resumed engine builds it in maorl_agents_after_restore, from the restored model.
+      RunPhaseScope phase(e.phase_hook, RunPhase::kModelTable);
+      learned_model_build_table(x->model);
+    }
     x->has_model = true;
   }
   if (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa) {
@@ -234,6 +239,9 @@ Status maorl_agents_read_sections(Engine& e, const SnapshotReader& r) {
 Status maorl_agents_after_restore(Engine& e) {
   MaorlExtras& x = extras_of(e);
   if (x.has_aligner) MAORL_TRY(aligner_rebuild_after_restore(x.aligner));
+  // The SNGP state came from the snapshot: tabulate that model (the table
+  // is derived data, never snapshotted).
+  if (x.has_model) learned_model_build_table(x.model);
   return Status::ok();
 }
 

@@ -57,6 +57,15 @@ static DatasetConfig one_step_dataset_config(const RunConfig& config) {
   return d;
 }
 
+// The table's memory: one function for the plan (arena == nullptr) and the
+// allocation, as models/sngp.cpp carve_workspace does.
+static Status carve_table(const RunConfig& config, Arena* arena, ModelStep** table, int64_t* bytes) {
+  const int64_t count = config.sngp.snap_to_lattice ? kModelTableEntries : 0;
+  *bytes += align_up(count * (int64_t)sizeof(ModelStep), kArenaAlignment);
+  if (arena == nullptr || count == 0) return Status::ok();
+  return arena->allocate(count, table);
+}
+
 int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model) {
   const DatasetConfig d = one_step_dataset_config(config);
   const int64_t rows = dataset_capacity_bound(env.layout, d);
@@ -70,6 +79,7 @@ int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig&
   bytes += align_up(rows * 4 * 4, kArenaAlignment) + align_up(rows * 3 * 4, kArenaAlignment) +
            align_up(rows * 4, kArenaAlignment) + kArenaAlignment;
   bytes += 2 * align_up(kLatticeStates, kArenaAlignment) + align_up(kLatticeStates * 4, kArenaAlignment);
+  (void)carve_table(config, nullptr, nullptr, &bytes);
   return bytes + 32 * kArenaAlignment;
 }
 
@@ -117,6 +127,10 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, b
     MAORL_TRY(m->reward.allocate(arena, m->reward_cfg));
     MAORL_TRY(sngp_workspace_init(m->reward_cfg, rows, arena, &m->reward_ws));
   }
+  int64_t table_bytes = 0;
+  m->table = nullptr;
+  m->table_ready = false;
+  MAORL_TRY(carve_table(config, &arena, &m->table, &table_bytes));
   if (!train) return Status::ok();
   const uint64_t seed = (uint64_t)config.run.seed;
   MAORL_TRY(sngp_fit(m->dynamics_cfg, m->dynamics, m->dynamics_ws, m->inputs, m->delta_targets, rows, seed)
@@ -128,8 +142,69 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, b
   return Status::ok();
 }
 
+// -10..-1 -> 0..9, -0.0 -> 10, +0.0 -> 11, 1..10 -> 12..21; -1 for
+// anything else (not an integer, outside the grid, NaN).
+static int32_t table_coordinate(float v) {
+  if (!(v >= -10.0f && v <= 10.0f)) return -1;
+  const int32_t i = (int32_t)v;
+  if ((float)i != v) return -1;
+  if (i < 0) return i + 10;
+  if (i > 0) return i + 11;
+  return std::signbit(v) ? 10 : 11;
+}
+
+static float table_coordinate_value(int32_t code) {
+  if (code < 10) return (float)(code - 10);
+  if (code == 10) return -0.0f;
+  return (float)(code - 11);
+}
+
+int32_t learned_model_table_index(const float state[3], int32_t action) {
+  const int32_t x = table_coordinate(state[0]);
+  const int32_t y = table_coordinate(state[1]);
+  if (x < 0 || y < 0 || action < 0 || action >= kNumActions) return -1;
+  const float d = state[2];
+  if (!(d >= -1.0f && d <= 2.0f)) return -1;
+  const int32_t dir = (int32_t)d;
+  if ((float)dir != d || (dir == 0 && std::signbit(d))) return -1;
+  return ((y * kModelTableCoordinates + x) * kNumDirections + (dir + 1)) * kNumActions + action;
+}
+
+void learned_model_table_input(int32_t index, float state[3], int32_t* action) {
+  *action = index % kNumActions;
+  index /= kNumActions;
+  state[2] = (float)(index % kNumDirections - 1);
+  index /= kNumDirections;
+  state[0] = table_coordinate_value(index % kModelTableCoordinates);
+  state[1] = table_coordinate_value(index / kModelTableCoordinates);
+}
+
+void learned_model_build_table(LearnedModel& m) {
+  m.table_ready = false;
+  if (m.table == nullptr || m.dynamics.trained[0] == 0) return;
+  if (m.has_reward_model && m.reward.trained[0] == 0) return;
+  for (int32_t i = 0; i < kModelTableEntries; ++i) {
+    float state[3];
+    int32_t action = 0;
+    learned_model_table_input(i, state, &action);
+    m.table[i] = learned_model_step_live(m, state, action);
+  }
+  m.table_ready = true;
+}
+
 ModelStep learned_model_step(LearnedModel& m, const float state[3], int32_t action) {
+  if (m.table_ready && m.table_enabled) {
+    const int32_t index = learned_model_table_index(state, action);
+    if (index >= 0) {
+      m.table_hits += 1;
+      return m.table[index];
+    }
+  }
   m.live_queries += 1;
+  return learned_model_step_live(m, state, action);
+}
+
+ModelStep learned_model_step_live(LearnedModel& m, const float state[3], int32_t action) {
   ModelStep out{};
   const LearnedStep step = learned_mdp_step(m.dynamics_cfg, m.mdp_cfg, m.dynamics, m.dynamics_ws, state, action);
   std::memcpy(out.next_state, step.next_state, sizeof(out.next_state));

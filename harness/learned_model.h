@@ -16,6 +16,30 @@ namespace maorl {
 
 inline constexpr int kLatticeStates = kGridSize * kGridSize * kNumDirections;
 
+// The frozen model as a table (docs/performance.md, "The learned model as a
+// table"). With sngp.snap_to_lattice every rollout state is a lattice pose,
+// so everything learned_model_step returns there is computed once, by the
+// live path itself, after the model is trained, loaded or restored: a step
+// at a lattice state is then a table read with the same bits. Entries are
+// keyed by the exact float bits of the state: x and y take 22 values each
+// (-10..-1, -0.0, +0.0, 1..10: snapping -0.4 gives -0.0, and a HALT returns
+// the state's own bits, so the two zeros are different inputs), the
+// direction -1..2 (never -0.0: snapping converts from an integer), and the
+// action 0..2. The 21 x 21 x 4 x 3 = 5292 lattice inputs are the entries
+// without a -0.0. Derived, constant data: not state, so neither in the
+// snapshot nor in the state hash.
+inline constexpr int kModelTableCoordinates = kGridSize + 1;
+inline constexpr int kModelTableEntries = kModelTableCoordinates * kModelTableCoordinates * kNumDirections * kNumActions;
+
+struct ModelStep {
+  float next_state[3];
+  float reward;  // k on HALT; otherwise 0, or the reward model's prediction (mborl)
+  bool halt;
+  bool terminal;
+  TerminalReason reason;
+  double normalised_variance;
+};
+
 struct LearnedModel {
   SngpConfig dynamics_cfg;
   SngpState dynamics;
@@ -44,6 +68,13 @@ struct LearnedModel {
   float* reward_targets = nullptr;  // rows x 1
   float* query = nullptr;           // aligned scratch: one (s, a) input
 
+  // The lattice table (kModelTableEntries, model arena; null when
+  // snap_to_lattice is off) and whether it holds the current model.
+  ModelStep* table = nullptr;
+  bool table_ready = false;
+  // Tests only: false sends every step down the live path.
+  bool table_enabled = true;
+
   // Diagnostics for maorl run --profile; not state (neither snapshotted nor hashed).
   int64_t table_hits = 0;    // steps answered from the lattice table
   int64_t live_queries = 0;  // steps that queried the SNGP
@@ -58,15 +89,19 @@ int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig&
 Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, bool train,
                           Arena& arena, LearnedModel* model);
 
-struct ModelStep {
-  float next_state[3];
-  float reward;  // k on HALT; otherwise 0, or the reward model's prediction (mborl)
-  bool halt;
-  bool terminal;
-  TerminalReason reason;
-  double normalised_variance;
-};
+// One step of the learned MDP: a table read at a lattice state once the
+// table is built, else the live SNGP query (learned_model_step_live).
 ModelStep learned_model_step(LearnedModel& model, const float state[3], int32_t action);
+ModelStep learned_model_step_live(LearnedModel& model, const float state[3], int32_t action);
+
+// The table entry of (state, action), or -1 when the state is not exactly
+// (bitwise) one of the tabulated lattice inputs.
+int32_t learned_model_table_index(const float state[3], int32_t action);
+// The input of table entry `index` (the inverse of the above).
+void learned_model_table_input(int32_t index, float state[3], int32_t* action);
+// Fills the table from the live path; call after the SNGP state is trained,
+// loaded or restored. No-op without a table or before the model is finalised.
+void learned_model_build_table(LearnedModel& model);
 
 // A standalone model file (`maorl model train` writes it, `sngp.model_path`
 // loads it): a snapshot container holding the SNGP state and the settings
