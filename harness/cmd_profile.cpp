@@ -62,6 +62,24 @@ void record_phase(void* context, AlignPhase phase, bool begin) {
   }
 }
 
+// The rollout MDP's step (the learned model's table read or SNGP query, the
+// HALT check included), from the engine's RunPhaseHook.
+struct RolloutRecorder {
+  Clock::time_point open;
+  double step_us = 0.0;
+};
+
+void record_rollout(void* context, RunPhase phase, bool begin) {
+  if (phase != RunPhase::kRolloutStep) return;
+  RolloutRecorder& r = *static_cast<RolloutRecorder*>(context);
+  const Clock::time_point now = Clock::now();
+  if (begin) {
+    r.open = now;
+  } else {
+    r.step_us = std::chrono::duration<double, std::micro>(now - r.open).count();
+  }
+}
+
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");
   std::sort(v.begin(), v.end());
@@ -228,6 +246,11 @@ int cmd_profile(int argc, char** argv) {
   }
   cl.config.run.episodes = 1000000;  // the profile stops after --steps, never at the episode limit
   std::unique_ptr<Engine> engine(new Engine());
+  RolloutRecorder rollout_recorder;
+  RunPhaseHook rollout_hook;
+  rollout_hook.mark = record_rollout;
+  rollout_hook.context = &rollout_recorder;
+  engine->phase_hook = &rollout_hook;
   status = engine_init(cl.config, true, engine.get());
   if (!status.is_ok()) {
     std::fprintf(stderr, "maorl: error: %s\n", status.message());
@@ -248,6 +271,7 @@ int cmd_profile(int argc, char** argv) {
   std::vector<std::vector<double>> phase_samples((int)AlignPhase::kCount);
   std::vector<double> whole;
   std::vector<double> engine_step_us;
+  std::vector<double> rollout_us;
   std::fprintf(stderr, "maorl profile: %s, %" PRId64 " steps of gradalign (M = %" PRId64 " dataset rows, N = %" PRId64 ")\n",
                cl.config.run.env, steps, engine->dataset.count, cl.config.align.ring_capacity);
   for (int64_t t = 0; t < steps; ++t) {
@@ -256,6 +280,7 @@ int cmd_profile(int argc, char** argv) {
     const Clock::time_point t0 = Clock::now();
     engine_step(*engine, nullptr);
     engine_step_us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+    rollout_us.push_back(rollout_recorder.step_us);
     double total = 0.0;
     bool aligned = false;
     for (int p = 0; p < (int)AlignPhase::kCount; ++p) {
@@ -267,6 +292,7 @@ int cmd_profile(int argc, char** argv) {
     if (aligned) whole.push_back(total);
   }
   aligner->phase_hook = nullptr;
+  engine->phase_hook = nullptr;
 
   std::printf("phase             steps     p50_us     p90_us     p99_us\n");
   for (int p = 0; p < (int)AlignPhase::kCount; ++p) {
@@ -276,6 +302,8 @@ int cmd_profile(int argc, char** argv) {
   }
   std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", "align_step", whole.size(), percentile(whole, 0.5),
               percentile(whole, 0.9), percentile(whole, 0.99));
+  std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", "rollout_model", rollout_us.size(), percentile(rollout_us, 0.5),
+              percentile(rollout_us, 0.9), percentile(rollout_us, 0.99));
   std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", "engine_step", engine_step_us.size(), percentile(engine_step_us, 0.5),
               percentile(engine_step_us, 0.9), percentile(engine_step_us, 0.99));
   std::printf("support_size=%" PRId64 " ring_size=%" PRId64 " ood_rows=%" PRId64 "\n", aligner->state.support_size[0],
