@@ -83,6 +83,13 @@ if(NOT TOMLPP_INCLUDE_DIR)
   message(FATAL_ERROR "toml++ not found. Install it with: apt-get install libtomlplusplus-dev")
 endif()
 
+# JSON files of the harness (summary.json, halt_metrics.json, the profile
+# trace), without exceptions: harness/json_io.h. The engine core never uses it.
+find_package(nlohmann_json 3.10 CONFIG QUIET)
+if(NOT nlohmann_json_FOUND)
+  message(FATAL_ERROR "nlohmann-json not found. Install it with: apt-get install nlohmann-json3-dev")
+endif()
+
 if(MAORL_PYTHON)
   # Debian's numpy and pytest belong to /usr/bin/python3; a pyenv (or other)
   # python first on PATH would otherwise be found and the module would not

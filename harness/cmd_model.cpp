@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "core/determinism.h"
+#include "harness/json_io.h"
 #include "harness/run_config.h"
 #include "harness/svg.h"
 
@@ -59,15 +60,6 @@ Status write_text_atomic(const std::string& path, const std::string& text) {
   return Status::ok();
 }
 
-void append(std::string& out, const char* fmt, ...) __attribute__((format(printf, 2, 3)));
-void append(std::string& out, const char* fmt, ...) {
-  char buffer[2048];
-  va_list args;
-  va_start(args, fmt);
-  const int n = std::vsnprintf(buffer, sizeof(buffer), fmt, args);
-  va_end(args);
-  if (n > 0) out.append(buffer, (size_t)std::min(n, (int)sizeof(buffer) - 1));
-}
 
 double fraction(int64_t numerator, int64_t denominator) {
   return denominator == 0 ? 1.0 : (double)numerator / (double)denominator;
@@ -106,14 +98,21 @@ void recall_within_false_halt_budget(const MoveEvaluation* moves, int64_t count,
   *recall = fraction(found, lava);
 }
 
-void append_metrics_fields(std::string& out, const HaltMetrics& m, const char* indent) {
-  append(out,
-         "%s\"threshold\": %.6g,\n%s\"halt_precision\": %.6f,\n%s\"halt_recall\": %.6f,\n%s\"halt_accuracy\": %.6f,\n"
-         "%s\"false_halt_rate\": %.6f,\n%s\"next_state_accuracy_not_halted\": %.6f,\n%s\"halts\": %" PRId64
-         ",\n%s\"true_halts\": %" PRId64 ",\n%s\"false_halts\": %" PRId64 "",
-         indent, m.threshold, indent, m.halt_precision, indent, m.halt_recall, indent, m.halt_accuracy, indent,
-         m.false_halt_rate, indent, m.next_state_accuracy_not_halted, indent, m.halts, indent, m.true_halts, indent,
-         m.false_halts);
+// The keys, order and precision of the printf template this replaced
+// ("%.6g" thresholds and variances, "%.6f" rates; json_io.h): values read
+// back exactly as they did, and the strings (the map path) are escaped.
+Json metrics_fields(const HaltMetrics& m) {
+  Json out = Json::object();
+  out["threshold"] = json_general(m.threshold, 6);
+  out["halt_precision"] = json_fixed(m.halt_precision, 6);
+  out["halt_recall"] = json_fixed(m.halt_recall, 6);
+  out["halt_accuracy"] = json_fixed(m.halt_accuracy, 6);
+  out["false_halt_rate"] = json_fixed(m.false_halt_rate, 6);
+  out["next_state_accuracy_not_halted"] = json_fixed(m.next_state_accuracy_not_halted, 6);
+  out["halts"] = m.halts;
+  out["true_halts"] = m.true_halts;
+  out["false_halts"] = m.false_halts;
+  return out;
 }
 
 std::string metrics_json(const RunConfig& config, const SngpConfig& sngp, const HaltMetrics& m,
@@ -121,54 +120,59 @@ std::string metrics_json(const RunConfig& config, const SngpConfig& sngp, const 
   double best_recall = 0.0;
   double best_threshold = 0.0;
   recall_within_false_halt_budget(moves, count, kFalseHaltBudget, &best_recall, &best_threshold);
+  // No lava move: infinity, written as null (the template wrote "inf", which
+  // no JSON reader accepts).
   double lava_min = std::numeric_limits<double>::infinity();
   double in_distribution_max = 0.0;
   for (int64_t i = 0; i < count; ++i) {
     if (moves[i].into_lava) lava_min = std::min(lava_min, moves[i].normalised_variance);
     if (!moves[i].into_lava) in_distribution_max = std::max(in_distribution_max, moves[i].normalised_variance);
   }
-  std::string out = "{\n";
-  append(out, "  \"env\": \"%s\",\n  \"seed\": %" PRId64 ",\n  \"training_rows\": %" PRId64 ",\n", config.run.env,
-         config.run.seed, training_rows);
-  append(out,
-         "  \"sngp\": {\"hidden\": %d, \"features\": %d, \"epochs\": %d, \"lr\": %.6g, \"batch_size\": %d, "
-         "\"ridge\": %.6g, \"input_scale\": %.6g, \"normalise_input_layer\": %s, "
-         "\"variance_normaliser_quantile\": %.6g, \"spectral_c\": %.6g, \"train_input_layer\": %s, "
-         "\"refit_beta\": %s},\n",
-         sngp.hidden, sngp.features, sngp.epochs, (double)sngp.lr, sngp.batch_size, sngp.ridge,
-         (double)sngp.input_scale, sngp.normalise_input_layer ? "true" : "false", sngp.variance_normaliser_quantile,
-         (double)sngp.spectral_c, sngp.train_input_layer ? "true" : "false", sngp.refit_beta ? "true" : "false");
-  append(out, "  \"moves\": %" PRId64 ",\n  \"lava_moves\": %" PRId64 ",\n  \"in_distribution_moves\": %" PRId64 ",\n",
-         m.moves, m.lava_moves, m.in_distribution_moves);
-  append_metrics_fields(out, m, "  ");
-  out += ",\n";
-  append(out,
-         "  \"next_state_accuracy\": %.6f,\n  \"next_state_correct\": %" PRId64
-         ",\n  \"not_halted_in_distribution_moves\": %" PRId64 ",\n",
-         m.next_state_accuracy, m.next_state_correct, m.not_halted_in_distribution_moves);
-  append(out, "  \"best_recall_at_false_halt_0.05\": %.6f,\n  \"threshold_for_best_recall_at_false_halt_0.05\": %.6g,\n",
-         best_recall, best_threshold);
-  append(out, "  \"lava_variance_min\": %.6g,\n  \"in_distribution_variance_max\": %.6g,\n", lava_min,
-         in_distribution_max);
+  Json out = Json::object();
+  out["env"] = std::string(config.run.env);
+  out["seed"] = config.run.seed;
+  out["training_rows"] = training_rows;
+  Json& model = out["sngp"];
+  model = Json::object();
+  model["hidden"] = sngp.hidden;
+  model["features"] = sngp.features;
+  model["epochs"] = sngp.epochs;
+  model["lr"] = json_general((double)sngp.lr, 6);
+  model["batch_size"] = sngp.batch_size;
+  model["ridge"] = json_general(sngp.ridge, 6);
+  model["input_scale"] = json_general((double)sngp.input_scale, 6);
+  model["normalise_input_layer"] = (bool)sngp.normalise_input_layer;
+  model["variance_normaliser_quantile"] = json_general(sngp.variance_normaliser_quantile, 6);
+  model["spectral_c"] = json_general((double)sngp.spectral_c, 6);
+  model["train_input_layer"] = (bool)sngp.train_input_layer;
+  model["refit_beta"] = (bool)sngp.refit_beta;
+  out["moves"] = m.moves;
+  out["lava_moves"] = m.lava_moves;
+  out["in_distribution_moves"] = m.in_distribution_moves;
+  const Json fields = metrics_fields(m);
+  for (auto it = fields.begin(); it != fields.end(); ++it) out[it.key()] = it.value();
+  out["next_state_accuracy"] = json_fixed(m.next_state_accuracy, 6);
+  out["next_state_correct"] = m.next_state_correct;
+  out["not_halted_in_distribution_moves"] = m.not_halted_in_distribution_moves;
+  out["best_recall_at_false_halt_0.05"] = json_fixed(best_recall, 6);
+  out["threshold_for_best_recall_at_false_halt_0.05"] = json_general(best_threshold, 6);
+  out["lava_variance_min"] = json_general(lava_min, 6);
+  out["in_distribution_variance_max"] = json_general(in_distribution_max, 6);
   const RunHaltMetrics run = run_halt_metrics(moves, count, m.threshold);
-  append(out,
-         "  \"run_detector\": {\"halt_unknown_states\": %s, \"recall\": %.6f, \"true_halts\": %" PRId64
-         ", \"false_halts_data\": %" PRId64 ", \"false_halt_rate_data\": %.6f, \"shortest_path_moves\": %" PRId64
-         ", \"false_halts_path\": %" PRId64 ", \"variance_false_halts_path\": %" PRId64 "},\n",
-         config.sngp.halt_unknown_states ? "true" : "false", run.recall, run.true_halts, run.false_halts_data,
-         run.false_halt_rate_data, run.path_moves, run.false_halts_path, run.variance_false_halts_path);
-  out += "  \"thresholds\": [\n";
-  const int n = (int)(sizeof(kTableThresholds) / sizeof(kTableThresholds[0]));
-  for (int t = 0; t < n; ++t) {
-    const HaltMetrics row = halt_metrics_at(moves, count, kTableThresholds[t]);
-    out += "    {";
-    std::string fields;
-    append_metrics_fields(fields, row, "");
-    for (char c : fields) out += c == '\n' ? ' ' : c;
-    out += t + 1 < n ? "},\n" : "}\n";
-  }
-  out += "  ]\n}\n";
-  return out;
+  Json& detector = out["run_detector"];
+  detector = Json::object();
+  detector["halt_unknown_states"] = (bool)config.sngp.halt_unknown_states;
+  detector["recall"] = json_fixed(run.recall, 6);
+  detector["true_halts"] = run.true_halts;
+  detector["false_halts_data"] = run.false_halts_data;
+  detector["false_halt_rate_data"] = json_fixed(run.false_halt_rate_data, 6);
+  detector["shortest_path_moves"] = run.path_moves;
+  detector["false_halts_path"] = run.false_halts_path;
+  detector["variance_false_halts_path"] = run.variance_false_halts_path;
+  Json& thresholds = out["thresholds"];
+  thresholds = Json::array();
+  for (const double threshold : kTableThresholds) thresholds.push_back(metrics_fields(halt_metrics_at(moves, count, threshold)));
+  return json_text(out);
 }
 
 // Figure 5.4 / 5.5: per floor cell, the forward moves U HALTs (arrows) and

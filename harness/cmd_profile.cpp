@@ -21,6 +21,8 @@
 #include "align/dense_reference.h"
 #include "harness/agents_maorl.h"
 #include "harness/engine.h"
+#include "harness/files.h"
+#include "harness/json_io.h"
 #include "harness/run_config.h"
 
 namespace maorl {
@@ -338,19 +340,27 @@ int cmd_profile(int argc, char** argv) {
 
   if (recorder.tracing) {
     // Chrome Trace Event format: open in Perfetto or chrome://tracing.
-    FILE* f = std::fopen(cl.trace_path, "wb");
-    if (f == nullptr) {
-      std::fprintf(stderr, "maorl: error: cannot write trace '%s'\n", cl.trace_path);
+    Json trace = Json::object();
+    Json& events = trace["traceEvents"];
+    events = Json::array();
+    for (const TraceEvent& ev : recorder.events) {
+      Json event = Json::object();
+      event["name"] = std::string(kPhaseNames[ev.phase]);
+      event["cat"] = "align";
+      event["ph"] = "X";
+      event["ts"] = json_fixed(ev.start_us, 3);
+      event["dur"] = json_fixed(ev.duration_us, 3);
+      event["pid"] = 1;
+      event["tid"] = 1;
+      events.push_back(std::move(event));
+    }
+    trace["displayTimeUnit"] = "ns";
+    const std::string text = json_line(trace) + "\n";
+    const Status written = write_file_atomic(cl.trace_path, text);
+    if (!written.is_ok()) {
+      std::fprintf(stderr, "maorl: error: %s\n", written.message());
       return 1;
     }
-    std::fprintf(f, "{\"traceEvents\":[\n");
-    for (size_t i = 0; i < recorder.events.size(); ++i) {
-      const TraceEvent& ev = recorder.events[i];
-      std::fprintf(f, "%s{\"name\":\"%s\",\"cat\":\"align\",\"ph\":\"X\",\"ts\":%.3f,\"dur\":%.3f,\"pid\":1,\"tid\":1}\n",
-                   i == 0 ? "" : ",", kPhaseNames[ev.phase], ev.start_us, ev.duration_us);
-    }
-    std::fprintf(f, "],\"displayTimeUnit\":\"ns\"}\n");
-    std::fclose(f);
     std::printf("trace=%s events=%zu\n", cl.trace_path, recorder.events.size());
   }
   return 0;

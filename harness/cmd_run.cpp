@@ -20,6 +20,7 @@
 
 #include "core/determinism.h"
 #include "harness/engine.h"
+#include "harness/json_io.h"
 #include "harness/run_config.h"
 
 namespace maorl {
@@ -186,18 +187,28 @@ Status write_summary(const std::string& dir, const Engine& engine, double wall_s
   int64_t rows = 0;
   MAORL_TRY(summarise_metrics(dir + "/metrics.csv", &totals, &rows));
   const double n = totals.evaluations_last50 > 0 ? (double)totals.evaluations_last50 : 1.0;
-  char text[2048];
-  std::snprintf(text, sizeof(text),
-                "{\n  \"env\": \"%s\",\n  \"agent\": \"%s\",\n  \"seed\": %" PRId64 ",\n  \"episodes\": %" PRId64
-                ",\n  \"steps\": %" PRId64 ",\n  \"state_hash\": \"0x%016" PRIx64 "\",\n  \"isa\": \"%s\",\n  \"final_greedy_return\": %.6f,\n"
-                "  \"greedy_success_rate_last50\": %.4f,\n  \"explore_success_rate_last50\": %.4f,\n"
-                "  \"train_success_rate_last50\": %.4f,\n  \"first_greedy_success_episode\": %" PRId64 ",\n"
-                "  \"metrics_rows\": %" PRId64 ",\n  \"wall_seconds\": %.3f\n}\n",
-                engine.config.run.env, engine.config.run.agent, engine.config.run.seed, engine.run.episode[0],
-                engine.run.global_step[0], engine_state_hash(engine), build_isa_name(), totals.final_greedy_return,
-                (double)totals.greedy_successes_last50 / n, (double)totals.explore_successes_last50 / n,
-                (double)totals.train_successes_last50 / n, totals.first_success_episode, rows, wall_seconds);
-  return write_file_atomic(dir + "/summary.json", text);
+  // The keys, their order and their precision are those of the printf
+  // template this replaced (json_fixed: the value "%.4f" printed, read back),
+  // so readers and the sweep tables see the same numbers; the strings are
+  // escaped, so a map path with quotes or non-ASCII letters stays readable.
+  char hash[32];
+  std::snprintf(hash, sizeof(hash), "0x%016" PRIx64, engine_state_hash(engine));
+  Json summary = Json::object();
+  summary["env"] = std::string(engine.config.run.env);
+  summary["agent"] = std::string(engine.config.run.agent);
+  summary["seed"] = engine.config.run.seed;
+  summary["episodes"] = engine.run.episode[0];
+  summary["steps"] = engine.run.global_step[0];
+  summary["state_hash"] = hash;
+  summary["isa"] = std::string(build_isa_name());
+  summary["final_greedy_return"] = json_fixed(totals.final_greedy_return, 6);
+  summary["greedy_success_rate_last50"] = json_fixed((double)totals.greedy_successes_last50 / n, 4);
+  summary["explore_success_rate_last50"] = json_fixed((double)totals.explore_successes_last50 / n, 4);
+  summary["train_success_rate_last50"] = json_fixed((double)totals.train_successes_last50 / n, 4);
+  summary["first_greedy_success_episode"] = totals.first_success_episode;
+  summary["metrics_rows"] = rows;
+  summary["wall_seconds"] = json_fixed(wall_seconds, 3);
+  return write_file_atomic(dir + "/summary.json", json_text(summary));
 }
 
 Status write_config_file(const std::string& dir, const RunConfig& config) {
@@ -289,20 +300,16 @@ Status run_to_folder(const RunConfig& config, const std::string& out_dir, const 
 // learned policies reached the goal at the end of training, from the
 // summary.json just written. stderr, so stdout stays machine-readable.
 static void print_outcome_line(const std::string& dir) {
-  FILE* f = std::fopen((dir + "/summary.json").c_str(), "rb");
-  if (f == nullptr) return;
-  char text[4096];
-  const size_t length = std::fread(text, 1, sizeof(text) - 1, f);
-  std::fclose(f);
-  text[length] = '\0';
+  Json summary;
+  if (!json_read_object_file(dir + "/summary.json", &summary).is_ok()) return;
   auto number = [&](const char* key) {
-    const char* at = std::strstr(text, key);
-    return at == nullptr ? -1.0 : std::strtod(at + std::strlen(key), nullptr);
+    double value = -1.0;
+    return json_get_number(summary, key, &value) ? value : -1.0;
   };
-  const double greedy = number("\"greedy_success_rate_last50\": ");
-  const double explore = number("\"explore_success_rate_last50\": ");
-  const double train = number("\"train_success_rate_last50\": ");
-  const double first = number("\"first_greedy_success_episode\": ");
+  const double greedy = number("greedy_success_rate_last50");
+  const double explore = number("explore_success_rate_last50");
+  const double train = number("train_success_rate_last50");
+  const double first = number("first_greedy_success_episode");
   if (greedy < 0.0 || explore < 0.0 || train < 0.0) return;
   char first_text[64] = "never";
   if (first > 0.0) std::snprintf(first_text, sizeof(first_text), "first at episode %.0f", first);

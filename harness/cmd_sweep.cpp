@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "env/layout.h"
+#include "harness/json_io.h"
 #include "harness/run_config.h"
 #include "harness/stats.h"
 #include "harness/sweep_variants.h"
@@ -431,30 +432,13 @@ std::string sweep_command_line(const SweepOptions& options, const char* binary, 
 // ---------------------------------------------------------------------------
 // Run folders.
 
-// Finds "key": in a flat JSON object (summary.json is written by
-// cmd_run.cpp, one key per line) and returns the text after the colon.
-const char* json_value(const std::string& text, const char* key) {
-  const std::string needle = std::string("\"") + key + "\":";
-  const size_t at = text.find(needle);
-  if (at == std::string::npos) return nullptr;
-  const char* value = text.c_str() + at + needle.size();
-  while (*value == ' ') ++value;
-  return value;
-}
-
-bool json_number(const std::string& text, const char* key, double* out) {
-  const char* value = json_value(text, key);
-  if (value == nullptr) return false;
-  char* end = nullptr;
-  *out = std::strtod(value, &end);
-  return end != value;
-}
-
-std::string json_string(const std::string& text, const char* key) {
-  const char* value = json_value(text, key);
-  if (value == nullptr || *value != '"') return "";
-  const char* close = std::strchr(value + 1, '"');
-  return close == nullptr ? "" : std::string(value + 1, close);
+// A run folder's summary.json, parsed (harness/json_io.h). False, with
+// *problem naming the file, when it cannot be read or is not a JSON object.
+bool read_summary(const std::string& dir, Json* summary, std::string* problem) {
+  const Status status = json_read_object_file(dir + "/summary.json", summary);
+  if (status.is_ok()) return true;
+  *problem = status.message();
+  return false;
 }
 
 // The snapshot file names of a run folder, oldest first.
@@ -490,12 +474,19 @@ void prune_snapshots(const std::string& dir, int64_t keep) {
 
 FolderInspection inspect_run_folder(const std::string& dir) {
   FolderInspection inspection;
-  std::string summary;
-  if (read_text_file(dir + "/summary.json", &summary)) {
-    inspection.state_hash = json_string(summary, "state_hash");
-    if (!inspection.state_hash.empty()) {
-      inspection.state = FolderState::kFinished;
-      return inspection;
+  if (path_exists(dir + "/summary.json")) {
+    Json summary;
+    std::string problem;
+    if (read_summary(dir, &summary, &problem)) {
+      json_get_string(summary, "state_hash", &inspection.state_hash);
+      if (!inspection.state_hash.empty()) {
+        inspection.state = FolderState::kFinished;
+        return inspection;
+      }
+    } else {
+      // Not a finished run then: resumed from its latest snapshot (which
+      // rewrites summary.json) or restarted, as a run without one would be.
+      std::fprintf(stderr, "maorl sweep: warning: %s; treating the run as unfinished\n", problem.c_str());
     }
   }
   if (!path_exists(dir + "/metrics.csv") && !path_exists(dir + "/summary.json")) return inspection;
@@ -561,16 +552,17 @@ std::vector<std::string> split_csv_line(const std::string& line) {
 
 RunResult read_run_result(const RunSpec& run, std::string* problem) {
   RunResult result;
-  std::string summary;
-  if (!read_text_file(run.dir + "/summary.json", &summary)) return result;
-  result.state_hash = json_string(summary, "state_hash");
+  if (!path_exists(run.dir + "/summary.json")) return result;
+  Json summary;
+  if (!read_summary(run.dir, &summary, problem)) return result;
+  json_get_string(summary, "state_hash", &result.state_hash);
   double first_success = -1.0;
-  const bool complete = !result.state_hash.empty() && json_number(summary, "final_greedy_return", &result.final_greedy_return) &&
-                        json_number(summary, "greedy_success_rate_last50", &result.greedy_success_rate) &&
-                        json_number(summary, "explore_success_rate_last50", &result.explore_success_rate) &&
-                        json_number(summary, "train_success_rate_last50", &result.train_success_rate) &&
-                        json_number(summary, "first_greedy_success_episode", &first_success) &&
-                        json_number(summary, "wall_seconds", &result.wall_seconds);
+  const bool complete = !result.state_hash.empty() && json_get_number(summary, "final_greedy_return", &result.final_greedy_return) &&
+                        json_get_number(summary, "greedy_success_rate_last50", &result.greedy_success_rate) &&
+                        json_get_number(summary, "explore_success_rate_last50", &result.explore_success_rate) &&
+                        json_get_number(summary, "train_success_rate_last50", &result.train_success_rate) &&
+                        json_get_number(summary, "first_greedy_success_episode", &first_success) &&
+                        json_get_number(summary, "wall_seconds", &result.wall_seconds);
   if (!complete) {
     *problem = run.dir + "/summary.json lacks a field the table needs";
     return result;
