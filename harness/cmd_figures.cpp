@@ -8,6 +8,7 @@
 //   heatmap_<env>_<agent>_seed<S>_<episode>_{mass,visits}.svg
 //                               Figures 3.4, 3.5, 4.3, 6.9
 //   align_time_warm_start.svg   Figure 6.8 (from `maorl profile`'s warm_start.csv)
+// and a PNG beside each SVG (--format svg,png, the default; harness/png.h).
 #include "harness/cmd_figures.h"
 
 #include <algorithm>
@@ -18,8 +19,10 @@
 #include <map>
 #include <string>
 #include <sys/stat.h>
+#include <unistd.h>
 #include <vector>
 
+#include "harness/png.h"
 #include "harness/run_config.h"
 #include "harness/svg.h"
 #include "harness/svg_chart.h"
@@ -133,7 +136,7 @@ ChartSeries aggregate(const std::string& name, const std::vector<const RunData*>
   return s;
 }
 
-Status heatmaps_for(const RunData& run, const std::string& figures, int* written) {
+Status heatmaps_for(const RunData& run, const std::string& figures, std::vector<std::string>* written) {
   const std::string dir = run.dir + "/heatmaps";
   for (const std::string& name : list_dir(dir)) {
     if (name.rfind("episode_", 0) != 0) continue;
@@ -155,21 +158,78 @@ Status heatmaps_for(const RunData& run, const std::string& figures, int* written
     const std::string title_visits = run.env + " " + run.agent + ": rollout visits per cell since the previous map, episode " + std::to_string(std::atoi(episode.c_str()));
     MAORL_TRY(write_grid_heatmap_svg((stem + "_mass.svg").c_str(), title_mass.c_str(), mass.data(), 21, 21, 0.0,
                                      mass_max > 0 ? mass_max : 1.0, nullptr));
+    written->push_back(stem + "_mass.svg");
     MAORL_TRY(write_grid_heatmap_svg((stem + "_visits.svg").c_str(), title_visits.c_str(), visits.data(), 21, 21, 0.0,
                                      visits_max > 0 ? visits_max : 1.0, nullptr));
-    *written += 2;
+    written->push_back(stem + "_visits.svg");
   }
   return Status::ok();
+}
+
+const char* kFiguresUsage = "usage: maorl figures DIR [--format svg,png|svg|png] (DIR: a sweep folder or a run folder)";
+
+// --format: which files to keep. PNGs are rendered from the SVGs, so with
+// `png` alone the SVGs are written, converted and removed.
+struct FigureFormats {
+  bool svg = true;
+  bool png = true;
+  bool explicit_png = false;  // asked for on the command line: a missing converter is an error
+};
+
+bool parse_formats(const char* text, FigureFormats* out) {
+  *out = FigureFormats();
+  out->svg = out->png = false;
+  std::string item;
+  const std::string list = std::string(text) + ",";
+  for (char c : list) {
+    if (c != ',') {
+      item.push_back(c);
+      continue;
+    }
+    if (item == "svg") {
+      out->svg = true;
+    } else if (item == "png") {
+      out->png = true;
+    } else {
+      return false;
+    }
+    item.clear();
+  }
+  out->explicit_png = out->png;
+  return out->svg || out->png;
 }
 
 }  // namespace
 
 int cmd_figures(int argc, char** argv) {
-  if (argc != 2 || argv[1][0] == '-') {
-    std::fprintf(stderr, "maorl: error: usage: maorl figures DIR (a sweep folder or a run folder)\n");
+  std::string root;
+  FigureFormats formats;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    const char* value = nullptr;
+    if (arg == "--format" && i + 1 < argc) {
+      value = argv[++i];
+    } else if (arg.rfind("--format=", 0) == 0) {
+      value = argv[i] + 9;
+    } else if (arg == "--help" || arg == "-h") {
+      std::puts(kFiguresUsage);
+      return 0;
+    } else if (!arg.empty() && arg[0] != '-' && root.empty()) {
+      root = arg;
+      continue;
+    } else {
+      std::fprintf(stderr, "maorl: error: unexpected argument '%s'; %s\n", arg.c_str(), kFiguresUsage);
+      return 2;
+    }
+    if (!parse_formats(value, &formats)) {
+      std::fprintf(stderr, "maorl: error: --format takes svg, png or svg,png (got '%s')\n", value);
+      return 2;
+    }
+  }
+  if (root.empty()) {
+    std::fprintf(stderr, "maorl: error: %s\n", kFiguresUsage);
     return 2;
   }
-  const std::string root = argv[1];
   std::vector<std::string> run_dirs;
   if (is_dir(root + "/runs")) {
     for (const std::string& name : list_dir(root + "/runs")) {
@@ -203,7 +263,7 @@ int cmd_figures(int argc, char** argv) {
   // env -> agent -> runs
   std::map<std::string, std::map<std::string, std::vector<const RunData*>>> groups;
   for (const RunData& r : runs) groups[r.env][r.agent].push_back(&r);
-  int written = 0;
+  std::vector<std::string> written;  // the SVG files, in the order written
   struct Figure {
     const char* stem;
     const char* column;
@@ -238,7 +298,7 @@ int cmd_figures(int argc, char** argv) {
         std::fprintf(stderr, "maorl: error: %s\n", status.message());
         return 1;
       }
-      ++written;
+      written.push_back(path);
     }
     for (const auto& [agent, agent_runs] : agents) {
       // Heatmaps of the lowest seed only: one run's distribution is the figure.
@@ -268,10 +328,33 @@ int cmd_figures(int argc, char** argv) {
       cold_series.y.push_back(std::atof(warm[r][2].c_str()));
     }
     chart.series = {warm_series, cold_series};
-    if (write_line_chart_svg((figures + "/align_time_warm_start.svg").c_str(), chart).is_ok()) ++written;
+    if (write_line_chart_svg((figures + "/align_time_warm_start.svg").c_str(), chart).is_ok()) {
+      written.push_back(figures + "/align_time_warm_start.svg");
+    }
   }
-  std::printf("figures=%d\nfigures_dir=%s\n", written, figures.c_str());
-  return 0;
+  int pngs = 0;
+  int exit_code = 0;
+  if (formats.png) {
+    const std::string converter = png_converter();
+    if (converter.empty()) {
+      std::fprintf(stderr, "maorl figures: %s: rsvg-convert not found on PATH (apt-get install librsvg2-bin); wrote the SVGs only\n",
+                   formats.explicit_png ? "error" : "note");
+      if (formats.explicit_png) exit_code = 1;
+    } else {
+      for (const std::string& svg : written) {
+        std::string png;
+        const Status status = svg_to_png(converter, svg, &png);
+        if (!status.is_ok()) {
+          std::fprintf(stderr, "maorl: error: %s\n", status.message());
+          return 1;
+        }
+        ++pngs;
+        if (!formats.svg) ::unlink(svg.c_str());
+      }
+    }
+  }
+  std::printf("figures=%zu\npng=%d\nfigures_dir=%s\n", written.size(), pngs, figures.c_str());
+  return exit_code;
 }
 
 }  // namespace maorl

@@ -19,6 +19,7 @@
 
 #include "core/determinism.h"
 #include "harness/json_io.h"
+#include "harness/png.h"
 #include "harness/run_config.h"
 #include "harness/svg.h"
 
@@ -305,11 +306,25 @@ int model_train(int argc, char** argv) {
   if (!status.is_ok()) return fail(kExitRuntime, status);
   status = write_maps(dir, env, moves.data(), count, m);
   if (!status.is_ok()) return fail(kExitRuntime, status);
+  // PNG copies of the two maps (harness/png.h); without the converter, the
+  // SVGs alone and a note.
+  const std::string converter = png_converter();
+  const char* png_note = ", halt_map.png, variance_map.png";
+  if (converter.empty()) {
+    std::fprintf(stderr, "maorl model train: note: rsvg-convert not found on PATH (apt-get install librsvg2-bin); wrote the SVG maps only\n");
+    png_note = "";
+  } else {
+    for (const char* map : {"/halt_map.svg", "/variance_map.svg"}) {
+      std::string png;
+      status = svg_to_png(converter, dir + map, &png);
+      if (!status.is_ok()) return fail(kExitRuntime, status);
+    }
+  }
 
   std::printf("model train: env %s, seed %" PRId64 ", %" PRId64 " training rows%s, %d epochs, fit %.1f s\n",
               config.run.env, config.run.seed, model.one_step.count, with_reward_model ? " (with reward model)" : "",
               model.dynamics_cfg.epochs, fit_seconds);
-  std::printf("wrote %s, halt_metrics.json, halt_map.svg, variance_map.svg\n", model_path.c_str());
+  std::printf("wrote %s, halt_metrics.json, halt_map.svg, variance_map.svg%s\n", model_path.c_str(), png_note);
   std::printf("HALT at threshold %.3g: %" PRId64 "/%" PRId64 " lava moves (recall %.4f), %" PRId64 "/%" PRId64
               " in-distribution moves (false-HALT %.4f), precision %.4f, accuracy %.4f\n",
               m.threshold, m.true_halts, m.lava_moves, m.halt_recall, m.false_halts, m.in_distribution_moves,

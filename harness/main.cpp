@@ -25,7 +25,7 @@ void print_help() {
       "  dataset  export|info ...                 write or inspect the offline dataset\n"
       "  model    train --env ... --out DIR       train the SNGP dynamics model and report HALT quality\n"
       "  align    --dataset F --rollout F ...     run PGD alignment on files and print the MMD\n"
-      "  figures  DIR                             SVG figures from a sweep or run folder (DIR/figures)\n"
+      "  figures  DIR [--format svg,png|svg|png]  SVG figures and a PNG beside each (DIR/figures)\n"
       "  profile  [run options] [--steps N]       per-phase cost of the alignment step\n"
       "  sweep    --envs v0,v1 --agents A,B --seeds 0-6 [--episodes N] [--jobs J] [--set ...] [--config F] --out DIR\n"
       "           [--variants FILE.toml] [--aggregate-only | --emit slurm]  every (env, agent, seed) as a resumable run;\n"

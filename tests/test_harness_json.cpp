@@ -215,6 +215,13 @@ TEST(HarnessJson, HaltMetricsOfAShortFitParses) {
     write_text(root + "/expected_env", map);
     EXPECT_EQ(python_check(dir + "/halt_metrics.json", "env", root + "/expected_env"), 0);
   }
+  // The maps as PNG beside their SVGs, when the converter is installed.
+  if (std::system("command -v rsvg-convert >/dev/null 2>&1") == 0) {
+    for (const char* png : {"/halt_map.png", "/variance_map.png"}) {
+      EXPECT_EQ(read_text(dir + png).substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8)) << png;
+    }
+    EXPECT_NE(result.output.find("halt_map.png, variance_map.png"), std::string::npos) << result.output;
+  }
 }
 
 TEST(HarnessJson, NumbersKeepTheirPrintfPrecision) {
