@@ -432,7 +432,7 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   RolloutStep step = agent_rollout_step(e, r.obs, action);
   if (hook != nullptr) hook->mark(hook->context, RunPhase::kRolloutStep, false);
   // Algorithm 2 lines 7-11 read literally: the OOD action is not executed
-  // and the episode goes on from s_cur (docs/decisions.md).
+  // and the episode goes on from s_cur (docs/decisions.md D43).
   const bool halt_in_place = step.halt && !e.config.sngp.halt_ends_episode;
   float halt_next_state[3];
   std::memcpy(halt_next_state, step.next_state, sizeof(halt_next_state));

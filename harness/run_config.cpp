@@ -109,7 +109,7 @@ void apply_layout_defaults(RunConfig* config) {
   config->nsa.queue_capacity = config->dqn.replay_capacity;
   config->align.ring_capacity = config->dqn.replay_capacity;
   // The report's thresholds are 0.5 (v0) and 0.4 (v1) for its model. The
-  // detector is judged by what the agent needs (docs/decisions.md): a false
+  // detector is judged by what the agent needs (docs/decisions.md D32): a false
   // HALT on a move of the data can close the only route, so the default is
   // 1.0 against the largest training variance (variance_quantile = 1), which
   // HALTs no training input by construction; lava recall at 1.0 is in

@@ -36,7 +36,7 @@ struct DatasetSettings {
   int32_t n_step = 2;
   bool deduplicate = true;
   bool exclude_lava_neighbours = false;
-  // The two quirks of the report author's dataset (docs/decisions.md, issue 11),
+  // The two quirks of the report author's dataset (docs/decisions.md D47),
   // for the naive offline baseline: rows that start on the goal cell, and
   // n-step rows whose last action terminates keep done = 0 (they bootstrap).
   bool goal_start_rows = false;
