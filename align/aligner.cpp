@@ -906,36 +906,45 @@ void aligner_build_sampling_table(Aligner& a) {
   }
 }
 
-AlignStepStats aligner_step(Aligner& a) {
-  AlignStepStats stats;
+namespace {
+
+// Adam or the fixed step (Eq. 4.3, then Eq. 4.4), `iterations` times or
+// until the relative change of p is below the tolerance.
+void iterate_fixed_count(Aligner& a, double learning_rate, double scale, AlignStepStats* stats) {
   AlignState& s = a.state;
   const int64_t active = aligner_active_rows(a);
-  const double scale = aligner_rollout_mass_scale(a);
-  const AlignOptimizer optimizer = a.config.optimizer;
-  const double learning_rate = optimizer == AlignOptimizer::kAdam ? aligner_learning_rate(a) : aligner_fixed_step(a);
-  stats.learning_rate = learning_rate;
-  if (optimizer == AlignOptimizer::kSolve) {
-    stats.iterations_run = solve_to_tolerance(a, scale, &stats);
-  }
-  for (int32_t it = 0; optimizer != AlignOptimizer::kSolve && it < a.config.iterations; ++it) {
+  for (int32_t it = 0; it < a.config.iterations; ++it) {
     if (a.config.tolerance > 0.0) std::memcpy(a.previous, s.priorities, sizeof(double) * (size_t)active);
-    // Eq. 4.3, then Eq. 4.4's first line (with Adam in place of plain GD
-    // unless the optimiser is pgd).
     MAORL_ALIGN_PHASE(a, kGradientAdam, true);
-    if (optimizer == AlignOptimizer::kAdam) {
+    if (a.config.optimizer == AlignOptimizer::kAdam) {
       gradient_and_adam_update(a, learning_rate, scale);
     } else {
       fixed_step_update(a, learning_rate, scale);
     }
     MAORL_ALIGN_PHASE(a, kGradientAdam, false);
     MAORL_ALIGN_PHASE(a, kProjection, true);
-    aligner_project(a);                     // Eq. 4.4, second line
+    aligner_project(a);  // Eq. 4.4, second line
     MAORL_ALIGN_PHASE(a, kProjection, false);
-    ++stats.iterations_run;
+    ++stats->iterations_run;
     if (a.config.tolerance > 0.0) {
-      stats.relative_change = relative_change(s.priorities, a.previous, active);
-      if (stats.relative_change < a.config.tolerance) break;
+      stats->relative_change = relative_change(s.priorities, a.previous, active);
+      if (stats->relative_change < a.config.tolerance) break;
     }
+  }
+}
+
+}  // namespace
+
+AlignStepStats aligner_step(Aligner& a) {
+  AlignStepStats stats;
+  AlignState& s = a.state;
+  const double scale = aligner_rollout_mass_scale(a);
+  if (a.config.optimizer == AlignOptimizer::kSolve) {
+    stats.learning_rate = aligner_fixed_step(a);
+    stats.iterations_run = solve_to_tolerance(a, scale, &stats);
+  } else {
+    stats.learning_rate = a.config.optimizer == AlignOptimizer::kAdam ? aligner_learning_rate(a) : aligner_fixed_step(a);
+    iterate_fixed_count(a, stats.learning_rate, scale, &stats);
   }
   MAORL_ALIGN_PHASE(a, kSamplingTable, true);
   aligner_build_sampling_table(a);

@@ -14,31 +14,13 @@
 #include "alloc/heap_counter/heap_counter.h"
 #include "core/rng.h"
 #include "test_align_data.h"
+#include "test_align_fixture.h"
 
 namespace maorl {
 namespace {
 
-struct Fixture {
-  AlignConfig config;
-  AlignPlan plan;
-  std::unique_ptr<Arena> arena = std::make_unique<Arena>();
-  Aligner aligner;
-  std::vector<float> rows;
-};
-
-std::unique_ptr<Fixture> make(const AlignConfig& config, std::vector<float> rows) {
-  auto f = std::make_unique<Fixture>();
-  f->config = config;
-  f->config.dataset_rows = (int64_t)rows.size() / kTransitionWidth;
-  f->rows = std::move(rows);
-  Status status = aligner_plan(f->config, f->rows.data(), &f->plan);
-  EXPECT_TRUE(status.is_ok()) << status.message();
-  status = f->arena->init("align-test", f->plan.total_bytes + 4096);
-  EXPECT_TRUE(status.is_ok()) << status.message();
-  status = aligner_init(f->config, f->plan, f->rows.data(), *f->arena, &f->aligner);
-  EXPECT_TRUE(status.is_ok()) << status.message();
-  return f;
-}
+using align_test::Fixture;
+using align_test::make;
 
 // A rollout row: a dataset row, sometimes perturbed off the lattice (as a
 // learned model's prediction would be).

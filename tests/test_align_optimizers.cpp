@@ -12,31 +12,13 @@
 #include "align/aligner.h"
 #include "core/rng.h"
 #include "test_align_data.h"
+#include "test_align_fixture.h"
 
 namespace maorl {
 namespace {
 
-struct Fixture {
-  AlignConfig config;
-  AlignPlan plan;
-  std::unique_ptr<Arena> arena = std::make_unique<Arena>();
-  Aligner aligner;
-  std::vector<float> rows;
-};
-
-std::unique_ptr<Fixture> make(const AlignConfig& config, std::vector<float> rows) {
-  auto f = std::make_unique<Fixture>();
-  f->config = config;
-  f->config.dataset_rows = (int64_t)rows.size() / kTransitionWidth;
-  f->rows = std::move(rows);
-  Status status = aligner_plan(f->config, f->rows.data(), &f->plan);
-  EXPECT_TRUE(status.is_ok()) << status.message();
-  status = f->arena->init("align-test", f->plan.total_bytes + 4096);
-  EXPECT_TRUE(status.is_ok()) << status.message();
-  status = aligner_init(f->config, f->plan, f->rows.data(), *f->arena, &f->aligner);
-  EXPECT_TRUE(status.is_ok()) << status.message();
-  return f;
-}
+using align_test::Fixture;
+using align_test::make;
 
 // The 300-row lattice x, y in [-2, 2] with one-step rows, and a rollout that
 // lives in one corner, so the optimum is far from the uniform start.
@@ -92,6 +74,26 @@ double dense_objective(const std::vector<double>& k, const std::vector<double>& 
   return value;
 }
 
+// (K v)_i for the dense row-major K.
+std::vector<double> dense_times(const std::vector<double>& k, const std::vector<double>& v) {
+  const size_t m = v.size();
+  std::vector<double> out(m);
+  for (size_t i = 0; i < m; ++i) out[i] = std::inner_product(k.begin() + (long)(i * m), k.begin() + (long)((i + 1) * m), v.begin(), 0.0);
+  return out;
+}
+
+// lambda_max of the dense symmetric K by power iteration.
+double largest_eigenvalue(const std::vector<double>& k, size_t m, int iterations) {
+  std::vector<double> v(m, 1.0);
+  double lambda = 0.0;
+  for (int it = 0; it < iterations; ++it) {
+    const std::vector<double> w = dense_times(k, v);
+    lambda = std::sqrt(std::inner_product(w.begin(), w.end(), w.begin(), 0.0));
+    for (size_t i = 0; i < m; ++i) v[i] = w[i] / lambda;
+  }
+  return lambda;
+}
+
 // Sort-based Euclidean projection onto {p >= 0, sum p = total}, written here
 // again so the reference shares no code with the engine.
 std::vector<double> project(std::vector<double> v, double total) {
@@ -114,20 +116,11 @@ std::vector<double> project(std::vector<double> v, double total) {
 // step 1 / (2 lambda_max), lambda_max by power iteration on the dense K.
 std::vector<double> reference_optimum(const std::vector<double>& k, const std::vector<double>& b, double total) {
   const size_t m = b.size();
-  std::vector<double> v(m, 1.0), w(m);
-  double lambda = 0.0;
-  for (int it = 0; it < 500; ++it) {
-    for (size_t i = 0; i < m; ++i) w[i] = std::inner_product(k.begin() + (long)(i * m), k.begin() + (long)((i + 1) * m), v.begin(), 0.0);
-    lambda = std::sqrt(std::inner_product(w.begin(), w.end(), w.begin(), 0.0));
-    for (size_t i = 0; i < m; ++i) v[i] = w[i] / lambda;
-  }
+  const double step = 1.0 / (2.0 * largest_eigenvalue(k, m, 500));
   std::vector<double> p(m, total / (double)m), g(m);
-  const double step = 1.0 / (2.0 * lambda);
   for (int it = 0; it < 40000; ++it) {
-    for (size_t i = 0; i < m; ++i) {
-      const double kp = std::inner_product(k.begin() + (long)(i * m), k.begin() + (long)((i + 1) * m), p.begin(), 0.0);
-      g[i] = p[i] - step * 2.0 * (kp - b[i]);
-    }
+    const std::vector<double> kp = dense_times(k, p);
+    for (size_t i = 0; i < m; ++i) g[i] = p[i] - step * 2.0 * (kp[i] - b[i]);
     p = project(g, total);
   }
   return p;
@@ -186,13 +179,7 @@ TEST(AlignOptimizers, FixedStepIsSafeAndDescends) {
   dense_problem(*f, &k, &b);
   // G bounds lambda_max(K): the step 1 / (2 G) is at most 1 / L.
   const size_t m = b.size();
-  std::vector<double> v(m, 1.0), w(m);
-  double lambda = 0.0;
-  for (int it = 0; it < 300; ++it) {
-    for (size_t i = 0; i < m; ++i) w[i] = std::inner_product(k.begin() + (long)(i * m), k.begin() + (long)((i + 1) * m), v.begin(), 0.0);
-    lambda = std::sqrt(std::inner_product(w.begin(), w.end(), w.begin(), 0.0));
-    for (size_t i = 0; i < m; ++i) v[i] = w[i] / lambda;
-  }
+  const double lambda = largest_eigenvalue(k, m, 300);
   EXPECT_LE(aligner_fixed_step(f->aligner), 1.0 / (2.0 * lambda) * (1.0 + 1e-9));
   // With a step at most 1 / L projected gradient never increases L(p).
   double previous = dense_objective(k, b, priorities(f->aligner));
@@ -201,12 +188,9 @@ TEST(AlignOptimizers, FixedStepIsSafeAndDescends) {
     aligner_step(f->aligner);
     const std::vector<double> after = priorities(f->aligner);
     // One step is exactly P(p - eta * 2 (K p - b)) of the dense problem.
-    std::vector<double> expected(m);
+    std::vector<double> expected = dense_times(k, before);
     const double eta = aligner_fixed_step(f->aligner);
-    for (size_t i = 0; i < m; ++i) {
-      const double kp = std::inner_product(k.begin() + (long)(i * m), k.begin() + (long)((i + 1) * m), before.begin(), 0.0);
-      expected[i] = before[i] - eta * 2.0 * (kp - b[i]);
-    }
+    for (size_t i = 0; i < m; ++i) expected[i] = before[i] - eta * 2.0 * (expected[i] - b[i]);
     expected = project(expected, aligner_capacity_sum(f->aligner));
     for (size_t i = 0; i < m; ++i) ASSERT_NEAR(after[i], expected[i], 1e-9 * aligner_capacity_sum(f->aligner)) << i;
     const double now = dense_objective(k, b, after);
