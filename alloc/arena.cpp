@@ -27,6 +27,7 @@ Status Arena::init(const char* name, int64_t budget_bytes) {
   budget_bytes_ = budget_bytes;
   used_bytes_ = 0;
   peak_bytes_ = 0;
+  state_table_bytes_ = 0;
   return Status::ok();
 }
 

@@ -64,13 +64,32 @@ class Arena {
   int64_t budget_bytes() const { return budget_bytes_; }
   int64_t peak_bytes() const { return peak_bytes_; }
 
+  // Bytes carved by state tables (core/state_table.h allocate()), so the
+  // engine can check that its one list of tables covers everything it
+  // allocated as state (harness/engine.cpp, docs/decisions.md D48).
+  void note_state_table_bytes(int64_t bytes) { state_table_bytes_ += bytes; }
+  int64_t state_table_bytes() const { return state_table_bytes_; }
+
  private:
   char name_[64] = "unnamed";
   unsigned char* base_ = nullptr;
   int64_t budget_bytes_ = 0;
   int64_t used_bytes_ = 0;
   int64_t peak_bytes_ = 0;
+  int64_t state_table_bytes_ = 0;
 };
+
+// Plan or allocate from one list: counts the padded bytes of the request
+// into *bytes and, when `arena` is not null, carves it. A component that
+// lists its buffers once through carve() and calls that list with a null
+// arena for its plan cannot plan and allocate differently (after
+// models/sngp.cpp carve_workspace; docs/decisions.md D48).
+template <typename T>
+Status carve(Arena* arena, int64_t count, T** out, int64_t* bytes) {
+  *bytes += align_up((int64_t)sizeof(T) * count, kArenaAlignment);
+  if (arena == nullptr) return Status::ok();
+  return arena->allocate(count, out);
+}
 
 // RAII scratch frame for per-step temporaries.
 class ScratchFrame {

@@ -6,7 +6,9 @@
 // MAORL_DECLARE_STATE generates:
 //   - a struct with one pointer and one element count per field,
 //   - plan_bytes(cfg): the arena bytes the state needs (for `maorl plan`),
-//   - allocate(arena, cfg): carves every field from the arena, zeroed,
+//   - allocate(arena, cfg): carves every field from the arena, zeroed, and
+//     counts the bytes in the arena's state_table_bytes() (the engine checks
+//     that its table list covers them),
 //   - visit(v): calls v(name, pointer, count) for each field in order; the
 //     snapshot writer, the snapshot reader and the state hash are all driven
 //     by visit(), so a field cannot be snapshotted but not hashed, or
@@ -63,6 +65,7 @@ constexpr uint8_t state_type_tag() {
     }                                                                                 \
     ::maorl::Status allocate(::maorl::Arena& arena, [[maybe_unused]] const ConfigType& cfg) { \
       FIELDS(MAORL_STATE_FIELD_ALLOC)                                                 \
+      arena.note_state_table_bytes(plan_bytes(cfg));                                  \
       return ::maorl::Status::ok();                                                   \
     }                                                                                 \
     template <typename Visitor>                                                       \

@@ -59,16 +59,23 @@ uint64_t outcome_hash(const Dataset& d, int64_t i) {
   return h ^ (h >> 31);
 }
 
+// The dataset's columns once: the plan calls it with a null arena.
+static Status carve_rows(Arena* arena, int64_t rows, Dataset* d, int64_t* bytes) {
+  d->capacity = rows;
+  MAORL_TRY(carve(arena, rows * kStateDim, &d->state, bytes));
+  MAORL_TRY(carve(arena, rows, &d->action, bytes));
+  MAORL_TRY(carve(arena, rows, &d->reward, bytes));
+  MAORL_TRY(carve(arena, rows * kStateDim, &d->next_state, bytes));
+  MAORL_TRY(carve(arena, rows, &d->done, bytes));
+  MAORL_TRY(carve(arena, rows, &d->steps, bytes));
+  MAORL_TRY(carve(arena, rows, &d->end_reason, bytes));
+  return Status::ok();
+}
+
 Status allocate_rows(Arena& arena, int64_t rows, Dataset* out) {
   Dataset d;
-  d.capacity = rows;
-  MAORL_TRY(arena.allocate(rows * kStateDim, &d.state));
-  MAORL_TRY(arena.allocate(rows, &d.action));
-  MAORL_TRY(arena.allocate(rows, &d.reward));
-  MAORL_TRY(arena.allocate(rows * kStateDim, &d.next_state));
-  MAORL_TRY(arena.allocate(rows, &d.done));
-  MAORL_TRY(arena.allocate(rows, &d.steps));
-  MAORL_TRY(arena.allocate(rows, &d.end_reason));
+  int64_t bytes = 0;
+  MAORL_TRY(carve_rows(&arena, rows, &d, &bytes));
   *out = d;
   return Status::ok();
 }
@@ -171,15 +178,18 @@ int64_t dataset_capacity_bound(const Layout& layout, const DatasetConfig& cfg) {
 }
 
 int64_t dataset_plan_bytes_for_rows(int64_t rows) {
-  return align_up(rows * kStateDim * (int64_t)sizeof(float), kArenaAlignment) * 2 +
-         align_up(rows * (int64_t)sizeof(int32_t), kArenaAlignment) * 2 +
-         align_up(rows * (int64_t)sizeof(float), kArenaAlignment) + align_up(rows, kArenaAlignment) * 2 +
-         kArenaAlignment;  // the arena may start this request mid-line
+  Dataset d;
+  int64_t bytes = 0;
+  (void)carve_rows(nullptr, rows, &d, &bytes);
+  return bytes;
+}
+
+int64_t dataset_scratch_plan_bytes(const DatasetConfig& cfg) {
+  return cfg.deduplicate ? align_up(dedupe_slot_count(cfg.n_step) * (int64_t)sizeof(int64_t), kArenaAlignment) : 0;
 }
 
 int64_t dataset_plan_bytes(const Layout& layout, const DatasetConfig& cfg) {
-  return dataset_plan_bytes_for_rows(dataset_capacity_bound(layout, cfg)) +
-         align_up(dedupe_slot_count(cfg.n_step) * (int64_t)sizeof(int64_t), kArenaAlignment);
+  return dataset_plan_bytes_for_rows(dataset_capacity_bound(layout, cfg)) + dataset_scratch_plan_bytes(cfg);
 }
 
 // Listing D.1, with two departures (docs/decisions.md D5, D6): a sequence whose end

@@ -65,6 +65,9 @@ int64_t dataset_plan_bytes_for_rows(int64_t rows);
 // Arena bytes generate_dataset needs: the rows of the bound and the
 // de-duplication scratch, which is released before it returns.
 int64_t dataset_plan_bytes(const Layout& layout, const DatasetConfig& cfg);
+// The scratch part alone: a caller that allocates more after the dataset
+// from the same arena needs only max(scratch, what follows) on top of the rows.
+int64_t dataset_scratch_plan_bytes(const DatasetConfig& cfg);
 
 // Generates the dataset from the true dynamics (gridworld_transition).
 Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Arena& arena, Dataset* out);

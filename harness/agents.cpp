@@ -104,18 +104,12 @@ Status agents_init(Engine& e, bool fresh) {
   return Status::ok();
 }
 
-void agents_hash(const Engine& e, Hasher& hasher) {
-  if (is_maorl_family(e.agent)) maorl_agents_hash(e, hasher);
+void agents_tables(const Engine& e, StateTableList* list) {
+  if (is_maorl_family(e.agent)) maorl_agents_tables(e, list);
 }
 
-int agents_section_count(const Engine& e) { return is_maorl_family(e.agent) ? maorl_agents_section_count(e) : 0; }
-
-Status agents_write_sections(const Engine& e, SnapshotWriter& writer) {
-  return is_maorl_family(e.agent) ? maorl_agents_write_sections(e, writer) : Status::ok();
-}
-
-Status agents_read_sections(Engine& e, const SnapshotReader& reader) {
-  return is_maorl_family(e.agent) ? maorl_agents_read_sections(e, reader) : Status::ok();
+void agents_tables(Engine& e, StateTableList* list) {
+  if (is_maorl_family(e.agent)) maorl_agents_tables(e, list);
 }
 
 Status agents_after_restore(Engine& e) { return is_maorl_family(e.agent) ? maorl_agents_after_restore(e) : Status::ok(); }

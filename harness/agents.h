@@ -31,10 +31,9 @@ struct TransitionRecord {
 
 Status agents_plan(const Engine& engine, MemoryPlan* plan);
 Status agents_init(Engine& engine, bool fresh);
-void agents_hash(const Engine& engine, Hasher& hasher);
-int agents_section_count(const Engine& engine);
-Status agents_write_sections(const Engine& engine, SnapshotWriter& writer);
-Status agents_read_sections(Engine& engine, const SnapshotReader& reader);
+// Appends the agent's own state tables to the engine's list (engine_tables).
+void agents_tables(const Engine& engine, StateTableList* list);
+void agents_tables(Engine& engine, StateTableList* list);
 Status agents_after_restore(Engine& engine);
 
 void agent_begin_episode(Engine& engine, float obs_out[3]);

@@ -93,23 +93,38 @@ static NsaConfig nsa_config_from(const RunConfig& c, int64_t dataset_rows) {
   return n;
 }
 
+// The align arena's own buffers ahead of the aligner's, in allocation order:
+// the row scratch and, for the aligners, the dataset as [s, a, s'] rows and
+// its goal flags. The plan calls it with a null arena (docs/decisions.md D48).
+static Status carve_maorl_buffers(int64_t dataset_rows, Arena* arena, MaorlExtras* x, int64_t* bytes) {
+  *bytes += MaorlState::plan_bytes(MaorlStateConfig{});
+  if (arena != nullptr) MAORL_TRY(x->state.allocate(*arena, MaorlStateConfig{}));
+  MAORL_TRY(carve(arena, 7, &x->row, bytes));
+  if (dataset_rows == 0) return Status::ok();
+  MAORL_TRY(carve(arena, dataset_rows * 7, &x->dataset_rows, bytes));
+  return carve(arena, dataset_rows, &x->goal_row, bytes);
+}
+
+static bool has_aligner_family(AgentKind agent) { return agent == AgentKind::GradAlign || agent == AgentKind::Nsa; }
+
 // The plan needs the dataset (the aligner's K_YY size depends on the data),
 // so planning generates it into a temporary arena.
 Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
   const bool reward_model = e.agent == AgentKind::Mborl;
   plan->add("model", e.uses_learned_mdp ? learned_model_plan_bytes(e.config, e.env_cfg, reward_model) : 0);
   int64_t align_bytes = 0;
-  if (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa) {
+  MaorlExtras layout;
+  if (has_aligner_family(e.agent)) {
     Arena temp;
-    MAORL_TRY(temp.init("plan", dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg) +
-                                    align_up(dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg) * 7 * 4, kArenaAlignment) +
-                                    4 * kArenaAlignment));
+    int64_t temp_bytes = dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg);
+    float* rows = nullptr;
+    (void)carve(nullptr, dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg) * 7, &rows, &temp_bytes);
+    MAORL_TRY(temp.init("plan", temp_bytes));
     Dataset d;
     MAORL_TRY(generate_dataset(e.env_cfg, e.dataset_cfg, temp, &d));
-    float* rows = nullptr;
     MAORL_TRY(temp.allocate(d.count * 7, &rows));
     fill_dataset_rows(d, rows);
-    align_bytes += align_up(d.count * 7 * 4, kArenaAlignment) + align_up(d.count, kArenaAlignment) + 4 * kArenaAlignment;
+    MAORL_TRY(carve_maorl_buffers(d.count, nullptr, &layout, &align_bytes));
     if (e.agent == AgentKind::GradAlign) {
       AlignPlan p;
       MAORL_TRY(aligner_plan(align_config_from(e.config, d.count), rows, &p));
@@ -119,8 +134,10 @@ Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
       MAORL_TRY(nsa_plan(nsa_config_from(e.config, d.count), rows, &p));
       align_bytes += p.total_bytes;
     }
+  } else {
+    MAORL_TRY(carve_maorl_buffers(0, nullptr, &layout, &align_bytes));
   }
-  plan->add("align", align_bytes + MaorlState::plan_bytes(MaorlStateConfig{}) + 2 * kArenaAlignment);
+  plan->add("align", align_bytes);
   return Status::ok();
 }
 
@@ -151,8 +168,8 @@ Status maorl_agents_init(Engine& e, bool fresh) {
   if (x == nullptr) return Status::error("out of memory building the agent");
   e.extras.maorl = x;
   Arena& arena = e.arenas.align;
-  MAORL_TRY(x->state.allocate(arena, MaorlStateConfig{}));
-  MAORL_TRY(arena.allocate(7, &x->row));
+  int64_t own_bytes = 0;
+  MAORL_TRY(carve_maorl_buffers(has_aligner_family(e.agent) ? e.dataset.count : 0, &arena, x, &own_bytes));
   if (e.uses_learned_mdp) {
     const bool reward_model = e.agent == AgentKind::Mborl;
     const bool load = e.config.sngp.model_path[0] != '\0';
@@ -168,10 +185,8 @@ Status maorl_agents_init(Engine& e, bool fresh) {
     }
     x->has_model = true;
   }
-  if (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa) {
+  if (has_aligner_family(e.agent)) {
     const int64_t m = e.dataset.count;
-    MAORL_TRY(arena.allocate(m * 7, &x->dataset_rows));
-    MAORL_TRY(arena.allocate(m, &x->goal_row));
     fill_dataset_rows(e.dataset, x->dataset_rows);
     for (int64_t i = 0; i < m; ++i) x->goal_row[i] = e.dataset.end_reason[i] == (uint8_t)TerminalReason::Goal;
     if (e.agent == AgentKind::GradAlign) {
@@ -195,46 +210,22 @@ Status maorl_agents_init(Engine& e, bool fresh) {
   return Status::ok();
 }
 
-void maorl_agents_hash(const Engine& e, Hasher& hasher) {
-  const MaorlExtras& x = extras_of(e);
-  hash_state(hasher, x.state);
+// The maorl family's state tables, in hash and snapshot order: the one list
+// that hash, write, read and the coverage check walk (docs/decisions.md D48).
+// `Extras` is MaorlExtras or const MaorlExtras.
+template <typename Extras>
+static void list_maorl_tables(Extras& x, StateTableList* list) {
+  list->add(x.state);
   if (x.has_model) {
-    hash_state(hasher, x.model.dynamics, "SngpDynamics");
-    if (x.model.has_reward_model) hash_state(hasher, x.model.reward, "SngpReward");
+    list->add(x.model.dynamics, "SngpDynamics");
+    if (x.model.has_reward_model) list->add(x.model.reward, "SngpReward");
   }
-  if (x.has_aligner) hash_state(hasher, x.aligner.state);
-  if (x.has_nsa) hash_state(hasher, x.nsa.state);
+  if (x.has_aligner) list->add(x.aligner.state);
+  if (x.has_nsa) list->add(x.nsa.state);
 }
 
-int maorl_agents_section_count(const Engine& e) {
-  const MaorlExtras& x = extras_of(e);
-  return 1 + (x.has_model ? 1 : 0) + (x.has_model && x.model.has_reward_model ? 1 : 0) + (x.has_aligner ? 1 : 0) +
-         (x.has_nsa ? 1 : 0);
-}
-
-Status maorl_agents_write_sections(const Engine& e, SnapshotWriter& w) {
-  const MaorlExtras& x = extras_of(e);
-  MAORL_TRY(write_state_section(w, x.state));
-  if (x.has_model) {
-    MAORL_TRY(write_state_section(w, x.model.dynamics, "SngpDynamics"));
-    if (x.model.has_reward_model) MAORL_TRY(write_state_section(w, x.model.reward, "SngpReward"));
-  }
-  if (x.has_aligner) MAORL_TRY(write_state_section(w, x.aligner.state));
-  if (x.has_nsa) MAORL_TRY(write_state_section(w, x.nsa.state));
-  return Status::ok();
-}
-
-Status maorl_agents_read_sections(Engine& e, const SnapshotReader& r) {
-  MaorlExtras& x = extras_of(e);
-  MAORL_TRY(read_state_section(r, x.state));
-  if (x.has_model) {
-    MAORL_TRY(read_state_section(r, x.model.dynamics, "SngpDynamics"));
-    if (x.model.has_reward_model) MAORL_TRY(read_state_section(r, x.model.reward, "SngpReward"));
-  }
-  if (x.has_aligner) MAORL_TRY(read_state_section(r, x.aligner.state));
-  if (x.has_nsa) MAORL_TRY(read_state_section(r, x.nsa.state));
-  return Status::ok();
-}
+void maorl_agents_tables(const Engine& e, StateTableList* list) { list_maorl_tables(extras_of(e), list); }
+void maorl_agents_tables(Engine& e, StateTableList* list) { list_maorl_tables(extras_of(e), list); }
 
 Status maorl_agents_after_restore(Engine& e) {
   MaorlExtras& x = extras_of(e);

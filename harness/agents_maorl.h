@@ -11,10 +11,8 @@ void copy_dataset_row(const Engine& e, int64_t row, MinibatchBuffers& b, int32_t
 
 Status maorl_agents_plan(const Engine& e, MemoryPlan* plan);
 Status maorl_agents_init(Engine& e, bool fresh);
-void maorl_agents_hash(const Engine& e, Hasher& hasher);
-int maorl_agents_section_count(const Engine& e);
-Status maorl_agents_write_sections(const Engine& e, SnapshotWriter& writer);
-Status maorl_agents_read_sections(Engine& e, const SnapshotReader& reader);
+void maorl_agents_tables(const Engine& e, StateTableList* list);
+void maorl_agents_tables(Engine& e, StateTableList* list);
 Status maorl_agents_after_restore(Engine& e);
 void maorl_begin_episode(Engine& e, float obs[3]);
 RolloutStep maorl_learned_step(Engine& e, const float obs[3], int32_t action);

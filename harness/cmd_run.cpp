@@ -67,23 +67,58 @@ int fail(const Status& status) {
   return 1;
 }
 
-const char* kMetricsHeader =
-    "episode,steps,global_step,train_return,train_reason,greedy_return,greedy_length,greedy_reason,"
-    "greedy_distance,explore_return,explore_reason,explore_distance,epsilon,mean_loss,mmd,nonzero_priorities,"
-    "max_priority,goal_mass,ood_rows,halts,state_hash,wall_seconds\n";
+// Every metrics.csv column once: X(name, printf format, value of EpisodeMetrics m).
+// The header, each row and the column indices the summary reads all come
+// from this list (docs/decisions.md D48).
+#define MAORL_METRICS_COLUMNS(X)                                          \
+  X(episode, "%" PRId64, m.episode)                                       \
+  X(steps, "%" PRId64, m.steps)                                           \
+  X(global_step, "%" PRId64, m.global_step)                               \
+  X(train_return, "%.6f", m.train_return)                                 \
+  X(train_reason, "%s", terminal_reason_name(m.train_reason))             \
+  X(greedy_return, "%.6f", m.greedy.episode_return)                       \
+  X(greedy_length, "%" PRId64, m.greedy.length)                           \
+  X(greedy_reason, "%s", terminal_reason_name(m.greedy.reason))           \
+  X(greedy_distance, "%d", m.greedy.distance_to_goal)                     \
+  X(explore_return, "%.6f", m.explore.episode_return)                     \
+  X(explore_reason, "%s", terminal_reason_name(m.explore.reason))         \
+  X(explore_distance, "%d", m.explore.distance_to_goal)                   \
+  X(epsilon, "%.6f", m.epsilon)                                           \
+  X(mean_loss, "%.8g", m.mean_loss)                                       \
+  X(mmd, "%.8g", m.diagnostics.mmd)                                       \
+  X(nonzero_priorities, "%" PRId64, m.diagnostics.nonzero_priorities)     \
+  X(max_priority, "%.8g", m.diagnostics.max_priority)                     \
+  X(goal_mass, "%.8g", m.diagnostics.goal_mass)                           \
+  X(ood_rows, "%" PRId64, m.diagnostics.ood_rows)                         \
+  X(halts, "%" PRId64, m.diagnostics.halts)                               \
+  X(state_hash, "0x%016" PRIx64, m.state_hash)                            \
+  X(wall_seconds, "%.3f", wall_seconds)
+
+enum MetricsColumn : int {
+#define MAORL_METRICS_COLUMN_ENUM(name, format, value) kColumn_##name,
+  MAORL_METRICS_COLUMNS(MAORL_METRICS_COLUMN_ENUM)
+#undef MAORL_METRICS_COLUMN_ENUM
+  kMetricsColumnCount
+};
+
+std::string metrics_header() {
+  std::string header;
+#define MAORL_METRICS_COLUMN_NAME(name, format, value) header += header.empty() ? #name : "," #name;
+  MAORL_METRICS_COLUMNS(MAORL_METRICS_COLUMN_NAME)
+#undef MAORL_METRICS_COLUMN_NAME
+  return header + "\n";
+}
 
 std::string format_metrics_row(const EpisodeMetrics& m, double wall_seconds) {
-  char line[1024];
-  std::snprintf(line, sizeof(line),
-                "%" PRId64 ",%" PRId64 ",%" PRId64 ",%.6f,%s,%.6f,%" PRId64 ",%s,%d,%.6f,%s,%d,%.6f,%.8g,%.8g,%" PRId64
-                ",%.8g,%.8g,%" PRId64 ",%" PRId64 ",0x%016" PRIx64 ",%.3f\n",
-                m.episode, m.steps, m.global_step, m.train_return, terminal_reason_name(m.train_reason),
-                m.greedy.episode_return, m.greedy.length, terminal_reason_name(m.greedy.reason),
-                m.greedy.distance_to_goal, m.explore.episode_return, terminal_reason_name(m.explore.reason),
-                m.explore.distance_to_goal, m.epsilon, m.mean_loss, m.diagnostics.mmd, m.diagnostics.nonzero_priorities,
-                m.diagnostics.max_priority, m.diagnostics.goal_mass, m.diagnostics.ood_rows, m.diagnostics.halts,
-                m.state_hash, wall_seconds);
-  return line;
+  std::string row;
+  char cell[64];
+#define MAORL_METRICS_COLUMN_VALUE(name, format, value) \
+  std::snprintf(cell, sizeof(cell), format, value);     \
+  if (kColumn_##name > 0) row += ',';                   \
+  row += cell;
+  MAORL_METRICS_COLUMNS(MAORL_METRICS_COLUMN_VALUE)
+#undef MAORL_METRICS_COLUMN_VALUE
+  return row + "\n";
 }
 
 std::string snapshot_path(const std::string& dir, int64_t step) {
@@ -201,7 +236,6 @@ Status summarise_metrics(const std::string& path, RunTotals* totals, int64_t* ro
   *rows_out = (int64_t)rows.size();
   const size_t first_window = rows.size() > 50 ? rows.size() - 50 : 0;
   for (size_t i = 0; i < rows.size(); ++i) {
-    // Columns: 0 episode, 4 train_reason, 5 greedy_return, 7 greedy_reason, 10 explore_reason.
     std::vector<std::string> cols;
     std::string cell;
     for (char c : rows[i]) {
@@ -212,15 +246,15 @@ Status summarise_metrics(const std::string& path, RunTotals* totals, int64_t* ro
         cell.push_back(c);
       }
     }
-    if (cols.size() < 11) return Status::error("'%s' row %zu is malformed", path.c_str(), i + 2);
-    const bool greedy_goal = cols[7] == "goal";
-    if (greedy_goal && totals->first_success_episode < 0) totals->first_success_episode = std::atoll(cols[0].c_str());
-    if (i + 1 == rows.size()) totals->final_greedy_return = std::atof(cols[5].c_str());
+    if (cols.size() < (size_t)kMetricsColumnCount) return Status::error("'%s' row %zu is malformed", path.c_str(), i + 2);
+    const bool greedy_goal = cols[kColumn_greedy_reason] == "goal";
+    if (greedy_goal && totals->first_success_episode < 0) totals->first_success_episode = std::atoll(cols[kColumn_episode].c_str());
+    if (i + 1 == rows.size()) totals->final_greedy_return = std::atof(cols[kColumn_greedy_return].c_str());
     if (i >= first_window) {
       totals->evaluations_last50 += 1;
       totals->greedy_successes_last50 += greedy_goal ? 1 : 0;
-      totals->explore_successes_last50 += cols[10] == "goal" ? 1 : 0;
-      totals->train_successes_last50 += cols[4] == "goal" ? 1 : 0;
+      totals->explore_successes_last50 += cols[kColumn_explore_reason] == "goal" ? 1 : 0;
+      totals->train_successes_last50 += cols[kColumn_train_reason] == "goal" ? 1 : 0;
     }
   }
   return Status::ok();
@@ -341,7 +375,7 @@ Status run_to_folder(const RunConfig& config, const std::string& out_dir, const 
     metrics = std::fopen((dir + "/metrics.csv").c_str(), "wb");
     if (metrics == nullptr) status = Status::error("cannot create '%s/metrics.csv': %s", dir.c_str(), std::strerror(errno));
   }
-  if (status.is_ok() && std::fputs(kMetricsHeader, metrics) < 0) status = Status::error("cannot write metrics.csv");
+  if (status.is_ok() && std::fputs(metrics_header().c_str(), metrics) < 0) status = Status::error("cannot write metrics.csv");
   if (control.progress) {
     std::fprintf(stderr, "maorl run: env %s, agent %s, seed %" PRId64 ", %d episodes -> %s\n", engine->config.run.env,
                  engine->config.run.agent, engine->config.run.seed, engine->config.run.episodes, dir.c_str());
@@ -499,12 +533,12 @@ Status resume_from_snapshot(const char* snapshot, const std::string& out, const 
     delete engine;
     return Status::error("run folder '%s' already holds a run; choose another --out", dir.c_str());
   }
-  std::string kept = kMetricsHeader;
+  std::string kept = metrics_header();
   double wall_offset = 0.0;
   if (in_place) {
     kept.clear();
     wall_offset = read_wall_offset(dir + "/metrics.csv", engine->run.episode[0], &kept);
-    if (kept.empty()) kept = kMetricsHeader;
+    if (kept.empty()) kept = metrics_header();
   }
   status = make_dirs(dir + "/snapshots");
   if (status.is_ok()) status = write_config_file(dir, engine->config);

@@ -69,7 +69,6 @@ constexpr ReportNumber kReportNumbers[] = {
     {"v0", "offline", -2.949}, {"v0", "gradalign", -0.428}, {"v0", "online", -0.174},
     {"v1", "offline", 0.0},    {"v1", "gradalign", 0.42},   {"v1", "online", 0.39},
 };
-constexpr const char* kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl"};
 // The window of the per-run scores, as summary.json's *_last50 rates.
 constexpr size_t kLastEvaluations = 50;
 
@@ -293,10 +292,12 @@ Status parse_sweep_options(int argc, char** argv, SweepOptions* out) {
       MAORL_TRY(parse_name_list("--agents", value, &out->agents));
       for (const std::string& agent : out->agents) {
         bool found = false;
-        for (const char* name : kAgents) found = found || agent == name;
-        if (!found) {
-          return Status::error("--agents: unknown agent '%s' (choose from online, offline, gradalign, nsa, mborl)", agent.c_str());
+        std::string choices;
+        for (int a = 0; a < kAgentCount; ++a) {
+          found = found || agent == kAgentNames[a];
+          choices += (a > 0 ? ", " : "") + std::string(kAgentNames[a]);
         }
+        if (!found) return Status::error("--agents: unknown agent '%s' (choose from %s)", agent.c_str(), choices.c_str());
       }
     } else if (take_value(argc, argv, &i, "--seeds", &value)) {
       if (value == nullptr) return Status::error("--seeds needs a value like 0-6, 0,2,5 or 0-2,7");

@@ -13,14 +13,19 @@
 namespace maorl {
 
 const char* agent_name(AgentKind kind) {
-  switch (kind) {
-    case AgentKind::Online: return "online";
-    case AgentKind::Offline: return "offline";
-    case AgentKind::GradAlign: return "gradalign";
-    case AgentKind::Nsa: return "nsa";
-    case AgentKind::Mborl: return "mborl";
+  const int index = (int)kind;
+  MAORL_ASSERT(index >= 0 && index < kAgentCount);
+  return kAgentNames[index];
+}
+
+bool parse_agent(const char* name, AgentKind* kind) {
+  for (int i = 0; i < kAgentCount; ++i) {
+    if (std::strcmp(name, kAgentNames[i]) == 0) {
+      *kind = (AgentKind)i;
+      return true;
+    }
   }
-  return "?";
+  return false;
 }
 
 const char* terminal_reason_name(TerminalReason reason) {
@@ -34,19 +39,11 @@ const char* terminal_reason_name(TerminalReason reason) {
   return "?";
 }
 
-static AgentKind parse_agent(const char* name) {
-  if (std::strcmp(name, "offline") == 0) return AgentKind::Offline;
-  if (std::strcmp(name, "gradalign") == 0) return AgentKind::GradAlign;
-  if (std::strcmp(name, "nsa") == 0) return AgentKind::Nsa;
-  if (std::strcmp(name, "mborl") == 0) return AgentKind::Mborl;
-  return AgentKind::Online;
-}
-
 // ---- configuration -> component configurations ---------------------------------
 
 static Status derive_component_configs(const RunConfig& config, Engine* e) {
   e->config = config;
-  e->agent = parse_agent(config.run.agent);
+  if (!parse_agent(config.run.agent, &e->agent)) return Status::error("run.agent: unknown agent '%s'", config.run.agent);
   e->config_hash = run_config_hash(config);
   MAORL_TRY(load_layout(config.run.env, &e->env_cfg.layout).with_context("--env %s", config.run.env));
   e->env_cfg.reward.large_mode = std::strcmp(config.env.reward_mode, "large") == 0;
@@ -84,10 +81,6 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   return Status::ok();
 }
 
-static int64_t greedy_trace_bytes(const GridWorldConfig& env) {
-  return align_up(((int64_t)env.max_steps + 1) * 3 * 4, kArenaAlignment) + align_up((int64_t)env.max_steps * 4, kArenaAlignment);
-}
-
 // Rows on each side of the MMD probe: the buffer's capacity, or the greedy
 // rollout's length limit if that is larger.
 static int64_t mmd_probe_capacity(const Engine& e) {
@@ -97,9 +90,23 @@ static int64_t mmd_probe_capacity(const Engine& e) {
   return std::max<int64_t>(buffer, e.env_cfg.max_steps);
 }
 
-static int64_t minibatch_bytes(int32_t batch) {
-  const int64_t b = batch;
-  return 9 * kArenaAlignment + b * (3 * 4 + 4 + 4 + 3 * 4 + 1 + 4 + 8);
+// The run arena's scratch after RunState, in allocation order: the minibatch
+// buffers and the greedy evaluation's trajectory. The plan calls it with a
+// null arena (docs/decisions.md D48).
+static Status carve_run_scratch(Engine* e, Arena* arena, int64_t* bytes) {
+  const int32_t b = e->dqn_cfg.batch_size;
+  MinibatchBuffers& mb = e->batch;
+  MAORL_TRY(carve(arena, 3 * b, &mb.state, bytes));
+  MAORL_TRY(carve(arena, b, &mb.action, bytes));
+  MAORL_TRY(carve(arena, b, &mb.reward, bytes));
+  MAORL_TRY(carve(arena, 3 * b, &mb.next_state, bytes));
+  MAORL_TRY(carve(arena, b, &mb.done, bytes));
+  MAORL_TRY(carve(arena, b, &mb.discount, bytes));
+  MAORL_TRY(carve(arena, b, &mb.index, bytes));
+  MAORL_TRY(carve(arena, kStateDim, &mb.obs, bytes));
+  MAORL_TRY(carve(arena, kNumActions, &mb.q, bytes));
+  MAORL_TRY(carve(arena, ((int64_t)e->env_cfg.max_steps + 1) * 3, &e->greedy_states, bytes));
+  return carve(arena, (int64_t)e->env_cfg.max_steps, &e->greedy_actions, bytes);
 }
 
 Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
@@ -109,8 +116,9 @@ Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
   if (status.is_ok()) {
     *plan = MemoryPlan();
     const bool needs_replay = e->agent == AgentKind::Online || e->agent == AgentKind::Mborl;
-    plan->add("run", RunState::plan_bytes(e->run_cfg) + minibatch_bytes(e->dqn_cfg.batch_size) +
-                         greedy_trace_bytes(e->env_cfg) +
+    int64_t scratch_bytes = 0;
+    (void)carve_run_scratch(e, nullptr, &scratch_bytes);
+    plan->add("run", RunState::plan_bytes(e->run_cfg) + scratch_bytes +
                          (e->agent == AgentKind::GradAlign ? 0 : mmd_probe_plan_bytes(mmd_probe_capacity(*e))));
     plan->add("env", 2 * GridWorldState::plan_bytes(e->env_cfg));
     plan->add("dataset", e->agent == AgentKind::Online ? 0 : dataset_plan_bytes(e->env_cfg.layout, e->dataset_cfg));
@@ -122,9 +130,10 @@ Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
   return status;
 }
 
+// Each arena gets exactly its plan; engine_init checks after init that the
+// peak equals it (docs/decisions.md D48).
 static Status init_arena(Arena& arena, const char* name, const MemoryPlan& plan) {
-  // A small fixed slack per arena covers alignment padding of the last field.
-  return arena.init(name, plan.bytes_for(name) + 16 * kArenaAlignment);
+  return arena.init(name, plan.bytes_for(name));
 }
 
 Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
@@ -144,19 +153,8 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   MAORL_TRY(init_arena(a.align, "align", e->plan));
 
   MAORL_TRY(e->run.allocate(a.run, e->run_cfg));
-  const int32_t b = e->dqn_cfg.batch_size;
-  MinibatchBuffers& mb = e->batch;
-  MAORL_TRY(a.run.allocate(3 * b, &mb.state));
-  MAORL_TRY(a.run.allocate(b, &mb.action));
-  MAORL_TRY(a.run.allocate(b, &mb.reward));
-  MAORL_TRY(a.run.allocate(3 * b, &mb.next_state));
-  MAORL_TRY(a.run.allocate(b, &mb.done));
-  MAORL_TRY(a.run.allocate(b, &mb.discount));
-  MAORL_TRY(a.run.allocate(b, &mb.index));
-  MAORL_TRY(a.run.allocate(kStateDim, &mb.obs));
-  MAORL_TRY(a.run.allocate(kNumActions, &mb.q));
-  MAORL_TRY(a.run.allocate(((int64_t)e->env_cfg.max_steps + 1) * 3, &e->greedy_states));
-  MAORL_TRY(a.run.allocate((int64_t)e->env_cfg.max_steps, &e->greedy_actions));
+  int64_t scratch_bytes = 0;
+  MAORL_TRY(carve_run_scratch(e, &a.run, &scratch_bytes));
   if (e->agent != AgentKind::GradAlign) {
     MAORL_TRY(mmd_probe_init(&e->mmd_probe, mmd_probe_capacity(*e), config.align.lengthscale, config.align.truncation, a.run));
     e->has_mmd_probe = true;
@@ -185,7 +183,25 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
     std::memcpy(e->run.rng_minibatch, minibatch.s, sizeof(minibatch.s));
     std::memcpy(e->run.rng_eval_explore, eval_explore.s, sizeof(eval_explore.s));
   }
-  return agents_init(*e, fresh);
+  MAORL_TRY(agents_init(*e, fresh));
+  // Programmer error if a component allocated a state table that is not in
+  // the one list (it would be neither snapshotted nor hashed).
+  StateTableList tables;
+  engine_tables(*e, &tables);
+  const StateTableCoverage coverage = engine_table_coverage(*e, tables);
+  MAORL_ASSERT(coverage.allocated_bytes == coverage.listed_bytes);
+  // And a plan that over-counts is a programmer error too: every arena's
+  // peak (scratch frames included) is exactly what the plan said.
+  const Arena* arenas[] = {&a.run, &a.env, &a.dataset, &a.dqn, &a.replay, &a.model, &a.align};
+  for (const Arena* arena : arenas) {
+    const int64_t planned = e->plan.bytes_for(arena->name());
+    if (align_up(arena->peak_bytes(), kArenaAlignment) != planned) {
+      std::fprintf(stderr, "maorl: arena '%s' peaked at %lld bytes, its plan says %lld\n", arena->name(),
+                   (long long)arena->peak_bytes(), (long long)planned);
+      MAORL_ASSERT(!"an arena's plan differs from what init allocated");
+    }
+  }
+  return Status::ok();
 }
 
 Engine::~Engine() { maorl_extras_destroy(extras.maorl); }
@@ -196,15 +212,42 @@ bool engine_finished(const Engine& e) { return e.run.episode[0] >= e.config.run.
 
 // ---- the state hash and snapshots ------------------------------------------------
 
+// The engine's own state tables, in hash and snapshot order:
+// X(member, snapshot section name, present-if).
+#define MAORL_ENGINE_TABLES(X)                  \
+  X(run, RunState::kSectionName, true)          \
+  X(train_env, "TrainEnv", true)                \
+  X(eval_env, "EvalEnv", true)                  \
+  X(dqn, DqnState::kSectionName, true)          \
+  X(replay, ReplayState::kSectionName, e.replay.head != nullptr)
+
+#define MAORL_ENGINE_TABLE_ADD(member, section, present) \
+  if (present) list->add(e.member, section);
+
+template <typename EngineType>
+static void list_engine_tables(EngineType& e, StateTableList* list) {
+  list->count = 0;
+  MAORL_ENGINE_TABLES(MAORL_ENGINE_TABLE_ADD)
+  agents_tables(e, list);
+}
+
+void engine_tables(const Engine& e, StateTableList* list) { list_engine_tables(e, list); }
+void engine_tables(Engine& e, StateTableList* list) { list_engine_tables(e, list); }
+
+StateTableCoverage engine_table_coverage(const Engine& e, const StateTableList& list) {
+  const ArenaSet& a = e.arenas;
+  const Arena* arenas[] = {&a.run, &a.env, &a.dataset, &a.dqn, &a.replay, &a.model, &a.align};
+  StateTableCoverage coverage{0, state_tables_arena_bytes(list)};
+  for (const Arena* arena : arenas) coverage.allocated_bytes += arena->state_table_bytes();
+  return coverage;
+}
+
 uint64_t engine_state_hash(const Engine& e) {
+  StateTableList tables;
+  engine_tables(e, &tables);
   Hasher hasher;
   hasher.update_value(e.config_hash);
-  hash_state(hasher, e.run);
-  hash_state(hasher, e.train_env, "TrainEnv");
-  hash_state(hasher, e.eval_env, "EvalEnv");
-  hash_state(hasher, e.dqn);
-  if (e.replay.head != nullptr) hash_state(hasher, e.replay);
-  agents_hash(e, hasher);
+  hash_state_tables(tables, hasher);
   return hasher.digest();
 }
 
@@ -212,18 +255,15 @@ Status engine_write_snapshot(const Engine& e, const char* path) {
   static char config_text[1 << 16];
   const int64_t config_bytes = write_run_config_toml(e.config, config_text, sizeof(config_text));
   MAORL_ASSERT(config_bytes > 0);
-  const uint32_t sections = 5 + (e.replay.head != nullptr ? 1u : 0u) + (uint32_t)agents_section_count(e);
+  StateTableList tables;
+  engine_tables(e, &tables);
+  const uint32_t sections = 1 + (uint32_t)tables.count;  // the configuration, then every table
   SnapshotWriter writer;
   MAORL_TRY(writer.open(path, sections, e.config_hash, (uint64_t)e.run.global_step[0], engine_state_hash(e)));
   MAORL_TRY(writer.begin_section("config", (uint64_t)config_bytes));
   MAORL_TRY(writer.write(config_text, (uint64_t)config_bytes));
   MAORL_TRY(writer.end_section());
-  MAORL_TRY(write_state_section(writer, e.run));
-  MAORL_TRY(write_state_section(writer, e.train_env, "TrainEnv"));
-  MAORL_TRY(write_state_section(writer, e.eval_env, "EvalEnv"));
-  MAORL_TRY(write_state_section(writer, e.dqn));
-  if (e.replay.head != nullptr) MAORL_TRY(write_state_section(writer, e.replay));
-  MAORL_TRY(agents_write_sections(e, writer));
+  MAORL_TRY(write_state_tables(tables, writer));
   return writer.commit();
 }
 
@@ -256,12 +296,9 @@ static Status engine_restore_sections(Engine& e, const SnapshotReader& reader, c
     return Status::error("snapshot '%s' was written by a run with a different configuration (config hash %016llx, expected %016llx)",
                          path, (unsigned long long)reader.config_hash(), (unsigned long long)e.config_hash);
   }
-  MAORL_TRY(read_state_section(reader, e.run));
-  MAORL_TRY(read_state_section(reader, e.train_env, "TrainEnv"));
-  MAORL_TRY(read_state_section(reader, e.eval_env, "EvalEnv"));
-  MAORL_TRY(read_state_section(reader, e.dqn));
-  if (e.replay.head != nullptr) MAORL_TRY(read_state_section(reader, e.replay));
-  MAORL_TRY(agents_read_sections(e, reader));
+  StateTableList tables;
+  engine_tables(e, &tables);
+  MAORL_TRY(read_state_tables(tables, reader));
   MAORL_TRY(agents_after_restore(e));
   if (engine_state_hash(e) != reader.state_hash()) {
     return Status::error("snapshot '%s' restored to a state whose hash differs from the one it records", path);

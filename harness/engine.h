@@ -12,6 +12,7 @@
 #include "core/hash.h"
 #include "core/snapshot.h"
 #include "core/state_table.h"
+#include "core/state_table_list.h"
 #include "env/dataset.h"
 #include "env/gridworld.h"
 #include "harness/agent_state.h"
@@ -21,8 +22,12 @@
 
 namespace maorl {
 
-enum class AgentKind : int32_t { Online = 0, Offline = 1, GradAlign = 2, Nsa = 3, Mborl = 4 };
+#define MAORL_AGENT_ENUM(member, name) member,
+enum class AgentKind : int32_t { MAORL_AGENTS(MAORL_AGENT_ENUM) };
+#undef MAORL_AGENT_ENUM
 const char* agent_name(AgentKind kind);
+// False for a name that is not in MAORL_AGENTS.
+bool parse_agent(const char* name, AgentKind* kind);
 const char* terminal_reason_name(TerminalReason reason);
 
 // What one evaluation rollout in the true environment measured (§6.1.3, docs/decisions.md D12).
@@ -175,6 +180,20 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* engine);
 bool engine_step(Engine& engine, EpisodeMetrics* metrics);
 
 bool engine_finished(const Engine& engine);
+
+// The one list of the run's state tables, the engine's and then the agent's,
+// in hash and snapshot order (docs/decisions.md D48). The state hash, the
+// snapshot writer and reader walk it; nothing else lists tables.
+void engine_tables(const Engine& engine, StateTableList* list);
+void engine_tables(Engine& engine, StateTableList* list);
+// Whether the list covers every state table the engine's arenas hold: the
+// bytes carved by state-table allocate() calls against the list's bytes.
+struct StateTableCoverage {
+  int64_t allocated_bytes;
+  int64_t listed_bytes;
+};
+StateTableCoverage engine_table_coverage(const Engine& engine, const StateTableList& list);
+
 uint64_t engine_state_hash(const Engine& engine);
 
 // Snapshots: every state table plus the resolved configuration text.

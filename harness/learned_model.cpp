@@ -66,21 +66,44 @@ static Status carve_table(const RunConfig& config, Arena* arena, ModelStep** tab
   return arena->allocate(count, table);
 }
 
+// The model's buffers after its one-step dataset, in allocation order: the
+// plan calls this with a null arena, init with the model arena, so the two
+// cannot disagree (docs/decisions.md D48). Row buffers are sized for the
+// dataset's capacity bound, which the plan knows before the data exists.
+static Status carve_model(const RunConfig& config, int64_t rows, bool with_reward_model, Arena* arena, LearnedModel* m,
+                          int64_t* bytes) {
+  MAORL_TRY(carve(arena, rows * 4, &m->inputs, bytes));
+  MAORL_TRY(carve(arena, rows * 3, &m->delta_targets, bytes));
+  MAORL_TRY(carve(arena, rows, &m->reward_targets, bytes));
+  MAORL_TRY(carve(arena, 4, &m->query, bytes));
+  MAORL_TRY(carve(arena, kLatticeStates, &m->known_start, bytes));
+  MAORL_TRY(carve(arena, kLatticeStates, &m->known_terminal, bytes));
+  MAORL_TRY(carve(arena, kLatticeStates, &m->terminal_reward, bytes));
+  const SngpConfig dynamics = dynamics_config_from(config);
+  const SngpConfig reward = reward_config_from(config);
+  *bytes += SngpState::plan_bytes(dynamics) + sngp_workspace_bytes(dynamics, rows);
+  if (with_reward_model) *bytes += SngpState::plan_bytes(reward) + sngp_workspace_bytes(reward, rows);
+  if (arena != nullptr) {
+    MAORL_TRY(m->dynamics.allocate(*arena, dynamics));
+    MAORL_TRY(sngp_workspace_init(dynamics, rows, *arena, &m->dynamics_ws));
+    if (with_reward_model) {
+      MAORL_TRY(m->reward.allocate(*arena, reward));
+      MAORL_TRY(sngp_workspace_init(reward, rows, *arena, &m->reward_ws));
+    }
+  }
+  m->table = nullptr;
+  return carve_table(config, arena, &m->table, bytes);
+}
+
 int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model) {
   const DatasetConfig d = one_step_dataset_config(config);
   const int64_t rows = dataset_capacity_bound(env.layout, d);
-  const SngpConfig dyn = dynamics_config_from(config);
-  int64_t bytes = dataset_plan_bytes(env.layout, d);
-  bytes += SngpState::plan_bytes(dyn) + sngp_workspace_bytes(dyn, rows);
-  if (with_reward_model) {
-    const SngpConfig rew = reward_config_from(config);
-    bytes += SngpState::plan_bytes(rew) + sngp_workspace_bytes(rew, rows);
-  }
-  bytes += align_up(rows * 4 * 4, kArenaAlignment) + align_up(rows * 3 * 4, kArenaAlignment) +
-           align_up(rows * 4, kArenaAlignment) + kArenaAlignment;
-  bytes += 2 * align_up(kLatticeStates, kArenaAlignment) + align_up(kLatticeStates * 4, kArenaAlignment);
-  (void)carve_table(config, nullptr, nullptr, &bytes);
-  return bytes + 32 * kArenaAlignment;
+  // The dataset's scratch is released before the model's buffers follow it,
+  // so the peak holds the larger of the two (docs/decisions.md D48).
+  LearnedModel model;
+  int64_t model_bytes = 0;
+  (void)carve_model(config, rows, with_reward_model, nullptr, &model, &model_bytes);
+  return dataset_plan_bytes_for_rows(rows) + std::max(dataset_scratch_plan_bytes(d), model_bytes);
 }
 
 Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, bool train,
@@ -95,19 +118,15 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, b
 
   MAORL_TRY(generate_dataset(env, one_step_dataset_config(config), arena, &m->one_step));
   const int64_t rows = m->one_step.count;
-  MAORL_TRY(arena.allocate(rows * 4, &m->inputs));
-  MAORL_TRY(arena.allocate(rows * 3, &m->delta_targets));
-  MAORL_TRY(arena.allocate(rows, &m->reward_targets));
-  MAORL_TRY(arena.allocate(4, &m->query));
+  if (with_reward_model) m->reward_cfg = reward_config_from(config);
+  int64_t bytes = 0;
+  MAORL_TRY(carve_model(config, m->one_step.capacity, with_reward_model, &arena, m, &bytes));
+  m->table_ready = false;
   for (int64_t i = 0; i < rows; ++i) {
     learned_mdp_input(m->one_step.state + 3 * i, m->one_step.action[i], m->inputs + 4 * i);
     for (int d = 0; d < 3; ++d) m->delta_targets[3 * i + d] = m->one_step.next_state[3 * i + d] - m->one_step.state[3 * i + d];
     m->reward_targets[i] = m->one_step.reward[i];
   }
-
-  MAORL_TRY(arena.allocate(kLatticeStates, &m->known_start));
-  MAORL_TRY(arena.allocate(kLatticeStates, &m->known_terminal));
-  MAORL_TRY(arena.allocate(kLatticeStates, &m->terminal_reward));
   for (int64_t i = 0; i < rows; ++i) {
     const int32_t s = lattice_index(m->one_step.state + 3 * i);
     if (s >= 0) m->known_start[s] = 1;
@@ -119,18 +138,6 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, b
       }
     }
   }
-
-  MAORL_TRY(m->dynamics.allocate(arena, m->dynamics_cfg));
-  MAORL_TRY(sngp_workspace_init(m->dynamics_cfg, rows, arena, &m->dynamics_ws));
-  if (with_reward_model) {
-    m->reward_cfg = reward_config_from(config);
-    MAORL_TRY(m->reward.allocate(arena, m->reward_cfg));
-    MAORL_TRY(sngp_workspace_init(m->reward_cfg, rows, arena, &m->reward_ws));
-  }
-  int64_t table_bytes = 0;
-  m->table = nullptr;
-  m->table_ready = false;
-  MAORL_TRY(carve_table(config, &arena, &m->table, &table_bytes));
   if (!train) return Status::ok();
   const uint64_t seed = (uint64_t)config.run.seed;
   MAORL_TRY(sngp_fit(m->dynamics_cfg, m->dynamics, m->dynamics_ws, m->inputs, m->delta_targets, rows, seed)

@@ -49,11 +49,26 @@ double cross_sum(const MmdProbe& probe, const MmdProbe::Side& p, const MmdProbe:
 
 }  // namespace
 
+// Every buffer of the probe once: the plan calls it with a null arena.
+static Status carve_probe(MmdProbe* probe, int64_t capacity, Arena* arena, int64_t* bytes) {
+  for (MmdProbe::Side* side : {&probe->a, &probe->b}) {
+    MAORL_TRY(carve(arena, capacity * 7, &side->rows, bytes));
+    MAORL_TRY(carve(arena, capacity, &side->weights, bytes));
+    MAORL_TRY(carve(arena, capacity, &side->order, bytes));
+    MAORL_TRY(carve(arena, kCells + 1, &side->cell_start, bytes));
+    MAORL_TRY(carve(arena, kCells, &side->cell_cursor, bytes));
+    MAORL_TRY(carve(arena, capacity, &side->cell_rows, bytes));
+  }
+  MAORL_TRY(carve(arena, capacity * 7, &probe->raw, bytes));
+  MAORL_TRY(carve(arena, capacity, &probe->raw_weight, bytes));
+  return Status::ok();
+}
+
 int64_t mmd_probe_plan_bytes(int64_t capacity) {
-  const int64_t per_side = align_up(capacity * 7 * 4, kArenaAlignment) + align_up(capacity * 8, kArenaAlignment) +
-                           2 * align_up(capacity * 4, kArenaAlignment) + 2 * align_up((kCells + 1) * 4, kArenaAlignment);
-  return 2 * per_side + align_up(capacity * 7 * 4, kArenaAlignment) + align_up(capacity * 8, kArenaAlignment) +
-         4 * kArenaAlignment;
+  MmdProbe probe;
+  int64_t bytes = 0;
+  (void)carve_probe(&probe, capacity, nullptr, &bytes);
+  return bytes;
 }
 
 Status mmd_probe_init(MmdProbe* probe, int64_t capacity, double lengthscale, double truncation, Arena& arena) {
@@ -63,17 +78,8 @@ Status mmd_probe_init(MmdProbe* probe, int64_t capacity, double lengthscale, dou
   // with unit cells the neighbours are within ceil(radius) cells.
   probe->cell_radius = (int32_t)std::ceil(probe->kernel.cutoff_radius());
   if (probe->cell_radius > kGrid) probe->cell_radius = kGrid;
-  for (MmdProbe::Side* side : {&probe->a, &probe->b}) {
-    MAORL_TRY(arena.allocate(capacity * 7, &side->rows));
-    MAORL_TRY(arena.allocate(capacity, &side->weights));
-    MAORL_TRY(arena.allocate(capacity, &side->order));
-    MAORL_TRY(arena.allocate(kCells + 1, &side->cell_start));
-    MAORL_TRY(arena.allocate(kCells, &side->cell_cursor));
-    MAORL_TRY(arena.allocate(capacity, &side->cell_rows));
-  }
-  MAORL_TRY(arena.allocate(capacity * 7, &probe->raw));
-  MAORL_TRY(arena.allocate(capacity, &probe->raw_weight));
-  return Status::ok();
+  int64_t bytes = 0;
+  return carve_probe(probe, capacity, &arena, &bytes);
 }
 
 void mmd_probe_begin(MmdProbe& probe) { probe.raw_count = 0; }

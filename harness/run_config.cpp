@@ -9,7 +9,6 @@
 namespace maorl {
 namespace {
 
-const char* const kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl", nullptr};
 const char* const kRewardModes[] = {"small", "large", nullptr};
 const char* const kRolloutMdps[] = {"learned", "true", nullptr};
 const char* const kOptimizers[] = {"adam", "pgd", "solve", nullptr};
@@ -28,7 +27,7 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   };
   using T = ConfigType;
   add("run", "env", T::String, c->run.env, 0, 0, nullptr, kPathCapacity, "layout: v0, v1 or a map file");
-  add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgents, kNameCapacity, "agent");
+  add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgentNames, kNameCapacity, "agent");
   add("run", "seed", T::Int64, &c->run.seed, 0, 9.0e15, nullptr, 0, "run seed");
   add("run", "episodes", T::Int32, &c->run.episodes, 1, 1000000, nullptr, 0, "training episodes");
   add("run", "snapshot_every", T::Int64, &c->run.snapshot_every, 0, kHuge, nullptr, 0, "snapshot interval in steps, 0 = final only");

@@ -12,6 +12,22 @@
 
 namespace maorl {
 
+// Every agent once: X(enum member, name). The AgentKind enum (engine.h), the
+// names, the run.agent choice list and the sweep's --agents check all come
+// from this list (docs/decisions.md D48).
+#define MAORL_AGENTS(X)      \
+  X(Online, "online")        \
+  X(Offline, "offline")      \
+  X(GradAlign, "gradalign")  \
+  X(Nsa, "nsa")              \
+  X(Mborl, "mborl")
+
+#define MAORL_AGENT_NAME(member, name) name,
+// The agents' names in list order, then nullptr (a choice list).
+inline constexpr const char* kAgentNames[] = {MAORL_AGENTS(MAORL_AGENT_NAME) nullptr};
+#undef MAORL_AGENT_NAME
+inline constexpr int kAgentCount = (int)(sizeof(kAgentNames) / sizeof(kAgentNames[0])) - 1;
+
 inline constexpr int kNameCapacity = 32;
 inline constexpr int kPathCapacity = 1024;
 

@@ -114,15 +114,7 @@ void linear_init(float* weight, float* bias, int32_t rows, int32_t cols, Rng& rn
   for (int32_t i = 0; i < rows; ++i) bias[i] = (2.0f * rng.uniform_float() - 1.0f) * bound;
 }
 
-// Carves the workspace from `arena`, or only counts its bytes when arena is
-// null, so the plan and the allocation cannot disagree.
-template <typename T>
-Status carve(Arena* arena, int64_t count, T** out, int64_t* bytes) {
-  *bytes += align_up((int64_t)sizeof(T) * count, kArenaAlignment);
-  if (arena == nullptr) return Status::ok();
-  return arena->allocate(count, out);
-}
-
+// The workspace is one carve() list (alloc/arena.h): its plan and its allocation cannot disagree.
 Status carve_workspace(const SngpConfig& cfg, int64_t max_train_rows, Arena* arena, SngpWorkspace* ws,
                        int64_t* bytes) {
   const int64_t batch = cfg.batch_size;
