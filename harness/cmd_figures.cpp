@@ -1,37 +1,53 @@
-// maorl figures DIR: the report's figures from run folders (a sweep folder
-// with runs/*, or one run folder), as SVG files in DIR/figures.
-//   return_greedy_<env>.svg     Figure 6.1 (mean +- sd over seeds per agent)
-//   return_explore_<env>.svg    the epsilon-0.05 evaluation return
-//   distance_<env>.svg          Figure 3.3 (final distance to the goal)
-//   mmd_<env>.svg               Figure 3.11 (weighted MMD, agents that log it)
-//   goal_mass_<env>.svg         sampling mass on goal transitions
-//   heatmap_<env>_<agent>_seed<S>_<episode>_{mass,visits}.svg
-//                               Figures 3.4, 3.5, 4.3, 6.9
-//   align_time_warm_start.svg   Figure 6.8 (from `maorl profile`'s warm_start.csv)
-// and a PNG beside each SVG (--format svg,png, the default; harness/png.h).
+// maorl figures DIR... [--out OUT]: the report's figures from run folders (a
+// sweep folder with runs/*, or one run folder; several folders are merged,
+// e.g. the online/NSA sweep, the offline baseline and the gradalign sweep),
+// as SVG files in OUT (default DIR/figures for one DIR). Named after the
+// report figure each one redraws (docs/figures/README.md):
+//   fig6_1_rollout_return_<env>.svg   Figure 6.1: greedy rollout return
+//   return_explore_<env>.svg          the epsilon-0.05 evaluation return
+//   fig6_3_final_distance_<env>.svg   Figures 3.3/6.3: final distance to the goal
+//   fig3_11_weighted_mmd_<env>.svg    Figure 3.11: weighted MMD^2 (agents that log it)
+//   goal_mass_<env>.svg               sampling mass on goal transitions
+//   fig<N>_priority_visits_<env>_<agent>_seed<S>_ep<E>.svg
+//       buffer sampling mass beside state visitation, one run: Figure 3.4
+//       (online), 3.5 (offline), 4.3 (nsa), 6.9 (gradalign)
+//   policy_<env>_<agent>_seed<S>.svg  the final network's greedy moves and loops
+//   fig6_8_warm_start.svg             Figure 6.8 (from `maorl profile`'s warm_start.csv)
+// Curves are a trailing rolling mean per run (--smooth N episodes, default
+// 10), the IQM over seeds, and a band: the IQM's 95% percentile bootstrap
+// interval (--band ci, default; harness/stats.h) or the inter-quartile range
+// (--band iqr). A PNG is rendered beside each SVG (--format svg,png, the
+// default; harness/png.h).
 #include "harness/cmd_figures.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <dirent.h>
 #include <map>
+#include <memory>
 #include <string>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <vector>
 
+#include "env/gridworld.h"
+#include "env/layout.h"
+#include "harness/engine.h"
 #include "harness/png.h"
 #include "harness/run_config.h"
+#include "harness/stats.h"
 #include "harness/svg.h"
 #include "harness/svg_chart.h"
+#include "models/dqn.h"
 
 namespace maorl {
 namespace {
 
 struct RunData {
-  std::string env, agent, dir;
+  std::string env, env_source, agent, dir;
   int64_t seed = 0;
   std::map<std::string, std::vector<double>> columns;  // metrics.csv numeric columns
 };
@@ -90,6 +106,7 @@ Status load_run(const std::string& dir, RunData* out) {
   RunConfig config;
   MAORL_TRY(parse_run_config_toml(config_text.data(), config_text.size(), (dir + "/config.toml").c_str(), &config));
   out->dir = dir;
+  out->env_source = config.run.env;
   out->env = config.run.env;
   const size_t slash = out->env.find_last_of('/');
   if (slash != std::string::npos) out->env = out->env.substr(slash + 1);
@@ -110,63 +127,266 @@ Status load_run(const std::string& dir, RunData* out) {
   return Status::ok();
 }
 
-ChartSeries aggregate(const std::string& name, const std::vector<const RunData*>& runs, const std::string& column) {
+enum class BandKind { kBootstrap, kInterquartile };
+
+// The interval of the IQM over seeds uses its own fixed stream, restarted at
+// every episode, so a band is a pure function of that episode's values.
+constexpr const char* kBandStream = "figures.band";
+
+// One agent's series: seed_curve of the column over its runs.
+ChartSeries aggregate(const std::string& agent, const std::vector<const RunData*>& runs, const std::string& column,
+                      int window, BandKind band) {
   ChartSeries s;
-  s.name = name + " (" + std::to_string(runs.size()) + " seeds)";
-  size_t length = SIZE_MAX;
+  agent_style(agent, &s.colour, &s.dashed);
+  s.name = agent + " (" + std::to_string(runs.size()) + (runs.size() == 1 ? " seed)" : " seeds)");
+  std::vector<std::vector<double>> values;
   for (const RunData* r : runs) {
     auto it = r->columns.find(column);
-    length = std::min(length, it == r->columns.end() ? 0 : it->second.size());
+    values.push_back(it == r->columns.end() ? std::vector<double>() : it->second);
   }
-  if (length == SIZE_MAX) length = 0;
-  for (size_t i = 0; i < length; ++i) {
-    double sum = 0, sum_sq = 0;
-    for (const RunData* r : runs) {
-      const double v = r->columns.at(column)[i];
-      sum += v;
-      sum_sq += v * v;
-    }
-    const double n = (double)runs.size();
-    const double mean = sum / n;
-    const double var = n > 1 ? std::max(0.0, (sum_sq - n * mean * mean) / (n - 1)) : 0.0;
-    s.x.push_back((double)(i + 1));
-    s.y.push_back(mean);
-    s.band.push_back(std::sqrt(var));
+  SeedCurve curve = seed_curve(values, window, band == BandKind::kInterquartile);
+  for (size_t i = 0; i < curve.centre.size(); ++i) s.x.push_back((double)(i + 1));
+  s.y = std::move(curve.centre);
+  if (runs.size() > 1) {
+    s.band_low = std::move(curve.low);
+    s.band_high = std::move(curve.high);
   }
   return s;
 }
 
-Status heatmaps_for(const RunData& run, const std::string& figures, std::vector<std::string>* written) {
+// The legend position of an agent's series (its name starts with the agent).
+int agent_order(const std::string& series_name) {
+  static const char* const kOrder[] = {"online", "offline", "mborl", "gradalign", "nsa"};
+  const std::string family = series_name.substr(0, series_name.find_first_of("- "));
+  for (int k = 0; k < 5; ++k) {
+    if (family == kOrder[k]) return 2 * k + (series_name[family.size()] == '-' ? 1 : 0);
+  }
+  return 100;
+}
+
+// A figure's file name and the report figure it redraws, for one agent.
+const char* heatmap_figure_prefix(const std::string& agent) {
+  const std::string family = agent.substr(0, agent.find('-'));
+  if (family == "online") return "fig3_4";
+  if (family == "offline") return "fig3_5";
+  if (family == "nsa") return "fig4_3";
+  if (family == "gradalign") return "fig6_9";
+  return "buffer";
+}
+
+bool wanted_episode(const std::vector<int64_t>& episodes, int64_t episode) {
+  return episodes.empty() || std::find(episodes.begin(), episodes.end(), episode) != episodes.end();
+}
+
+// Report Figures 3.4, 3.5, 4.3 and 6.9: per start cell, the probability that
+// a minibatch draw starts there, beside the share of rollout steps spent in
+// each cell since the previous map; one figure per heatmap episode.
+Status heatmaps_for(const RunData& run, const Layout& layout, const std::vector<int64_t>& episodes,
+                    const std::string& figures, std::vector<std::string>* written) {
   const std::string dir = run.dir + "/heatmaps";
   for (const std::string& name : list_dir(dir)) {
-    if (name.rfind("episode_", 0) != 0) continue;
+    if (name.rfind("episode_", 0) != 0 || name.size() < 13) continue;
+    const int64_t episode = std::atoll(name.c_str() + 8);
+    if (!wanted_episode(episodes, episode)) continue;
     const auto rows = read_csv(dir + "/" + name);
-    std::vector<double> mass(441, std::nan("")), visits(441, std::nan(""));
+    std::vector<double> mass(kGridCells, std::nan("")), visits(kGridCells, std::nan(""));
     double mass_max = 0, visits_max = 0;
     for (size_t r = 1; r < rows.size(); ++r) {
       if (rows[r].size() < 4) continue;
       const int x = std::atoi(rows[r][0].c_str()), y = std::atoi(rows[r][1].c_str());
-      if (x < 0 || x >= 21 || y < 0 || y >= 21) continue;
-      mass[y * 21 + x] = std::atof(rows[r][2].c_str());
-      visits[y * 21 + x] = std::atof(rows[r][3].c_str());
-      mass_max = std::max(mass_max, mass[y * 21 + x]);
-      visits_max = std::max(visits_max, visits[y * 21 + x]);
+      if (x < 0 || x >= kGridSize || y < 0 || y >= kGridSize) continue;
+      mass[cell_index(x, y)] = std::atof(rows[r][2].c_str());
+      visits[cell_index(x, y)] = std::atof(rows[r][3].c_str());
+      if (std::isfinite(mass[cell_index(x, y)])) mass_max = std::max(mass_max, mass[cell_index(x, y)]);
+      if (std::isfinite(visits[cell_index(x, y)])) visits_max = std::max(visits_max, visits[cell_index(x, y)]);
     }
-    const std::string episode = name.substr(8, name.size() - 8 - 4);
-    const std::string stem = figures + "/heatmap_" + run.env + "_" + run.agent + "_seed" + std::to_string(run.seed) + "_" + episode;
-    const std::string title_mass = run.env + " " + run.agent + ": sampling mass per start cell, episode " + std::to_string(std::atoi(episode.c_str()));
-    const std::string title_visits = run.env + " " + run.agent + ": rollout visits per cell since the previous map, episode " + std::to_string(std::atoi(episode.c_str()));
-    MAORL_TRY(write_grid_heatmap_svg((stem + "_mass.svg").c_str(), title_mass.c_str(), mass.data(), 21, 21, 0.0,
-                                     mass_max > 0 ? mass_max : 1.0, nullptr));
-    written->push_back(stem + "_mass.svg");
-    MAORL_TRY(write_grid_heatmap_svg((stem + "_visits.svg").c_str(), title_visits.c_str(), visits.data(), 21, 21, 0.0,
-                                     visits_max > 0 ? visits_max : 1.0, nullptr));
-    written->push_back(stem + "_visits.svg");
+    GridHeatmap maps[2];
+    maps[0].title = "buffer: probability that a minibatch draw starts in the cell";
+    maps[0].values = mass.data();
+    maps[0].value_max = mass_max > 0 ? mass_max : 1.0;
+    maps[0].value_legend = "sampling mass per start cell (probability per draw)";
+    maps[1].title = "rollouts: share of steps spent in the cell since the previous map";
+    maps[1].values = visits.data();
+    maps[1].value_max = visits_max > 0 ? visits_max : 1.0;
+    maps[1].value_legend = "state visitation (share of rollout steps)";
+    for (GridHeatmap& m : maps) {
+      m.width = kGridSize;
+      m.height = kGridSize;
+      m.value_min = 0.0;
+      m.value_kind = AxisKind::kProbability;
+      m.layout = &layout;
+    }
+    char stem[512];
+    std::snprintf(stem, sizeof(stem), "%s_priority_visits_%s_%s_seed%lld_ep%lld.svg", heatmap_figure_prefix(run.agent),
+                  run.env.c_str(), run.agent.c_str(), (long long)run.seed, (long long)episode);
+    char title[512];
+    std::snprintf(title, sizeof(title), "%s, %s, seed %lld, episode %lld: buffer sampling mass beside state visitation",
+                  run.env.c_str(), run.agent.c_str(), (long long)run.seed, (long long)episode);
+    const std::string path = figures + "/" + stem;
+    MAORL_TRY(write_grid_heatmaps_svg(path.c_str(), title, maps, 2));
+    written->push_back(path);
   }
   return Status::ok();
 }
 
-const char* kFiguresUsage = "usage: maorl figures DIR [--format svg,png|svg|png] (DIR: a sweep folder or a run folder)";
+// The snapshot with the largest step in DIR/snapshots ("" when none).
+std::string last_snapshot(const std::string& run_dir) {
+  std::string best;
+  for (const std::string& name : list_dir(run_dir + "/snapshots")) {
+    if (name.rfind("step_", 0) == 0 && name.size() > 5 && name.compare(name.size() - 5, 5, ".snap") == 0) best = name;
+  }
+  return best.empty() ? best : run_dir + "/snapshots/" + best;  // zero-padded names sort by step
+}
+
+// The policy map: for every floor cell and heading, the greedy action of the
+// snapshot's online network. A cell shows the directions its four headings
+// end up moving in (following greedy turns until a forward; "↻" when a
+// heading only turns), is coloured by max_a Q averaged over the headings,
+// and is outlined when one of its poses lies on a cycle of the greedy
+// dynamics (gridworld_transition is deterministic, so the greedy policy maps
+// each pose to one next pose; a cycle is a loop the agent never leaves).
+Status policy_map_for(const RunData& run, const std::string& figures, std::vector<std::string>* written) {
+  const std::string snapshot = last_snapshot(run.dir);
+  if (snapshot.empty()) return Status::ok();
+  std::unique_ptr<SnapshotPolicy> policy(new SnapshotPolicy());
+  MAORL_TRY(snapshot_load_policy(snapshot.c_str(), policy.get()));
+  const GridWorldConfig& env = policy->env_cfg;
+  const Layout& layout = env.layout;
+  constexpr int kPoses = kGridCells * kNumDirections;
+  std::vector<int32_t> action(kPoses, -1), next(kPoses, -1);
+  std::vector<double> value(kGridCells, std::nan(""));
+  for (int32_t y = 0; y < kGridSize; ++y) {
+    for (int32_t x = 0; x < kGridSize; ++x) {
+      if (layout.at(x, y) != Cell::Floor) continue;
+      double sum = 0.0;
+      for (int32_t d = 0; d < kNumDirections; ++d) {
+        float state[kStateDim];
+        float q[kNumActions];
+        state_vector(x, y, d, state);
+        dqn_q_values(policy->dqn_cfg, policy->dqn.online, policy->workspace, state, q);
+        const int32_t a = argmax_action(q, kNumActions);
+        const int pose = cell_index(x, y) * kNumDirections + d;
+        action[pose] = a;
+        sum += (double)q[a];
+        const CellTransition t = gridworld_transition(env, x, y, d, a);
+        next[pose] = t.terminal ? -1 : cell_index(t.x, t.y) * kNumDirections + t.dir;
+      }
+      value[cell_index(x, y)] = sum / kNumDirections;
+    }
+  }
+  // Poses on a cycle: walk from every pose, colouring the walk; meeting the
+  // current walk again closes a cycle.
+  std::vector<uint8_t> colour(kPoses, 0);  // 0 unseen, 1 on the current walk, 2 done
+  std::vector<uint8_t> on_cycle(kPoses, 0);
+  std::vector<int> walk;
+  for (int start = 0; start < kPoses; ++start) {
+    if (action[start] < 0 || colour[start] != 0) continue;
+    walk.clear();
+    int p = start;
+    while (p >= 0 && colour[p] == 0) {
+      colour[p] = 1;
+      walk.push_back(p);
+      p = next[p];
+    }
+    if (p >= 0 && colour[p] == 1) {
+      for (size_t k = walk.size(); k-- > 0;) {
+        on_cycle[walk[k]] = 1;
+        if (walk[k] == p) break;
+      }
+    }
+    for (int w : walk) colour[w] = 2;
+  }
+  // What each pose reaches: goal, lava, or a loop.
+  int goal_poses = 0, lava_poses = 0, loop_poses = 0, floor_poses = 0;
+  for (int pose = 0; pose < kPoses; ++pose) {
+    if (action[pose] < 0) continue;
+    ++floor_poses;
+    int p = pose;
+    for (int guard = 0; guard <= kPoses && p >= 0 && !on_cycle[p]; ++guard) {
+      const int32_t c = p / kNumDirections;
+      const CellTransition t = gridworld_transition(env, c % kGridSize, c / kGridSize, p % kNumDirections, action[p]);
+      if (t.terminal) {
+        (t.reason == TerminalReason::Goal ? goal_poses : lava_poses) += 1;
+        p = -2;
+        break;
+      }
+      p = next[p];
+    }
+    if (p >= 0) ++loop_poses;
+  }
+  static const char* const kArrows[kNumDirections] = {"\xe2\x86\x92", "\xe2\x86\x93", "\xe2\x86\x90", "\xe2\x86\x91"};
+  static const char* const kSpin = "\xe2\x86\xbb";
+  struct Label {
+    char text[20];
+  };
+  std::vector<Label> labels(kGridCells, Label{});
+  std::vector<const char*> label_ptrs(kGridCells, nullptr);
+  std::vector<uint8_t> marks(kGridCells, 0);
+  double v_min = 0.0, v_max = 0.0;
+  bool any_value = false;
+  for (int32_t c = 0; c < kGridCells; ++c) {
+    label_ptrs[c] = labels[c].text;
+    if (layout.cells[c] != Cell::Floor) continue;
+    bool moves[kNumDirections] = {false, false, false, false};
+    bool spins = false;
+    for (int32_t d = 0; d < kNumDirections; ++d) {
+      // Follow greedy turns (at most three) to the heading that moves.
+      int32_t heading = d;
+      int turns = 0;
+      while (action[c * kNumDirections + heading] != kActionForward && turns < kNumDirections) {
+        heading = action[c * kNumDirections + heading] == kActionRotateLeft ? (heading + 3) % 4 : (heading + 1) % 4;
+        ++turns;
+      }
+      if (turns == kNumDirections) {
+        spins = true;
+      } else {
+        moves[heading] = true;
+      }
+      marks[c] = marks[c] || on_cycle[c * kNumDirections + d];
+    }
+    size_t used = 0;
+    for (int32_t d = 0; d < kNumDirections; ++d) {
+      if (moves[d]) used += (size_t)std::snprintf(labels[c].text + used, sizeof(Label::text) - used, "%s", kArrows[d]);
+    }
+    if (spins) std::snprintf(labels[c].text + used, sizeof(Label::text) - used, "%s", kSpin);
+    if (std::isfinite(value[c])) {
+      v_min = any_value ? std::min(v_min, value[c]) : value[c];
+      v_max = any_value ? std::max(v_max, value[c]) : value[c];
+      any_value = true;
+    }
+  }
+  if (!(v_max > v_min)) v_max = v_min + 1.0;
+  char title[512], footnote[512];
+  std::snprintf(title, sizeof(title), "%s, %s, seed %lld: greedy policy of the final network (%s)", run.env.c_str(),
+                run.agent.c_str(), (long long)run.seed, snapshot.substr(snapshot.find_last_of('/') + 1).c_str());
+  std::snprintf(footnote, sizeof(footnote),
+                "arrows: where the 4 headings of a cell move after greedy turns (%s: a heading that only turns)\n"
+                "of %d floor poses (cell and heading), %d reach the goal, %d step into lava, %d end in a loop",
+                kSpin, floor_poses, goal_poses, lava_poses, loop_poses);
+  GridHeatmap map;
+  map.title = title;
+  map.width = kGridSize;
+  map.height = kGridSize;
+  map.values = value.data();
+  map.value_min = v_min;
+  map.value_max = v_max;
+  map.value_legend = "greedy value max_a Q(s, a), mean over the 4 headings";
+  map.layout = &layout;
+  map.cell_labels = label_ptrs.data();
+  map.cell_marks = marks.data();
+  map.mark_legend = "a pose on a greedy loop";
+  map.footnote = footnote;
+  char name[512];
+  std::snprintf(name, sizeof(name), "policy_%s_%s_seed%lld.svg", run.env.c_str(), run.agent.c_str(), (long long)run.seed);
+  const std::string path = figures + "/" + name;
+  MAORL_TRY(write_grid_heatmap_svg(path.c_str(), map));
+  written->push_back(path);
+  return Status::ok();
+}
+
+const char* kFiguresUsage =
+    "usage: maorl figures DIR... [--out OUT] [--smooth N] [--band ci|iqr] [--heatmap-episodes E,E,...] "
+    "[--format svg,png|svg|png] (DIR: a sweep folder or a run folder; OUT defaults to DIR/figures for one DIR)";
 
 // --format: which files to keep. PNGs are rendered from the SVGs, so with
 // `png` alone the SVGs are written, converted and removed.
@@ -199,67 +419,171 @@ bool parse_formats(const char* text, FigureFormats* out) {
   return out->svg || out->png;
 }
 
+// A whole number in [low, high], all of the text.
+bool parse_int(const char* text, long long low, long long high, long long* out) {
+  char* end = nullptr;
+  errno = 0;
+  const long long v = std::strtoll(text, &end, 10);
+  if (end == text || *end != '\0' || errno != 0 || v < low || v > high) return false;
+  *out = v;
+  return true;
+}
+
+int fail(int code, const Status& status) {
+  std::fprintf(stderr, "maorl: error: %s\n", status.message());
+  return code;
+}
+
 }  // namespace
 
+SeedCurve seed_curve(const std::vector<std::vector<double>>& runs, int window, bool interquartile) {
+  SeedCurve curve;
+  size_t length = runs.empty() ? 0 : SIZE_MAX;
+  std::vector<std::vector<double>> smoothed;
+  for (const std::vector<double>& run : runs) {
+    length = std::min(length, run.size());
+    smoothed.push_back(rolling_mean(run, window));
+  }
+  std::vector<double> values;
+  for (size_t i = 0; i < length; ++i) {
+    values.clear();
+    for (const std::vector<double>& run : smoothed) {
+      if (std::isfinite(run[i])) values.push_back(run[i]);
+    }
+    // rliable's IQM: robust to one diverged seed, unlike the mean.
+    curve.centre.push_back(values.empty() ? std::nan("") : stats::iqm(values));
+    stats::Interval interval{std::nan(""), std::nan("")};
+    if (values.size() > 1 && !interquartile) {
+      interval = stats::bootstrap_iqm_interval(values, stats::kBootstrapResamples, stats::kBootstrapSeed, kBandStream);
+    } else if (values.size() > 1) {
+      std::sort(values.begin(), values.end());
+      interval = {stats::quantile_linear(values, 0.25), stats::quantile_linear(values, 0.75)};
+    }
+    curve.low.push_back(interval.low);
+    curve.high.push_back(interval.high);
+  }
+  return curve;
+}
+
 int cmd_figures(int argc, char** argv) {
-  std::string root;
+  std::vector<std::string> roots;
+  std::string out_dir;
   FigureFormats formats;
+  int window = 10;
+  BandKind band = BandKind::kBootstrap;
+  std::vector<int64_t> heatmap_episodes;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
+    // --name VALUE or --name=VALUE
+    auto option = [&](const char* name, const char** value) {
+      const size_t n = std::strlen(name);
+      if (arg == name && i + 1 < argc) {
+        *value = argv[++i];
+        return true;
+      }
+      if (arg.size() > n && arg.compare(0, n, name) == 0 && arg[n] == '=') {
+        *value = argv[i] + n + 1;
+        return true;
+      }
+      return false;
+    };
     const char* value = nullptr;
-    if (arg == "--format" && i + 1 < argc) {
-      value = argv[++i];
-    } else if (arg.rfind("--format=", 0) == 0) {
-      value = argv[i] + 9;
-    } else if (arg == "--help" || arg == "-h") {
+    if (arg == "--help" || arg == "-h") {
       std::puts(kFiguresUsage);
       return 0;
-    } else if (!arg.empty() && arg[0] != '-' && root.empty()) {
-      root = arg;
-      continue;
+    } else if (option("--format", &value)) {
+      if (!parse_formats(value, &formats)) {
+        std::fprintf(stderr, "maorl: error: --format takes svg, png or svg,png (got '%s')\n", value);
+        return 2;
+      }
+    } else if (option("--out", &value)) {
+      out_dir = value;
+    } else if (option("--smooth", &value)) {
+      long long n = 0;
+      if (!parse_int(value, 1, 100000, &n)) {
+        std::fprintf(stderr, "maorl: error: --smooth takes a window of 1 or more episodes (1 = raw; got '%s')\n", value);
+        return 2;
+      }
+      window = (int)n;
+    } else if (option("--band", &value)) {
+      if (std::strcmp(value, "ci") == 0) {
+        band = BandKind::kBootstrap;
+      } else if (std::strcmp(value, "iqr") == 0) {
+        band = BandKind::kInterquartile;
+      } else {
+        std::fprintf(stderr, "maorl: error: --band takes ci (95%% bootstrap interval of the IQM) or iqr (got '%s')\n", value);
+        return 2;
+      }
+    } else if (option("--heatmap-episodes", &value)) {
+      std::string item;
+      for (const char* p = value;; ++p) {
+        if (*p != ',' && *p != '\0') {
+          item.push_back(*p);
+          continue;
+        }
+        long long e = 0;
+        if (!parse_int(item.c_str(), 1, (long long)1 << 40, &e)) {
+          std::fprintf(stderr, "maorl: error: --heatmap-episodes takes episode numbers separated by commas (got '%s')\n", value);
+          return 2;
+        }
+        heatmap_episodes.push_back(e);
+        item.clear();
+        if (*p == '\0') break;
+      }
+    } else if (!arg.empty() && arg[0] != '-') {
+      roots.push_back(arg);
     } else {
       std::fprintf(stderr, "maorl: error: unexpected argument '%s'; %s\n", arg.c_str(), kFiguresUsage);
       return 2;
     }
-    if (!parse_formats(value, &formats)) {
-      std::fprintf(stderr, "maorl: error: --format takes svg, png or svg,png (got '%s')\n", value);
-      return 2;
-    }
   }
-  if (root.empty()) {
+  if (roots.empty()) {
     std::fprintf(stderr, "maorl: error: %s\n", kFiguresUsage);
     return 2;
   }
-  std::vector<std::string> run_dirs;
-  if (is_dir(root + "/runs")) {
-    for (const std::string& name : list_dir(root + "/runs")) {
-      if (name.find(".partial") == std::string::npos && is_dir(root + "/runs/" + name)) run_dirs.push_back(root + "/runs/" + name);
+  if (out_dir.empty()) {
+    if (roots.size() > 1) {
+      std::fprintf(stderr, "maorl: error: figures from several folders need --out OUT (where to write them)\n");
+      return 2;
     }
-  } else {
-    run_dirs.push_back(root);
+    out_dir = roots[0] + "/figures";
   }
   std::vector<RunData> runs;
-  for (const std::string& dir : run_dirs) {
-    struct stat info;
-    if (::stat((dir + "/metrics.csv").c_str(), &info) != 0) continue;
-    RunData data;
-    const Status status = load_run(dir, &data);
-    if (!status.is_ok()) {
-      std::fprintf(stderr, "maorl: error: %s\n", status.message());
-      return 1;
+  for (const std::string& root : roots) {
+    if (!is_dir(root)) return fail(1, Status::error("'%s' is not a folder", root.c_str()));
+    std::vector<std::string> run_dirs;
+    if (is_dir(root + "/runs")) {
+      for (const std::string& name : list_dir(root + "/runs")) {
+        if (name.find(".partial") == std::string::npos && is_dir(root + "/runs/" + name)) run_dirs.push_back(root + "/runs/" + name);
+      }
+    } else {
+      run_dirs.push_back(root);
     }
-    runs.push_back(std::move(data));
+    size_t found = 0;
+    for (const std::string& dir : run_dirs) {
+      struct stat info;
+      if (::stat((dir + "/metrics.csv").c_str(), &info) != 0) continue;
+      RunData data;
+      const Status status = load_run(dir, &data);
+      if (!status.is_ok()) return fail(1, status);
+      // Two folders with the same agent and seed would average one run twice.
+      for (const RunData& other : runs) {
+        if (other.env == data.env && other.agent == data.agent && other.seed == data.seed) {
+          return fail(1, Status::error("the run %s %s seed %lld is in both '%s' and '%s'; pass one of them", data.env.c_str(),
+                                       data.agent.c_str(), (long long)data.seed, other.dir.c_str(), data.dir.c_str()));
+        }
+      }
+      runs.push_back(std::move(data));
+      ++found;
+    }
+    const bool has_warm_start = ::access((root + "/warm_start.csv").c_str(), R_OK) == 0;
+    if (found == 0 && !has_warm_start) {
+      return fail(1, Status::error("'%s' holds no run folders with metrics.csv (and no warm_start.csv)", root.c_str()));
+    }
   }
-  if (runs.empty()) {
-    std::fprintf(stderr, "maorl: error: '%s' holds no run folders with metrics.csv\n", root.c_str());
-    return 1;
-  }
-  const std::string figures = root + "/figures";
+  const std::string figures = out_dir;
   ::mkdir(figures.c_str(), 0755);
-  if (!is_dir(figures)) {
-    std::fprintf(stderr, "maorl: error: cannot create '%s'\n", figures.c_str());
-    return 1;
-  }
+  if (!is_dir(figures)) return fail(1, Status::error("cannot create '%s'", figures.c_str()));
   // env -> agent -> runs
   std::map<std::string, std::map<std::string, std::vector<const RunData*>>> groups;
   for (const RunData& r : runs) groups[r.env][r.agent].push_back(&r);
@@ -269,68 +593,96 @@ int cmd_figures(int argc, char** argv) {
     const char* column;
     const char* title;
     const char* y_label;
+    AxisKind y_kind;
     bool only_when_nonzero;
   };
   const Figure kFigures[] = {
-      {"return_greedy", "greedy_return", "greedy (argmax) rollout return", "undiscounted return", false},
-      {"return_explore", "explore_return", "epsilon-0.05 rollout return", "undiscounted return", false},
-      {"distance", "greedy_distance", "final distance to goal of the greedy rollout (Fig 3.3)", "Manhattan distance", false},
-      {"mmd", "mmd", "weighted MMD^2 between rollout window and sampling (Fig 3.11)", "MMD^2 (normalised weights)", true},
-      {"goal_mass", "goal_mass", "sampling mass on goal transitions", "probability per draw", true},
+      {"fig6_1_rollout_return", "greedy_return", "greedy rollout return in the true MDP (report Figure 6.1)",
+       "undiscounted return of the greedy rollout", AxisKind::kLinear, false},
+      {"return_explore", "explore_return", "epsilon-0.05 rollout return in the true MDP",
+       "undiscounted return of the epsilon-0.05 rollout", AxisKind::kLinear, false},
+      {"fig6_3_final_distance", "greedy_distance", "final distance to the goal of the greedy rollout (report Figures 3.3, 6.3)",
+       "final distance to the goal (cells, Manhattan)", AxisKind::kLinear, false},
+      {"fig3_11_weighted_mmd", "mmd", "weighted MMD\xc2\xb2 between the greedy rollout and the buffer sampling (report Figure 3.11)",
+       "weighted MMD\xc2\xb2 (RBF kernel, dimensionless)", AxisKind::kLinear, true},
+      {"goal_mass", "goal_mass", "sampling mass on goal transitions", "probability that a draw is a goal transition",
+       AxisKind::kProbability, true},
   };
+  char smoothing[160];
+  if (window > 1) {
+    std::snprintf(smoothing, sizeof(smoothing), "each run: trailing mean of %d episodes", window);
+  } else {
+    std::snprintf(smoothing, sizeof(smoothing), "each run: raw episodes (no smoothing)");
+  }
+  const std::vector<std::string> notes = {
+      smoothing, "line: IQM over seeds",
+      band == BandKind::kBootstrap ? "band: 95% bootstrap interval of the IQM" : "band: inter-quartile range over seeds"};
   for (const auto& [env, agents] : groups) {
     for (const Figure& f : kFigures) {
       LineChart chart;
       chart.title = env + ": " + f.title;
-      chart.x_label = "episode";
+      chart.x_label = "training episode";
+      chart.x_kind = AxisKind::kCount;
       chart.y_label = f.y_label;
+      chart.y_kind = f.y_kind;
+      chart.notes = notes;
       for (const auto& [agent, agent_runs] : agents) {
-        ChartSeries s = aggregate(agent, agent_runs, f.column);
+        ChartSeries s = aggregate(agent, agent_runs, f.column, window, band);
         bool any = false;
         for (double v : s.y) any = any || (std::isfinite(v) && v != 0.0);
         if (f.only_when_nonzero && !any) continue;
         chart.series.push_back(std::move(s));
       }
       if (chart.series.empty()) continue;
+      // The legend in the same order in every figure: baselines, then the MAORL agents.
+      std::stable_sort(chart.series.begin(), chart.series.end(),
+                       [](const ChartSeries& a, const ChartSeries& b) { return agent_order(a.name) < agent_order(b.name); });
       const std::string path = figures + "/" + f.stem + "_" + env + ".svg";
       const Status status = write_line_chart_svg(path.c_str(), chart);
-      if (!status.is_ok()) {
-        std::fprintf(stderr, "maorl: error: %s\n", status.message());
-        return 1;
-      }
+      if (!status.is_ok()) return fail(1, status);
       written.push_back(path);
     }
     for (const auto& [agent, agent_runs] : agents) {
-      // Heatmaps of the lowest seed only: one run's distribution is the figure.
+      // Maps of the lowest seed only: one run's distribution is the figure.
       const RunData* first = *std::min_element(agent_runs.begin(), agent_runs.end(),
                                                [](const RunData* a, const RunData* b) { return a->seed < b->seed; });
-      const Status status = heatmaps_for(*first, figures, &written);
-      if (!status.is_ok()) {
-        std::fprintf(stderr, "maorl: error: %s\n", status.message());
-        return 1;
-      }
+      Layout layout;
+      Status status = load_layout(first->env_source.c_str(), &layout).with_context("run '%s'", first->dir.c_str());
+      if (status.is_ok()) status = heatmaps_for(*first, layout, heatmap_episodes, figures, &written);
+      if (status.is_ok()) status = policy_map_for(*first, figures, &written);
+      if (!status.is_ok()) return fail(1, status);
     }
   }
-  // Figure 6.8 from a profile's warm-start table, if present.
-  const auto warm = read_csv(root + "/warm_start.csv");
-  if (warm.size() > 2) {
+  // Figure 6.8 from a profile's warm-start table (the first folder that has one).
+  for (const std::string& root : roots) {
+    const auto warm = read_csv(root + "/warm_start.csv");
+    if (warm.size() <= 2) continue;
     LineChart chart;
-    chart.title = "align time per optimisation: warm start vs fixed uniform start (Fig 6.8)";
-    chart.x_label = "priority optimisation";
-    chart.y_label = "microseconds";
-    ChartSeries warm_series{"warm start", {}, {}, {}}, cold_series{"uniform start", {}, {}, {}};
+    chart.title = "time per priority optimisation: warm start vs uniform start (report Figure 6.8)";
+    chart.x_label = "priority optimisation (index)";
+    chart.x_kind = AxisKind::kCount;
+    chart.y_label = "time to converge (ms)";
+    chart.notes = {"one run of `maorl profile`", "each optimisation to relative", "change 1e-3 (Section 4.3.5)"};
+    ChartSeries warm_series, cold_series;
+    warm_series.name = "warm start (previous optimum)";
+    warm_series.colour = "#009E73";
+    cold_series.name = "uniform start";
+    cold_series.colour = "#D55E00";
+    cold_series.dashed = true;
     for (size_t r = 1; r < warm.size(); ++r) {
       if (warm[r].size() < 3) continue;
       const double x = std::atof(warm[r][0].c_str());
       warm_series.x.push_back(x);
-      warm_series.y.push_back(std::atof(warm[r][1].c_str()));
+      warm_series.y.push_back(std::atof(warm[r][1].c_str()) / 1000.0);
       cold_series.x.push_back(x);
-      cold_series.y.push_back(std::atof(warm[r][2].c_str()));
+      cold_series.y.push_back(std::atof(warm[r][2].c_str()) / 1000.0);
     }
     chart.series = {warm_series, cold_series};
-    if (write_line_chart_svg((figures + "/align_time_warm_start.svg").c_str(), chart).is_ok()) {
-      written.push_back(figures + "/align_time_warm_start.svg");
-    }
+    const std::string path = figures + "/fig6_8_warm_start.svg";
+    const Status status = write_line_chart_svg(path.c_str(), chart);
+    if (!status.is_ok()) return fail(1, status);
+    written.push_back(path);
+    break;
   }
   int pngs = 0;
   int exit_code = 0;
@@ -344,10 +696,7 @@ int cmd_figures(int argc, char** argv) {
       for (const std::string& svg : written) {
         std::string png;
         const Status status = svg_to_png(converter, svg, &png);
-        if (!status.is_ok()) {
-          std::fprintf(stderr, "maorl: error: %s\n", status.message());
-          return 1;
-        }
+        if (!status.is_ok()) return fail(1, status);
         ++pngs;
         if (!formats.svg) ::unlink(svg.c_str());
       }

@@ -190,11 +190,6 @@ Status write_maps(const std::string& dir, const GridWorldConfig& env, const Move
   };
   std::vector<Label> halt_labels(kGridCells, Label{});
   std::vector<Label> variance_labels(kGridCells, Label{});
-  std::vector<uint8_t> lava(kGridCells, 0);
-  for (int32_t c = 0; c < kGridCells; ++c) lava[c] = env.layout.cells[c] == Cell::Lava ? 1 : 0;
-  const int32_t goal = cell_index(env.layout.goal_x, env.layout.goal_y);
-  std::snprintf(halt_labels[goal].text, sizeof(Label::text), "G");
-  std::snprintf(variance_labels[goal].text, sizeof(Label::text), "G");
   double variance_top = m.threshold;
   for (int64_t i = 0; i < count; ++i) {
     const MoveEvaluation& move = moves[i];
@@ -225,28 +220,28 @@ Status write_maps(const std::string& dir, const GridWorldConfig& env, const Move
   GridHeatmap map;
   map.width = kGridSize;
   map.height = kGridSize;
-  map.cell_marks = lava.data();
-  map.mark_legend = "lava";
+  // Walls, lava, goal and start drawn the way every grid figure draws them.
+  map.layout = &env.layout;
 
   std::snprintf(title, sizeof(title), "HALT map, %s: forward moves with variance > %.3g (recall %.3f, false-HALT %.3f)",
                 env.layout.name, m.threshold, m.halt_recall, m.false_halt_rate);
-  std::snprintf(footnote, sizeof(footnote), "arrows: directions whose forward move HALTs; G goal; %" PRId64
+  std::snprintf(footnote, sizeof(footnote), "arrows: headings whose forward move HALTs; %" PRId64
                 "/%" PRId64 " lava moves HALTed", m.true_halts, m.lava_moves);
   map.title = title;
   map.values = halted_directions.data();
   map.value_min = 0.0;
   map.value_max = 4.0;
-  map.value_legend = "HALTing directions (0..4)";
+  map.value_legend = "headings whose forward move HALTs (of 4)";
   map.cell_labels = halt_label_ptrs.data();
   map.footnote = footnote;
   MAORL_TRY(write_grid_heatmap_svg((dir + "/halt_map.svg").c_str(), map));
 
   std::snprintf(title, sizeof(title), "Variance map, %s: max normalised variance over forward moves", env.layout.name);
-  std::snprintf(footnote, sizeof(footnote), "H: some forward move above the threshold %.3g; G goal", m.threshold);
+  std::snprintf(footnote, sizeof(footnote), "H: some forward move above the threshold %.3g", m.threshold);
   map.title = title;
   map.values = variance_max.data();
   map.value_max = variance_top;
-  map.value_legend = "normalised variance";
+  map.value_legend = "largest normalised predictive variance of a forward move";
   map.cell_labels = variance_label_ptrs.data();
   map.footnote = footnote;
   return write_grid_heatmap_svg((dir + "/variance_map.svg").c_str(), map);

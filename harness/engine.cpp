@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <memory>
 
 #include "core/determinism.h"
 #include "core/rng.h"
@@ -267,6 +268,24 @@ static Status engine_restore_sections(Engine& e, const SnapshotReader& reader, c
     return Status::error("snapshot '%s' restored to a state whose hash differs from the one it records", path);
   }
   return Status::ok();
+}
+
+Status snapshot_load_policy(const char* path, SnapshotPolicy* out) {
+  MAORL_TRY(snapshot_read_config(path, &out->config));
+  // The component configurations the run derived from the same text.
+  std::unique_ptr<Engine> derived(new Engine());
+  MAORL_TRY(derive_component_configs(out->config, derived.get()).with_context("snapshot '%s'", path));
+  out->env_cfg = derived->env_cfg;
+  out->dqn_cfg = derived->dqn_cfg;
+  SnapshotReader reader;
+  MAORL_TRY(reader.open(path));
+  MAORL_TRY(out->arena.init("policy", DqnState::plan_bytes(out->dqn_cfg) + dqn_workspace_bytes(out->dqn_cfg) +
+                                          64 * kArenaAlignment));
+  MAORL_TRY(out->dqn.allocate(out->arena, out->dqn_cfg));
+  MAORL_TRY(dqn_workspace_init(out->dqn_cfg, out->arena, &out->workspace));
+  Status status = read_state_section(reader, out->dqn);
+  if (!status.is_ok() && std::strstr(status.message(), path) == nullptr) status.with_context("snapshot '%s'", path);
+  return status;
 }
 
 static void engine_cell_maps(Engine& e, double* mass, double* visits) {

@@ -184,6 +184,20 @@ Status snapshot_read_config(const char* path, RunConfig* config);
 Status engine_restore_snapshot(Engine& engine, const char* path);
 
 
+// The online network of a run snapshot, read without building the run (no
+// dataset, no model fit): what the policy map of `maorl figures` draws. The
+// snapshot reader checks the file and the DQN section's checksum, field
+// names and sizes against the snapshot's own configuration.
+struct SnapshotPolicy {
+  RunConfig config;
+  GridWorldConfig env_cfg;
+  DqnConfig dqn_cfg;
+  Arena arena;
+  DqnState dqn;
+  DqnWorkspace workspace;
+};
+Status snapshot_load_policy(const char* path, SnapshotPolicy* out);
+
 // Greedy (epsilon = 0) or epsilon-greedy rollout of the current online
 // network in the true environment from its start state.
 EvalResult engine_evaluate(Engine& engine, double epsilon);

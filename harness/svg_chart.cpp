@@ -11,9 +11,6 @@
 namespace maorl {
 namespace {
 
-// A colour-blind-safe palette (Okabe and Ito).
-const char* const kColours[] = {"#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000"};
-
 std::string escape(const std::string& text) {
   std::string out;
   for (char c : text) {
@@ -23,6 +20,8 @@ std::string escape(const std::string& text) {
       out += "&gt;";
     } else if (c == '&') {
       out += "&amp;";
+    } else if (c == '"') {
+      out += "&quot;";
     } else {
       out += c;
     }
@@ -36,93 +35,148 @@ std::string number(double v) {
   return text;
 }
 
-std::string tick_label(double v) {
-  char text[32];
-  std::snprintf(text, sizeof(text), "%.3g", v);
-  return text;
+bool has_band(const ChartSeries& s) { return s.band_low.size() == s.x.size() && s.band_high.size() == s.x.size() && !s.x.empty(); }
+
+// Runs of consecutive indices whose value (and band, when drawn) is finite:
+// a line breaks at a missing value instead of bridging it.
+std::vector<std::pair<size_t, size_t>> finite_runs(const ChartSeries& s, bool band) {
+  std::vector<std::pair<size_t, size_t>> runs;
+  size_t i = 0;
+  const size_t n = std::min(s.x.size(), s.y.size());
+  auto ok = [&](size_t k) {
+    return std::isfinite(s.x[k]) && std::isfinite(s.y[k]) &&
+           (!band || (std::isfinite(s.band_low[k]) && std::isfinite(s.band_high[k])));
+  };
+  while (i < n) {
+    while (i < n && !ok(i)) ++i;
+    const size_t begin = i;
+    while (i < n && ok(i)) ++i;
+    if (i > begin) runs.push_back({begin, i});
+  }
+  return runs;
 }
 
 }  // namespace
 
+void agent_style(const std::string& agent, std::string* colour, bool* dashed) {
+  struct Family {
+    const char* name;
+    const char* colour;
+  };
+  static const Family kFamilies[] = {
+      {"online", "#0072B2"}, {"offline", "#D55E00"}, {"gradalign", "#009E73"}, {"nsa", "#CC79A7"}, {"mborl", "#E69F00"},
+  };
+  const size_t dash = agent.find('-');
+  const std::string family = agent.substr(0, dash);
+  *colour = "#000000";
+  *dashed = dash != std::string::npos;
+  for (const Family& f : kFamilies) {
+    if (family == f.name) *colour = f.colour;
+  }
+}
+
 Status write_line_chart_svg(const char* path, const LineChart& chart) {
-  const double width = 760, height = 420, left = 70, right = 170, top = 40, bottom = 50;
+  const double width = 860, height = 440, left = 78, right = 250, top = 44, bottom = 58;
   const double plot_w = width - left - right, plot_h = height - top - bottom;
   const double inf = std::numeric_limits<double>::infinity();
   double x_min = inf, x_max = -inf, y_min = inf, y_max = -inf;
-  auto ty = [&](double y) { return chart.log_y ? std::log10(std::max(y, 1e-12)) : y; };
   for (const ChartSeries& s : chart.series) {
-    for (size_t i = 0; i < s.x.size(); ++i) {
-      if (!std::isfinite(s.y[i])) continue;
-      const double band = i < s.band.size() ? s.band[i] : 0.0;
-      x_min = std::min(x_min, s.x[i]);
-      x_max = std::max(x_max, s.x[i]);
-      y_min = std::min(y_min, ty(s.y[i] - band));
-      y_max = std::max(y_max, ty(s.y[i] + band));
+    const bool band = has_band(s);
+    for (const auto& [begin, end] : finite_runs(s, false)) {
+      for (size_t i = begin; i < end; ++i) {
+        x_min = std::min(x_min, s.x[i]);
+        x_max = std::max(x_max, s.x[i]);
+        y_min = std::min(y_min, s.y[i]);
+        y_max = std::max(y_max, s.y[i]);
+        if (band && std::isfinite(s.band_low[i]) && std::isfinite(s.band_high[i])) {
+          y_min = std::min(y_min, s.band_low[i]);
+          y_max = std::max(y_max, s.band_high[i]);
+        }
+      }
     }
   }
-  if (!std::isfinite(x_min)) {
-    x_min = 0;
-    x_max = 1;
-    y_min = 0;
-    y_max = 1;
-  }
-  if (x_max == x_min) x_max = x_min + 1;
-  if (y_max == y_min) {
-    y_max += 0.5;
-    y_min -= 0.5;
-  }
-  const double pad = 0.05 * (y_max - y_min);
-  y_min -= pad;
-  y_max += pad;
-  auto px = [&](double x) { return left + (x - x_min) / (x_max - x_min) * plot_w; };
-  auto py = [&](double y) { return top + (1.0 - (ty(y) - y_min) / (y_max - y_min)) * plot_h; };
+  // The episode axis starts at 0 so that its ticks are round episode counts.
+  if (chart.x_kind == AxisKind::kCount && std::isfinite(x_min)) x_min = std::min(x_min, 0.0);
+  const Axis xa = nice_axis(x_min, x_max, 8, chart.x_kind);
+  const Axis ya = nice_axis(y_min, y_max, 8, chart.y_kind);
+  auto px = [&](double x) { return left + (x - xa.low) / (xa.high - xa.low) * plot_w; };
+  auto py = [&](double y) { return top + (1.0 - (y - ya.low) / (ya.high - ya.low)) * plot_h; };
 
   std::string svg;
   svg += "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + number(width) + "\" height=\"" + number(height) +
-         "\" font-family=\"sans-serif\" font-size=\"12\">\n";
+         "\" viewBox=\"0 0 " + number(width) + " " + number(height) + "\" font-family=\"sans-serif\" font-size=\"12\">\n";
   svg += "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
-  svg += "<text x=\"" + number(left) + "\" y=\"22\" font-size=\"15\">" + escape(chart.title) + "</text>\n";
-  svg += "<rect x=\"" + number(left) + "\" y=\"" + number(top) + "\" width=\"" + number(plot_w) + "\" height=\"" +
-         number(plot_h) + "\" fill=\"none\" stroke=\"#888\"/>\n";
-  for (int t = 0; t <= 4; ++t) {
-    const double fy = y_min + (y_max - y_min) * t / 4.0;
-    const double yv = chart.log_y ? std::pow(10.0, fy) : fy;
-    const double sy = top + (1.0 - t / 4.0) * plot_h;
+  svg += "<defs><clipPath id=\"plot\"><rect x=\"" + number(left) + "\" y=\"" + number(top) + "\" width=\"" + number(plot_w) +
+         "\" height=\"" + number(plot_h) + "\"/></clipPath></defs>\n";
+  svg += "<text x=\"" + number(left) + "\" y=\"24\" font-size=\"14\">" + escape(chart.title) + "</text>\n";
+  // Grid lines and ticks at the round values.
+  for (double t : ya.ticks) {
+    const double sy = py(t);
     svg += "<line x1=\"" + number(left) + "\" x2=\"" + number(left + plot_w) + "\" y1=\"" + number(sy) + "\" y2=\"" +
-           number(sy) + "\" stroke=\"#eee\"/>\n";
-    svg += "<text x=\"" + number(left - 6) + "\" y=\"" + number(sy + 4) + "\" text-anchor=\"end\">" + tick_label(yv) + "</text>\n";
-    const double xv = x_min + (x_max - x_min) * t / 4.0;
-    svg += "<text x=\"" + number(px(xv)) + "\" y=\"" + number(top + plot_h + 16) + "\" text-anchor=\"middle\">" +
-           tick_label(xv) + "</text>\n";
+           number(sy) + "\" stroke=\"#e6e6e6\"/>\n";
+    svg += "<line x1=\"" + number(left - 4) + "\" x2=\"" + number(left) + "\" y1=\"" + number(sy) + "\" y2=\"" + number(sy) +
+           "\" stroke=\"#555\"/>\n";
+    svg += "<text x=\"" + number(left - 7) + "\" y=\"" + number(sy + 4) + "\" text-anchor=\"end\">" + tick_label(ya, t) +
+           "</text>\n";
   }
-  svg += "<text x=\"" + number(left + plot_w / 2) + "\" y=\"" + number(height - 10) + "\" text-anchor=\"middle\">" +
+  for (double t : xa.ticks) {
+    const double sx = px(t);
+    svg += "<line x1=\"" + number(sx) + "\" x2=\"" + number(sx) + "\" y1=\"" + number(top) + "\" y2=\"" + number(top + plot_h) +
+           "\" stroke=\"#e6e6e6\"/>\n";
+    svg += "<line x1=\"" + number(sx) + "\" x2=\"" + number(sx) + "\" y1=\"" + number(top + plot_h) + "\" y2=\"" +
+           number(top + plot_h + 4) + "\" stroke=\"#555\"/>\n";
+    svg += "<text x=\"" + number(sx) + "\" y=\"" + number(top + plot_h + 18) + "\" text-anchor=\"middle\">" + tick_label(xa, t) +
+           "</text>\n";
+  }
+  svg += "<rect x=\"" + number(left) + "\" y=\"" + number(top) + "\" width=\"" + number(plot_w) + "\" height=\"" +
+         number(plot_h) + "\" fill=\"none\" stroke=\"#555\"/>\n";
+  svg += "<text x=\"" + number(left + plot_w / 2) + "\" y=\"" + number(height - 14) + "\" text-anchor=\"middle\">" +
          escape(chart.x_label) + "</text>\n";
-  svg += "<text transform=\"translate(16," + number(top + plot_h / 2) + ") rotate(-90)\" text-anchor=\"middle\">" +
-         escape(chart.y_label) + (chart.log_y ? " (log scale)" : "") + "</text>\n";
-  for (size_t k = 0; k < chart.series.size(); ++k) {
-    const ChartSeries& s = chart.series[k];
-    const char* colour = kColours[k % 8];
-    if (!s.band.empty()) {
-      std::string upper, lower;
-      for (size_t i = 0; i < s.x.size(); ++i) {
-        if (!std::isfinite(s.y[i])) continue;
-        upper += number(px(s.x[i])) + "," + number(py(s.y[i] + s.band[i])) + " ";
-      }
-      for (size_t i = s.x.size(); i-- > 0;) {
-        if (!std::isfinite(s.y[i])) continue;
-        lower += number(px(s.x[i])) + "," + number(py(s.y[i] - s.band[i])) + " ";
-      }
-      svg += "<polygon points=\"" + upper + lower + "\" fill=\"" + colour + "\" fill-opacity=\"0.15\" stroke=\"none\"/>\n";
+  svg += "<text transform=\"translate(18," + number(top + plot_h / 2) + ") rotate(-90)\" text-anchor=\"middle\">" +
+         escape(chart.y_label) + "</text>\n";
+  // Bands first, all of them, then the lines on top: a line is never hidden
+  // under another series' band.
+  svg += "<g clip-path=\"url(#plot)\">\n";
+  for (const ChartSeries& s : chart.series) {
+    if (!has_band(s)) continue;
+    for (const auto& [begin, end] : finite_runs(s, true)) {
+      std::string points;
+      for (size_t i = begin; i < end; ++i) points += number(px(s.x[i])) + "," + number(py(s.band_high[i])) + " ";
+      for (size_t i = end; i-- > begin;) points += number(px(s.x[i])) + "," + number(py(s.band_low[i])) + " ";
+      points.pop_back();
+      svg += "<polygon points=\"" + points + "\" fill=\"" + s.colour + "\" fill-opacity=\"0.13\" stroke=\"" + s.colour +
+             "\" stroke-opacity=\"0.35\" stroke-width=\"0.6\"/>\n";
     }
-    std::string points;
-    for (size_t i = 0; i < s.x.size(); ++i) {
-      if (std::isfinite(s.y[i])) points += number(px(s.x[i])) + "," + number(py(s.y[i])) + " ";
+  }
+  for (const ChartSeries& s : chart.series) {
+    for (const auto& [begin, end] : finite_runs(s, false)) {
+      std::string points;
+      for (size_t i = begin; i < end; ++i) points += number(px(s.x[i])) + "," + number(py(s.y[i])) + " ";
+      points.pop_back();
+      svg += "<polyline points=\"" + points + "\" fill=\"none\" stroke=\"" + s.colour + "\" stroke-width=\"1.8\"" +
+             (s.dashed ? " stroke-dasharray=\"6,3\"" : "") + " stroke-linejoin=\"round\"/>\n";
     }
-    svg += "<polyline points=\"" + points + "\" fill=\"none\" stroke=\"" + colour + "\" stroke-width=\"1.5\"/>\n";
-    const double ly = top + 14 + 18.0 * (double)k;
-    svg += "<line x1=\"" + number(left + plot_w + 12) + "\" x2=\"" + number(left + plot_w + 32) + "\" y1=\"" + number(ly - 4) +
-           "\" y2=\"" + number(ly - 4) + "\" stroke=\"" + colour + "\" stroke-width=\"2\"/>\n";
-    svg += "<text x=\"" + number(left + plot_w + 38) + "\" y=\"" + number(ly) + "\">" + escape(s.name) + "</text>\n";
+  }
+  svg += "</g>\n";
+  // The legend, right of the plot.
+  const double lx = left + plot_w + 14;
+  double ly = top + 10;
+  for (const ChartSeries& s : chart.series) {
+    if (has_band(s)) {
+      svg += "<rect x=\"" + number(lx) + "\" y=\"" + number(ly - 9) + "\" width=\"24\" height=\"10\" fill=\"" + s.colour +
+             "\" fill-opacity=\"0.13\" stroke=\"" + s.colour + "\" stroke-opacity=\"0.35\" stroke-width=\"0.6\"/>\n";
+    }
+    svg += "<line x1=\"" + number(lx) + "\" x2=\"" + number(lx + 24) + "\" y1=\"" + number(ly - 4) + "\" y2=\"" +
+           number(ly - 4) + "\" stroke=\"" + s.colour + "\" stroke-width=\"2\"" + (s.dashed ? " stroke-dasharray=\"6,3\"" : "") +
+           "/>\n";
+    svg += "<text x=\"" + number(lx + 30) + "\" y=\"" + number(ly) + "\">" + escape(s.name) + "</text>\n";
+    ly += 19;
+  }
+  ly += 8;
+  for (const std::string& note : chart.notes) {
+    svg += "<text x=\"" + number(lx) + "\" y=\"" + number(ly) + "\" font-size=\"10.5\" fill=\"#444\">" + escape(note) +
+           "</text>\n";
+    ly += 14;
   }
   svg += "</svg>\n";
 

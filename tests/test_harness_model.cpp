@@ -285,21 +285,23 @@ TEST(GridHeatmapSvg, DrawsEveryCellWithItsColourLabelsAndMarks) {
   map.values = values;
   map.value_min = 0.0;
   map.value_max = 1.0;
+  map.value_legend = "v";
   map.cell_labels = labels;
   map.cell_marks = marks;
-  map.mark_legend = "lava";
+  map.mark_legend = "loop";
   ASSERT_TRUE(write_grid_heatmap_svg(path.c_str(), map).is_ok());
   const std::string svg = read_text(path);
   EXPECT_EQ(count_of(svg, "<title>("), 6) << "one rectangle per cell";
   // The scale's ends are viridis' ends; values outside clamp to them.
   EXPECT_EQ(count_of(svg, "fill=\"#440154\" stroke"), 2) << "0.0 and -1.0";
   EXPECT_EQ(count_of(svg, "fill=\"#fde725\" stroke"), 2) << "1.0 and 2.0";
-  EXPECT_EQ(count_of(svg, "fill=\"#9e9e9e\" stroke"), 1) << "the NaN cell";
-  EXPECT_EQ(count_of(svg, "fill=\"#e4572e\" stroke"), 1) << "the marked cell, whatever its value";
+  EXPECT_EQ(count_of(svg, "fill=\"#d4d4d4\" stroke=\"#ffffff\""), 1) << "the NaN cell";
+  EXPECT_EQ(count_of(svg, "fill=\"#21918c\" stroke"), 1) << "the marked cell keeps its value colour (0.5)";
+  EXPECT_EQ(count_of(svg, "class=\"mark\" x=\"18\" y=\"76\""), 1) << "and is outlined";
   EXPECT_NE(svg.find(">a&lt;b</text>"), std::string::npos) << "labels are escaped";
   EXPECT_NE(svg.find(">x</text>"), std::string::npos) << "a marked cell keeps its label";
   EXPECT_NE(svg.find(">T &amp; t</text>"), std::string::npos);
-  EXPECT_NE(svg.find(">lava</text>"), std::string::npos);
+  EXPECT_NE(svg.find(">loop</text>"), std::string::npos);
 
   map.value_max = map.value_min;
   const Status status = write_grid_heatmap_svg((path + "2").c_str(), map);
