@@ -662,7 +662,7 @@ int cmd_figures(int argc, char** argv) {
     chart.x_label = "priority optimisation (index)";
     chart.x_kind = AxisKind::kCount;
     chart.y_label = "time to converge (ms)";
-    chart.notes = {"one run of `maorl profile`", "each optimisation to relative", "change 1e-3 (Section 4.3.5)"};
+    chart.notes = {"wall time of one `maorl profile` run", "each optimisation run to a relative", "change of 1e-3 (report Section 4.3.5)"};
     ChartSeries warm_series, cold_series;
     warm_series.name = "warm start (previous optimum)";
     warm_series.colour = "#009E73";

@@ -235,6 +235,9 @@ Status write_maps(const std::string& dir, const GridWorldConfig& env, const Move
   map.cell_labels = halt_label_ptrs.data();
   map.footnote = footnote;
   MAORL_TRY(write_grid_heatmap_svg((dir + "/halt_map.svg").c_str(), map));
+  GridHeatmap pair[2];
+  pair[1] = map;
+  pair[1].title = "HALT: headings whose forward move is above the threshold";
 
   std::snprintf(title, sizeof(title), "Variance map, %s: max normalised variance over forward moves", env.layout.name);
   std::snprintf(footnote, sizeof(footnote), "H: some forward move above the threshold %.3g", m.threshold);
@@ -244,7 +247,19 @@ Status write_maps(const std::string& dir, const GridWorldConfig& env, const Move
   map.value_legend = "largest normalised predictive variance of a forward move";
   map.cell_labels = variance_label_ptrs.data();
   map.footnote = footnote;
-  return write_grid_heatmap_svg((dir + "/variance_map.svg").c_str(), map);
+  MAORL_TRY(write_grid_heatmap_svg((dir + "/variance_map.svg").c_str(), map));
+  // Report Figures 5.4 (v1) and 5.5 (v0): the predictive uncertainty beside
+  // the HALT states it gives, in one figure.
+  pair[0] = map;
+  pair[0].title = "predictive uncertainty of the forward moves";
+  pair[0].footnote = "";
+  char halt_footnote[256];
+  std::snprintf(halt_footnote, sizeof(halt_footnote), "arrows: headings that HALT; recall %.3f, false-HALT %.3f, %" PRId64 "/%" PRId64 " lava moves HALTed",
+                m.halt_recall, m.false_halt_rate, m.true_halts, m.lava_moves);
+  pair[1].footnote = halt_footnote;
+  std::snprintf(title, sizeof(title), "%s: predictive uncertainty and the HALT states it gives (normalised variance > %.3g; report Figures 5.4, 5.5)",
+                env.layout.name, m.threshold);
+  return write_grid_heatmaps_svg((dir + "/halt_figure.svg").c_str(), title, pair, 2);
 }
 
 int model_train(int argc, char** argv) {
@@ -304,12 +319,12 @@ int model_train(int argc, char** argv) {
   // PNG copies of the two maps (harness/png.h); without the converter, the
   // SVGs alone and a note.
   const std::string converter = png_converter();
-  const char* png_note = ", halt_map.png, variance_map.png";
+  const char* png_note = ", halt_map.png, variance_map.png, halt_figure.png";
   if (converter.empty()) {
     std::fprintf(stderr, "maorl model train: note: rsvg-convert not found on PATH (apt-get install librsvg2-bin); wrote the SVG maps only\n");
     png_note = "";
   } else {
-    for (const char* map : {"/halt_map.svg", "/variance_map.svg"}) {
+    for (const char* map : {"/halt_map.svg", "/variance_map.svg", "/halt_figure.svg"}) {
       std::string png;
       status = svg_to_png(converter, dir + map, &png);
       if (!status.is_ok()) return fail(kExitRuntime, status);
@@ -319,7 +334,7 @@ int model_train(int argc, char** argv) {
   std::printf("model train: env %s, seed %" PRId64 ", %" PRId64 " training rows%s, %d epochs, fit %.1f s\n",
               config.run.env, config.run.seed, model.one_step.count, with_reward_model ? " (with reward model)" : "",
               model.dynamics_cfg.epochs, fit_seconds);
-  std::printf("wrote %s, halt_metrics.json, halt_map.svg, variance_map.svg%s\n", model_path.c_str(), png_note);
+  std::printf("wrote %s, halt_metrics.json, halt_map.svg, variance_map.svg, halt_figure.svg%s\n", model_path.c_str(), png_note);
   std::printf("HALT at threshold %.3g: %" PRId64 "/%" PRId64 " lava moves (recall %.4f), %" PRId64 "/%" PRId64
               " in-distribution moves (false-HALT %.4f), precision %.4f, accuracy %.4f\n",
               m.threshold, m.true_halts, m.lava_moves, m.halt_recall, m.false_halts, m.in_distribution_moves,

@@ -8,8 +8,9 @@
 //                     [--set table.key=value ...] --out DIR
 //
 // Writes DIR/model.snap (never overwritten: the command refuses if it
-// exists), DIR/halt_metrics.json, DIR/halt_map.svg and DIR/variance_map.svg
-// (report Figures 5.4, 5.5). With --agent mborl the file also holds the
+// exists), DIR/halt_metrics.json, DIR/halt_map.svg, DIR/variance_map.svg and
+// DIR/halt_figure.svg (the two maps side by side: report Figures 5.4, 5.5).
+// With --agent mborl the file also holds the
 // reward model mborl needs. Exit status 0, 1 runtime error, 2 usage error;
 // every error is one line "maorl: error: ..." on stderr.
 #pragma once

@@ -4,11 +4,13 @@
 // rsvg-convert reported in one line with the SVGs still written.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <dirent.h>
+#include <sys/stat.h>
 #include <string>
 #include <vector>
 
@@ -29,6 +31,11 @@ std::vector<std::string> files_ending(const std::string& dir, const std::string&
   }
   ::closedir(listing);
   return names;
+}
+
+bool is_directory(const std::string& path) {
+  struct stat info;
+  return ::stat(path.c_str(), &info) == 0 && S_ISDIR(info.st_mode);
 }
 
 std::string stem(const std::string& name) { return name.substr(0, name.size() - 4); }
@@ -161,6 +168,52 @@ TEST_F(Figures, MissingConverterIsOneLineAndTheSvgsAreStillWritten) {
     EXPECT_EQ(output.find("rsvg-convert not found"), output.rfind("rsvg-convert not found")) << "said once: " << output;
     EXPECT_GE(files_ending(nopath + "/figures", ".svg").size(), 3u) << c.format;
     EXPECT_TRUE(files_ending(nopath + "/figures", ".png").empty()) << c.format;
+  }
+}
+
+// Figures named after the report's, a policy map of the final network with
+// the layout marked, --out elsewhere than the run folder, and one clear
+// line for each bad option.
+TEST_F(Figures, ReportNamesPolicyMapOutFolderAndBadOptions) {
+  const std::string dir = copy_of_run("figures_names");
+  const std::string out = temp_dir("figures_out") + "/figs";
+  const CommandResult result = run_maorl("figures " + dir + " --out " + out + " --format svg --smooth 2 --band iqr");
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_FALSE(is_directory(dir + "/figures")) << "--out writes nothing into the run folder";
+  for (const char* name : {"fig6_1_rollout_return_v0.svg", "fig6_3_final_distance_v0.svg", "return_explore_v0.svg",
+                           "policy_v0_online_seed0.svg"}) {
+    EXPECT_FALSE(read_text(out + "/" + name).empty()) << name << "\n" << result.output;
+  }
+  const std::string chart = read_text(out + "/fig6_1_rollout_return_v0.svg");
+  EXPECT_NE(chart.find("trailing mean of 2 episodes"), std::string::npos);
+  EXPECT_NE(chart.find("inter-quartile range"), std::string::npos);
+  EXPECT_NE(chart.find(">training episode</text>"), std::string::npos);
+  const std::string policy = read_text(out + "/policy_v0_online_seed0.svg");
+  EXPECT_NE(policy.find("class=\"goal\""), std::string::npos);
+  EXPECT_NE(policy.find("class=\"start\""), std::string::npos);
+  EXPECT_NE(policy.find(">greedy value max_a Q(s, a), mean over the 4 headings</text>"), std::string::npos);
+  EXPECT_NE(policy.find(" reach the goal, "), std::string::npos);
+
+  struct Bad {
+    std::string args;
+    int exit_code;
+    const char* message;
+  };
+  const Bad cases[] = {
+      {"figures " + dir + " --smooth 0", 2, "--smooth takes a window of 1 or more episodes"},
+      {"figures " + dir + " --smooth ten", 2, "--smooth takes a window of 1 or more episodes"},
+      {"figures " + dir + " --band sd", 2, "--band takes ci"},
+      {"figures " + dir + " --heatmap-episodes 5,x", 2, "--heatmap-episodes takes episode numbers"},
+      {"figures " + dir + " " + dir, 2, "need --out OUT"},
+      {"figures " + dir + " " + dir + " --out " + out, 1, "is in both"},
+      {"figures " + dir + "/nonexistent", 1, "is not a folder"},
+  };
+  for (const Bad& c : cases) {
+    const CommandResult bad = run_maorl(c.args);
+    EXPECT_EQ(bad.exit_code, c.exit_code) << c.args << ": " << bad.output;
+    EXPECT_EQ(bad.output.rfind("maorl: error: ", 0), 0u) << c.args << ": " << bad.output;
+    EXPECT_NE(bad.output.find(c.message), std::string::npos) << c.args << ": " << bad.output;
+    EXPECT_EQ(std::count(bad.output.begin(), bad.output.end(), '\n'), 1) << "one line: " << bad.output;
   }
 }
 
