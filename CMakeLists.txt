@@ -90,6 +90,16 @@ if(NOT nlohmann_json_FOUND)
   message(FATAL_ERROR "nlohmann-json not found. Install it with: apt-get install nlohmann-json3-dev")
 endif()
 
+# Minari datasets (HDF5, the C API: no exceptions), harness/minari.cpp only.
+find_package(HDF5 COMPONENTS C QUIET)
+if(NOT HDF5_FOUND)
+  message(FATAL_ERROR "HDF5 not found. Install it with: apt-get install libhdf5-dev")
+endif()
+add_library(maorl_hdf5 INTERFACE)
+target_include_directories(maorl_hdf5 SYSTEM INTERFACE ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
+target_compile_definitions(maorl_hdf5 INTERFACE ${HDF5_C_DEFINITIONS} ${HDF5_DEFINITIONS})
+target_link_libraries(maorl_hdf5 INTERFACE ${HDF5_C_LIBRARIES})
+
 if(MAORL_PYTHON)
   # Debian's numpy and pytest belong to /usr/bin/python3; a pyenv (or other)
   # python first on PATH would otherwise be found and the module would not

@@ -271,6 +271,108 @@ Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Ar
   return Status::ok();
 }
 
+Status dataset_allocate(Arena& arena, int64_t rows, Dataset* out) { return allocate_rows(arena, rows, out); }
+
+// The inference of read_dataset_csv, row by row (the CSV reader keeps its
+// own copy inline so that its refusals name the line; tests compare both).
+Status dataset_infer_steps_and_reasons(Dataset* dataset, const char* source) {
+  Dataset& d = *dataset;
+  MinimumActions minimum;
+  compute_minimum_actions(&minimum);
+  int32_t n_step_inferred = 1;
+  for (int64_t row = 0; row < d.count; ++row) {
+    const float* s = d.state + kStateDim * row;
+    const float* ns = d.next_state + kStateDim * row;
+    const bool poses = is_integer_in(s[0], -10, 10) && is_integer_in(s[1], -10, 10) && is_integer_in(s[2], -1, 2) &&
+                       is_integer_in(ns[0], -10, 10) && is_integer_in(ns[1], -10, 10) && is_integer_in(ns[2], -1, 2);
+    if (!poses) return Status::error("%s, row %lld: a state is not a grid pose", source, (long long)row + 1);
+    const bool done = d.done[row] != 0;
+    d.end_reason[row] = (uint8_t)(!done ? TerminalReason::None
+                                        : d.reward[row] > 0.0f ? TerminalReason::Goal : TerminalReason::Lava);
+    const int dx = (int)(ns[0] - s[0]);
+    const int dy = (int)(ns[1] - s[1]);
+    int32_t least = kDatasetStepsMax + 1;
+    if (dx >= -kReach && dx <= kReach && dy >= -kReach && dy <= kReach) {
+      const uint8_t value = minimum.count[(int)s[2] + 1][dy + kReach][dx + kReach][(int)ns[2] + 1];
+      if (value != kUnreached) least = value;
+    }
+    if (least > kDatasetStepsMax) {
+      return Status::error("%s, row %lld: the pose change needs more than %d actions", source, (long long)row + 1,
+                           kDatasetStepsMax);
+    }
+    d.steps[row] = least < 1 ? 1 : least;
+    if (!done && least > n_step_inferred) n_step_inferred = least;
+  }
+  for (int64_t row = 0; row < d.count; ++row) {
+    if (!d.done[row]) d.steps[row] = n_step_inferred;
+  }
+  return Status::ok();
+}
+
+// One row starting at step t of an episode ending before step `end`: false
+// when the window reaches `end` before rows_steps steps without terminating.
+static bool episode_row(const EpisodeView& v, int64_t first_observation, int64_t t, int64_t end, int32_t rows_steps,
+                        double gamma, float* reward, int64_t* next_observation, bool* done) {
+  double sum = 0.0;
+  double discount = 1.0;
+  for (int32_t i = 0; i < rows_steps; ++i) {
+    const int64_t step = t + i;
+    if (step >= end) return false;
+    sum += discount * v.rewards[step];  // Appendix D: sum of gamma^i r_i
+    discount *= gamma;
+    if (v.terminations[step] != 0 || i == rows_steps - 1) {
+      *reward = (float)sum;
+      *next_observation = first_observation + (step + 1 - t);
+      *done = v.terminations[step] != 0;
+      return true;
+    }
+  }
+  return false;
+}
+
+int64_t dataset_rows_from_episodes_count(const EpisodeView& v, int32_t rows_steps) {
+  int64_t rows = 0;
+  for (int64_t e = 0; e < v.episodes; ++e) {
+    for (int64_t t = v.offset[e]; t < v.offset[e + 1]; ++t) {
+      float reward;
+      int64_t next;
+      bool done;
+      rows += episode_row(v, 0, t, v.offset[e + 1], rows_steps, 1.0, &reward, &next, &done);
+    }
+  }
+  return rows;
+}
+
+Status dataset_from_episodes(const EpisodeView& v, int32_t rows_steps, double gamma, const char* source, Arena& arena,
+                             Dataset* out) {
+  if (rows_steps < 1 || rows_steps > kDatasetStepsMax) {
+    return Status::error("%s: %d actions per row is outside 1..%d", source, rows_steps, kDatasetStepsMax);
+  }
+  Dataset d;
+  MAORL_TRY(allocate_rows(arena, dataset_rows_from_episodes_count(v, rows_steps), &d).with_context("%s", source));
+  for (int64_t e = 0; e < v.episodes; ++e) {
+    const int64_t begin = v.offset[e];
+    const int64_t end = v.offset[e + 1];
+    for (int64_t t = begin; t < end; ++t) {
+      // Observation of step t is at index t + e (each episode has one extra).
+      const int64_t observation = t + e;
+      float reward;
+      int64_t next;
+      bool done;
+      if (!episode_row(v, observation, t, end, rows_steps, gamma, &reward, &next, &done)) continue;
+      const int64_t row = d.count++;
+      std::memcpy(d.state + kStateDim * row, v.observations + kStateDim * observation, sizeof(float) * kStateDim);
+      std::memcpy(d.next_state + kStateDim * row, v.observations + kStateDim * next, sizeof(float) * kStateDim);
+      d.action[row] = v.actions[t];
+      d.reward[row] = reward;
+      d.done[row] = done;
+    }
+  }
+  MAORL_TRY(dataset_infer_steps_and_reasons(&d, source));
+  *out = d;
+  return Status::ok();
+}
+
 DatasetCounts dataset_counts(const Dataset& d) {
   DatasetCounts counts{d.count, 0, 0, 0};
   for (int64_t i = 0; i < d.count; ++i) {

@@ -105,4 +105,43 @@ struct DatasetReadOptions {
 };
 Status read_dataset_csv(const char* path, Arena& arena, Dataset* out, const DatasetReadOptions& options);
 
+// Carves the arrays of a `rows`-row dataset (count 0) from `arena`.
+Status dataset_allocate(Arena& arena, int64_t rows, Dataset* out);
+
+// Sets `steps` and `end_reason` of every row from (s, r, s', done) alone,
+// by exactly the rules the CSV importer applies (docs/dataset_format.md "What
+// the importer infers"), so a dataset built from another source equals the
+// one its CSV reads back as. Every state must be a grid pose. A pose change
+// that needs more than kDatasetStepsMax actions is refused, naming `source`
+// and the row (1-based).
+Status dataset_infer_steps_and_reasons(Dataset* dataset, const char* source);
+
+// ---- episodes (behaviour-policy data, Minari files) -----------------------
+//
+// Episodes as flat arrays: episode e has steps offset[e] .. offset[e+1]-1 and
+// observations offset[e] + e .. offset[e+1] + e (one more than its steps: the
+// reset observation first). One stored step spans `step_actions` environment
+// actions (1 for real episodes; n for the exhaustive dataset exported as one
+// single-step episode per n-step row).
+struct EpisodeView {
+  int64_t episodes = 0;
+  const int64_t* offset = nullptr;        // episodes + 1 entries, offset[0] = 0
+  const float* observations = nullptr;    // (offset[episodes] + episodes) * kStateDim
+  const int32_t* actions = nullptr;       // offset[episodes]
+  const double* rewards = nullptr;        // offset[episodes]
+  const uint8_t* terminations = nullptr;  // offset[episodes], 0/1
+  const uint8_t* truncations = nullptr;   // offset[episodes], 0/1
+};
+
+// The n-step rows of docs/dataset_format.md "Datasets from episodes": from
+// every step t, the next `rows_steps` stored steps with their rewards summed
+// as sum_i gamma^i r_{t+i}, stopping at a termination (done = 1); a window
+// that reaches the end of a truncated episode first has no full bootstrap
+// and is dropped. `rows_steps` is n_step for 1-action steps and 1 when every
+// stored step already spans n_step actions. steps and end_reason as the CSV
+// importer infers them. Counting first sizes the arena.
+int64_t dataset_rows_from_episodes_count(const EpisodeView& episodes, int32_t rows_steps);
+Status dataset_from_episodes(const EpisodeView& episodes, int32_t rows_steps, double gamma, const char* source,
+                             Arena& arena, Dataset* out);
+
 }  // namespace maorl

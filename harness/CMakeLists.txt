@@ -5,7 +5,7 @@ list(FILTER agent_sources EXCLUDE REGEX ".*/main\\.cpp$")
 if(agent_sources)
   add_library(maorl_harness STATIC ${agent_sources})
   target_link_libraries(maorl_harness PUBLIC maorl_engine_flags maorl_env maorl_models maorl_align maorl_core
-                                              nlohmann_json::nlohmann_json)
+                                              nlohmann_json::nlohmann_json maorl_hdf5)
   # nlohmann-json without exceptions (a throw would abort): public, so every
   # translation unit that includes harness/json_io.h sees the same definition.
   target_compile_definitions(maorl_harness PUBLIC JSON_NOEXCEPTION)

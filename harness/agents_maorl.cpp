@@ -101,11 +101,10 @@ Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
   int64_t align_bytes = 0;
   if (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa) {
     Arena temp;
-    MAORL_TRY(temp.init("plan", dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg) +
-                                    align_up(dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg) * 7 * 4, kArenaAlignment) +
-                                    4 * kArenaAlignment));
+    const int64_t bound = e.dataset_file_rows >= 0 ? e.dataset_file_rows : dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg);
+    MAORL_TRY(temp.init("plan", engine_dataset_plan_bytes(e) + align_up(bound * 7 * 4, kArenaAlignment) + 4 * kArenaAlignment));
     Dataset d;
-    MAORL_TRY(generate_dataset(e.env_cfg, e.dataset_cfg, temp, &d));
+    MAORL_TRY(engine_load_dataset(e, temp, &d));
     float* rows = nullptr;
     MAORL_TRY(temp.allocate(d.count * 7, &rows));
     fill_dataset_rows(d, rows);

@@ -9,8 +9,12 @@
 #include <cstdlib>
 #include <cstring>
 
+#include <string>
+
 #include "env/dataset.h"
 #include "env/gridworld.h"
+#include "harness/behaviour.h"
+#include "harness/minari.h"
 
 namespace maorl {
 namespace {
@@ -31,8 +35,16 @@ const char* const kDatasetUsage =
     "usage: maorl dataset export [--env v0|v1|FILE] [--n-step N] [--include-lava-actions]\n"
     "                            [--exclude-lava-neighbours] [--no-deduplicate] [--gamma G]\n"
     "                            [--reward-mode small|large] [--step-penalty X] [--wall-penalty X]\n"
-    "                            [--format csv] --out FILE\n"
-    "       maorl dataset info FILE\n";
+    "                            [--format csv|minari] --out FILE|DIR\n"
+    "       maorl dataset collect [--env v0|v1|FILE] --policy random|medium|expert [--epsilon E]\n"
+    "                             --episodes N [--seed S] [--max-steps M] [--n-step N] [--gamma G]\n"
+    "                             [--reward-mode small|large] [--step-penalty X] [--wall-penalty X]\n"
+    "                             [--format csv|minari] --out FILE|DIR\n"
+    "       maorl dataset import FILE|DIR [--n-step N] [--gamma G] --out FILE.csv\n"
+    "       maorl dataset info FILE|DIR [--n-step N] [--gamma G]\n"
+    "\n"
+    "--format minari writes DIR/data/main_data.hdf5 (Minari 0.4 layout, docs/dataset_format.md).\n"
+    "A Minari file is turned into n-step rows with --n-step (default 2) and --gamma (default 0.98).\n";
 
 // Everything the env and dataset subcommands can be told.
 struct Options {
@@ -45,6 +57,13 @@ struct Options {
   DatasetConfig dataset;
   const char* format = nullptr;
   const char* out = nullptr;
+  const char* policy = nullptr;
+  double epsilon = -1.0;
+  bool epsilon_set = false;
+  int32_t episodes = 0;
+  bool episodes_set = false;
+  int64_t seed = 0;
+  int32_t max_steps = kEpisodeStepsMax;
   bool help = false;
   const char* positional[4] = {nullptr, nullptr, nullptr, nullptr};
   int positional_count = 0;
@@ -63,6 +82,11 @@ enum OptionId {
   kOptFormat,
   kOptOut,
   kOptHelp,
+  kOptPolicy,
+  kOptEpsilon,
+  kOptEpisodes,
+  kOptSeed,
+  kOptMaxSteps,
 };
 
 Status parse_double(const char* option, const char* text, double* out) {
@@ -105,6 +129,11 @@ Status parse_options(int argc, char** argv, const char* command, const int* allo
       {"format", required_argument, nullptr, kOptFormat},
       {"out", required_argument, nullptr, kOptOut},
       {"help", no_argument, nullptr, kOptHelp},
+      {"policy", required_argument, nullptr, kOptPolicy},
+      {"epsilon", required_argument, nullptr, kOptEpsilon},
+      {"episodes", required_argument, nullptr, kOptEpisodes},
+      {"seed", required_argument, nullptr, kOptSeed},
+      {"max-steps", required_argument, nullptr, kOptMaxSteps},
       {nullptr, 0, nullptr, 0},
   };
   optind = 0;  // glibc: a full re-initialisation, so the commands can be called more than once
@@ -157,12 +186,50 @@ Status parse_options(int argc, char** argv, const char* command, const int* allo
         }
         break;
       case kOptFormat:
-        if (std::strcmp(optarg, "csv") != 0) {
-          return Status::error("option --format: unknown format '%s' (supported: csv)", optarg);
+        if (std::strcmp(optarg, "csv") != 0 && std::strcmp(optarg, "minari") != 0) {
+          return Status::error("option --format: unknown format '%s' (supported: csv, minari)", optarg);
         }
         options->format = optarg;
         break;
       case kOptOut: options->out = optarg; break;
+      case kOptPolicy: {
+        BehaviourPolicy policy;
+        if (!parse_behaviour_policy(optarg, &policy)) {
+          return Status::error("option --policy: unknown policy '%s' (supported: random, medium, expert)", optarg);
+        }
+        options->policy = optarg;
+        break;
+      }
+      case kOptEpsilon:
+        MAORL_TRY(parse_double("epsilon", optarg, &options->epsilon));
+        if (!(options->epsilon >= 0.0 && options->epsilon <= 1.0)) {
+          return Status::error("option --epsilon is %s, but it must be in [0, 1]", optarg);
+        }
+        options->epsilon_set = true;
+        break;
+      case kOptEpisodes:
+        MAORL_TRY(parse_int("episodes", optarg, &options->episodes));
+        if (options->episodes < 1 || options->episodes > 1000000) {
+          return Status::error("option --episodes is %s, but it must be between 1 and 1000000", optarg);
+        }
+        options->episodes_set = true;
+        break;
+      case kOptSeed: {
+        char* end = nullptr;
+        errno = 0;
+        const long long value = std::strtoll(optarg, &end, 10);
+        if (end == optarg || *end != '\0' || errno == ERANGE || value < 0) {
+          return Status::error("option --seed expects a non-negative integer, got '%s'", optarg);
+        }
+        options->seed = value;
+        break;
+      }
+      case kOptMaxSteps:
+        MAORL_TRY(parse_int("max-steps", optarg, &options->max_steps));
+        if (options->max_steps < 1 || options->max_steps > 1000000) {
+          return Status::error("option --max-steps is %s, but it must be between 1 and 1000000", optarg);
+        }
+        break;
       case kOptHelp: options->help = true; break;
       default: return Status::error("'maorl %s': internal option parsing error", command);
     }
@@ -239,6 +306,27 @@ void print_counts(const DatasetCounts& counts) {
               counts.terminal, counts.lava, counts.goal);
 }
 
+bool wants_minari(const Options& options) { return options.format != nullptr && std::strcmp(options.format, "minari") == 0; }
+
+// A Minari 0.4 dataset id, (env_name-)dataset_name-v(version), with the
+// layout's name made of word characters only.
+std::string dataset_id(const GridWorldConfig& env, const char* kind) {
+  std::string layout = env.layout.name;
+  for (char& ch : layout) {
+    const bool word = (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '_';
+    if (!word) ch = '_';
+  }
+  return "gridworld_" + layout + "-" + kind + "-v0";
+}
+
+MinariMetadata minari_metadata(const Options& options, const GridWorldConfig& env) {
+  MinariMetadata metadata;
+  metadata.layout = options.env;
+  metadata.gamma = options.dataset.gamma;
+  metadata.max_episode_steps = env.max_steps;
+  return metadata;
+}
+
 int dataset_export(const Options& options) {
   if (options.out == nullptr) {
     return fail(kExitUsage, Status::error("'maorl dataset export' needs --out FILE"));
@@ -252,9 +340,104 @@ int dataset_export(const Options& options) {
   Dataset dataset;
   status = generate_dataset(env, options.dataset, arena, &dataset);
   if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (wants_minari(options)) {
+    EpisodeStore episodes;
+    episodes_from_rows(dataset, &episodes);
+    MinariMetadata metadata = minari_metadata(options, env);
+    char kind[32];
+    std::snprintf(kind, sizeof(kind), "exhaustive_n%d", options.dataset.n_step);
+    metadata.dataset_id = dataset_id(env, kind);
+    metadata.algorithm_name = "exhaustive";
+    // Each row is one stored step of n_step actions (its reward the discounted sum).
+    metadata.step_actions = options.dataset.n_step;
+    status = minari_write(options.out, episodes, metadata);
+    if (!status.is_ok()) return fail(kExitRuntime, status);
+    std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions (one single-step episode each) to %s/data/main_data.hdf5\n",
+                 dataset.count, options.out);
+    return 0;
+  }
   status = write_dataset_csv(dataset, options.out);
   if (!status.is_ok()) return fail(kExitRuntime, status);
   std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions to %s\n", dataset.count, options.out);
+  return 0;
+}
+
+// Rows of a dataset file for --n-step/--gamma (CSV or Minari), into `arena`.
+Status read_any_dataset(const Options& options, const char* path, Arena& arena, Dataset* dataset) {
+  int64_t rows = 0;
+  MAORL_TRY(dataset_file_count_rows(path, options.dataset.n_step, &rows));
+  MAORL_TRY(arena.init("dataset import", dataset_plan_bytes_for_rows(rows)));
+  if (!dataset_file_is_minari(path)) return read_dataset_csv(path, arena, dataset);
+  return dataset_file_read(path, options.dataset.n_step, options.dataset.gamma, arena, dataset);
+}
+
+int dataset_import(const Options& options) {
+  if (options.positional_count != 1) {
+    return fail(kExitUsage, Status::error("'maorl dataset import' takes exactly one dataset file or folder"));
+  }
+  if (options.out == nullptr) return fail(kExitUsage, Status::error("'maorl dataset import' needs --out FILE.csv"));
+  Arena arena;
+  Dataset dataset;
+  Status status = read_any_dataset(options, options.positional[0], arena, &dataset);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  status = write_dataset_csv(dataset, options.out);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions to %s\n", dataset.count, options.out);
+  return 0;
+}
+
+int dataset_collect(const Options& options) {
+  if (options.out == nullptr) return fail(kExitUsage, Status::error("'maorl dataset collect' needs --out FILE|DIR"));
+  if (options.policy == nullptr) {
+    return fail(kExitUsage, Status::error("'maorl dataset collect' needs --policy random|medium|expert"));
+  }
+  if (!options.episodes_set) return fail(kExitUsage, Status::error("'maorl dataset collect' needs --episodes N"));
+  CollectConfig config;
+  parse_behaviour_policy(options.policy, &config.policy);
+  if (config.policy == BehaviourPolicy::Random && options.epsilon_set) {
+    return fail(kExitUsage, Status::error("option --epsilon does not apply to the random policy (it is always random)"));
+  }
+  config.epsilon = options.epsilon_set ? options.epsilon : -1.0;
+  config.episodes = options.episodes;
+  config.seed = (uint64_t)options.seed;
+  GridWorldConfig env;
+  Status status = make_env_config(options, &env);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  env.max_steps = options.max_steps;
+  EpisodeStore episodes;
+  status = collect_episodes(env, config, &episodes);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  int64_t goals = 0;
+  for (int64_t e = 0; e < episodes.episodes(); ++e) {
+    const int64_t last = episodes.offset[e + 1] - 1;
+    goals += episodes.terminations[last] != 0 && episodes.rewards[last] > 0.0;
+  }
+  if (wants_minari(options)) {
+    MinariMetadata metadata = minari_metadata(options, env);
+    metadata.dataset_id = dataset_id(env, behaviour_policy_name(config.policy));
+    char algorithm[96];
+    std::snprintf(algorithm, sizeof(algorithm), "%s (epsilon %g, seed %lld)", behaviour_policy_name(config.policy),
+                  config.epsilon < 0.0 ? behaviour_default_epsilon(config.policy) : config.epsilon, (long long)options.seed);
+    metadata.algorithm_name = algorithm;
+    metadata.step_actions = 1;
+    status = minari_write(options.out, episodes, metadata);
+    if (!status.is_ok()) return fail(kExitRuntime, status);
+    std::fprintf(stderr, "maorl: wrote %" PRId64 " episodes, %" PRId64 " steps (%" PRId64 " reached the goal) to %s/data/main_data.hdf5\n",
+                 episodes.episodes(), episodes.steps(), goals, options.out);
+    return 0;
+  }
+  Arena arena;
+  status = arena.init("collected dataset",
+                      dataset_plan_bytes_for_rows(dataset_rows_from_episodes_count(episodes.view(), options.dataset.n_step)));
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  Dataset dataset;
+  status = dataset_from_episodes(episodes.view(), options.dataset.n_step, options.dataset.gamma, "collected episodes",
+                                 arena, &dataset);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  status = write_dataset_csv(dataset, options.out);
+  if (!status.is_ok()) return fail(kExitRuntime, status);
+  std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions from %" PRId64 " episodes (%" PRId64 " reached the goal) to %s\n",
+               dataset.count, episodes.episodes(), goals, options.out);
   return 0;
 }
 
@@ -263,14 +446,9 @@ int dataset_info(const Options& options) {
     return fail(kExitUsage, Status::error("'maorl dataset info' takes exactly one dataset file"));
   }
   const char* path = options.positional[0];
-  int64_t rows = 0;
-  Status status = count_dataset_csv_rows(path, &rows);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
   Arena arena;
-  status = arena.init("dataset import", dataset_plan_bytes_for_rows(rows));
-  if (!status.is_ok()) return fail(kExitRuntime, status);
   Dataset dataset;
-  status = read_dataset_csv(path, arena, &dataset);
+  const Status status = read_any_dataset(options, path, arena, &dataset);
   if (!status.is_ok()) return fail(kExitRuntime, status);
   print_counts(dataset_counts(dataset));
   return finish_stdout();
@@ -312,7 +490,7 @@ int cmd_env(int argc, char** argv) {
 int cmd_dataset(int argc, char** argv) {
   skip_group_word("dataset", &argc, &argv);
   if (argc < 1) {
-    return fail(kExitUsage, Status::error("'maorl dataset' needs a subcommand: export or info (see 'maorl dataset --help')"));
+    return fail(kExitUsage, Status::error("'maorl dataset' needs a subcommand: export, collect, import or info (see 'maorl dataset --help')"));
   }
   if (std::strcmp(argv[0], "--help") == 0 || std::strcmp(argv[0], "-h") == 0) {
     std::fputs(kDatasetUsage, stdout);
@@ -320,26 +498,46 @@ int cmd_dataset(int argc, char** argv) {
   }
   const bool do_export = std::strcmp(argv[0], "export") == 0;
   const bool info = std::strcmp(argv[0], "info") == 0;
-  if (!do_export && !info) {
-    return fail(kExitUsage, Status::error("'maorl dataset' has no subcommand '%s' (expected export or info)", argv[0]));
+  const bool import = std::strcmp(argv[0], "import") == 0;
+  const bool collect = std::strcmp(argv[0], "collect") == 0;
+  if (!do_export && !info && !import && !collect) {
+    return fail(kExitUsage, Status::error("'maorl dataset' has no subcommand '%s' (expected export, collect, import or info)",
+                                          argv[0]));
   }
   Options options;
   static const int kExportOptions[] = {kOptEnv,      kOptNStep,      kOptIncludeLava, kOptExcludeNeighbours,
                                        kOptNoDedupe, kOptGamma,      kOptRewardMode,  kOptStepPenalty,
                                        kOptWallPenalty, kOptFormat, kOptOut};
-  const Status status = do_export ? parse_options(argc, argv, "dataset export", kExportOptions,
-                                                  (int)(sizeof(kExportOptions) / sizeof(kExportOptions[0])), &options)
-                                  : parse_options(argc, argv, "dataset info", nullptr, 0, &options);
+  static const int kCollectOptions[] = {kOptEnv,    kOptPolicy,   kOptEpsilon,    kOptEpisodes,    kOptSeed,
+                                        kOptMaxSteps, kOptNStep,  kOptGamma,      kOptRewardMode,  kOptStepPenalty,
+                                        kOptWallPenalty, kOptFormat, kOptOut};
+  static const int kImportOptions[] = {kOptNStep, kOptGamma, kOptOut};
+  static const int kInfoOptions[] = {kOptNStep, kOptGamma};
+  Status status;
+  if (do_export) {
+    status = parse_options(argc, argv, "dataset export", kExportOptions,
+                           (int)(sizeof(kExportOptions) / sizeof(kExportOptions[0])), &options);
+  } else if (collect) {
+    status = parse_options(argc, argv, "dataset collect", kCollectOptions,
+                           (int)(sizeof(kCollectOptions) / sizeof(kCollectOptions[0])), &options);
+  } else if (import) {
+    status = parse_options(argc, argv, "dataset import", kImportOptions, 3, &options);
+  } else {
+    status = parse_options(argc, argv, "dataset info", kInfoOptions, 2, &options);
+  }
   if (!status.is_ok()) return fail(kExitUsage, status);
   if (options.help) {
     std::fputs(kDatasetUsage, stdout);
     return 0;
   }
-  if (do_export && options.positional_count > 0) {
-    return fail(kExitUsage, Status::error("'maorl dataset export' takes no argument '%s' (use --out FILE)",
+  if ((do_export || collect) && options.positional_count > 0) {
+    return fail(kExitUsage, Status::error("'maorl dataset %s' takes no argument '%s' (use --out FILE)", argv[0],
                                           options.positional[0]));
   }
-  return do_export ? dataset_export(options) : dataset_info(options);
+  if (do_export) return dataset_export(options);
+  if (collect) return dataset_collect(options);
+  if (import) return dataset_import(options);
+  return dataset_info(options);
 }
 
 }  // namespace maorl

@@ -9,6 +9,7 @@
 #include "core/rng.h"
 #include "harness/agents.h"
 #include "harness/agents_maorl.h"
+#include "harness/minari.h"
 
 namespace maorl {
 
@@ -81,6 +82,28 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   e->run_cfg.batch_size = config.dqn.batch_size;
   e->replay_cfg.capacity = config.dqn.replay_capacity;
   e->uses_learned_mdp = agent_uses_learned_model(config);
+  e->dataset_file_rows = -1;
+  if (config.dataset.path[0] != '\0' && e->agent != AgentKind::Online) {
+    MAORL_TRY(dataset_file_count_rows(config.dataset.path, config.dataset.n_step, &e->dataset_file_rows)
+                  .with_context("dataset.path"));
+  }
+  return Status::ok();
+}
+
+int64_t engine_dataset_plan_bytes(const Engine& e) {
+  if (e.dataset_file_rows >= 0) return dataset_plan_bytes_for_rows(e.dataset_file_rows);
+  return dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg);
+}
+
+Status engine_load_dataset(const Engine& e, Arena& arena, Dataset* out) {
+  if (e.dataset_file_rows < 0) return generate_dataset(e.env_cfg, e.dataset_cfg, arena, out);
+  MAORL_TRY(dataset_file_read(e.config.dataset.path, e.config.dataset.n_step, e.config.dqn.gamma, arena, out)
+                .with_context("dataset.path"));
+  if (out->count != e.dataset_file_rows) {
+    return Status::error("dataset.path: '%s' changed while the run started (%lld rows, then %lld)", e.config.dataset.path,
+                         (long long)e.dataset_file_rows, (long long)out->count);
+  }
+  if (out->count == 0) return Status::error("dataset.path: '%s' holds no transitions", e.config.dataset.path);
   return Status::ok();
 }
 
@@ -92,7 +115,9 @@ static int64_t greedy_trace_bytes(const GridWorldConfig& env) {
 // rollout's length limit if that is larger.
 static int64_t mmd_probe_capacity(const Engine& e) {
   int64_t buffer = e.replay_cfg.capacity;
-  if (e.agent == AgentKind::Offline) buffer = dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg);
+  if (e.agent == AgentKind::Offline) {
+    buffer = e.dataset_file_rows >= 0 ? e.dataset_file_rows : dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg);
+  }
   if (e.agent == AgentKind::Nsa) buffer = e.config.nsa.queue_capacity;
   return std::max<int64_t>(buffer, e.env_cfg.max_steps);
 }
@@ -113,7 +138,7 @@ Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
                          greedy_trace_bytes(e->env_cfg) +
                          (e->agent == AgentKind::GradAlign ? 0 : mmd_probe_plan_bytes(mmd_probe_capacity(*e))));
     plan->add("env", 2 * GridWorldState::plan_bytes(e->env_cfg));
-    plan->add("dataset", e->agent == AgentKind::Online ? 0 : dataset_plan_bytes(e->env_cfg.layout, e->dataset_cfg));
+    plan->add("dataset", e->agent == AgentKind::Online ? 0 : engine_dataset_plan_bytes(*e));
     plan->add("dqn", DqnState::plan_bytes(e->dqn_cfg) + dqn_workspace_bytes(e->dqn_cfg));
     plan->add("replay", needs_replay ? ReplayState::plan_bytes(e->replay_cfg) : 0);
     status = agents_plan(*e, plan);
@@ -169,7 +194,7 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   if (needs_replay) MAORL_TRY(e->replay.allocate(a.replay, e->replay_cfg));
   if (e->agent != AgentKind::Online) {
     RunPhaseScope phase(e->phase_hook, RunPhase::kDataset);
-    MAORL_TRY(generate_dataset(e->env_cfg, e->dataset_cfg, a.dataset, &e->dataset));
+    MAORL_TRY(engine_load_dataset(*e, a.dataset, &e->dataset));
   }
 
   if (fresh) {

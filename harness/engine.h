@@ -117,6 +117,8 @@ struct Engine {
   RunStateConfig run_cfg;
   ReplayConfig replay_cfg;
   Dataset dataset;  // what the offline-family agents learn from
+  // Rows of config.dataset.path for this n_step (-1: the dataset is generated).
+  int64_t dataset_file_rows = -1;
   bool uses_learned_mdp = false;
   AgentExtras extras;  // learned model and aligners (agent_state.h)
 
@@ -163,6 +165,12 @@ struct Engine {
 
 // Computes what every component will allocate, from the configuration alone.
 Status engine_plan(const RunConfig& config, MemoryPlan* plan);
+
+// The offline dataset of a run: read from config.dataset.path when it is set
+// (CSV or Minari, harness/minari.h), generated from the true GridWorld
+// otherwise; and the arena bytes that takes.
+int64_t engine_dataset_plan_bytes(const Engine& engine);
+Status engine_load_dataset(const Engine& engine, Arena& arena, Dataset* out);
 
 // Builds the engine: arenas, layout, dataset, networks. When `fresh` is true
 // the state is initialised from the run seed (and a learned model trained if

@@ -46,6 +46,8 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("dataset", "goal_start_rows", T::Bool, &c->dataset.goal_start_rows, 0, 0, nullptr, 0, "also enumerate rows that start on the goal cell (the author's dataset)");
   add("dataset", "bootstrap_last_step", T::Bool, &c->dataset.bootstrap_last_step, 0, 0, nullptr, 0, "n-step rows (n >= 2) that terminate on their last action keep done = 0 (the author's dataset)");
 
+  add("dataset", "path", T::String, c->dataset.path, 0, 0, nullptr, kPathCapacity, "dataset file (CSV or Minari HDF5/folder) instead of the generated dataset; empty = generate");
+
   add("dqn", "hidden", T::Int32, &c->dqn.hidden, 1, 4096, nullptr, 0, "hidden layer width");
   add("dqn", "hidden_layers", T::Int32, &c->dqn.hidden_layers, 1, 4, nullptr, 0, "hidden layers");
   add("dqn", "lr", T::Double, &c->dqn.lr, 1e-9, 1, nullptr, 0, "Adam learning rate");
@@ -139,6 +141,18 @@ uint64_t run_config_hash(const RunConfig& config) {
   copy.run.snapshot_every = 0;
   RunConfigBindings bindings;
   bind_run_config(&copy, &bindings);
+  // dataset.path came after the golden state hashes were pinned: while it is
+  // empty (the dataset is generated) it is left out, so every run that does
+  // not read a file hashes as it did before the key existed.
+  if (copy.dataset.path[0] == '\0') {
+    int kept = 0;
+    for (int i = 0; i < bindings.count; ++i) {
+      const ConfigBinding& b = bindings.items[i];
+      if (std::strcmp(b.table, "dataset") == 0 && std::strcmp(b.key, "path") == 0) continue;
+      bindings.items[kept++] = b;
+    }
+    bindings.count = kept;
+  }
   return config_hash(bindings.items, bindings.count);
 }
 

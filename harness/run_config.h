@@ -41,6 +41,10 @@ struct DatasetSettings {
   // n-step rows whose last action terminates keep done = 0 (they bootstrap).
   bool goal_start_rows = false;
   bool bootstrap_last_step = false;
+  // A dataset file (the engine's CSV, or a Minari file or folder) that the
+  // offline-family agents learn from instead of the generated dataset; empty
+  // = generate it (docs/dataset_format.md "Runs on a dataset file").
+  char path[kPathCapacity] = "";
 };
 
 struct DqnSettings {

@@ -21,9 +21,11 @@ target_compile_options(maorl_flags INTERFACE -fsanitize=fuzzer-no-link)
 file(GLOB fuzz_engine_sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/harness/*.cpp)
 list(FILTER fuzz_engine_sources EXCLUDE REGEX ".*/(main|cmd_[a-z_]+|svg)\\.cpp$")
 add_library(maorl_fuzz_engine STATIC ${fuzz_engine_sources})
-target_link_libraries(maorl_fuzz_engine PUBLIC maorl_engine_flags maorl_env maorl_models maorl_align maorl_core)
+target_link_libraries(maorl_fuzz_engine PUBLIC maorl_engine_flags maorl_env maorl_models maorl_align maorl_core
+                                               nlohmann_json::nlohmann_json maorl_hdf5)
+target_compile_definitions(maorl_fuzz_engine PUBLIC JSON_NOEXCEPTION)
 
-set(maorl_fuzzers fuzz_snapshot fuzz_config fuzz_layout fuzz_dataset_csv)
+set(maorl_fuzzers fuzz_snapshot fuzz_config fuzz_layout fuzz_dataset_csv fuzz_minari)
 foreach(name ${maorl_fuzzers})
   add_executable(${name} ${name}.cpp)
   # All four link the engine: the snapshot and config targets need it and

@@ -1,0 +1,629 @@
+#include "harness/minari.h"
+
+#include <fcntl.h>
+#include <hdf5.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "harness/files.h"
+#include "harness/json_io.h"
+
+namespace maorl {
+namespace {
+
+// The Minari release whose layout these files follow (docs/dataset_format.md);
+// the attribute is a version specifier, as Minari 0.4 checks it at load.
+constexpr const char kMinariVersionSpecifier[] = "~=0.4.0";
+constexpr const char kMainData[] = "data/main_data.hdf5";
+constexpr unsigned char kHdf5Signature[8] = {0x89, 'H', 'D', 'F', '\r', '\n', 0x1a, '\n'};
+
+// Owns one HDF5 identifier and closes it with the matching function.
+class Hid {
+ public:
+  Hid() = default;
+  Hid(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
+  ~Hid() { reset(); }
+  Hid(const Hid&) = delete;
+  Hid& operator=(const Hid&) = delete;
+  void reset() {
+    if (id_ >= 0 && close_ != nullptr) close_(id_);
+    id_ = -1;
+  }
+  hid_t get() const { return id_; }
+  bool ok() const { return id_ >= 0; }
+  void adopt(hid_t id, herr_t (*close)(hid_t)) {
+    reset();
+    id_ = id;
+    close_ = close;
+  }
+  hid_t release() {
+    const hid_t id = id_;
+    id_ = -1;
+    return id;
+  }
+
+ private:
+  hid_t id_ = -1;
+  herr_t (*close_)(hid_t) = nullptr;
+};
+
+// The library prints its error stack to stderr by default; every failure is
+// reported here as one maorl line instead.
+void silence_hdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
+
+bool is_grid_pose(const float* s) {
+  for (int k = 0; k < kStateDim; ++k) {
+    if (!std::isfinite(s[k]) || s[k] != std::nearbyint(s[k])) return false;
+  }
+  return s[0] >= -10 && s[0] <= 10 && s[1] >= -10 && s[1] <= 10 && s[2] >= -1 && s[2] <= 2;
+}
+
+// ---- writing ---------------------------------------------------------------
+
+hid_t bool_type() {
+  // h5py stores numpy bool as an 8-bit enum FALSE = 0, TRUE = 1, and reads
+  // exactly that type back as bool; Minari's terminations/truncations are bool.
+  const hid_t type = H5Tenum_create(H5T_NATIVE_INT8);
+  if (type < 0) return type;
+  int8_t value = 0;
+  H5Tenum_insert(type, "FALSE", &value);
+  value = 1;
+  H5Tenum_insert(type, "TRUE", &value);
+  return type;
+}
+
+Status write_string_attribute(hid_t object, const char* name, const std::string& value, const char* file) {
+  Hid type(H5Tcopy(H5T_C_S1), H5Tclose);
+  if (!type.ok() || H5Tset_size(type.get(), H5T_VARIABLE) < 0 || H5Tset_cset(type.get(), H5T_CSET_UTF8) < 0) {
+    return Status::error("'%s': cannot make the string type of attribute %s", file, name);
+  }
+  Hid space(H5Screate(H5S_SCALAR), H5Sclose);
+  Hid attribute(H5Acreate2(object, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  const char* text = value.c_str();
+  if (!attribute.ok() || H5Awrite(attribute.get(), type.get(), &text) < 0) {
+    return Status::error("'%s': cannot write attribute %s", file, name);
+  }
+  return Status::ok();
+}
+
+Status write_scalar_attribute(hid_t object, const char* name, hid_t file_type, hid_t memory_type, const void* value,
+                              const char* file) {
+  Hid space(H5Screate(H5S_SCALAR), H5Sclose);
+  Hid attribute(H5Acreate2(object, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  if (!attribute.ok() || H5Awrite(attribute.get(), memory_type, value) < 0) {
+    return Status::error("'%s': cannot write attribute %s", file, name);
+  }
+  return Status::ok();
+}
+
+Status write_int64_attribute(hid_t object, const char* name, int64_t value, const char* file) {
+  return write_scalar_attribute(object, name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value, file);
+}
+
+// Object creation properties without modification times: the library
+// records the clock in every object header by default, which would make two
+// exports of the same data differ in bytes.
+hid_t untimed_properties(hid_t property_class) {
+  const hid_t list = H5Pcreate(property_class);
+  if (list >= 0) H5Pset_obj_track_times(list, false);
+  return list;
+}
+
+Status write_dataset(hid_t group, const char* group_name, const char* name, hid_t file_type, hid_t memory_type,
+                     int rank, hsize_t rows, hsize_t columns, const void* data, const char* file) {
+  const hsize_t dims[2] = {rows, columns};
+  Hid space(H5Screate_simple(rank, dims, nullptr), H5Sclose);
+  Hid properties(untimed_properties(H5P_DATASET_CREATE), H5Pclose);
+  Hid dataset(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT, properties.get(), H5P_DEFAULT), H5Dclose);
+  if (!dataset.ok()) return Status::error("'%s': cannot create %s/%s", file, group_name, name);
+  if (rows > 0 && H5Dwrite(dataset.get(), memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0) {
+    return Status::error("'%s': cannot write %s/%s", file, group_name, name);
+  }
+  return Status::ok();
+}
+
+std::string space_box_json() {
+  Json box;
+  box["type"] = "Box";
+  box["dtype"] = "float32";
+  box["shape"] = Json::array({kStateDim});
+  box["low"] = Json::array({-10.0, -10.0, -1.0});
+  box["high"] = Json::array({10.0, 10.0, 2.0});
+  return json_line(box);
+}
+
+std::string space_discrete_json() {
+  Json discrete;
+  discrete["type"] = "Discrete";
+  discrete["dtype"] = "int64";
+  discrete["start"] = 0;
+  discrete["n"] = kNumActions;
+  return json_line(discrete);
+}
+
+// A Gymnasium EnvSpec as JSON (what Minari 0.4 parses with EnvSpec.from_json).
+// There is no Gymnasium entry point for the engine's GridWorld, so
+// recover_environment() cannot build it; the spec records what the data came from.
+std::string env_spec_json(const MinariMetadata& m) {
+  Json spec;
+  spec["id"] = "MAORL-GridWorld-v0";
+  spec["entry_point"] = nullptr;
+  spec["reward_threshold"] = nullptr;
+  spec["nondeterministic"] = false;
+  spec["max_episode_steps"] = m.max_episode_steps;
+  spec["order_enforce"] = true;
+  spec["autoreset"] = false;
+  spec["disable_env_checker"] = false;
+  spec["apply_api_compatibility"] = false;
+  Json kwargs;
+  kwargs["layout"] = m.layout;
+  spec["kwargs"] = kwargs;
+  spec["additional_wrappers"] = Json::array();
+  spec["vector_entry_point"] = nullptr;
+  return json_line(spec);
+}
+
+Status write_main_data(const char* path, const EpisodeStore& store, const MinariMetadata& m) {
+  Hid file_properties(untimed_properties(H5P_FILE_CREATE), H5Pclose);
+  Hid file(H5Fcreate(path, H5F_ACC_TRUNC, file_properties.get(), H5P_DEFAULT), H5Fclose);
+  if (!file.ok()) return Status::error("cannot create '%s'", path);
+  const hid_t root = file.get();
+  MAORL_TRY(write_string_attribute(root, "dataset_id", m.dataset_id, path));
+  MAORL_TRY(write_int64_attribute(root, "total_episodes", store.episodes(), path));
+  MAORL_TRY(write_int64_attribute(root, "total_steps", store.steps(), path));
+  MAORL_TRY(write_string_attribute(root, "env_spec", env_spec_json(m), path));
+  MAORL_TRY(write_string_attribute(root, "observation_space", space_box_json(), path));
+  MAORL_TRY(write_string_attribute(root, "action_space", space_discrete_json(), path));
+  MAORL_TRY(write_string_attribute(root, "minari_version", kMinariVersionSpecifier, path));
+  MAORL_TRY(write_string_attribute(root, "algorithm_name", m.algorithm_name, path));
+  MAORL_TRY(write_string_attribute(root, "author", "maorl", path));
+  MAORL_TRY(write_string_attribute(root, "author_email", "", path));
+  MAORL_TRY(write_string_attribute(root, "code_permalink", "", path));
+  MAORL_TRY(write_string_attribute(root, "maorl_layout", m.layout, path));
+  MAORL_TRY(write_int64_attribute(root, "maorl_step_actions", m.step_actions, path));
+  MAORL_TRY(write_scalar_attribute(root, "maorl_gamma", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &m.gamma, path));
+
+  Hid boolean(bool_type(), H5Tclose);
+  Hid group_properties(untimed_properties(H5P_GROUP_CREATE), H5Pclose);
+  const EpisodeView v = store.view();
+  for (int64_t e = 0; e < v.episodes; ++e) {
+    char name[48];
+    std::snprintf(name, sizeof(name), "episode_%lld", (long long)e);
+    Hid group(H5Gcreate2(root, name, H5P_DEFAULT, group_properties.get(), H5P_DEFAULT), H5Gclose);
+    if (!group.ok()) return Status::error("'%s': cannot create group %s", path, name);
+    const int64_t begin = v.offset[e];
+    const hsize_t steps = (hsize_t)(v.offset[e + 1] - begin);
+    MAORL_TRY(write_int64_attribute(group.get(), "id", e, path));
+    MAORL_TRY(write_int64_attribute(group.get(), "total_steps", (int64_t)steps, path));
+    MAORL_TRY(write_dataset(group.get(), name, "observations", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, 2, steps + 1, kStateDim,
+                            v.observations + kStateDim * (begin + e), path));
+    MAORL_TRY(write_dataset(group.get(), name, "actions", H5T_STD_I64LE, H5T_NATIVE_INT32, 1, steps, 0, v.actions + begin, path));
+    MAORL_TRY(write_dataset(group.get(), name, "rewards", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, steps, 0, v.rewards + begin, path));
+    MAORL_TRY(write_dataset(group.get(), name, "terminations", boolean.get(), boolean.get(), 1, steps, 0,
+                            v.terminations + begin, path));
+    MAORL_TRY(write_dataset(group.get(), name, "truncations", boolean.get(), boolean.get(), 1, steps, 0,
+                            v.truncations + begin, path));
+  }
+  if (H5Fflush(root, H5F_SCOPE_GLOBAL) < 0) return Status::error("writing '%s' failed (disk full?)", path);
+  file.reset();
+  // The data reaches the disk before the rename makes it the real file.
+  const int fd = ::open(path, O_RDONLY | O_CLOEXEC);
+  const bool synced = fd >= 0 && ::fsync(fd) == 0;
+  if (fd >= 0) ::close(fd);
+  if (!synced) return Status::error("writing '%s' failed: %s", path, std::strerror(errno));
+  return Status::ok();
+}
+
+// ---- reading ---------------------------------------------------------------
+
+// A scalar (one-element) integer attribute; `required` false leaves *out
+// unchanged when the attribute is absent.
+Status read_int_attribute(hid_t object, const char* object_name, const char* name, bool required, int64_t* out,
+                          const char* file) {
+  const htri_t exists = H5Aexists(object, name);
+  if (exists <= 0) {
+    return required ? Status::error("Minari file '%s': %s has no attribute %s", file, object_name, name) : Status::ok();
+  }
+  Hid attribute(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
+  Hid type(attribute.ok() ? H5Aget_type(attribute.get()) : -1, H5Tclose);
+  Hid space(attribute.ok() ? H5Aget_space(attribute.get()) : -1, H5Sclose);
+  if (!type.ok() || !space.ok() || H5Tget_class(type.get()) != H5T_INTEGER || H5Sget_simple_extent_npoints(space.get()) != 1) {
+    return Status::error("Minari file '%s': %s attribute %s is not one integer", file, object_name, name);
+  }
+  int64_t value = 0;
+  if (H5Aread(attribute.get(), H5T_NATIVE_INT64, &value) < 0) {
+    return Status::error("Minari file '%s': %s attribute %s cannot be read", file, object_name, name);
+  }
+  *out = value;
+  return Status::ok();
+}
+
+Status read_double_attribute(hid_t object, const char* name, double* out, const char* file) {
+  if (H5Aexists(object, name) <= 0) return Status::ok();
+  Hid attribute(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
+  Hid type(attribute.ok() ? H5Aget_type(attribute.get()) : -1, H5Tclose);
+  Hid space(attribute.ok() ? H5Aget_space(attribute.get()) : -1, H5Sclose);
+  double value = 0.0;
+  if (!type.ok() || !space.ok() || H5Tget_class(type.get()) != H5T_FLOAT || H5Sget_simple_extent_npoints(space.get()) != 1 ||
+      H5Aread(attribute.get(), H5T_NATIVE_DOUBLE, &value) < 0 || !std::isfinite(value)) {
+    return Status::error("Minari file '%s': the root attribute %s is not one finite number", file, name);
+  }
+  *out = value;
+  return Status::ok();
+}
+
+// A string attribute, variable-length or fixed-size; absent leaves *out.
+Status read_string_attribute(hid_t object, const char* name, std::string* out, const char* file) {
+  if (H5Aexists(object, name) <= 0) return Status::ok();
+  Hid attribute(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
+  Hid type(attribute.ok() ? H5Aget_type(attribute.get()) : -1, H5Tclose);
+  Hid space(attribute.ok() ? H5Aget_space(attribute.get()) : -1, H5Sclose);
+  if (!type.ok() || !space.ok() || H5Tget_class(type.get()) != H5T_STRING || H5Sget_simple_extent_npoints(space.get()) != 1) {
+    return Status::error("Minari file '%s': the root attribute %s is not one string", file, name);
+  }
+  const htri_t variable = H5Tis_variable_str(type.get());
+  if (variable > 0) {
+    Hid memory(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(memory.get(), H5T_VARIABLE);
+    H5Tset_cset(memory.get(), H5Tget_cset(type.get()));
+    char* text = nullptr;
+    if (H5Aread(attribute.get(), memory.get(), &text) < 0) {
+      return Status::error("Minari file '%s': the root attribute %s cannot be read", file, name);
+    }
+    *out = text != nullptr ? text : "";
+    if (text != nullptr) H5free_memory(text);
+    return Status::ok();
+  }
+  const size_t size = H5Tget_size(type.get());
+  if (variable < 0 || size == 0 || size > (1 << 20)) {
+    return Status::error("Minari file '%s': the root attribute %s has an unusable string type", file, name);
+  }
+  std::vector<char> text(size + 1, '\0');
+  Hid memory(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(memory.get(), size + 1);
+  if (H5Aread(attribute.get(), memory.get(), text.data()) < 0) {
+    return Status::error("Minari file '%s': the root attribute %s cannot be read", file, name);
+  }
+  *out = std::string(text.data());
+  return Status::ok();
+}
+
+// Shape and class of one field of an episode group. A 1-D field may be
+// stored as (T) or (T, 1), as Minari's documentation shows both.
+struct FieldShape {
+  int64_t rows = 0;
+  int64_t columns = 0;  // 0 for (T)
+  H5T_class_t type_class = H5T_NO_CLASS;
+  size_t type_size = 0;
+};
+
+Status open_field(hid_t group, const char* group_name, const char* field, const char* file, Hid* dataset,
+                  FieldShape* shape) {
+  if (H5Lexists(group, field, H5P_DEFAULT) <= 0) {
+    return Status::error("Minari file '%s': %s has no field %s", file, group_name, field);
+  }
+  Hid opened(H5Dopen2(group, field, H5P_DEFAULT), H5Dclose);
+  if (!opened.ok()) return Status::error("Minari file '%s': %s/%s is not a dataset", file, group_name, field);
+  Hid space(H5Dget_space(opened.get()), H5Sclose);
+  Hid type(H5Dget_type(opened.get()), H5Tclose);
+  const int rank = space.ok() ? H5Sget_simple_extent_ndims(space.get()) : -1;
+  if (!type.ok() || rank < 1 || rank > 2) {
+    return Status::error("Minari file '%s': %s/%s must have 1 or 2 dimensions", file, group_name, field);
+  }
+  hsize_t dims[2] = {0, 0};
+  H5Sget_simple_extent_dims(space.get(), dims, nullptr);
+  if (dims[0] > (hsize_t)kMinariStepsMax + 1 || dims[1] > 64) {
+    return Status::error("Minari file '%s': %s/%s is larger than %lld rows", file, group_name, field,
+                         (long long)kMinariStepsMax);
+  }
+  shape->rows = (int64_t)dims[0];
+  shape->columns = rank == 2 ? (int64_t)dims[1] : 0;
+  shape->type_class = H5Tget_class(type.get());
+  shape->type_size = H5Tget_size(type.get());
+  dataset->adopt(opened.release(), H5Dclose);
+  return Status::ok();
+}
+
+Status expect_rows(const FieldShape& shape, int64_t rows, bool one_column, const char* group_name, const char* field,
+                   const char* file) {
+  const bool columns_ok = one_column ? (shape.columns == 0 || shape.columns == 1) : shape.columns == kStateDim;
+  if (shape.rows != rows || !columns_ok) {
+    return one_column ? Status::error("Minari file '%s': %s/%s has shape (%lld, %lld), expected (%lld) or (%lld, 1)", file,
+                                      group_name, field, (long long)shape.rows, (long long)shape.columns, (long long)rows,
+                                      (long long)rows)
+                      : Status::error("Minari file '%s': %s/%s has shape (%lld, %lld), expected (%lld, %d)", file,
+                                      group_name, field, (long long)shape.rows, (long long)shape.columns, (long long)rows,
+                                      kStateDim);
+  }
+  return Status::ok();
+}
+
+Status read_values(hid_t dataset, hid_t memory_type, void* out, const char* group_name, const char* field, const char* file) {
+  if (H5Dread(dataset, memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out) < 0) {
+    return Status::error("Minari file '%s': %s/%s cannot be read (damaged, or of a type that does not convert)", file,
+                         group_name, field);
+  }
+  return Status::ok();
+}
+
+// A bool field: h5py's 8-bit enum, or any integer type, each value 0 or 1.
+Status read_flags(hid_t dataset, const FieldShape& shape, uint8_t* out, const char* group_name, const char* field,
+                  const char* file) {
+  const int64_t rows = shape.rows;
+  if (shape.type_class == H5T_INTEGER) {
+    std::vector<int64_t> values((size_t)rows);
+    MAORL_TRY(read_values(dataset, H5T_NATIVE_INT64, values.data(), group_name, field, file));
+    for (int64_t i = 0; i < rows; ++i) {
+      if (values[i] != 0 && values[i] != 1) {
+        return Status::error("Minari file '%s': %s/%s, step %lld: %lld is not a bool (0 or 1)", file, group_name, field,
+                             (long long)i, (long long)values[i]);
+      }
+      out[i] = (uint8_t)values[i];
+    }
+    return Status::ok();
+  }
+  if (shape.type_class != H5T_ENUM || shape.type_size != 1) {
+    return Status::error("Minari file '%s': %s/%s must be bool (an 8-bit enum, as h5py writes it) or integer", file,
+                         group_name, field);
+  }
+  Hid file_type(H5Dget_type(dataset), H5Tclose);
+  Hid memory(file_type.ok() ? H5Tget_native_type(file_type.get(), H5T_DIR_DEFAULT) : -1, H5Tclose);
+  if (!memory.ok() || H5Tget_size(memory.get()) != 1) {
+    return Status::error("Minari file '%s': %s/%s has an unusable enum type", file, group_name, field);
+  }
+  std::vector<int8_t> values((size_t)rows);
+  MAORL_TRY(read_values(dataset, memory.get(), values.data(), group_name, field, file));
+  for (int64_t i = 0; i < rows; ++i) {
+    if (values[i] != 0 && values[i] != 1) {
+      return Status::error("Minari file '%s': %s/%s, step %lld: enum value %d is not FALSE (0) or TRUE (1)", file,
+                           group_name, field, (long long)i, (int)values[i]);
+    }
+    out[i] = (uint8_t)values[i];
+  }
+  return Status::ok();
+}
+
+Status read_episode(hid_t root, int64_t e, const char* file, EpisodeStore* store) {
+  char name[48];
+  std::snprintf(name, sizeof(name), "episode_%lld", (long long)e);
+  if (H5Lexists(root, name, H5P_DEFAULT) <= 0) {
+    return Status::error("Minari file '%s': group %s is missing (total_episodes says there are more)", file, name);
+  }
+  Hid group(H5Gopen2(root, name, H5P_DEFAULT), H5Gclose);
+  if (!group.ok()) return Status::error("Minari file '%s': %s is not a group", file, name);
+
+  Hid actions_set, observations_set, rewards_set, terminations_set, truncations_set;
+  FieldShape actions, observations, rewards, terminations, truncations;
+  MAORL_TRY(open_field(group.get(), name, "actions", file, &actions_set, &actions));
+  const int64_t steps = actions.rows;
+  if (steps < 1) return Status::error("Minari file '%s': %s/actions is empty (an episode has at least one step)", file, name);
+  if (store->steps() + steps > kMinariStepsMax) {
+    return Status::error("Minari file '%s': more than %lld steps in all (at %s)", file, (long long)kMinariStepsMax, name);
+  }
+  MAORL_TRY(expect_rows(actions, steps, true, name, "actions", file));
+  if (actions.type_class != H5T_INTEGER) return Status::error("Minari file '%s': %s/actions must be integers (Discrete(3))", file, name);
+  MAORL_TRY(open_field(group.get(), name, "observations", file, &observations_set, &observations));
+  MAORL_TRY(expect_rows(observations, steps + 1, false, name, "observations", file));
+  if (observations.type_class != H5T_FLOAT && observations.type_class != H5T_INTEGER) {
+    return Status::error("Minari file '%s': %s/observations must be numbers", file, name);
+  }
+  MAORL_TRY(open_field(group.get(), name, "rewards", file, &rewards_set, &rewards));
+  MAORL_TRY(expect_rows(rewards, steps, true, name, "rewards", file));
+  if (rewards.type_class != H5T_FLOAT && rewards.type_class != H5T_INTEGER) {
+    return Status::error("Minari file '%s': %s/rewards must be numbers", file, name);
+  }
+  MAORL_TRY(open_field(group.get(), name, "terminations", file, &terminations_set, &terminations));
+  MAORL_TRY(expect_rows(terminations, steps, true, name, "terminations", file));
+  MAORL_TRY(open_field(group.get(), name, "truncations", file, &truncations_set, &truncations));
+  MAORL_TRY(expect_rows(truncations, steps, true, name, "truncations", file));
+
+  const size_t first_step = (size_t)store->steps();
+  const size_t first_observation = store->observations.size();
+  store->observations.resize(first_observation + (size_t)(steps + 1) * kStateDim);
+  store->actions.resize(first_step + (size_t)steps);
+  store->rewards.resize(first_step + (size_t)steps);
+  store->terminations.resize(first_step + (size_t)steps);
+  store->truncations.resize(first_step + (size_t)steps);
+  float* obs = store->observations.data() + first_observation;
+  MAORL_TRY(read_values(observations_set.get(), H5T_NATIVE_FLOAT, obs, name, "observations", file));
+  for (int64_t i = 0; i <= steps; ++i) {
+    if (!is_grid_pose(obs + kStateDim * i)) {
+      return Status::error("Minari file '%s': %s/observations, row %lld: (%g, %g, %g) is not a grid pose (x - 10 and y - 10 integers in -10..10, dir - 1 in -1..2)",
+                           file, name, (long long)i, (double)obs[kStateDim * i], (double)obs[kStateDim * i + 1],
+                           (double)obs[kStateDim * i + 2]);
+    }
+  }
+  std::vector<int64_t> action_values((size_t)steps);
+  MAORL_TRY(read_values(actions_set.get(), H5T_NATIVE_INT64, action_values.data(), name, "actions", file));
+  for (int64_t i = 0; i < steps; ++i) {
+    if (action_values[i] < 0 || action_values[i] >= kNumActions) {
+      return Status::error("Minari file '%s': %s/actions, step %lld: %lld is not 0, 1 or 2", file, name, (long long)i,
+                           (long long)action_values[i]);
+    }
+    store->actions[first_step + i] = (int32_t)action_values[i];
+  }
+  double* reward = store->rewards.data() + first_step;
+  MAORL_TRY(read_values(rewards_set.get(), H5T_NATIVE_DOUBLE, reward, name, "rewards", file));
+  for (int64_t i = 0; i < steps; ++i) {
+    if (!std::isfinite(reward[i]) || std::fabs(reward[i]) > 1e30) {
+      return Status::error("Minari file '%s': %s/rewards, step %lld: %g is not a finite float", file, name, (long long)i, reward[i]);
+    }
+  }
+  uint8_t* terminated = store->terminations.data() + first_step;
+  uint8_t* truncated = store->truncations.data() + first_step;
+  MAORL_TRY(read_flags(terminations_set.get(), terminations, terminated, name, "terminations", file));
+  MAORL_TRY(read_flags(truncations_set.get(), truncations, truncated, name, "truncations", file));
+  for (int64_t i = 0; i + 1 < steps; ++i) {
+    if (terminated[i] != 0 || truncated[i] != 0) {
+      return Status::error("Minari file '%s': %s/%s, step %lld of %lld: the episode ends there but goes on", file, name,
+                           terminated[i] != 0 ? "terminations" : "truncations", (long long)i, (long long)steps);
+    }
+  }
+  store->offset.push_back(store->steps() + steps);
+  return Status::ok();
+}
+
+std::string main_data_path(const char* path) {
+  struct stat info;
+  if (::stat(path, &info) == 0 && S_ISDIR(info.st_mode)) return std::string(path) + "/" + kMainData;
+  return path;
+}
+
+}  // namespace
+
+EpisodeView EpisodeStore::view() const {
+  EpisodeView v;
+  v.episodes = episodes();
+  v.offset = offset.data();
+  v.observations = observations.data();
+  v.actions = actions.data();
+  v.rewards = rewards.data();
+  v.terminations = terminations.data();
+  v.truncations = truncations.data();
+  return v;
+}
+
+void episodes_from_rows(const Dataset& d, EpisodeStore* out) {
+  *out = EpisodeStore();
+  out->observations.reserve((size_t)d.count * 2 * kStateDim);
+  for (int64_t i = 0; i < d.count; ++i) {
+    out->observations.insert(out->observations.end(), d.state + kStateDim * i, d.state + kStateDim * (i + 1));
+    out->observations.insert(out->observations.end(), d.next_state + kStateDim * i, d.next_state + kStateDim * (i + 1));
+    out->actions.push_back(d.action[i]);
+    out->rewards.push_back((double)d.reward[i]);  // a float widens exactly
+    out->terminations.push_back(d.done[i] != 0);
+    out->truncations.push_back(d.done[i] == 0);
+    out->offset.push_back(i + 1);
+  }
+}
+
+Status minari_write(const char* out_dir, const EpisodeStore& episodes, const MinariMetadata& metadata) {
+  silence_hdf5();
+  const std::string dir = std::string(out_dir) + "/data";
+  MAORL_TRY(make_dirs(dir));
+  const std::string final_path = std::string(out_dir) + "/" + kMainData;
+  const std::string temporary = final_path + ".tmp";
+  const Status written = write_main_data(temporary.c_str(), episodes, metadata);
+  if (!written.is_ok()) {
+    std::remove(temporary.c_str());
+    Status failed = written;
+    failed.with_context("'%s' was left unchanged", final_path.c_str());
+    return failed;
+  }
+  if (std::rename(temporary.c_str(), final_path.c_str()) != 0) {
+    const int error_number = errno;
+    std::remove(temporary.c_str());
+    return Status::error("cannot rename '%s' to '%s': %s", temporary.c_str(), final_path.c_str(), std::strerror(error_number));
+  }
+  return Status::ok();
+}
+
+Status minari_read(const char* path, EpisodeStore* out, MinariMetadata* metadata) {
+  silence_hdf5();
+  const std::string file_path = main_data_path(path);
+  const char* file = file_path.c_str();
+  *out = EpisodeStore();
+  *metadata = MinariMetadata();
+  if (H5Fis_hdf5(file) <= 0) return Status::error("Minari file '%s': not an HDF5 file (or it cannot be opened)", file);
+  Hid handle(H5Fopen(file, H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (!handle.ok()) return Status::error("Minari file '%s': cannot open it as HDF5 (damaged?)", file);
+  const hid_t root = handle.get();
+  int64_t total_episodes = 0;
+  int64_t total_steps = 0;
+  MAORL_TRY(read_int_attribute(root, "the root group", "total_episodes", true, &total_episodes, file));
+  MAORL_TRY(read_int_attribute(root, "the root group", "total_steps", true, &total_steps, file));
+  if (total_episodes < 0 || total_episodes > kMinariStepsMax || total_steps < 0 || total_steps > kMinariStepsMax) {
+    return Status::error("Minari file '%s': total_episodes %lld / total_steps %lld outside 0..%lld", file,
+                         (long long)total_episodes, (long long)total_steps, (long long)kMinariStepsMax);
+  }
+  MAORL_TRY(read_string_attribute(root, "dataset_id", &metadata->dataset_id, file));
+  MAORL_TRY(read_string_attribute(root, "algorithm_name", &metadata->algorithm_name, file));
+  MAORL_TRY(read_string_attribute(root, "maorl_layout", &metadata->layout, file));
+  MAORL_TRY(read_int_attribute(root, "the root group", "maorl_step_actions", false, &metadata->step_actions, file));
+  if (metadata->step_actions < 1 || metadata->step_actions > kDatasetStepsMax) {
+    return Status::error("Minari file '%s': the root attribute maorl_step_actions is %lld, expected 1..%d", file,
+                         (long long)metadata->step_actions, kDatasetStepsMax);
+  }
+  MAORL_TRY(read_double_attribute(root, "maorl_gamma", &metadata->gamma, file));
+  out->offset.reserve((size_t)total_episodes + 1);
+  for (int64_t e = 0; e < total_episodes; ++e) MAORL_TRY(read_episode(root, e, file, out));
+  if (out->steps() != total_steps) {
+    return Status::error("Minari file '%s': the root attribute total_steps is %lld, but the episodes hold %lld steps", file,
+                         (long long)total_steps, (long long)out->steps());
+  }
+  return Status::ok();
+}
+
+bool dataset_file_is_minari(const char* path) {
+  struct stat info;
+  if (::stat(path, &info) == 0 && S_ISDIR(info.st_mode)) return true;
+  std::FILE* file = std::fopen(path, "rb");
+  if (file == nullptr) return false;
+  unsigned char head[8] = {0};
+  const size_t got = std::fread(head, 1, sizeof(head), file);
+  std::fclose(file);
+  return got == sizeof(head) && std::memcmp(head, kHdf5Signature, sizeof(head)) == 0;
+}
+
+namespace {
+
+// rows_steps of a Minari file for an n_step learner (minari.h).
+Status minari_rows_steps(const char* path, const MinariMetadata& m, int32_t n_step, int32_t* rows_steps) {
+  if (m.step_actions == n_step) {
+    *rows_steps = 1;
+  } else if (m.step_actions == 1) {
+    *rows_steps = n_step;
+  } else {
+    return Status::error("Minari file '%s': each stored step spans %lld actions (maorl_step_actions), which an n_step = %d learner cannot split or join; read it with n_step = %lld",
+                         path, (long long)m.step_actions, n_step, (long long)m.step_actions);
+  }
+  return Status::ok();
+}
+
+// A learner bootstraps a non-terminal row with gamma^n_step, so every such
+// row must span n_step actions (docs/dataset_format.md "What the importer infers").
+Status check_row_steps(const char* path, const Dataset& d, int32_t n_step) {
+  for (int64_t i = 0; i < d.count; ++i) {
+    if (!d.done[i] && d.steps[i] != n_step) {
+      return Status::error("dataset '%s' holds %d-action rows (inferred from its pose changes), but dataset.n_step is %d",
+                           path, d.steps[i], n_step);
+    }
+  }
+  return Status::ok();
+}
+
+}  // namespace
+
+Status dataset_file_count_rows(const char* path, int32_t n_step, int64_t* rows) {
+  if (!dataset_file_is_minari(path)) return count_dataset_csv_rows(path, rows);
+  EpisodeStore store;
+  MinariMetadata metadata;
+  MAORL_TRY(minari_read(path, &store, &metadata));
+  int32_t rows_steps = 1;
+  MAORL_TRY(minari_rows_steps(path, metadata, n_step, &rows_steps));
+  *rows = dataset_rows_from_episodes_count(store.view(), rows_steps);
+  return Status::ok();
+}
+
+Status dataset_file_read(const char* path, int32_t n_step, double gamma, Arena& arena, Dataset* out) {
+  if (!dataset_file_is_minari(path)) {
+    MAORL_TRY(read_dataset_csv(path, arena, out));
+    return check_row_steps(path, *out, n_step);
+  }
+  EpisodeStore store;
+  MinariMetadata metadata;
+  MAORL_TRY(minari_read(path, &store, &metadata));
+  int32_t rows_steps = 1;
+  MAORL_TRY(minari_rows_steps(path, metadata, n_step, &rows_steps));
+  char source[1100];
+  std::snprintf(source, sizeof(source), "Minari file '%s'", path);
+  MAORL_TRY(dataset_from_episodes(store.view(), rows_steps, gamma, source, arena, out));
+  return check_row_steps(path, *out, n_step);
+}
+
+}  // namespace maorl
