@@ -90,6 +90,20 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   return Status::ok();
 }
 
+static uint64_t dataset_content_hash(const Dataset& d) {
+  Hasher hasher;
+  const size_t n = (size_t)d.count;
+  hasher.update_value(d.count);
+  hasher.update(d.state, n * kStateDim * sizeof(float));
+  hasher.update(d.action, n * sizeof(int32_t));
+  hasher.update(d.reward, n * sizeof(float));
+  hasher.update(d.next_state, n * kStateDim * sizeof(float));
+  hasher.update(d.done, n);
+  hasher.update(d.steps, n * sizeof(int32_t));
+  hasher.update(d.end_reason, n);
+  return hasher.digest();
+}
+
 int64_t engine_dataset_plan_bytes(const Engine& e) {
   if (e.dataset_file_rows >= 0) return dataset_plan_bytes_for_rows(e.dataset_file_rows);
   return dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg);
@@ -195,6 +209,7 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   if (e->agent != AgentKind::Online) {
     RunPhaseScope phase(e->phase_hook, RunPhase::kDataset);
     MAORL_TRY(engine_load_dataset(*e, a.dataset, &e->dataset));
+    if (e->dataset_file_rows >= 0) e->dataset_hash = dataset_content_hash(e->dataset);
   }
 
   if (fresh) {
@@ -224,6 +239,7 @@ bool engine_finished(const Engine& e) { return e.run.episode[0] >= e.config.run.
 uint64_t engine_state_hash(const Engine& e) {
   Hasher hasher;
   hasher.update_value(e.config_hash);
+  if (e.dataset_file_rows >= 0) hasher.update_value(e.dataset_hash);
   hash_state(hasher, e.run);
   hash_state(hasher, e.train_env, "TrainEnv");
   hash_state(hasher, e.eval_env, "EvalEnv");

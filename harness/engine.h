@@ -119,6 +119,9 @@ struct Engine {
   Dataset dataset;  // what the offline-family agents learn from
   // Rows of config.dataset.path for this n_step (-1: the dataset is generated).
   int64_t dataset_file_rows = -1;
+  // XXH3 of a file dataset's rows (every field), mixed into the state hash;
+  // 0 and left out when the dataset is generated from the configuration.
+  uint64_t dataset_hash = 0;
   bool uses_learned_mdp = false;
   AgentExtras extras;  // learned model and aligners (agent_state.h)
 

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <mutex>
 
 #include "harness/files.h"
 #include "harness/json_io.h"
@@ -20,6 +21,7 @@ namespace {
 // the attribute is a version specifier, as Minari 0.4 checks it at load.
 constexpr const char kMinariVersionSpecifier[] = "~=0.4.0";
 constexpr const char kMainData[] = "data/main_data.hdf5";
+constexpr hsize_t kCompactBytesMax = 32768;  // HDF5 allows up to 64 KiB per object header
 constexpr unsigned char kHdf5Signature[8] = {0x89, 'H', 'D', 'F', '\r', '\n', 0x1a, '\n'};
 
 // Owns one HDF5 identifier and closes it with the matching function.
@@ -119,6 +121,11 @@ Status write_dataset(hid_t group, const char* group_name, const char* name, hid_
   const hsize_t dims[2] = {rows, columns};
   Hid space(H5Screate_simple(rank, dims, nullptr), H5Sclose);
   Hid properties(untimed_properties(H5P_DATASET_CREATE), H5Pclose);
+  // Small fields live in the object header (compact storage): one read per
+  // field instead of two, and a third of the file size for the exhaustive
+  // export's 11,854 one-step episodes.
+  const hsize_t bytes = rows * (columns > 0 ? columns : 1) * H5Tget_size(file_type);
+  if (properties.ok() && bytes <= kCompactBytesMax) H5Pset_layout(properties.get(), H5D_COMPACT);
   Hid dataset(H5Dcreate2(group, name, file_type, space.get(), H5P_DEFAULT, properties.get(), H5P_DEFAULT), H5Dclose);
   if (!dataset.ok()) return Status::error("'%s': cannot create %s/%s", file, group_name, name);
   if (rows > 0 && H5Dwrite(dataset.get(), memory_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0) {
@@ -170,7 +177,13 @@ std::string env_spec_json(const MinariMetadata& m) {
 
 Status write_main_data(const char* path, const EpisodeStore& store, const MinariMetadata& m) {
   Hid file_properties(untimed_properties(H5P_FILE_CREATE), H5Pclose);
-  Hid file(H5Fcreate(path, H5F_ACC_TRUNC, file_properties.get(), H5P_DEFAULT), H5Fclose);
+  // The 1.8 object format: a group's links live in its object header (or a
+  // fractal heap when there are many) instead of a symbol table with a local
+  // heap per group, which makes one-step episodes about ten times smaller.
+  // h5py and every HDF5 release since 1.8 (2008) read it.
+  Hid access(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+  if (access.ok()) H5Pset_libver_bounds(access.get(), H5F_LIBVER_V18, H5F_LIBVER_V18);
+  Hid file(H5Fcreate(path, H5F_ACC_TRUNC, file_properties.get(), access.get()), H5Fclose);
   if (!file.ok()) return Status::error("cannot create '%s'", path);
   const hid_t root = file.get();
   MAORL_TRY(write_string_attribute(root, "dataset_id", m.dataset_id, path));
@@ -523,9 +536,59 @@ Status minari_write(const char* out_dir, const EpisodeStore& episodes, const Min
   return Status::ok();
 }
 
+namespace {
+
+// The last file read, by path and identity (device, inode, size, change
+// time): a run reads its dataset file three times while it plans and
+// starts (to count rows, to size the aligner, to load it), and HDF5 takes
+// about 0.2 ms per episode group. Only successfully read files are kept.
+struct ReadCache {
+  std::mutex mutex;
+  std::string path;
+  struct stat identity {};
+  EpisodeStore episodes;
+  MinariMetadata metadata;
+  bool valid = false;
+};
+ReadCache& read_cache() {
+  static ReadCache cache;
+  return cache;
+}
+bool same_identity(const struct stat& a, const struct stat& b) {
+  return a.st_dev == b.st_dev && a.st_ino == b.st_ino && a.st_size == b.st_size && a.st_mtim.tv_sec == b.st_mtim.tv_sec &&
+         a.st_mtim.tv_nsec == b.st_mtim.tv_nsec && a.st_ctim.tv_sec == b.st_ctim.tv_sec && a.st_ctim.tv_nsec == b.st_ctim.tv_nsec;
+}
+
+Status minari_read_uncached(const std::string& file_path, EpisodeStore* out, MinariMetadata* metadata);
+
+}  // namespace
+
 Status minari_read(const char* path, EpisodeStore* out, MinariMetadata* metadata) {
-  silence_hdf5();
   const std::string file_path = main_data_path(path);
+  struct stat identity {};
+  const bool known = ::stat(file_path.c_str(), &identity) == 0 && S_ISREG(identity.st_mode);
+  ReadCache& cache = read_cache();
+  std::lock_guard<std::mutex> lock(cache.mutex);
+  if (known && cache.valid && cache.path == file_path && same_identity(cache.identity, identity)) {
+    *out = cache.episodes;
+    *metadata = cache.metadata;
+    return Status::ok();
+  }
+  MAORL_TRY(minari_read_uncached(file_path, out, metadata));
+  if (known) {
+    cache.path = file_path;
+    cache.identity = identity;
+    cache.episodes = *out;
+    cache.metadata = *metadata;
+    cache.valid = true;
+  }
+  return Status::ok();
+}
+
+namespace {
+
+Status minari_read_uncached(const std::string& file_path, EpisodeStore* out, MinariMetadata* metadata) {
+  silence_hdf5();
   const char* file = file_path.c_str();
   *out = EpisodeStore();
   *metadata = MinariMetadata();
@@ -558,6 +621,8 @@ Status minari_read(const char* path, EpisodeStore* out, MinariMetadata* metadata
   }
   return Status::ok();
 }
+
+}  // namespace
 
 bool dataset_file_is_minari(const char* path) {
   struct stat info;

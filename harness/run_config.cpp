@@ -141,18 +141,17 @@ uint64_t run_config_hash(const RunConfig& config) {
   copy.run.snapshot_every = 0;
   RunConfigBindings bindings;
   bind_run_config(&copy, &bindings);
-  // dataset.path came after the golden state hashes were pinned: while it is
-  // empty (the dataset is generated) it is left out, so every run that does
-  // not read a file hashes as it did before the key existed.
-  if (copy.dataset.path[0] == '\0') {
-    int kept = 0;
-    for (int i = 0; i < bindings.count; ++i) {
-      const ConfigBinding& b = bindings.items[i];
-      if (std::strcmp(b.table, "dataset") == 0 && std::strcmp(b.key, "path") == 0) continue;
-      bindings.items[kept++] = b;
-    }
-    bindings.count = kept;
+  // dataset.path names where the data is, not what it is: the engine hashes
+  // a file's rows into the state hash instead (Engine::dataset_hash), so the
+  // same rows from a CSV and from a Minari file are the same run, a changed
+  // file is not, and runs without a file hash as before the key existed.
+  int kept = 0;
+  for (int i = 0; i < bindings.count; ++i) {
+    const ConfigBinding& b = bindings.items[i];
+    if (std::strcmp(b.table, "dataset") == 0 && std::strcmp(b.key, "path") == 0) continue;
+    bindings.items[kept++] = b;
   }
+  bindings.count = kept;
   return config_hash(bindings.items, bindings.count);
 }
 
