@@ -5,7 +5,7 @@
 #   scripts/fuzz.sh [seconds_per_target] [target ...]
 #     seconds_per_target  default 600 (the issue-8 bar: 10 minutes each)
 #     target              fuzz_snapshot fuzz_config fuzz_layout fuzz_dataset_csv
-#                         (default: all four)
+#                         fuzz_minari (default: all five)
 #   MAORL_FUZZ_WORK=/tmp/maorl_fuzz   working corpus, logs and crash artifacts
 #   MAORL_FUZZ_UPDATE_CORPUS=1        replace tests/corpus/<target>/ with the
 #                                     minimised (-merge=1) corpus afterwards
@@ -19,7 +19,7 @@ cd "$(dirname "$0")/.."
 seconds="${1:-600}"
 shift || true
 targets=("$@")
-if [ "${#targets[@]}" -eq 0 ]; then targets=(fuzz_snapshot fuzz_config fuzz_layout fuzz_dataset_csv); fi
+if [ "${#targets[@]}" -eq 0 ]; then targets=(fuzz_snapshot fuzz_config fuzz_layout fuzz_dataset_csv fuzz_minari); fi
 build=build-fuzz
 work="${MAORL_FUZZ_WORK:-/tmp/maorl_fuzz}"
 root="$(pwd)"
@@ -32,6 +32,7 @@ cmake --build "$build" --target fuzz -j2
 max_len_for() {
   case "$1" in
     fuzz_snapshot) echo 16384 ;;  # the online-agent seed snapshots are 8.7 kB
+    fuzz_minari) echo 16384 ;;    # the smallest exports are 5-9 kB
     *) echo 8192 ;;
   esac
 }

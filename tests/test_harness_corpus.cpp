@@ -24,6 +24,7 @@
 #include "tests/fuzz/fuzz_config.cpp"
 #include "tests/fuzz/fuzz_dataset_csv.cpp"
 #include "tests/fuzz/fuzz_layout.cpp"
+#include "tests/fuzz/fuzz_minari.cpp"
 #include "tests/fuzz/fuzz_snapshot.cpp"
 
 namespace maorl {
@@ -89,7 +90,7 @@ ReplayCounts replay(const char* target, const std::vector<CorpusFile>& files,
 
 TEST(HarnessCorpus, CorpusIsPresentAndSmall) {
   uint64_t total = 0;
-  for (const char* target : {"fuzz_snapshot", "fuzz_config", "fuzz_layout", "fuzz_dataset_csv"}) {
+  for (const char* target : {"fuzz_snapshot", "fuzz_config", "fuzz_layout", "fuzz_dataset_csv", "fuzz_minari"}) {
     const std::vector<CorpusFile> files = load_corpus(target);
     EXPECT_GE(files.size(), 2u) << target << ": the corpus is missing";
     for (const CorpusFile& file : files) total += file.bytes.size();
@@ -141,6 +142,23 @@ TEST(HarnessCorpus, DatasetAndRolloutCsvCorpusReplaysClean) {
   });
   EXPECT_GE(counts.accepted, 1);
   EXPECT_GE(counts.refused, 1);
+}
+
+// Minari (HDF5) files: valid exports of each kind, and damaged ones
+// (truncated, bytes flipped, fields removed) that must be refused in one line.
+TEST(HarnessCorpus, MinariCorpusReplaysClean) {
+  const std::vector<CorpusFile> files = load_corpus("fuzz_minari");
+  const ReplayCounts counts = replay("fuzz_minari", files, [](const CorpusFile& file, ReplayCounts* c) {
+    char path[128];
+    const Status status = fuzz::fuzz_minari_one(file.bytes.data(), file.bytes.size(), path, sizeof(path));
+    expect_readable_error(status, file.name, path);
+    ++(status.is_ok() ? c->accepted : c->refused);
+    if (file.name.rfind("accept_", 0) == 0) {
+      EXPECT_TRUE(status.is_ok()) << file.name << ": " << status.message();
+    }
+  });
+  EXPECT_GE(counts.accepted, 2);
+  EXPECT_GE(counts.refused, 2);
 }
 
 TEST(HarnessCorpus, SnapshotCorpusReplaysClean) {

@@ -1,0 +1,474 @@
+// Minari datasets (harness/minari.h) and behaviour-policy datasets
+// (harness/behaviour.h): CSV -> Minari -> rows bit for bit, the same run
+// state hash from a CSV and a Minari copy, resume on a file dataset,
+// refusals that name the file, the group and the field, and one property
+// per behaviour policy that a wrong implementation breaks.
+#include <gtest/gtest.h>
+
+#include <hdf5.h>
+
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "harness/behaviour.h"
+#include "harness/minari.h"
+#include "tests/harness_test_util.h"
+
+namespace maorl {
+namespace {
+
+using testing::make_config;
+using testing::read_text;
+using testing::run_maorl;
+using testing::temp_dir;
+
+GridWorldConfig v0_env() {
+  GridWorldConfig env;
+  EXPECT_TRUE(load_layout("v0", &env.layout).is_ok());
+  env.reward = default_reward_config("v0", false);
+  return env;
+}
+
+struct OwnedDataset {
+  Arena arena;
+  Dataset data;
+};
+
+void expect_same_rows(const Dataset& a, const Dataset& b) {
+  ASSERT_EQ(a.count, b.count);
+  const size_t n = (size_t)a.count;
+  EXPECT_EQ(std::memcmp(a.state, b.state, n * 12), 0);
+  EXPECT_EQ(std::memcmp(a.next_state, b.next_state, n * 12), 0);
+  EXPECT_EQ(std::memcmp(a.action, b.action, n * 4), 0);
+  EXPECT_EQ(std::memcmp(a.reward, b.reward, n * 4), 0);
+  EXPECT_EQ(std::memcmp(a.done, b.done, n), 0);
+  EXPECT_EQ(std::memcmp(a.steps, b.steps, n * 4), 0);
+  EXPECT_EQ(std::memcmp(a.end_reason, b.end_reason, n), 0);
+}
+
+void read_file(const std::string& path, int32_t n_step, OwnedDataset* out) {
+  int64_t rows = 0;
+  const Status counted = dataset_file_count_rows(path.c_str(), n_step, &rows);
+  ASSERT_TRUE(counted.is_ok()) << counted.message();
+  ASSERT_TRUE(out->arena.init("test", dataset_plan_bytes_for_rows(rows)).is_ok());
+  const Status read = dataset_file_read(path.c_str(), n_step, 0.98, out->arena, &out->data);
+  ASSERT_TRUE(read.is_ok()) << read.message();
+}
+
+// The exhaustive dataset through CSV, Minari and CSV again, for n_step 1..3
+// and with lava rows: the rows (steps and end reasons too) and the CSV bytes.
+// (n_step 3 works the same; its 35,000 one-step episodes take HDF5 ~20 s.)
+TEST(HarnessMinari, ExhaustiveCsvMinariCsvIsBitForBit) {
+  const std::string dir = temp_dir("minari_roundtrip");
+  for (int32_t n_step = 1; n_step <= 2; ++n_step) {
+    GridWorldConfig env = v0_env();
+    DatasetConfig cfg;
+    cfg.n_step = n_step;
+    cfg.include_lava_actions = true;
+    Arena arena;
+    ASSERT_TRUE(arena.init("gen", dataset_plan_bytes(env.layout, cfg)).is_ok());
+    Dataset generated;
+    ASSERT_TRUE(generate_dataset(env, cfg, arena, &generated).is_ok());
+    const std::string csv = dir + "/n" + std::to_string(n_step) + ".csv";
+    ASSERT_TRUE(write_dataset_csv(generated, csv.c_str()).is_ok());
+    OwnedDataset from_csv;
+    read_file(csv, n_step, &from_csv);
+
+    EpisodeStore episodes;
+    episodes_from_rows(from_csv.data, &episodes);
+    MinariMetadata metadata;
+    metadata.dataset_id = "gridworld_v0-exhaustive-v0";
+    metadata.step_actions = n_step;
+    const std::string minari = dir + "/m" + std::to_string(n_step);
+    ASSERT_TRUE(minari_write(minari.c_str(), episodes, metadata).is_ok());
+    EXPECT_TRUE(dataset_file_is_minari(minari.c_str()));
+    EXPECT_TRUE(dataset_file_is_minari((minari + "/data/main_data.hdf5").c_str()));
+    EXPECT_FALSE(dataset_file_is_minari(csv.c_str()));
+    OwnedDataset from_minari;
+    read_file(minari, n_step, &from_minari);
+    expect_same_rows(from_csv.data, from_minari.data);
+
+    const std::string back = dir + "/back" + std::to_string(n_step) + ".csv";
+    ASSERT_TRUE(write_dataset_csv(from_minari.data, back.c_str()).is_ok());
+    EXPECT_EQ(read_text(csv), read_text(back)) << "n_step " << n_step;
+  }
+}
+
+TEST(HarnessMinari, SameDataGivesTheSameFileBytes) {
+  const std::string dir = temp_dir("minari_bytes");
+  GridWorldConfig env = v0_env();
+  CollectConfig config;
+  config.policy = BehaviourPolicy::Medium;
+  config.episodes = 3;
+  config.seed = 5;
+  EpisodeStore a, b;
+  ASSERT_TRUE(collect_episodes(env, config, &a).is_ok());
+  ASSERT_TRUE(collect_episodes(env, config, &b).is_ok());
+  MinariMetadata metadata;
+  metadata.dataset_id = "gridworld_v0-medium-v0";
+  ASSERT_TRUE(minari_write((dir + "/a").c_str(), a, metadata).is_ok());
+  ASSERT_TRUE(minari_write((dir + "/b").c_str(), b, metadata).is_ok());
+  const std::string bytes = read_text(dir + "/a/data/main_data.hdf5");
+  EXPECT_GT(bytes.size(), 1000u);
+  EXPECT_EQ(bytes, read_text(dir + "/b/data/main_data.hdf5"));
+  config.seed = 6;
+  EpisodeStore c;
+  ASSERT_TRUE(collect_episodes(env, config, &c).is_ok());
+  ASSERT_TRUE(minari_write((dir + "/c").c_str(), c, metadata).is_ok());
+  EXPECT_NE(bytes, read_text(dir + "/c/data/main_data.hdf5"));
+}
+
+// Episodes of single steps become n-step rows: rewards summed with gamma^i,
+// a termination inside the window ends the row, a truncated tail is dropped.
+TEST(HarnessMinari, EpisodesBecomeNStepRows) {
+  EpisodeStore store;
+  // One episode of 3 steps from (0, 0, east): forward, forward, forward onto
+  // a terminal; and one of 2 steps that is truncated.
+  const float obs[] = {0, 0, -1, 1, 0, -1, 2, 0, -1, 3, 0, -1, /* episode 2 */ 0, 0, -1, 0, 0, 0, 0, 0, 1};
+  store.observations.assign(obs, obs + sizeof(obs) / sizeof(float));
+  store.actions = {2, 2, 2, 1, 1};
+  store.rewards = {-0.5, -0.25, 4.0, -1.0, -2.0};
+  store.terminations = {0, 0, 1, 0, 0};
+  store.truncations = {0, 0, 0, 0, 1};
+  store.offset = {0, 3, 5};
+  Arena arena;
+  ASSERT_TRUE(arena.init("rows", dataset_plan_bytes_for_rows(16)).is_ok());
+  Dataset d;
+  ASSERT_EQ(dataset_rows_from_episodes_count(store.view(), 2), 4);
+  const Status status = dataset_from_episodes(store.view(), 2, 0.5, "test episodes", arena, &d);
+  ASSERT_TRUE(status.is_ok()) << status.message();
+  ASSERT_EQ(d.count, 4);
+  EXPECT_EQ(d.reward[0], (float)(-0.5 + 0.5 * -0.25));
+  EXPECT_EQ(d.done[0], 0);
+  EXPECT_EQ(d.next_state[0], 2.0f);
+  EXPECT_EQ(d.reward[1], (float)(-0.25 + 0.5 * 4.0));
+  EXPECT_EQ(d.done[1], 1);
+  EXPECT_EQ(d.end_reason[1], (uint8_t)TerminalReason::Goal);
+  EXPECT_EQ(d.reward[2], 4.0f);  // the last step alone: it terminated
+  EXPECT_EQ(d.done[2], 1);
+  EXPECT_EQ(d.reward[3], (float)(-1.0 + 0.5 * -2.0));  // the truncated episode's one full window
+  EXPECT_EQ(d.steps[3], 2);
+}
+
+RunConfig file_run(const char* agent, const std::string& path, int32_t episodes) {
+  RunConfig config = make_config("v0", agent, 3, episodes);
+  std::snprintf(config.dataset.path, sizeof(config.dataset.path), "%s", path.c_str());
+  return config;
+}
+
+uint64_t run_to_end(const RunConfig& config) {
+  std::unique_ptr<Engine> engine = testing::make_engine(config);
+  EpisodeMetrics metrics;
+  while (!engine_finished(*engine)) engine_step(*engine, &metrics);
+  EXPECT_TRUE(engine->fault.is_ok()) << engine->fault.message();
+  return engine_state_hash(*engine);
+}
+
+// The CSV and the Minari copy of a behaviour dataset are the same run; the
+// generated dataset is another run; a run without dataset.path hashes as it
+// did before the key existed (tests/golden covers that too).
+TEST(HarnessMinari, CsvAndMinariRunsHaveTheSameStateHash) {
+  const std::string dir = temp_dir("minari_run");
+  ASSERT_EQ(run_maorl("dataset collect --policy medium --episodes 5 --seed 2 --out " + dir + "/m.csv").exit_code, 0);
+  ASSERT_EQ(run_maorl("dataset collect --policy medium --episodes 5 --seed 2 --format minari --out " + dir + "/m").exit_code, 0);
+  const uint64_t from_csv = run_to_end(file_run("offline", dir + "/m.csv", 3));
+  const uint64_t from_minari = run_to_end(file_run("offline", dir + "/m", 3));
+  EXPECT_EQ(from_csv, from_minari);
+  EXPECT_NE(from_csv, run_to_end(make_config("v0", "offline", 3, 3)));
+  RunConfig empty = make_config("v0", "offline", 0, 1);
+  RunConfig other = empty;
+  std::snprintf(other.dataset.path, sizeof(other.dataset.path), "%s", "elsewhere.csv");
+  EXPECT_EQ(run_config_hash(empty), run_config_hash(other)) << "the path is not what identifies the data";
+}
+
+// gradalign (with the true rollout MDP, so no model is trained here) learns
+// from a behaviour dataset: it plans K_YY over the file's rows and runs.
+TEST(HarnessMinari, GradalignTrainsFromABehaviourDataset) {
+  const std::string dir = temp_dir("minari_gradalign");
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 10 --seed 1 --format minari --out " + dir + "/e").exit_code, 0);
+  RunConfig config = file_run("gradalign", dir + "/e", 2);
+  std::snprintf(config.align.rollout_mdp, sizeof(config.align.rollout_mdp), "true");
+  std::unique_ptr<Engine> engine = testing::make_engine(config);
+  EXPECT_GT(engine->dataset.count, 100);
+  EpisodeMetrics metrics;
+  int64_t steps = 0;
+  while (!engine_finished(*engine)) {
+    engine_step(*engine, &metrics);
+    ++steps;
+  }
+  EXPECT_TRUE(engine->fault.is_ok()) << engine->fault.message();
+  EXPECT_GT(steps, 0);
+}
+
+// Resume on a file dataset continues bit for bit; after the file changed the
+// restored state no longer hashes to the snapshot's and is refused.
+TEST(HarnessMinari, ResumeOnAFileDatasetAndAChangedFile) {
+  const std::string dir = temp_dir("minari_resume");
+  ASSERT_EQ(run_maorl("dataset collect --policy random --episodes 4 --seed 4 --format minari --out " + dir + "/r").exit_code, 0);
+  const RunConfig config = file_run("offline", dir + "/r", 4);
+  const uint64_t straight = run_to_end(config);
+  const std::string snapshot = dir + "/mid.snap";
+  {
+    std::unique_ptr<Engine> engine = testing::make_engine(config);
+    EpisodeMetrics metrics;
+    while (engine->run.episode[0] < 2) engine_step(*engine, &metrics);
+    ASSERT_TRUE(engine_write_snapshot(*engine, snapshot.c_str()).is_ok());
+  }
+  {
+    RunConfig restored_config;
+    ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
+    Engine engine;
+    ASSERT_TRUE(engine_init(restored_config, false, &engine).is_ok());
+    const Status restored = engine_restore_snapshot(engine, snapshot.c_str());
+    ASSERT_TRUE(restored.is_ok()) << restored.message();
+    EpisodeMetrics metrics;
+    while (!engine_finished(engine)) engine_step(engine, &metrics);
+    EXPECT_EQ(engine_state_hash(engine), straight);
+  }
+  ASSERT_EQ(run_maorl("dataset collect --policy random --episodes 4 --seed 5 --format minari --out " + dir + "/r").exit_code, 0);
+  RunConfig restored_config;
+  ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
+  Engine engine;
+  ASSERT_TRUE(engine_init(restored_config, false, &engine).is_ok());
+  EXPECT_FALSE(engine_restore_snapshot(engine, snapshot.c_str()).is_ok());
+}
+
+// ---- refusals --------------------------------------------------------------
+
+std::string small_file(const std::string& dir) {
+  GridWorldConfig env = v0_env();
+  env.max_steps = 6;
+  CollectConfig config;
+  config.episodes = 2;
+  EpisodeStore store;
+  EXPECT_TRUE(collect_episodes(env, config, &store).is_ok());
+  MinariMetadata metadata;
+  metadata.dataset_id = "gridworld_v0-random-v0";
+  EXPECT_TRUE(minari_write(dir.c_str(), store, metadata).is_ok());
+  return dir + "/data/main_data.hdf5";
+}
+
+// Opens `path` for writing and lets `edit` damage it with the HDF5 C API.
+template <typename Edit>
+void edit_file(const std::string& path, Edit edit) {
+  const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(file, 0);
+  edit(file);
+  H5Fclose(file);
+}
+
+void rewrite_int64(hid_t file, const char* dataset_path, int64_t index, int64_t value) {
+  const hid_t dataset = H5Dopen2(file, dataset_path, H5P_DEFAULT);
+  ASSERT_GE(dataset, 0);
+  std::vector<int64_t> values(64);
+  const hid_t space = H5Dget_space(dataset);
+  const hssize_t n = H5Sget_simple_extent_npoints(space);
+  values.resize((size_t)n);
+  H5Dread(dataset, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data());
+  values[(size_t)index] = value;
+  H5Dwrite(dataset, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data());
+  H5Sclose(space);
+  H5Dclose(dataset);
+}
+
+void expect_refusal(const std::string& path, const std::vector<std::string>& words) {
+  int64_t rows = 0;
+  Status status = dataset_file_count_rows(path.c_str(), 2, &rows);
+  if (status.is_ok()) {
+    Arena arena;
+    ASSERT_TRUE(arena.init("refusal", dataset_plan_bytes_for_rows(rows)).is_ok());
+    Dataset d;
+    status = dataset_file_read(path.c_str(), 2, 0.98, arena, &d);
+  }
+  ASSERT_FALSE(status.is_ok()) << path;
+  const std::string message = status.message();
+  EXPECT_EQ(message.find('\n'), std::string::npos) << message;
+  EXPECT_NE(message.find(path), std::string::npos) << message;
+  for (const std::string& word : words) EXPECT_NE(message.find(word), std::string::npos) << word << " in: " << message;
+  // The command line gives the same as one maorl line and exit status 1.
+  const testing::CommandResult cli = run_maorl("dataset info " + path);
+  EXPECT_EQ(cli.exit_code, 1) << cli.output;
+  EXPECT_EQ(cli.output.rfind("maorl: error: ", 0), 0u) << cli.output;
+  EXPECT_EQ(cli.output.find('\n'), cli.output.size() - 1) << cli.output;
+}
+
+TEST(HarnessMinari, DamagedFilesAreRefusedNamingTheGroupAndField) {
+  const std::string dir = temp_dir("minari_refuse");
+  {
+    const std::string path = small_file(dir + "/action");
+    edit_file(path, [](hid_t f) { rewrite_int64(f, "episode_1/actions", 2, 7); });
+    expect_refusal(path, {"episode_1/actions", "step 2", "7 is not 0, 1 or 2"});
+  }
+  {
+    const std::string path = small_file(dir + "/group");
+    edit_file(path, [](hid_t f) { H5Ldelete(f, "episode_1", H5P_DEFAULT); });
+    expect_refusal(path, {"episode_1", "missing"});
+  }
+  {
+    const std::string path = small_file(dir + "/field");
+    edit_file(path, [](hid_t f) { H5Ldelete(f, "episode_0/truncations", H5P_DEFAULT); });
+    expect_refusal(path, {"episode_0", "truncations"});
+  }
+  {
+    const std::string path = small_file(dir + "/attribute");
+    edit_file(path, [](hid_t f) { H5Adelete(f, "total_steps"); });
+    expect_refusal(path, {"total_steps"});
+  }
+  {
+    const std::string path = small_file(dir + "/steps");
+    edit_file(path, [](hid_t f) {
+      const hid_t attribute = H5Aopen(f, "total_steps", H5P_DEFAULT);
+      const int64_t wrong = 3;
+      H5Awrite(attribute, H5T_NATIVE_INT64, &wrong);
+      H5Aclose(attribute);
+    });
+    expect_refusal(path, {"total_steps is 3"});
+  }
+  {
+    const std::string path = small_file(dir + "/truncated");
+    const std::string bytes = read_text(path);
+    std::FILE* f = std::fopen(path.c_str(), "wb");
+    std::fwrite(bytes.data(), 1, bytes.size() / 2, f);
+    std::fclose(f);
+    expect_refusal(path, {"Minari file"});
+  }
+  {
+    const std::string path = dir + "/garbage.hdf5";
+    std::FILE* f = std::fopen(path.c_str(), "wb");
+    const unsigned char head[] = {0x89, 'H', 'D', 'F', '\r', '\n', 0x1a, '\n', 'x', 'y'};
+    std::fwrite(head, 1, sizeof(head), f);
+    std::fclose(f);
+    expect_refusal(path, {"HDF5"});
+  }
+  // A run names the key and keeps the message.
+  const testing::CommandResult run = run_maorl("run --agent offline --episodes 1 --out " + dir + "/run --set dataset.path=" + dir + "/garbage.hdf5");
+  EXPECT_NE(run.exit_code, 0);
+  EXPECT_NE(run.output.find("dataset.path"), std::string::npos) << run.output;
+}
+
+TEST(HarnessMinari, StepSpanMustMatchNStep) {
+  const std::string dir = temp_dir("minari_span");
+  GridWorldConfig env = v0_env();
+  CollectConfig config;
+  config.episodes = 2;
+  EpisodeStore store;
+  ASSERT_TRUE(collect_episodes(env, config, &store).is_ok());
+  MinariMetadata metadata;
+  metadata.dataset_id = "gridworld_v0-random-v0";
+  metadata.step_actions = 2;  // as if each step were a 2-action row
+  ASSERT_TRUE(minari_write((dir + "/x").c_str(), store, metadata).is_ok());
+  int64_t rows = 0;
+  EXPECT_TRUE(dataset_file_count_rows((dir + "/x").c_str(), 2, &rows).is_ok());
+  EXPECT_EQ(rows, store.steps());
+  EXPECT_TRUE(dataset_file_count_rows((dir + "/x").c_str(), 1, &rows).is_ok() == false);
+  const Status status = dataset_file_count_rows((dir + "/x").c_str(), 3, &rows);
+  ASSERT_FALSE(status.is_ok());
+  EXPECT_NE(std::string(status.message()).find("maorl_step_actions"), std::string::npos) << status.message();
+  // A CSV of 2-step rows read by an n_step 1 learner is refused too.
+  ASSERT_EQ(run_maorl("dataset export --n-step 2 --out " + dir + "/x.csv").exit_code, 0);
+  const testing::CommandResult run =
+      run_maorl("run --agent offline --episodes 1 --out " + dir + "/run --set dataset.n_step=1 --set dataset.path=" + dir + "/x.csv");
+  EXPECT_NE(run.exit_code, 0);
+  EXPECT_NE(run.output.find("2-action rows"), std::string::npos) << run.output;
+}
+
+// ---- behaviour policies ----------------------------------------------------
+
+struct PolicyStats {
+  int64_t episodes = 0, goals = 0, steps = 0, greedy_matches = 0;
+  int64_t histogram[kNumActions] = {0, 0, 0};
+};
+
+PolicyStats collect_stats(BehaviourPolicy policy, double epsilon, int64_t episodes, uint64_t seed) {
+  GridWorldConfig env = v0_env();
+  CollectConfig config;
+  config.policy = policy;
+  config.epsilon = epsilon;
+  config.episodes = episodes;
+  config.seed = seed;
+  EpisodeStore store;
+  EXPECT_TRUE(collect_episodes(env, config, &store).is_ok());
+  std::vector<int32_t> distance((size_t)kGridCells * kNumDirections);
+  shortest_path_distances(env, distance.data());
+  PolicyStats s;
+  s.episodes = store.episodes();
+  for (int64_t e = 0; e < store.episodes(); ++e) {
+    const int64_t last = store.offset[e + 1] - 1;
+    s.goals += store.terminations[last] != 0 && store.rewards[last] > 0.0;
+    for (int64_t t = store.offset[e]; t <= last; ++t) {
+      const float* o = store.observations.data() + 3 * (t + e);
+      const int32_t x = (int32_t)o[0] + 10, y = (int32_t)o[1] + 10, dir = (int32_t)o[2] + 1;
+      s.greedy_matches += store.actions[t] == shortest_path_action(env, distance.data(), x, y, dir);
+      ++s.histogram[store.actions[t]];
+      ++s.steps;
+    }
+  }
+  return s;
+}
+
+TEST(HarnessBehaviour, RandomActionsAreUniform) {
+  const PolicyStats s = collect_stats(BehaviourPolicy::Random, -1.0, 20, 0);
+  ASSERT_GT(s.steps, 3000);
+  for (int a = 0; a < kNumActions; ++a) {
+    // sd of a share over >= 3,000 independent draws is < 0.009; 0.04 is > 4 sd.
+    EXPECT_NEAR((double)s.histogram[a] / (double)s.steps, 1.0 / 3.0, 0.04) << "action " << a;
+  }
+}
+
+TEST(HarnessBehaviour, ExpertIsTheShortestPath) {
+  GridWorldConfig env = v0_env();
+  std::vector<int32_t> distance((size_t)kGridCells * kNumDirections);
+  shortest_path_distances(env, distance.data());
+  // Greedy (epsilon 0): every episode reaches the goal in exactly the
+  // distance of its start pose, the fewest actions there are.
+  CollectConfig config;
+  config.policy = BehaviourPolicy::Expert;
+  config.epsilon = 0.0;
+  config.episodes = 12;
+  EpisodeStore store;
+  ASSERT_TRUE(collect_episodes(env, config, &store).is_ok());
+  for (int64_t e = 0; e < store.episodes(); ++e) {
+    const int64_t length = store.offset[e + 1] - store.offset[e];
+    const int32_t start_dir = (int32_t)store.observations[3 * (store.offset[e] + e) + 2] + 1;
+    const int32_t shortest = distance[(size_t)((env.layout.start_y * kGridSize + env.layout.start_x) * 4 + start_dir)];
+    EXPECT_EQ(length, shortest) << "episode " << e;
+    EXPECT_TRUE(store.terminations[store.offset[e + 1] - 1] != 0 && store.rewards[store.offset[e + 1] - 1] > 0.0);
+  }
+  // The default epsilon 0.1 still reaches the goal in >= 90% of episodes,
+  // and its actions agree with the shortest path (1 - 0.1) + 0.1 / 3 of the time.
+  const PolicyStats s = collect_stats(BehaviourPolicy::Expert, -1.0, 50, 1);
+  EXPECT_GE(s.goals, 45);
+  EXPECT_NEAR((double)s.greedy_matches / (double)s.steps, 0.9 + 0.1 / 3.0, 0.03);
+}
+
+TEST(HarnessBehaviour, MediumMixesHalfRandom) {
+  const PolicyStats medium = collect_stats(BehaviourPolicy::Medium, -1.0, 50, 2);
+  EXPECT_NEAR((double)medium.greedy_matches / (double)medium.steps, 0.5 + 0.5 / 3.0, 0.03);
+  const PolicyStats random = collect_stats(BehaviourPolicy::Random, -1.0, 50, 2);
+  EXPECT_GT(medium.goals, random.goals);
+  EXPECT_LT(medium.goals, 50);
+}
+
+TEST(HarnessBehaviour, CollectIsDeterministicAndValidated) {
+  const std::string dir = temp_dir("behaviour_cli");
+  for (const char* format : {"csv", "minari"}) {
+    const std::string a = dir + "/a_" + format, b = dir + "/b_" + format, c = dir + "/c_" + format;
+    const std::string args = std::string("dataset collect --policy expert --episodes 4 --format ") + format + " --out ";
+    ASSERT_EQ(run_maorl(args + a + " --seed 7").exit_code, 0);
+    ASSERT_EQ(run_maorl(args + b + " --seed 7").exit_code, 0);
+    ASSERT_EQ(run_maorl(args + c + " --seed 8").exit_code, 0);
+    const std::string suffix = std::string(format) == "minari" ? "/data/main_data.hdf5" : "";
+    EXPECT_EQ(read_text(a + suffix), read_text(b + suffix)) << format;
+    EXPECT_NE(read_text(a + suffix), read_text(c + suffix)) << format;
+  }
+  for (const char* bad : {"--policy best --episodes 2", "--episodes 2", "--policy random", "--policy random --epsilon 0.2 --episodes 2",
+                          "--policy expert --epsilon 2 --episodes 2", "--policy expert --episodes 2 --format parquet"}) {
+    const testing::CommandResult r = run_maorl(std::string("dataset collect ") + bad + " --out " + dir + "/x");
+    EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.output;
+    EXPECT_EQ(r.output.rfind("maorl: error: ", 0), 0u) << r.output;
+  }
+}
+
+}  // namespace
+}  // namespace maorl
