@@ -53,6 +53,10 @@ if(MAORL_TEST_PYTHON)
   add_test(NAME HarnessStats.NumpyCrossCheck
            COMMAND ${MAORL_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_harness_stats.py $<TARGET_FILE:stats_probe> $<TARGET_FILE:maorl>)
   set_tests_properties(HarnessStats.NumpyCrossCheck PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+  # The Minari exports read with h5py (python3-h5py); exit 77 without it.
+  add_test(NAME HarnessMinari.H5pyLayout
+           COMMAND ${MAORL_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_harness_minari_h5py.py $<TARGET_FILE:maorl>)
+  set_tests_properties(HarnessMinari.H5pyLayout PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 else()
   message(STATUS "python3 not found: the numpy cross-check of the sweep statistics (HarnessStats.NumpyCrossCheck) is not registered")
 endif()
