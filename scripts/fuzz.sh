@@ -39,6 +39,9 @@ max_len_for() {
 
 mkdir -p "$work"
 failed=0
+# libhdf5 leaks on some damaged files inside the library, on its error paths
+# (tests/fuzz/lsan_hdf5.supp); every other leak still stops the fuzzer.
+export LSAN_OPTIONS="${LSAN_OPTIONS:-suppressions=$root/tests/fuzz/lsan_hdf5.supp}"
 for target in "${targets[@]}"; do
   dir="$work/$target"
   mkdir -p "$dir/corpus" "$dir/artifacts"

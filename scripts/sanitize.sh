@@ -21,6 +21,8 @@ cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release -DMAORL_SANITIZE=ON
 cmake --build build-asan -j"$jobs"
 # Any report fails the test that produced it.
 export ASAN_OPTIONS="${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1:check_initialization_order=1}"
+# libhdf5 leaks on some damaged files inside the library (tests/fuzz/lsan_hdf5.supp).
+export LSAN_OPTIONS="${LSAN_OPTIONS:-suppressions=$(pwd)/tests/fuzz/lsan_hdf5.supp}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 start="$(date +%s)"
 status=0
