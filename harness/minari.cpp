@@ -270,42 +270,6 @@ Status read_double_attribute(hid_t object, const char* name, double* out, const 
   return Status::ok();
 }
 
-// A string attribute, variable-length or fixed-size; absent leaves *out.
-Status read_string_attribute(hid_t object, const char* name, std::string* out, const char* file) {
-  if (H5Aexists(object, name) <= 0) return Status::ok();
-  Hid attribute(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
-  Hid type(attribute.ok() ? H5Aget_type(attribute.get()) : -1, H5Tclose);
-  Hid space(attribute.ok() ? H5Aget_space(attribute.get()) : -1, H5Sclose);
-  if (!type.ok() || !space.ok() || H5Tget_class(type.get()) != H5T_STRING || H5Sget_simple_extent_npoints(space.get()) != 1) {
-    return Status::error("Minari file '%s': the root attribute %s is not one string", file, name);
-  }
-  const htri_t variable = H5Tis_variable_str(type.get());
-  if (variable > 0) {
-    Hid memory(H5Tcopy(H5T_C_S1), H5Tclose);
-    H5Tset_size(memory.get(), H5T_VARIABLE);
-    H5Tset_cset(memory.get(), H5Tget_cset(type.get()));
-    char* text = nullptr;
-    if (H5Aread(attribute.get(), memory.get(), &text) < 0) {
-      return Status::error("Minari file '%s': the root attribute %s cannot be read", file, name);
-    }
-    *out = text != nullptr ? text : "";
-    if (text != nullptr) H5free_memory(text);
-    return Status::ok();
-  }
-  const size_t size = H5Tget_size(type.get());
-  if (variable < 0 || size == 0 || size > (1 << 20)) {
-    return Status::error("Minari file '%s': the root attribute %s has an unusable string type", file, name);
-  }
-  std::vector<char> text(size + 1, '\0');
-  Hid memory(H5Tcopy(H5T_C_S1), H5Tclose);
-  H5Tset_size(memory.get(), size + 1);
-  if (H5Aread(attribute.get(), memory.get(), text.data()) < 0) {
-    return Status::error("Minari file '%s': the root attribute %s cannot be read", file, name);
-  }
-  *out = std::string(text.data());
-  return Status::ok();
-}
-
 // Shape and class of one field of an episode group. A 1-D field may be
 // stored as (T) or (T, 1), as Minari's documentation shows both.
 struct FieldShape {
@@ -604,9 +568,11 @@ Status minari_read_uncached(const std::string& file_path, EpisodeStore* out, Min
     return Status::error("Minari file '%s': total_episodes %lld / total_steps %lld outside 0..%lld", file,
                          (long long)total_episodes, (long long)total_steps, (long long)kMinariStepsMax);
   }
-  MAORL_TRY(read_string_attribute(root, "dataset_id", &metadata->dataset_id, file));
-  MAORL_TRY(read_string_attribute(root, "algorithm_name", &metadata->algorithm_name, file));
-  MAORL_TRY(read_string_attribute(root, "maorl_layout", &metadata->layout, file));
+  // The string attributes (dataset_id, algorithm_name, maorl_layout, the
+  // spaces) are not read: nothing the rows depend on is in them, and
+  // libhdf5 1.10.8 reads a damaged variable-length string out of bounds
+  // (H5HG_read, found by fuzz_minari; tests/corpus/fuzz_minari/regress_*).
+  // The fields' type checks keep every other variable-length read away too.
   MAORL_TRY(read_int_attribute(root, "the root group", "maorl_step_actions", false, &metadata->step_actions, file));
   if (metadata->step_actions < 1 || metadata->step_actions > kDatasetStepsMax) {
     return Status::error("Minari file '%s': the root attribute maorl_step_actions is %lld, expected 1..%d", file,
