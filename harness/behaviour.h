@@ -1,4 +1,4 @@
-// Behaviour-policy datasets (`maorl dataset collect`, docs/decisions.md D49):
+// Behaviour-policy datasets (`maorl dataset collect`, docs/decisions.md D53):
 // episodes of a fixed policy in the true GridWorld, recorded step by step,
 // deterministic from the seed.
 //

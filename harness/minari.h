@@ -1,6 +1,6 @@
 // Minari datasets (HDF5) in and out, and the one entry point for "a dataset
 // file": the engine's CSV or a Minari file, told apart by the HDF5 signature
-// (docs/dataset_format.md "Minari files", docs/decisions.md D48-D50).
+// (docs/dataset_format.md "Minari files", docs/decisions.md D52-D54).
 //
 // The layout is the one of Minari 0.4.x (pinned: 0.4.3): DIR/data/main_data.hdf5
 // with one group episode_<i> per episode holding observations (T+1 x 3,
