@@ -116,12 +116,13 @@ Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
   MaorlExtras layout;
   if (has_aligner_family(e.agent)) {
     Arena temp;
-    int64_t temp_bytes = dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg);
+    const int64_t bound = e.dataset_file_rows >= 0 ? e.dataset_file_rows : dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg);
+    int64_t temp_bytes = engine_dataset_plan_bytes(e);
     float* rows = nullptr;
-    (void)carve(nullptr, dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg) * 7, &rows, &temp_bytes);
+    (void)carve(nullptr, bound * 7, &rows, &temp_bytes);
     MAORL_TRY(temp.init("plan", temp_bytes));
     Dataset d;
-    MAORL_TRY(generate_dataset(e.env_cfg, e.dataset_cfg, temp, &d));
+    MAORL_TRY(engine_load_dataset(e, temp, &d));
     MAORL_TRY(temp.allocate(d.count * 7, &rows));
     fill_dataset_rows(d, rows);
     MAORL_TRY(carve_maorl_buffers(d.count, nullptr, &layout, &align_bytes));
