@@ -70,3 +70,16 @@ if(MAORL_PYTHON)
       TIMEOUT 600)
   endforeach()
 endif()
+
+# The scripts of `maorl sweep --emit slurm` submitted to a real one-node Slurm that
+# scripts/slurm-local.sh starts in a temporary folder (installing slurm-wlm and munge
+# when they are missing): job array, afterok aggregation, a scancel and a time-limit
+# kill, resubmission, and the state hashes against the local sweep (docs/scaling.md).
+# Exit 77 (skipped, with the reason) only where Slurm cannot be set up on the machine;
+# about two minutes, most of it waiting for Slurm's one-minute time limit to fire.
+find_program(MAORL_BASH bash)
+if(MAORL_BASH)
+  add_test(NAME Slurm.SweepArray
+           COMMAND ${MAORL_BASH} ${CMAKE_CURRENT_SOURCE_DIR}/test_slurm_sweep.sh $<TARGET_FILE:maorl> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(Slurm.SweepArray PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+endif()
