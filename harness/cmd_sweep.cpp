@@ -1229,8 +1229,12 @@ Status emit_slurm(const SweepOptions& options, const std::vector<RunSpec>& runs,
       "  local count=$(( ${#all[@]} - KEEP_SNAPSHOTS ))\n"
       "  if (( count > 0 )); then rm -f -- \"${all[@]:0:count}\"; fi\n"
       "}\n"
+      "# The task's own output (DIR/slurm/run-<job>_<task>.out) ends with the run's state hash, as the local\n"
+      "# sweep's progress line does.\n"
+      "state_hash() { sed -n 's/.*\"state_hash\": *\"\\([^\"]*\\)\".*/\\1/p' \"$DIR/summary.json\"; }\n"
+      "report_finished() { echo \"maorl sweep: finished $DIR, state_hash=$(state_hash)\"; }\n"
       "if [[ -f \"$DIR/summary.json\" ]] && grep -q '\"state_hash\"' \"$DIR/summary.json\"; then\n"
-      "  echo \"maorl sweep: $DIR already finished\"\n"
+      "  echo \"maorl sweep: $DIR already finished, state_hash=$(state_hash)\"\n"
       "  exit 0\n"
       "fi\n"
       "if [[ -f \"$DIR/metrics.csv\" || -f \"$DIR/summary.json\" ]]; then\n"
@@ -1243,6 +1247,7 @@ Status emit_slurm(const SweepOptions& options, const std::vector<RunSpec>& runs,
       "    echo \"maorl sweep: resuming $DIR from $LATEST\"\n"
       "    \"$MAORL\" resume \"$LATEST\" >>\"$DIR/log.txt\" 2>&1\n"
       "    prune_snapshots\n"
+      "    report_finished\n"
       "    exit 0\n"
       "  fi\n"
       "  # Interrupted before its first snapshot: keep the partial run, start again.\n"
@@ -1254,7 +1259,8 @@ Status emit_slurm(const SweepOptions& options, const std::vector<RunSpec>& runs,
       "echo \"maorl sweep: running $DIR\"\n"
       "\"$MAORL\" run --env \"${ENVS[$TASK]}\" --agent \"${AGENTS[$TASK]}\" --seed \"${SEEDS[$TASK]}\" \"${COMMON_FLAGS[@]}\" "
       "--out \"$DIR\" >>\"$DIR/log.txt\" 2>&1\n"
-      "prune_snapshots\n";
+      "prune_snapshots\n"
+      "report_finished\n";
 
   std::string aggregate = "#!/bin/bash\n";
   aggregate += "#SBATCH --job-name=maorl-aggregate\n#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n";

@@ -322,8 +322,15 @@ TEST(HarnessSweep, EmitSlurmWritesAJobArrayThatRunsTheSameRunFolders) {
   EXPECT_EQ(script2.find("/runs/v0-online-seed3'"), std::string::npos);
 
   // Array task 2 run by hand is the run a local sweep makes: the local sweep skips it.
-  ASSERT_EQ(std::system(("SLURM_ARRAY_TASK_ID=2 bash " + out + "/sweep.sbatch > /dev/null").c_str()), 0);
-  EXPECT_FALSE(json_field(summary_of(out, kRuns[2]), "state_hash").empty());
+  // The task's output names the run and ends with its state hash; a second call only reports it.
+  ASSERT_EQ(std::system(("SLURM_ARRAY_TASK_ID=2 bash " + out + "/sweep.sbatch > " + out + "/task2.out").c_str()), 0);
+  const std::string hash = json_field(summary_of(out, kRuns[2]), "state_hash");
+  EXPECT_FALSE(hash.empty());
+  const std::string run_dir = out + "/runs/" + kRuns[2];
+  EXPECT_EQ(read_text(out + "/task2.out"),
+            "maorl sweep: running " + run_dir + "\nmaorl sweep: finished " + run_dir + ", state_hash=" + hash + "\n");
+  ASSERT_EQ(std::system(("SLURM_ARRAY_TASK_ID=2 bash " + out + "/sweep.sbatch > " + out + "/task2.out").c_str()), 0);
+  EXPECT_EQ(read_text(out + "/task2.out"), "maorl sweep: " + run_dir + " already finished, state_hash=" + hash + "\n");
   EXPECT_NE(std::system(("SLURM_ARRAY_TASK_ID=4 bash " + out + "/sweep.sbatch 2> /dev/null").c_str()), 0);
   ASSERT_EQ(std::system(("bash " + out + "/aggregate.sbatch 2> /dev/null > /dev/null").c_str()), 0);
   EXPECT_NE(read_text(out + "/table.csv").find("\nv0,offline,1,"), std::string::npos) << read_text(out + "/table.csv");

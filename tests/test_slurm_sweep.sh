@@ -247,6 +247,11 @@ for run in "${RUNS[@]}"; do
   local_hash=$(state_hash "$LOCAL/runs/$run")
   [ -n "$slurm_hash" ] || fail "$run: no state_hash in the Slurm run's summary.json"
   [ "$slurm_hash" = "$local_hash" ] || fail "$run: state_hash $slurm_hash on Slurm, $local_hash locally"
+  # The task's Slurm output reports the same hash.
+  for task in 0 1 2 3 4 5; do [ "${RUNS[$task]}" = "$run" ] && break; done
+  grep -qF "$OUT/runs/$run" "$OUT/slurm/run-${ARRAY}_$task.out" &&
+    grep -qF ", state_hash=$local_hash" "$OUT/slurm/run-${ARRAY}_$task.out" ||
+    fail "$run: the output of array task ${ARRAY}_$task does not report state_hash=$local_hash"
   echo "  $run: $slurm_hash (Slurm) = $local_hash (local)"
 done
 for task in "$TIMEOUT_TASK" "$CANCEL_TASK"; do
