@@ -27,9 +27,6 @@ usage() {
 
 log() { echo "slurm-local: $*" >&2; }
 
-# Slurm's client commands wait up to MessageTimeout per message; the outer timeout bounds the rest.
-client() { timeout 20 "$@"; }
-
 need_packages() {
   local tool
   for tool in munged mungekey slurmctld slurmd sbatch sinfo squeue scancel scontrol; do
@@ -77,6 +74,15 @@ cluster_pids() {
   done
 }
 
+# A process that has exited but is not reaped yet (its parent, often pid 1 in a container, reaps
+# when it gets to it) still answers kill -0: such a zombie counts as gone.
+is_running() {
+  local stat
+  { read -r stat <"/proc/$1/stat"; } 2>/dev/null || return 1
+  stat=${stat##*) }
+  [ "${stat%% *}" != Z ]
+}
+
 kill_and_wait() {
   # kill_and_wait SECONDS PID...: TERM, then KILL whatever is left after SECONDS.
   local seconds=$1 pid deadline alive
@@ -86,7 +92,7 @@ kill_and_wait() {
   deadline=$((SECONDS + seconds))
   while :; do
     alive=()
-    for pid in "$@"; do kill -0 "$pid" 2>/dev/null && alive+=("$pid"); done
+    for pid in "$@"; do is_running "$pid" && alive+=("$pid"); done
     [ ${#alive[@]} -eq 0 ] && return 0
     if [ $SECONDS -ge $deadline ]; then
       kill -KILL "${alive[@]}" 2>/dev/null || true
@@ -99,7 +105,7 @@ kill_and_wait() {
 do_stop() {
   local dir=$1 pid pids
   [ -f "$dir/etc/slurm.conf" ] || return 0
-  if [ -f "$dir/run/slurmctld.pid" ] && kill -0 "$(cat "$dir/run/slurmctld.pid")" 2>/dev/null; then
+  if [ -f "$dir/run/slurmctld.pid" ] && is_running "$(cat "$dir/run/slurmctld.pid")"; then
     SLURM_CONF="$dir/etc/slurm.conf" timeout 10 scancel --full --quiet --user="$(id -un)" >/dev/null 2>&1 || true
   fi
   # The watchdog (so that it does not race this stop) and the daemons, all at once; a pid file
@@ -160,7 +166,7 @@ do_start() {
   for i in $(seq 1 50); do
     if [ -S "$dir/munge/munge.socket" ] && timeout 5 munge -S "$dir/munge/munge.socket" -n 2>/dev/null |
          timeout 5 unmunge -S "$dir/munge/munge.socket" >/dev/null 2>&1; then break; fi
-    if ! kill -0 "$(cat "$dir/run/munged.pid")" 2>/dev/null || [ "$i" -eq 50 ]; then
+    if ! is_running "$(cat "$dir/run/munged.pid")" || [ "$i" -eq 50 ]; then
       log "munged did not start"
       show_log_tail "$dir/log/munged.out" "$dir/log/munged.log"
       do_stop "$dir"
@@ -248,7 +254,7 @@ EOF
   for i in $(seq 1 150); do
     state=$(SLURM_CONF="$conf" timeout 10 sinfo -h -N -n "$host" -o '%t' 2>/dev/null | head -n 1 || true)
     [ "$state" = "idle" ] && break
-    if ! kill -0 "$(cat "$dir/run/slurmctld.pid")" 2>/dev/null || ! kill -0 "$(cat "$dir/run/slurmd.pid")" 2>/dev/null ||
+    if ! is_running "$(cat "$dir/run/slurmctld.pid")" || ! is_running "$(cat "$dir/run/slurmd.pid")" ||
        [ "$i" -eq 150 ]; then
       log "the node did not become idle (last sinfo state: '${state:-none}')"
       show_log_tail "$dir/log/slurmctld.out" "$dir/log/slurmctld.log" "$dir/log/slurmd.out" "$dir/log/slurmd.log"
@@ -279,7 +285,7 @@ case "$command" in
   watchdog)
     [ $# -eq 1 ] || usage
     end=$((SECONDS + ${MAORL_SLURM_MAX_SECONDS:-1800}))
-    while kill -0 "$1" 2>/dev/null && [ $SECONDS -lt $end ]; do sleep 1; done
+    while is_running "$1" && [ $SECONDS -lt $end ]; do sleep 1; done
     do_stop "$dir"
     ;;
   stop)
