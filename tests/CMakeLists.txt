@@ -81,5 +81,6 @@ find_program(MAORL_BASH bash)
 if(MAORL_BASH)
   add_test(NAME Slurm.SweepArray
            COMMAND ${MAORL_BASH} ${CMAKE_CURRENT_SOURCE_DIR}/test_slurm_sweep.sh $<TARGET_FILE:maorl> ${PROJECT_SOURCE_DIR})
-  set_tests_properties(Slurm.SweepArray PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+  # COST: started first, so its waiting for the time limit overlaps the CPU-bound tests.
+  set_tests_properties(Slurm.SweepArray PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 COST 10000)
 endif()

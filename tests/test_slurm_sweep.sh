@@ -191,8 +191,9 @@ done
 note "first array: task $TIMEOUT_TASK TIMEOUT, task $CANCEL_TASK CANCELLED, the other four COMPLETED"
 
 # afterok cannot be met any more: Slurm keeps the aggregation job pending, as docs/scaling.md says.
-reason=$(sq -h -j "$AGGREGATE" -o '%T %r')
-[ "$reason" = "PENDING DependencyNeverSatisfied" ] || fail "aggregation job $AGGREGATE: '$reason', expected PENDING DependencyNeverSatisfied"
+# The controller re-evaluates dependencies on its next scheduling pass, so this may take a moment.
+never_satisfied() { [ "$(sq -h -j "$AGGREGATE" -o '%T %r')" = "PENDING DependencyNeverSatisfied" ]; }
+wait_for 60 "the aggregation job $AGGREGATE to be PENDING with DependencyNeverSatisfied" never_satisfied
 timeout 20 scancel "$AGGREGATE" || fail "scancel $AGGREGATE failed"
 [ ! -e "$OUT/table.csv" ] || fail "table.csv was written although two tasks failed"
 
