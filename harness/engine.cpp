@@ -45,6 +45,7 @@ static AgentKind parse_agent(const char* name) {
 // ---- configuration -> component configurations ---------------------------------
 
 static Status derive_component_configs(const RunConfig& config, Engine* e) {
+  MAORL_TRY(run_config_validate(config));
   e->config = config;
   e->agent = parse_agent(config.run.agent);
   e->config_hash = run_config_hash(config);
@@ -251,6 +252,48 @@ Status engine_restore_snapshot(Engine& e, const char* path) {
   return restored;
 }
 
+// The indices and poses the step loop trusts (its MAORL_ASSERTs in
+// env/gridworld.cpp, models/dqn.cpp and emit_oldest_pending). A snapshot can
+// only carry others if it was forged with recomputed checksums and state
+// hash; it is refused here rather than reaching an assertion
+// (docs/reliability.md "Assertions").
+static Status check_restored_core_state(const Engine& e, const char* path) {
+  const RunState& r = e.run;
+  if (r.in_episode[0] != 0 && r.in_episode[0] != 1) return Status::error("snapshot '%s': RunState.in_episode is not 0 or 1", path);
+  if (r.pending_count[0] < 0 || r.pending_count[0] > e.run_cfg.n_step) {
+    return Status::error("snapshot '%s': RunState.pending_count %d is outside [0, %d]", path, r.pending_count[0], e.run_cfg.n_step);
+  }
+  for (int32_t i = 0; i < r.pending_count[0]; ++i) {
+    if (r.pending_action[i] < 0 || r.pending_action[i] >= kNumActions) {
+      return Status::error("snapshot '%s': RunState.pending_action holds action %d", path, r.pending_action[i]);
+    }
+  }
+  const GridWorldState* envs[2] = {&e.train_env, &e.eval_env};
+  for (const GridWorldState* env : envs) {
+    if ((uint32_t)env->x[0] >= (uint32_t)kGridSize || (uint32_t)env->y[0] >= (uint32_t)kGridSize ||
+        (uint32_t)env->dir[0] >= (uint32_t)kNumDirections) {
+      return Status::error("snapshot '%s': an environment pose (%d, %d, %d) lies outside the grid", path, env->x[0], env->y[0], env->dir[0]);
+    }
+  }
+  const Cell cell = e.env_cfg.layout.at(e.train_env.x[0], e.train_env.y[0]);
+  if (r.in_episode[0] == 1 && cell != Cell::Floor && cell != Cell::Goal) {
+    return Status::error("snapshot '%s': the training episode stands on a wall or lava cell", path);
+  }
+  if (e.replay.head != nullptr) {
+    const int64_t capacity = e.replay_cfg.capacity;
+    if (e.replay.head[0] < 0 || e.replay.head[0] >= capacity || e.replay.size[0] < 0 || e.replay.size[0] > capacity) {
+      return Status::error("snapshot '%s': replay head %lld / size %lld do not fit capacity %lld", path,
+                           (long long)e.replay.head[0], (long long)e.replay.size[0], (long long)capacity);
+    }
+    for (int64_t i = 0; i < capacity; ++i) {
+      if (e.replay.action[i] < 0 || e.replay.action[i] >= kNumActions) {
+        return Status::error("snapshot '%s': replay slot %lld holds action %d", path, (long long)i, e.replay.action[i]);
+      }
+    }
+  }
+  return Status::ok();
+}
+
 static Status engine_restore_sections(Engine& e, const SnapshotReader& reader, const char* path) {
   if (reader.config_hash() != e.config_hash) {
     return Status::error("snapshot '%s' was written by a run with a different configuration (config hash %016llx, expected %016llx)",
@@ -262,6 +305,7 @@ static Status engine_restore_sections(Engine& e, const SnapshotReader& reader, c
   MAORL_TRY(read_state_section(reader, e.dqn));
   if (e.replay.head != nullptr) MAORL_TRY(read_state_section(reader, e.replay));
   MAORL_TRY(agents_read_sections(e, reader));
+  MAORL_TRY(check_restored_core_state(e, path));
   MAORL_TRY(agents_after_restore(e));
   if (engine_state_hash(e) != reader.state_hash()) {
     return Status::error("snapshot '%s' restored to a state whose hash differs from the one it records", path);

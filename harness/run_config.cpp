@@ -262,9 +262,20 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
     *equals = '\0';
     MAORL_TRY(config_set_from_string(bindings.items, bindings.count, buffer, dot + 1, equals + 1).with_context("--set"));
   }
+  return run_config_validate(config);
+}
+
+Status run_config_validate(const RunConfig& config) {
   if (config.dqn.epsilon_end > config.dqn.epsilon_start) {
     return Status::error("dqn.epsilon_end (%g) must not exceed dqn.epsilon_start (%g)", config.dqn.epsilon_end,
                          config.dqn.epsilon_start);
+  }
+  // The fixed input layer is a c-scaled isometry (docs/sngp.md): its h x 4
+  // weight needs orthonormal columns, which h < 4 cannot hold.
+  if (agent_uses_learned_model(config) && !config.sngp.train_input_layer && config.sngp.hidden < kSngpInputs) {
+    return Status::error("sngp.hidden = %d is below the model's %d inputs; with sngp.train_input_layer = false the fixed "
+                         "input layer needs sngp.hidden >= %d (or set sngp.train_input_layer = true)",
+                         config.sngp.hidden, kSngpInputs, kSngpInputs);
   }
   return Status::ok();
 }

@@ -152,6 +152,12 @@ struct RunCommandLine {
 };
 Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out);
 
+// The checks that involve more than one key (each key's own range is in the
+// binding table). The command line, engine_plan and engine_init all apply it,
+// so a configuration from a file or a snapshot is held to the same rules.
+inline constexpr int kSngpInputs = 4;  // (x, y, direction, action)
+Status run_config_validate(const RunConfig& config);
+
 // Writes the resolved configuration as TOML; returns bytes or -1.
 int64_t write_run_config_toml(const RunConfig& config, char* out, size_t capacity);
 uint64_t run_config_hash(const RunConfig& config);

@@ -423,6 +423,10 @@ Status sngp_validate_config(const SngpConfig& cfg) {
   if (cfg.hidden > kMaxHidden) {
     return Status::error("SNGP hidden width %d is above the supported maximum %d", cfg.hidden, kMaxHidden);
   }
+  if (!cfg.train_input_layer && cfg.hidden < cfg.input_dim) {
+    return Status::error("SNGP hidden width %d is below the input dimension %d, which a fixed isometric input layer needs",
+                         cfg.hidden, cfg.input_dim);
+  }
   if (cfg.batch_size < 1 || cfg.epochs < 0) {
     return Status::error("SNGP batch_size must be at least 1 (got %d) and epochs non-negative (got %d)",
                          cfg.batch_size, cfg.epochs);

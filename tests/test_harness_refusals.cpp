@@ -1,0 +1,66 @@
+// Inputs that once reached an assertion (docs/reliability.md "Assertions and
+// abort paths"): each is now refused with one line naming the key or file.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <string>
+
+#include "harness/engine.h"
+#include "harness_test_util.h"
+
+namespace maorl {
+namespace {
+
+using testing::CommandResult;
+using testing::run_maorl;
+
+int error_lines(const std::string& output) {
+  int count = 0;
+  for (size_t at = output.find("maorl: error:"); at != std::string::npos; at = output.find("maorl: error:", at + 1)) ++count;
+  return count;
+}
+
+TEST(Refusals, SngpHiddenBelowTheInputsIsRefusedNamingTheKey) {
+  // Before: "internal assertion failed: cfg.input_dim <= h (models/sngp.cpp)" and SIGABRT.
+  const std::string dir = testing::temp_dir("refuse_hidden");
+  const CommandResult r = run_maorl("run --agent gradalign --episodes 1 --set sngp.hidden=3 --out " + dir + "/run");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_EQ(error_lines(r.output), 1) << r.output;
+  EXPECT_NE(r.output.find("sngp.hidden = 3"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("assertion"), std::string::npos) << r.output;
+  // A trained input layer has no isometry to keep, and an agent without a
+  // learned model does not read the key: both run.
+  EXPECT_EQ(run_maorl("plan --agent gradalign --set sngp.hidden=3 --set sngp.train_input_layer=true").exit_code, 0);
+  EXPECT_EQ(run_maorl("plan --agent online --set sngp.hidden=3").exit_code, 0);
+}
+
+TEST(Refusals, AForgedSnapshotWithAPoseOffTheGridIsRefused) {
+  // A snapshot whose checksums and state hash were recomputed over an edited
+  // pose: engine_write_snapshot of an edited engine writes exactly that.
+  RunConfig config = testing::make_config("v0", "online", 3, 2);
+  auto engine = testing::make_engine(config);
+  for (int i = 0; i < 40; ++i) engine_step(*engine, nullptr);
+  ASSERT_EQ(engine->run.in_episode[0], 1);
+  const std::string dir = testing::temp_dir("refuse_forged");
+  const std::string path = dir + "/forged.snap";
+  engine->train_env.x[0] = 40;
+  ASSERT_TRUE(engine_write_snapshot(*engine, path.c_str()).is_ok());
+  auto fresh = std::make_unique<Engine>();
+  ASSERT_TRUE(engine_init(config, false, fresh.get()).is_ok());
+  const Status restored = engine_restore_snapshot(*fresh, path.c_str());
+  ASSERT_FALSE(restored.is_ok());
+  EXPECT_NE(std::strstr(restored.message(), "outside the grid"), nullptr) << restored.message();
+  EXPECT_NE(std::strstr(restored.message(), path.c_str()), nullptr) << restored.message();
+
+  engine->train_env.x[0] = 1;  // the wall border
+  engine->train_env.y[0] = 0;
+  ASSERT_TRUE(engine_write_snapshot(*engine, path.c_str()).is_ok());
+  auto again = std::make_unique<Engine>();
+  ASSERT_TRUE(engine_init(config, false, again.get()).is_ok());
+  const Status on_wall = engine_restore_snapshot(*again, path.c_str());
+  ASSERT_FALSE(on_wall.is_ok());
+  EXPECT_NE(std::strstr(on_wall.message(), "wall or lava"), nullptr) << on_wall.message();
+}
+
+}  // namespace
+}  // namespace maorl
