@@ -1,5 +1,6 @@
 #include "core/config.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdarg>
 #include <cmath>
@@ -57,8 +58,87 @@ Status check_range(const ConfigBinding& b, double value, const char* where) {
   return Status::ok();
 }
 
+// Length of the well-formed UTF-8 sequence at text[0] (RFC 3629: no
+// overlong forms, no surrogates, at most U+10FFFF), or 0 if it is not one.
+size_t utf8_sequence_length(const unsigned char* text, size_t available) {
+  const unsigned char c = text[0];
+  if (c < 0x80) return 1;
+  size_t length = 0;
+  unsigned char lowest = 0x80, highest = 0xBF;  // the allowed range of the second byte
+  if (c >= 0xC2 && c <= 0xDF) {
+    length = 2;
+  } else if (c >= 0xE0 && c <= 0xEF) {
+    length = 3;
+    if (c == 0xE0) lowest = 0xA0;
+    if (c == 0xED) highest = 0x9F;
+  } else if (c >= 0xF0 && c <= 0xF4) {
+    length = 4;
+    if (c == 0xF0) lowest = 0x90;
+    if (c == 0xF4) highest = 0x8F;
+  } else {
+    return 0;
+  }
+  if (available < length || text[1] < lowest || text[1] > highest) return 0;
+  for (size_t i = 2; i < length; ++i) {
+    if ((text[i] & 0xC0) != 0x80) return 0;
+  }
+  return length;
+}
+
+// Offset of the first byte that does not start well-formed UTF-8, or length.
+size_t first_invalid_utf8(const char* text, size_t length) {
+  size_t i = 0;
+  while (i < length) {
+    const size_t n = utf8_sequence_length((const unsigned char*)text + i, length - i);
+    if (n == 0) return i;
+    i += n;
+  }
+  return length;
+}
+
+// TOML is UTF-8 and toml++ refuses anything else, so a value that is not
+// could be used once but never read back from config.toml or a snapshot.
+// Refused here, naming the key (and, in a file, the line and column), before
+// the parser's own message, which names neither key nor table.
+Status refuse_invalid_utf8(const char* text, size_t length, const char* source) {
+  const size_t bad = first_invalid_utf8(text, length);
+  if (bad == length) return Status::ok();
+  unsigned line = 1;
+  size_t line_start = 0;
+  char table[64] = "";
+  for (size_t i = 0; i < bad; ++i) {
+    if (text[i] != '\n') continue;
+    ++line;
+    line_start = i + 1;
+    size_t j = line_start;
+    while (j < bad && (text[j] == ' ' || text[j] == '\t')) ++j;
+    if (j < bad && text[j] == '[') {
+      size_t n = 0;
+      for (++j; j < bad && text[j] != ']' && text[j] != '\n' && n + 1 < sizeof(table); ++j) {
+        if (text[j] != ' ' && text[j] != '\t') table[n++] = text[j];
+      }
+      table[n] = '\0';
+    }
+  }
+  const unsigned column = (unsigned)(bad - line_start + 1);
+  const char* equals = (const char*)std::memchr(text + line_start, '=', bad - line_start);
+  if (equals == nullptr) {
+    return Status::error("%s: line %u, column %u: the text is not valid UTF-8", source, line, column);
+  }
+  size_t key_begin = line_start, key_end = (size_t)(equals - text);
+  while (key_begin < key_end && (text[key_begin] == ' ' || text[key_begin] == '\t')) ++key_begin;
+  while (key_end > key_begin && (text[key_end - 1] == ' ' || text[key_end - 1] == '\t')) --key_end;
+  const int key_length = (int)std::min<size_t>(key_end - key_begin, 64);
+  return Status::error("%s: line %u, column %u: the value of %s%s%.*s is not valid UTF-8", source, line, column, table,
+                       table[0] != '\0' ? "." : "", key_length, text + key_begin);
+}
+
 Status set_string(const ConfigBinding& b, const char* text, const char* where) {
   const size_t length = std::strlen(text);
+  if (first_invalid_utf8(text, length) != length) {
+    return Status::error("%s%s.%s is not valid UTF-8 (byte %zu of the value); configuration text must be UTF-8", where,
+                         b.table, b.key, first_invalid_utf8(text, length) + 1);
+  }
   if ((int)length >= b.string_capacity) {
     return Status::error("%s%s.%s is too long (%zu characters, at most %d)", where, b.table, b.key, length,
                          b.string_capacity - 1);
@@ -302,6 +382,7 @@ struct TextSink {
 
 Status config_apply_toml(const char* text, size_t length, const char* source_name, const ConfigBinding* bindings,
                          int binding_count) {
+  MAORL_TRY(refuse_invalid_utf8(text, length, source_name));
   MAORL_TRY(refuse_unsafe_non_ascii(text, length, source_name));
   toml::parse_result result = toml::parse(std::string_view(text, length), std::string_view(source_name));
   if (!result) {

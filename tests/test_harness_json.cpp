@@ -112,7 +112,9 @@ TEST(HarnessJson, SummaryOfARunOnAQuotedNonAsciiMapPathParses) {
 
 // A map path that is not valid UTF-8 (a Linux file name may be any bytes):
 // summary.json still parses; the bad byte is written as U+FFFD.
-TEST(HarnessJson, SummaryOfAMapPathWithInvalidUtf8StillParses) {
+TEST(HarnessJson, AMapPathThatIsNotUtf8IsRefusedNamingTheKey) {
+  // run.env goes into config.toml and every snapshot, which are TOML and so
+  // UTF-8: a Latin-1 path would be used once and never read back (issue 16).
   const std::string root = temp_dir("json_latin1");
   const std::string dir = root + "/caf\xe9";  // Latin-1 é
   ASSERT_EQ(::mkdir(dir.c_str(), 0755), 0);
@@ -120,12 +122,10 @@ TEST(HarnessJson, SummaryOfAMapPathWithInvalidUtf8StillParses) {
   write_text(dir + "/map.txt", map.output);
   const CommandResult run = run_maorl("run --env " + shell_quote(dir + "/map.txt") + " --agent online --episodes 1 --out " +
                                       shell_quote(root + "/run"));
-  ASSERT_EQ(run.exit_code, 0) << run.output;
-  Json summary;
-  ASSERT_TRUE(json_read_object_file(root + "/run/summary.json", &summary).is_ok());
-  std::string env;
-  ASSERT_TRUE(json_get_string(summary, "env", &env));
-  EXPECT_EQ(env, root + "/caf\xef\xbf\xbd/map.txt");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("maorl: error: run.env is not valid UTF-8"), std::string::npos) << run.output;
+  struct stat info;
+  EXPECT_NE(::stat((root + "/run").c_str(), &info), 0) << "nothing is created";
 }
 
 TEST(HarnessJson, SweepAggregatesARunOnAQuotedNonAsciiMapPath) {

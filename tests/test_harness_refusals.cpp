@@ -2,7 +2,9 @@
 // abort paths"): each is now refused with one line naming the key or file.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <cstring>
+#include <sys/stat.h>
 #include <string>
 
 #include "harness/engine.h"
@@ -13,6 +15,18 @@ namespace {
 
 using testing::CommandResult;
 using testing::run_maorl;
+
+bool path_exists(const std::string& path) {
+  struct stat info;
+  return ::stat(path.c_str(), &info) == 0;
+}
+
+void write_text(const std::string& path, const std::string& text) {
+  FILE* f = std::fopen(path.c_str(), "wb");
+  ASSERT_NE(f, nullptr) << path;
+  std::fwrite(text.data(), 1, text.size(), f);
+  std::fclose(f);
+}
 
 int error_lines(const std::string& output) {
   int count = 0;
@@ -60,6 +74,43 @@ TEST(Refusals, AForgedSnapshotWithAPoseOffTheGridIsRefused) {
   const Status on_wall = engine_restore_snapshot(*again, path.c_str());
   ASSERT_FALSE(on_wall.is_ok());
   EXPECT_NE(std::strstr(on_wall.message(), "wall or lava"), nullptr) << on_wall.message();
+}
+
+
+TEST(Refusals, SetValuesThatAreNotUtf8AreRefusedNamingTheKey) {
+  // Before: written raw into config.toml, which then did not read back.
+  const std::string dir = testing::temp_dir("refuse_utf8");
+  const char* bad_values[] = {"caf\xe9", "\xff", "\xc0\xaf", "\xed\xa0\x80", "ab\xe2\x82", "\xf4\x90\x80\x80"};
+  for (const char* value : bad_values) {
+    for (const char* key : {"run.env", "sngp.model_path", "align.optimizer"}) {
+      const CommandResult r = run_maorl(std::string("run --episodes 1 --set '") + key + "=" + value + "' --out " + dir + "/run");
+      EXPECT_EQ(r.exit_code, 2) << key << " " << r.output;
+      EXPECT_EQ(error_lines(r.output), 1) << r.output;
+      EXPECT_NE(r.output.find(std::string(key) + " is not valid UTF-8"), std::string::npos) << r.output;
+    }
+  }
+  // --env is run.env too; nothing was created.
+  const CommandResult env = run_maorl("run --episodes 1 --env '" + dir + "/caf\xe9.txt' --out " + dir + "/run");
+  EXPECT_EQ(env.exit_code, 2) << env.output;
+  EXPECT_NE(env.output.find("run.env is not valid UTF-8"), std::string::npos) << env.output;
+  EXPECT_FALSE(path_exists(dir + "/run"));
+  // Well-formed UTF-8 of every length is a value like any other.
+  const CommandResult good = run_maorl("config --set 'sngp.model_path=caf\xc3\xa9-\xe2\x82\xac-\xf0\x9f\x98\x80'");
+  EXPECT_EQ(good.exit_code, 0) << good.output;
+}
+
+TEST(Refusals, ConfigFileValuesThatAreNotUtf8AreRefusedNamingKeyAndLine) {
+  const std::string dir = testing::temp_dir("refuse_utf8_file");
+  const std::string path = dir + "/bad.toml";
+  write_text(path, "[run]\nseed = 3\n\n[sngp]\nepochs = 2\nmodel_path = \"m\xe9.snap\"\n");
+  const CommandResult r = run_maorl("run --episodes 1 --config " + path + " --out " + dir + "/run");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_EQ(error_lines(r.output), 1) << r.output;
+  EXPECT_NE(r.output.find("line 6, column 16: the value of sngp.model_path is not valid UTF-8"), std::string::npos) << r.output;
+  write_text(path, "# caf\xe9\n[run]\nseed = 3\n");
+  const CommandResult comment = run_maorl("config --config " + path);
+  EXPECT_EQ(comment.exit_code, 2) << comment.output;
+  EXPECT_NE(comment.output.find("line 1, column 6: the text is not valid UTF-8"), std::string::npos) << comment.output;
 }
 
 }  // namespace
