@@ -453,7 +453,14 @@ Status config_set_from_string(const ConfigBinding* bindings, int binding_count, 
       errno = 0;
       char* end = nullptr;
       const double v = std::strtod(value, &end);
-      if (errno != 0 || end == value || *end != '\0') return Status::error("%s.%s expects a number, got '%s'", table, key, value);
+      if (end == value || *end != '\0') return Status::error("%s.%s expects a number, got '%s'", table, key, value);
+      // strtod reports ERANGE for an underflow too (a subnormal such as
+      // 4.9e-324, or 1e-400 -> 0): that is the nearest double and is taken
+      // like the TOML reader takes it (found by the config fuzzer). An
+      // overflow is out of every range.
+      if (errno == ERANGE && std::fabs(v) > 1.0) {
+        return Status::error("%s.%s = %s is out of range [%.17g, %.17g]", table, key, value, b->min_value, b->max_value);
+      }
       return set_number(*b, v, false, where);
     }
     case ConfigType::Bool:

@@ -23,6 +23,7 @@
 #include "harness/engine.h"
 #include "harness/json_io.h"
 #include "harness/learned_model.h"
+#include "harness/memory_budget.h"
 #include "harness/run_config.h"
 
 namespace maorl {
@@ -686,6 +687,12 @@ int cmd_plan(int argc, char** argv) {
   }
   std::printf("%-12s %14" PRId64 "\n", "total", plan.total_bytes());
   std::printf("total_bytes=%" PRId64 "\n", plan.total_bytes());
+  MemoryLimit limit;
+  status = memory_limit(&limit);
+  if (!status.is_ok()) return fail(status);
+  std::printf("memory_limit_bytes=%" PRId64 " (%s)\n", limit.bytes, limit.source);
+  const Status budget = check_memory_budget(plan);
+  std::printf("within_limit=%s\n", budget.is_ok() ? "yes" : "no: a run of this configuration is refused");
   return 0;
 }
 

@@ -9,6 +9,7 @@
 #include "core/rng.h"
 #include "harness/agents.h"
 #include "harness/agents_maorl.h"
+#include "harness/memory_budget.h"
 
 namespace maorl {
 
@@ -135,6 +136,8 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
     RunPhaseScope phase(e->phase_hook, RunPhase::kPlan);
     MAORL_TRY(engine_plan(config, &e->plan));
   }
+  // Before the first arena: a plan above the limit allocates nothing.
+  MAORL_TRY(check_memory_budget(e->plan));
   ArenaSet& a = e->arenas;
   MAORL_TRY(init_arena(a.run, "run", e->plan));
   MAORL_TRY(init_arena(a.env, "env", e->plan));

@@ -16,7 +16,7 @@ void print_help() {
       "\n"
       "  run      [--env v0|v1|FILE] [--agent online|offline|gradalign|nsa|mborl] [--seed N] [--episodes N]\n"
       "           [--config FILE] [--out DIR] [--snapshot-every STEPS] [--rollout-mdp learned|true]\n"
-      "           [--set table.key=value ...] [--profile]\n"
+      "           [--set table.key=value ...] [--profile] [--memory-limit MIB]\n"
       "                                           run an experiment (default: v0, gradalign, seed 0);\n"
       "                                           --profile adds wall time by phase of the whole run\n"
       "  resume   SNAPSHOT [--out DIR]            continue a run from a snapshot to its configured end\n"

@@ -6,6 +6,8 @@
 #include <cstring>
 #include <getopt.h>
 
+#include "harness/memory_budget.h"
+
 namespace maorl {
 namespace {
 
@@ -160,7 +162,7 @@ static Status parse_int64(const char* flag, const char* text, int64_t lo, int64_
 }
 
 Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out) {
-  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile };
+  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile, kMemoryLimit };
   static const option kOptions[] = {
       {"env", required_argument, nullptr, kEnv},           {"agent", required_argument, nullptr, kAgent},
       {"seed", required_argument, nullptr, kSeed},         {"episodes", required_argument, nullptr, kEpisodes},
@@ -169,6 +171,7 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
       {"set", required_argument, nullptr, kSet},           {"steps", required_argument, nullptr, kSteps},
       {"trace", required_argument, nullptr, kTrace},       {"rollout-mdp", required_argument, nullptr, kRolloutMdp},
       {"profile", no_argument, nullptr, kProfile},
+      {"memory-limit", required_argument, nullptr, kMemoryLimit},
       {nullptr, 0, nullptr, 0}};
 
   // First pass: collect flags; layout defaults must be applied before the
@@ -180,7 +183,10 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
   const char* episodes_flag = nullptr;
   const char* snapshot_flag = nullptr;
   const char* rollout_flag = nullptr;
-  const char* sets[64];
+  // Room for every key of the binding table twice (a full configuration on
+  // the command line; found by the config fuzzer at 64).
+  constexpr int kSetsMax = 2 * kMaxRunBindings;
+  const char* sets[kSetsMax];
   int set_count = 0;
   opterr = 0;
   optind = 1;
@@ -199,7 +205,7 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
         break;
       case kSnapshotEvery: snapshot_flag = optarg; break;
       case kSet:
-        if (set_count == 64) return Status::error("too many --set options (at most 64)");
+        if (set_count == kSetsMax) return Status::error("too many --set options (at most %d)", kSetsMax);
         sets[set_count++] = optarg;
         break;
       case kSteps: MAORL_TRY(parse_int64("--steps", optarg, 1, 100000000, &out->profile_steps)); break;
@@ -209,6 +215,14 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
         if (std::strcmp(command, "run") != 0) return Status::error("'maorl %s' does not know the option '--profile' (it is 'maorl run --profile')", command);
         out->profile = true;
         break;
+      case kMemoryLimit: {
+        // The flag is the environment variable, so the limit also holds for
+        // the processes this one starts (harness/memory_budget.h).
+        int64_t mib = 0;
+        MAORL_TRY(parse_int64("--memory-limit", optarg, 1, INT64_MAX / (1 << 20), &mib));
+        setenv(kMemoryLimitVariable, optarg, 1);
+        break;
+      }
       case '?':
       default:
         if (optopt != 0) {
@@ -269,6 +283,12 @@ Status run_config_validate(const RunConfig& config) {
   if (config.dqn.epsilon_end > config.dqn.epsilon_start) {
     return Status::error("dqn.epsilon_end (%g) must not exceed dqn.epsilon_start (%g)", config.dqn.epsilon_end,
                          config.dqn.epsilon_start);
+  }
+  // The dataset's n-step rows discount by gamma (env/dataset.cpp needs it in
+  // (0, 1]); the online agent has no dataset and may learn with gamma = 0.
+  if (std::strcmp(config.run.agent, "online") != 0 && !(config.dqn.gamma > 0.0)) {
+    return Status::error("dqn.gamma = 0 leaves the %s agent's dataset rows undiscountable; it must be in (0, 1] for every "
+                         "agent but online", config.run.agent);
   }
   // The fixed input layer is a c-scaled isometry (docs/sngp.md): its h x 4
   // weight needs orthonormal columns, which h < 4 cannot hold.

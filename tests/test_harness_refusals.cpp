@@ -113,5 +113,32 @@ TEST(Refusals, ConfigFileValuesThatAreNotUtf8AreRefusedNamingKeyAndLine) {
   EXPECT_NE(comment.output.find("line 1, column 6: the text is not valid UTF-8"), std::string::npos) << comment.output;
 }
 
+TEST(Refusals, SubnormalNumbersAreValuesAndOverflowIsOutOfRange) {
+  // Found by the config fuzzer: nextafter(0, 1) was refused as "expects a number".
+  const CommandResult tiny = run_maorl("config --set run.eval_epsilon=4.9406564584124654e-324 --set env.wall_penalty=1e-400");
+  EXPECT_EQ(tiny.exit_code, 0) << tiny.output;
+  EXPECT_NE(tiny.output.find("eval_epsilon = 4.9406564584124654e-324"), std::string::npos) << tiny.output;
+  const CommandResult huge = run_maorl("config --set sngp.halt_threshold=1e999");
+  EXPECT_EQ(huge.exit_code, 2) << huge.output;
+  EXPECT_NE(huge.output.find("sngp.halt_threshold = 1e999 is out of range"), std::string::npos) << huge.output;
+}
+
+TEST(Refusals, AFullConfigurationFitsOnTheCommandLine) {
+  // Found by the config fuzzer: more than 64 --set options were refused.
+  std::string args = "config";
+  for (int i = 0; i < 150; ++i) args += " --set run.seed=" + std::to_string(i);
+  const CommandResult r = run_maorl(args);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("seed = 149"), std::string::npos) << r.output;
+}
+
+TEST(Refusals, ZeroDiscountIsRefusedNamingTheKeyForAgentsWithADataset) {
+  // Before: "dataset gamma is 0, but it must be in (0, 1]", naming no key.
+  const CommandResult r = run_maorl("plan --agent offline --set dqn.gamma=0");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("maorl: error: dqn.gamma = 0"), std::string::npos) << r.output;
+  EXPECT_EQ(run_maorl("plan --agent online --set dqn.gamma=0").exit_code, 0);
+}
+
 }  // namespace
 }  // namespace maorl
