@@ -656,7 +656,17 @@ Status spawn_run(const std::string& binary, const std::vector<std::string>& args
   posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
   posix_spawn_file_actions_addopen(&actions, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
   posix_spawn_file_actions_adddup2(&actions, 1, 2);
-  const int error = posix_spawn(pid, binary.c_str(), &actions, nullptr, argv.data(), environ);
+  // MAORL_SWEEP_PID makes the run die with this process (harness/main.cpp),
+  // so a sweep killed by SIGKILL leaves no orphan writing into a folder
+  // that its rerun resumes.
+  std::vector<std::string> environment{"MAORL_SWEEP_PID=" + std::to_string((long long)::getpid())};
+  for (char** e = environ; *e != nullptr; ++e) {
+    if (std::strncmp(*e, "MAORL_SWEEP_PID=", 16) != 0) environment.push_back(*e);
+  }
+  std::vector<char*> envp;
+  for (std::string& e : environment) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  const int error = posix_spawn(pid, binary.c_str(), &actions, nullptr, argv.data(), envp.data());
   posix_spawn_file_actions_destroy(&actions);
   if (error != 0) return Status::error("cannot start '%s': %s", binary.c_str(), std::strerror(error));
   return Status::ok();
@@ -696,8 +706,26 @@ void sleep_milliseconds(long milliseconds) {
 
 // Runs every unfinished run, at most options.jobs at a time. Returns the
 // number of runs that failed (a failure does not stop the others).
+// A run that failed because a write found the disk full (ENOSPC, or EFBIG
+// under a file-size limit): its last log line, else empty.
+std::string disk_full_line(const std::string& log_path) {
+  FILE* f = std::fopen(log_path.c_str(), "rb");
+  if (f == nullptr) return "";
+  char line[1024];
+  std::string found;
+  while (std::fgets(line, sizeof(line), f) != nullptr) {
+    if (std::strstr(line, "No space left on device") != nullptr || std::strstr(line, "File too large") != nullptr ||
+        std::strstr(line, "disk full") != nullptr) {
+      found = line;
+    }
+  }
+  std::fclose(f);
+  while (!found.empty() && (found.back() == '\n' || found.back() == '\r')) found.pop_back();
+  return found;
+}
+
 size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& runs, const std::vector<FolderInspection>& folders,
-                    const std::string& binary) {
+                    const std::string& binary, std::string* disk_full) {
   Progress progress;
   progress.total = runs.size();
   progress.started = Clock::now();
@@ -810,6 +838,12 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
       }
       std::snprintf(event, sizeof(event), "FAILED %s (%s); log: %s/log.txt", run.name.c_str(), reason, run.dir.c_str());
       failures.push_back(run.name + " (" + reason + "); log: " + run.dir + "/log.txt");
+      // Every later write would fail the same way: start nothing more.
+      const std::string full = disk_full_line(run.dir + "/log.txt");
+      if (!full.empty() && disk_full->empty()) {
+        *disk_full = run.name + ": " + full;
+        next = queue.size();
+      }
     }
     print_progress(progress, running.size(), event);
     last_report = Clock::now();
@@ -1392,7 +1426,15 @@ int cmd_sweep(int argc, char** argv) {
         return runtime_error(Status::error("another maorl sweep is running in '%s' (lock file %s)", dir.c_str(), lock_path.c_str()));
       }
     }
-    failed = execute_runs(options, runs, folders, binary);
+    std::string disk_full;
+    failed = execute_runs(options, runs, folders, binary, &disk_full);
+    if (!disk_full.empty()) {
+      // The table would be written onto the same full disk, and from runs
+      // that did not finish; the old table (if any) is left as it was.
+      return runtime_error(Status::error("the disk is full (%s); the sweep stopped and did not write its table; free "
+                                         "space and rerun the same command to continue from the snapshots",
+                                         disk_full.c_str()));
+    }
   }
   size_t missing = 0;
   std::vector<TableCell> all_cells;

@@ -1,7 +1,11 @@
 // maorl: the harness binary. Dispatches to the subcommands; every error is
 // one line "maorl: error: ..." on stderr and a non-zero exit status.
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <sys/prctl.h>
+#include <unistd.h>
 
 #include "core/determinism.h"
 #include "harness/commands.h"
@@ -40,7 +44,23 @@ void print_help() {
 
 }  // namespace
 
+// A run started by `maorl sweep` (which sets MAORL_SWEEP_PID) dies with the
+// sweep, even when the sweep is killed by SIGKILL: an orphan would go on
+// writing into a folder that the rerun of the sweep resumes (issue 16).
+static bool follow_sweep_parent() {
+  const char* parent = std::getenv("MAORL_SWEEP_PID");
+  if (parent == nullptr) return true;
+  const long long parent_pid = std::atoll(parent);
+  unsetenv("MAORL_SWEEP_PID");
+  prctl(PR_SET_PDEATHSIG, SIGKILL);
+  return (long long)getppid() == parent_pid;  // false: the sweep died before prctl
+}
+
 int main(int argc, char** argv) {
+  if (!follow_sweep_parent()) {
+    std::fprintf(stderr, "maorl: error: the sweep that started this run has already exited\n");
+    return 1;
+  }
   const maorl::Status isa = maorl::check_cpu_supports_build_isa();
   if (!isa.is_ok()) {
     std::fprintf(stderr, "maorl: error: %s\n", isa.message());
