@@ -1,7 +1,11 @@
 // maorl: the harness binary. Dispatches to the subcommands; every error is
 // one line "maorl: error: ..." on stderr and a non-zero exit status.
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <sys/prctl.h>
+#include <unistd.h>
 
 #include "core/determinism.h"
 #include "harness/commands.h"
@@ -16,7 +20,7 @@ void print_help() {
       "\n"
       "  run      [--env v0|v1|FILE] [--agent online|offline|gradalign|nsa|mborl] [--seed N] [--episodes N]\n"
       "           [--config FILE] [--out DIR] [--snapshot-every STEPS] [--rollout-mdp learned|true]\n"
-      "           [--set table.key=value ...] [--profile]\n"
+      "           [--set table.key=value ...] [--profile] [--memory-limit MIB]\n"
       "                                           run an experiment (default: v0, gradalign, seed 0);\n"
       "                                           --profile adds wall time by phase of the whole run\n"
       "  resume   SNAPSHOT [--out DIR]            continue a run from a snapshot to its configured end\n"
@@ -41,7 +45,23 @@ void print_help() {
 
 }  // namespace
 
+// A run started by `maorl sweep` (which sets MAORL_SWEEP_PID) dies with the
+// sweep, even when the sweep is killed by SIGKILL: an orphan would go on
+// writing into a folder that the rerun of the sweep resumes (issue 16).
+static bool follow_sweep_parent() {
+  const char* parent = std::getenv("MAORL_SWEEP_PID");
+  if (parent == nullptr) return true;
+  const long long parent_pid = std::atoll(parent);
+  unsetenv("MAORL_SWEEP_PID");
+  prctl(PR_SET_PDEATHSIG, SIGKILL);
+  return (long long)getppid() == parent_pid;  // false: the sweep died before prctl
+}
+
 int main(int argc, char** argv) {
+  if (!follow_sweep_parent()) {
+    std::fprintf(stderr, "maorl: error: the sweep that started this run has already exited\n");
+    return 1;
+  }
   const maorl::Status isa = maorl::check_cpu_supports_build_isa();
   if (!isa.is_ok()) {
     std::fprintf(stderr, "maorl: error: %s\n", isa.message());
