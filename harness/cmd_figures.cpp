@@ -13,6 +13,10 @@
 //       (online), 3.5 (offline), 4.3 (nsa), 6.9 (gradalign)
 //   policy_<env>_<agent>_seed<S>.svg  the final network's greedy moves and loops
 //   fig6_8_warm_start.svg             Figure 6.8 (from `maorl profile`'s warm_start.csv)
+//   profile_{success,return}_<env>.svg  rliable's performance profiles of the
+//                                     sweep's per-run last-50 scores (data: .csv beside)
+//   interval_iqm_<env>.svg            rliable's interval plot: IQM [95% CI] per agent,
+//                                     the table's numbers (data: .csv beside)
 // Curves are a trailing rolling mean per run (--smooth N episodes, default
 // 10), the IQM over seeds, and a band: the IQM's 95% percentile bootstrap
 // interval (--band ci, default; harness/stats.h) or the inter-quartile range
@@ -26,6 +30,8 @@
 #include <cstdio>
 #include <cstring>
 #include <dirent.h>
+#include <iterator>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -36,11 +42,15 @@
 #include "env/gridworld.h"
 #include "env/layout.h"
 #include "harness/engine.h"
+#include "harness/files.h"
+#include "harness/json_io.h"
 #include "harness/png.h"
 #include "harness/run_config.h"
+#include "harness/run_scores.h"
 #include "harness/stats.h"
 #include "harness/svg.h"
 #include "harness/svg_chart.h"
+#include "harness/svg_interval.h"
 #include "models/dqn.h"
 
 namespace maorl {
@@ -50,6 +60,11 @@ struct RunData {
   std::string env, env_source, agent, dir;
   int64_t seed = 0;
   std::map<std::string, std::vector<double>> columns;  // metrics.csv numeric columns
+  // A finished run (summary.json with its state hash) has the sweep's
+  // per-run scores; an unfinished one is left out of the profiles and
+  // interval plots, as it is out of the sweep's table.
+  bool scored = false;
+  RunScores scores;
 };
 
 bool is_dir(const std::string& path) {
@@ -114,8 +129,19 @@ Status load_run(const std::string& dir, RunData* out) {
   if (std::strcmp(config.run.agent, "gradalign") == 0 && std::strcmp(config.align.rollout_mdp, "true") == 0) out->agent += "-true";
   if (std::strcmp(config.run.agent, "nsa") == 0 && std::strcmp(config.nsa.rollout_mdp, "learned") == 0) out->agent += "-learned";
   out->seed = config.run.seed;
+  const std::string metrics = read_text(dir + "/metrics.csv");
   const auto rows = read_csv(dir + "/metrics.csv");
   if (rows.size() < 2) return Status::error("'%s/metrics.csv' has no rows", dir.c_str());
+  Json summary;
+  std::string state_hash;
+  if (::access((dir + "/summary.json").c_str(), F_OK) == 0) {
+    MAORL_TRY(json_read_object_file(dir + "/summary.json", &summary));
+    if (json_get_string(summary, "state_hash", &state_hash) && !state_hash.empty()) {
+      std::string problem;
+      if (!run_scores_from_metrics(metrics, dir + "/metrics.csv", &out->scores, &problem)) return Status::error("%s", problem.c_str());
+      out->scored = true;
+    }
+  }
   const std::vector<std::string>& header = rows[0];
   for (size_t r = 1; r < rows.size(); ++r) {
     for (size_t c = 0; c < header.size() && c < rows[r].size(); ++c) {
@@ -384,6 +410,174 @@ Status policy_map_for(const RunData& run, const std::string& figures, std::vecto
   return Status::ok();
 }
 
+// The two per-run scores of the sweep's rliable statistics (harness/run_scores.h).
+struct Score {
+  const char* key;  // file names and the data CSVs
+  double RunScores::*member;
+  const char* what;  // the score of one run, for axis labels and notes
+  AxisKind kind;
+  int decimals;  // as table.md prints the score
+};
+const Score kScores[] = {
+    {"success", &RunScores::last50_success, "greedy success rate of the last 50 evaluations", AxisKind::kProbability, 2},
+    {"return", &RunScores::last50_return, "mean greedy return of the last 50 evaluations", AxisKind::kLinear, 3},
+};
+
+// The profiles' bootstrap stream: restarted for every (env, agent, score), so
+// a band is a pure function of that agent's scores.
+constexpr const char* kProfileStream = "figures.profile";
+
+// One agent's finished runs in seed order: the order `maorl sweep` lists
+// them in for an ascending --seeds list, so the bootstrap draws, and with them
+// the interval, equal the table's.
+std::vector<const RunData*> scored_in_seed_order(const std::vector<const RunData*>& runs) {
+  std::vector<const RunData*> out;
+  for (const RunData* r : runs) {
+    if (r->scored) out.push_back(r);
+  }
+  std::stable_sort(out.begin(), out.end(), [](const RunData* a, const RunData* b) { return a->seed < b->seed; });
+  return out;
+}
+
+std::vector<double> scores_of(const std::vector<const RunData*>& runs, const Score& score) {
+  std::vector<double> out;
+  for (const RunData* r : runs) out.push_back(r->scores.*score.member);
+  return out;
+}
+
+// Agents in legend order (baselines, then the MAORL agents).
+std::vector<std::string> ordered_agents(const std::map<std::string, std::vector<const RunData*>>& agents) {
+  std::vector<std::string> names;
+  for (const auto& [agent, runs] : agents) names.push_back(agent);
+  std::stable_sort(names.begin(), names.end(), [](const std::string& a, const std::string& b) { return agent_order(a) < agent_order(b); });
+  return names;
+}
+
+std::string csv_value(double v) {
+  char text[64];
+  std::snprintf(text, sizeof(text), "%.6f", v);
+  return std::isfinite(v) ? text : "";
+}
+
+// rliable's performance profiles, one figure per env and score: for each
+// agent the fraction of its runs whose score exceeds tau, a step curve over
+// tau, with the 95% percentile bootstrap band (stats::performance_profile).
+// The steps are drawn exactly (vertical drops at the runs' scores), and the
+// data of every step goes to profile_<score>_<env>.csv beside the figure.
+Status profiles_for(const std::string& env, const std::map<std::string, std::vector<const RunData*>>& agents,
+                    const std::string& figures, std::vector<std::string>* written) {
+  for (const Score& score : kScores) {
+    std::vector<std::pair<std::string, std::vector<double>>> samples;
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (const std::string& agent : ordered_agents(agents)) {
+      std::vector<double> x = scores_of(scored_in_seed_order(agents.at(agent)), score);
+      if (x.empty()) continue;
+      for (double v : x) {
+        lo = std::min(lo, v);
+        hi = std::max(hi, v);
+      }
+      samples.push_back({agent, std::move(x)});
+    }
+    if (samples.empty()) continue;
+    // The curves span the whole axis: 1 left of every score, 0 right of them.
+    const Axis axis = nice_axis(lo, hi, 8, score.kind);
+    LineChart chart;
+    chart.title = env + ": performance profile of the " + score.what;
+    chart.x_label = std::string("\xcf\x84: ") + score.what;
+    chart.x_kind = score.kind;
+    chart.y_label = "fraction of runs with score > \xcf\x84";
+    chart.y_kind = AxisKind::kProbability;
+    chart.notes = {"one score per finished run", "step: fraction of the agent's runs",
+                   "  whose score is > \xcf\x84 (rliable's profile)",
+                   "band: 95% bootstrap interval", "  (" + std::to_string(stats::kBootstrapResamples) + " resamples of the runs)"};
+    std::string csv = "agent,runs,tau,fraction_above,band_low,band_high\n";
+    for (const auto& [agent, x] : samples) {
+      const stats::ScoreProfile profile =
+          stats::performance_profile(x, stats::kBootstrapResamples, stats::kBootstrapSeed, kProfileStream);
+      ChartSeries s;
+      agent_style(agent, &s.colour, &s.dashed);
+      s.name = agent + " (" + std::to_string(x.size()) + (x.size() == 1 ? " run)" : " runs)");
+      auto point = [&](double tau, double f, double low, double high) {
+        s.x.push_back(tau);
+        s.y.push_back(f);
+        s.band_low.push_back(low);
+        s.band_high.push_back(high);
+      };
+      point(axis.low, 1.0, 1.0, 1.0);
+      double f = 1.0, low = 1.0, high = 1.0;
+      for (size_t k = 0; k < profile.tau.size(); ++k) {
+        point(profile.tau[k], f, low, high);
+        f = profile.fraction[k];
+        low = profile.low[k];
+        high = profile.high[k];
+        point(profile.tau[k], f, low, high);
+        csv += agent + "," + std::to_string(x.size()) + "," + csv_value(profile.tau[k]) + "," + csv_value(f) + "," +
+               csv_value(low) + "," + csv_value(high) + "\n";
+      }
+      point(axis.high, f, low, high);
+      if (x.size() < 2) {  // one run: no interval to draw
+        s.band_low.clear();
+        s.band_high.clear();
+      }
+      chart.series.push_back(std::move(s));
+    }
+    const std::string stem = figures + "/profile_" + score.key + "_" + env;
+    MAORL_TRY(write_line_chart_svg((stem + ".svg").c_str(), chart));
+    written->push_back(stem + ".svg");
+    MAORL_TRY(write_file_atomic(stem + ".csv", csv));
+  }
+  return Status::ok();
+}
+
+// rliable's aggregate-metrics figure for one env: per agent the IQM of each
+// score over its finished runs with the 95% percentile bootstrap interval,
+// computed exactly as `maorl sweep`'s table.csv (same estimator, stream and
+// resamples), so the bar ends are the table's ci_low and ci_high.
+Status interval_plot_for(const std::string& env, const std::map<std::string, std::vector<const RunData*>>& agents,
+                         const std::string& figures, std::vector<std::string>* written) {
+  IntervalPlot plot;
+  plot.title = env + ": IQM over runs with its 95% bootstrap interval";
+  for (const Score& score : kScores) {
+    IntervalPanel panel;
+    panel.title = std::string("IQM of the ") + (score.kind == AxisKind::kProbability ? "last-50 greedy success" : "last-50 greedy return");
+    panel.x_label = score.what;
+    panel.x_kind = score.kind;
+    panel.decimals = score.decimals;
+    plot.panels.push_back(panel);
+  }
+  std::string csv = "env,agent,score,runs,iqm,ci_low,ci_high\n";
+  for (const std::string& agent : ordered_agents(agents)) {
+    const std::vector<const RunData*> runs = scored_in_seed_order(agents.at(agent));
+    if (runs.empty()) continue;
+    std::string colour;
+    bool dashed = false;
+    agent_style(agent, &colour, &dashed);
+    plot.row_names.push_back(agent + " (" + std::to_string(runs.size()) + (runs.size() == 1 ? " run)" : " runs)"));
+    plot.row_colours.push_back(colour);
+    plot.row_dashed.push_back(dashed);
+    for (size_t k = 0; k < std::size(kScores); ++k) {
+      const std::vector<double> x = scores_of(runs, kScores[k]);
+      IntervalRow row;
+      row.point = stats::iqm(x);
+      const stats::Interval ci =
+          stats::bootstrap_iqm_interval(x, stats::kBootstrapResamples, stats::kBootstrapSeed, stats::kBootstrapStream);
+      row.low = ci.low;
+      row.high = ci.high;
+      plot.panels[k].rows.push_back(row);
+      csv += env + "," + agent + "," + kScores[k].key + "," + std::to_string(runs.size()) + "," + csv_value(row.point) + "," +
+             csv_value(row.low) + "," + csv_value(row.high) + "\n";
+    }
+  }
+  if (plot.row_names.empty()) return Status::ok();
+  plot.notes = {"score of one run: its mean greedy return, or its greedy success rate, over its last 50 evaluations (all, in shorter runs)",
+                "IQM: the 25% trimmed mean over runs (black tick); bar: 95% percentile bootstrap interval, " +
+                    std::to_string(stats::kBootstrapResamples) + " resamples, the interval of maorl sweep's table.csv"};
+  const std::string stem = figures + "/interval_iqm_" + env;
+  MAORL_TRY(write_interval_plot_svg((stem + ".svg").c_str(), plot));
+  written->push_back(stem + ".svg");
+  return write_file_atomic(stem + ".csv", csv);
+}
+
 const char* kFiguresUsage =
     "usage: maorl figures DIR... [--out OUT] [--smooth N] [--band ci|iqr] [--heatmap-episodes E,E,...] "
     "[--format svg,png|svg|png] (DIR: a sweep folder or a run folder; OUT defaults to DIR/figures for one DIR)";
@@ -642,6 +836,9 @@ int cmd_figures(int argc, char** argv) {
       if (!status.is_ok()) return fail(1, status);
       written.push_back(path);
     }
+    Status rliable = profiles_for(env, agents, figures, &written);
+    if (rliable.is_ok()) rliable = interval_plot_for(env, agents, figures, &written);
+    if (!rliable.is_ok()) return fail(1, rliable);
     for (const auto& [agent, agent_runs] : agents) {
       // Maps of the lowest seed only: one run's distribution is the figure.
       const RunData* first = *std::min_element(agent_runs.begin(), agent_runs.end(),

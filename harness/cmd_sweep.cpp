@@ -35,6 +35,7 @@
 #include "env/layout.h"
 #include "harness/json_io.h"
 #include "harness/run_config.h"
+#include "harness/run_scores.h"
 #include "harness/stats.h"
 #include "harness/sweep_variants.h"
 
@@ -69,8 +70,6 @@ constexpr ReportNumber kReportNumbers[] = {
     {"v0", "offline", -2.949}, {"v0", "gradalign", -0.428}, {"v0", "online", -0.174},
     {"v1", "offline", 0.0},    {"v1", "gradalign", 0.42},   {"v1", "online", 0.39},
 };
-// The window of the per-run scores, as summary.json's *_last50 rates.
-constexpr size_t kLastEvaluations = 50;
 
 struct SweepOptions {
   std::vector<std::string> envs{"v0", "v1"};
@@ -538,19 +537,6 @@ Status move_aside(const std::string& dir, std::string* moved_to) {
   return Status::error("too many '%s.partial-<n>' folders; clean some up", dir.c_str());
 }
 
-// Splits one CSV line (no quoting in metrics.csv) into cells.
-std::vector<std::string> split_csv_line(const std::string& line) {
-  std::vector<std::string> cells(1);
-  for (char c : line) {
-    if (c == ',') {
-      cells.emplace_back();
-    } else if (c != '\n' && c != '\r') {
-      cells.back().push_back(c);
-    }
-  }
-  return cells;
-}
-
 RunResult read_run_result(const RunSpec& run, std::string* problem) {
   RunResult result;
   if (!path_exists(run.dir + "/summary.json")) return result;
@@ -577,58 +563,12 @@ RunResult read_run_result(const RunSpec& run, std::string* problem) {
     *problem = "cannot read " + run.dir + "/metrics.csv";
     return result;
   }
-  while (!metrics.empty() && metrics.back() == '\n') metrics.pop_back();
-  const size_t header_end = metrics.find('\n');
-  const size_t line_start = metrics.find_last_of('\n');
-  if (header_end == std::string::npos || line_start == std::string::npos) {
-    *problem = run.dir + "/metrics.csv has no episode rows";
-    return result;
-  }
-  const std::vector<std::string> header = split_csv_line(metrics.substr(0, header_end));
-  int greedy_distance_column = -1;
-  int explore_return_column = -1;
-  int greedy_return_column = -1;
-  int greedy_reason_column = -1;
-  for (int i = 0; i < (int)header.size(); ++i) {
-    if (header[(size_t)i] == "greedy_distance") greedy_distance_column = i;
-    if (header[(size_t)i] == "explore_return") explore_return_column = i;
-    if (header[(size_t)i] == "greedy_return") greedy_return_column = i;
-    if (header[(size_t)i] == "greedy_reason") greedy_reason_column = i;
-  }
-  if (greedy_distance_column < 0 || explore_return_column < 0 || greedy_return_column < 0 || greedy_reason_column < 0) {
-    *problem = run.dir + "/metrics.csv does not have the columns greedy_return, greedy_reason, greedy_distance and explore_return";
-    return result;
-  }
-  // The last kLastEvaluations rows, found from the end so a long run's file
-  // is scanned only once.
-  std::vector<std::vector<std::string>> rows;
-  size_t end = metrics.size();
-  while (rows.size() < kLastEvaluations && end > header_end + 1) {
-    const size_t newline = metrics.find_last_of('\n', end - 1);
-    const size_t begin = newline == std::string::npos || newline < header_end ? header_end + 1 : newline + 1;
-    rows.push_back(split_csv_line(metrics.substr(begin, end - begin)));
-    if (rows.back().size() != header.size()) {
-      *problem = run.dir + "/metrics.csv has a row whose column count differs from its header";
-      return result;
-    }
-    end = begin - 1;
-  }
-  const std::vector<std::string>& last = rows.front();
-  result.final_greedy_distance = std::atof(last[(size_t)greedy_distance_column].c_str());
-  result.final_explore_return = std::atof(last[(size_t)explore_return_column].c_str());
-  // metrics.csv holds returns with 6 decimals; summing them as whole
-  // millionths is exact, so the mean is the correctly rounded value of the
-  // true mean and two runs with equal means tie exactly in P(X > Y), however
-  // many episodes each averaged (a floating-point sum would let 30 and 50
-  // evaluations of -8.82 differ in the last bit).
-  int64_t micro_sum = 0;
-  size_t goals = 0;
-  for (const std::vector<std::string>& row : rows) {
-    micro_sum += std::llround(std::atof(row[(size_t)greedy_return_column].c_str()) * 1e6);
-    goals += row[(size_t)greedy_reason_column] == "goal" ? 1 : 0;
-  }
-  result.last50_return = (double)micro_sum / (double)rows.size() / 1e6;
-  result.last50_success = (double)goals / (double)rows.size();
+  RunScores scores;
+  if (!run_scores_from_metrics(std::move(metrics), run.dir + "/metrics.csv", &scores, problem)) return result;
+  result.final_greedy_distance = scores.final_greedy_distance;
+  result.final_explore_return = scores.final_explore_return;
+  result.last50_return = scores.last50_return;
+  result.last50_success = scores.last50_success;
   result.present = true;
   return result;
 }

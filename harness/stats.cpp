@@ -120,6 +120,63 @@ std::vector<double> bootstrap_improvement_estimates(std::span<const double> x, s
   return estimates;
 }
 
+double fraction_above(std::span<const double> x, double tau) {
+  if (x.empty()) return kNaN;
+  size_t above = 0;
+  for (double v : x) above += v > tau ? 1 : 0;
+  return (double)above / (double)x.size();
+}
+
+ScoreProfile performance_profile(std::span<const double> x, int resamples, uint64_t seed, const char* stream) {
+  ScoreProfile profile;
+  if (x.empty()) return profile;
+  const size_t n = x.size();
+  std::vector<double> sorted(x.begin(), x.end());
+  std::sort(sorted.begin(), sorted.end());
+  // The steps: the distinct values, ascending.
+  for (double v : sorted) {
+    if (profile.tau.empty() || v != profile.tau.back()) profile.tau.push_back(v);
+  }
+  const size_t steps = profile.tau.size();
+  // step_of[i]: the step x[i] falls on.
+  std::vector<size_t> step_of(n);
+  for (size_t i = 0; i < n; ++i) {
+    step_of[i] = (size_t)(std::lower_bound(profile.tau.begin(), profile.tau.end(), x[i]) - profile.tau.begin());
+  }
+  // F(tau[k]) counts the runs on steps above k: a suffix sum of the counts.
+  auto fractions_of = [&](const std::vector<size_t>& count, double* out, size_t stride) {
+    size_t above = 0;
+    for (size_t k = steps; k-- > 0;) {
+      out[k * stride] = (double)above / (double)n;
+      above += count[k];
+    }
+  };
+  std::vector<size_t> count(steps, 0);
+  for (size_t i = 0; i < n; ++i) ++count[step_of[i]];
+  profile.fraction.resize(steps);
+  fractions_of(count, profile.fraction.data(), 1);
+  profile.low.assign(steps, kNaN);
+  profile.high.assign(steps, kNaN);
+  if (resamples < 1) return profile;
+  // estimates[k * resamples + r]: resample r's F(tau[k]); the draws are the
+  // same as bootstrap_iqm_estimates' for the same stream.
+  std::vector<double> estimates(steps * (size_t)resamples);
+  Rng rng = Rng::from_stream(seed, stream);
+  std::vector<size_t> indices;
+  for (int r = 0; r < resamples; ++r) {
+    resample_indices(&rng, n, &indices);
+    std::fill(count.begin(), count.end(), 0);
+    for (size_t i : indices) ++count[step_of[i]];
+    fractions_of(count, estimates.data() + r, (size_t)resamples);
+  }
+  for (size_t k = 0; k < steps; ++k) {
+    const Interval band = percentile_interval(std::span<const double>(estimates.data() + k * (size_t)resamples, (size_t)resamples));
+    profile.low[k] = band.low;
+    profile.high[k] = band.high;
+  }
+  return profile;
+}
+
 Interval percentile_interval(std::span<const double> estimates) {
   if (estimates.empty()) return {kNaN, kNaN};
   std::vector<double> sorted(estimates.begin(), estimates.end());

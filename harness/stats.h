@@ -71,6 +71,32 @@ std::vector<double> bootstrap_improvement_estimates(std::span<const double> x, s
 // kHighQuantile numpy-linear quantiles. {NaN, NaN} if there are none.
 Interval percentile_interval(std::span<const double> estimates);
 
+// rliable's performance profile of one task (create_performance_profile
+// with use_score_distribution, a single task so the stratified bootstrap
+// resamples the runs): the run-score distribution F(tau), the fraction of
+// runs whose score is strictly greater than tau, with a 95% percentile
+// bootstrap band. F is a step function that only changes at the sample's
+// values, and so is every resample's F (a resample holds only sample
+// values), so the profile is stored exactly at those steps instead of on a
+// grid of tau (docs/decisions.md, "Issue 13, remainder"):
+//   tau < tau[0]:               F = 1 (point and band)
+//   tau[k] <= tau < tau[k + 1]: F = fraction[k], band [low[k], high[k]]
+//   tau >= tau.back():          F = 0 (fraction.back() == 0)
+struct ScoreProfile {
+  std::vector<double> tau;       // the sample's distinct values, ascending
+  std::vector<double> fraction;  // #{x_i > tau[k]} / n
+  std::vector<double> low;       // kLowQuantile / kHighQuantile of the resamples' F(tau[k])
+  std::vector<double> high;
+};
+
+// #{x_i > tau} / n; NaN for an empty sample.
+double fraction_above(std::span<const double> x, double tau);
+
+// The profile of x with `resamples` bootstrap resamples drawn as
+// resample_indices does, from Rng::from_stream(seed, stream) restarted here.
+// Non-finite values are the caller's to drop. Empty for an empty sample.
+ScoreProfile performance_profile(std::span<const double> x, int resamples, uint64_t seed, const char* stream);
+
 // The 95% percentile bootstrap intervals the sweep tables print.
 Interval bootstrap_iqm_interval(std::span<const double> x, int resamples, uint64_t seed, const char* stream);
 Interval bootstrap_improvement_interval(std::span<const double> x, std::span<const double> y, int resamples, uint64_t seed,

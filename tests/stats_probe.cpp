@@ -2,13 +2,15 @@
 // (tests/test_harness_stats.py), which cannot link the C++ code. Numbers are
 // printed with 17 significant digits so they read back as the same doubles.
 //
-//   stats_probe stream-seed                     the bootstrap stream's seed (hex)
+//   stats_probe stream-seed [STREAM]            the bootstrap stream's (or STREAM's) seed (hex)
 //   stats_probe iqm X...                        IQM of the values
 //   stats_probe quantile Q X...                 numpy-linear quantile of the (ascending) values
 //   stats_probe improve X,... Y,...             P(X > Y)
 //   stats_probe indices N COUNT                 COUNT resamples of N indices from the bootstrap stream
 //   stats_probe boot-iqm R X...                 R resampled IQMs, then "interval LOW HIGH"
 //   stats_probe boot-improve R X,... Y,...      R resampled P(X > Y), then "interval LOW HIGH"
+//   stats_probe profile R X...                  the performance profile from the bootstrap stream:
+//                                               one "TAU FRACTION LOW HIGH" line per step
 #include <cinttypes>
 #include <cstdio>
 #include <cstdlib>
@@ -55,7 +57,7 @@ int main(int argc, char** argv) {
   if (argc < 2) return 2;
   const std::string command = argv[1];
   if (command == "stream-seed") {
-    std::printf("0x%016" PRIx64 "\n", maorl::stream_seed(stats::kBootstrapSeed, stats::kBootstrapStream));
+    std::printf("0x%016" PRIx64 "\n", maorl::stream_seed(stats::kBootstrapSeed, argc >= 3 ? argv[2] : stats::kBootstrapStream));
   } else if (command == "iqm") {
     std::printf("%.17g\n", stats::iqm(numbers(argc, argv, 2)));
   } else if (command == "quantile" && argc >= 4) {
@@ -75,6 +77,10 @@ int main(int argc, char** argv) {
   } else if (command == "boot-improve" && argc == 5) {
     print_estimates(stats::bootstrap_improvement_estimates(comma_list(argv[3]), comma_list(argv[4]), std::atoi(argv[2]),
                                                            stats::kBootstrapSeed, stats::kBootstrapStream));
+  } else if (command == "profile" && argc >= 3) {
+    const stats::ScoreProfile p =
+        stats::performance_profile(numbers(argc, argv, 3), std::atoi(argv[2]), stats::kBootstrapSeed, stats::kBootstrapStream);
+    for (size_t k = 0; k < p.tau.size(); ++k) std::printf("%.17g %.17g %.17g %.17g\n", p.tau[k], p.fraction[k], p.low[k], p.high[k]);
   } else if (command == "constants") {
     std::printf("seed %" PRIu64 "\nstream %s\nresamples %d\n", stats::kBootstrapSeed, stats::kBootstrapStream,
                 stats::kBootstrapResamples);

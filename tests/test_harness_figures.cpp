@@ -181,13 +181,19 @@ TEST_F(Figures, ReportNamesPolicyMapOutFolderAndBadOptions) {
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_FALSE(is_directory(dir + "/figures")) << "--out writes nothing into the run folder";
   for (const char* name : {"fig6_1_rollout_return_v0.svg", "fig6_3_final_distance_v0.svg", "return_explore_v0.svg",
-                           "policy_v0_online_seed0.svg"}) {
+                           "policy_v0_online_seed0.svg", "profile_success_v0.svg", "profile_return_v0.svg",
+                           "interval_iqm_v0.svg", "interval_iqm_v0.csv"}) {
     EXPECT_FALSE(read_text(out + "/" + name).empty()) << name << "\n" << result.output;
   }
   const std::string chart = read_text(out + "/fig6_1_rollout_return_v0.svg");
   EXPECT_NE(chart.find("trailing mean of 2 episodes"), std::string::npos);
   EXPECT_NE(chart.find("inter-quartile range"), std::string::npos);
   EXPECT_NE(chart.find(">training episode</text>"), std::string::npos);
+  // One finished run: its profile falls from 1 to 0 at its score, and the
+  // interval plot has one row whose interval is the score itself.
+  const std::string interval = read_text(out + "/interval_iqm_v0.csv");
+  EXPECT_EQ(interval.rfind("env,agent,score,runs,iqm,ci_low,ci_high\nv0,online,success,1,", 0), 0u) << interval;
+  EXPECT_NE(read_text(out + "/profile_return_v0.svg").find(">online (1 run)</text>"), std::string::npos);
   const std::string policy = read_text(out + "/policy_v0_online_seed0.svg");
   EXPECT_NE(policy.find("class=\"goal\""), std::string::npos);
   EXPECT_NE(policy.find("class=\"start\""), std::string::npos);

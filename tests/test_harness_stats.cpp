@@ -65,5 +65,60 @@ TEST(HarnessStats, BootstrapIntervalsAreReproducibleHoldTheEstimateAndShrinkWith
   EXPECT_GE(p.high, stats::probability_of_improvement(small, large));
 }
 
+// The performance profile F(tau) = #{x_i > tau} / n at fixed inputs: the steps
+// are the distinct values, F drops by the share of runs at each step (strict
+// ">": a run scoring exactly tau does not count), F is non-increasing, and
+// the band holds the point estimate at every step.
+TEST(HarnessStats, PerformanceProfileIsTheEmpiricalFractionAboveTauWithABandAroundIt) {
+  const Values x{0.3, -1.0, 0.3, 2.0, 0.3, 5.0, -1.0, 0.0};
+  const stats::ScoreProfile p = stats::performance_profile(x, 2000, stats::kBootstrapSeed, "figures.profile");
+  ASSERT_EQ(p.tau, (Values{-1.0, 0.0, 0.3, 2.0, 5.0}));
+  // Hand counts: above -1: 6 of 8; above 0: 5; above 0.3: 2; above 2: 1; above 5: 0.
+  EXPECT_EQ(p.fraction, (Values{6.0 / 8, 5.0 / 8, 2.0 / 8, 1.0 / 8, 0.0}));
+  for (size_t k = 0; k < p.tau.size(); ++k) {
+    EXPECT_EQ(p.fraction[k], stats::fraction_above(x, p.tau[k])) << k;
+    // F is constant on [tau[k], tau[k + 1]): midway gives the same value.
+    if (k + 1 < p.tau.size()) {
+      EXPECT_EQ(stats::fraction_above(x, (p.tau[k] + p.tau[k + 1]) / 2), p.fraction[k]) << k;
+    }
+    if (k > 0) {
+      EXPECT_LE(p.fraction[k], p.fraction[k - 1]) << "non-increasing in tau at step " << k;
+      EXPECT_LE(p.low[k], p.low[k - 1]) << "the band's edges are non-increasing too";
+      EXPECT_LE(p.high[k], p.high[k - 1]);
+    }
+    EXPECT_LE(p.low[k], p.fraction[k]) << k;
+    EXPECT_GE(p.high[k], p.fraction[k]) << k;
+    EXPECT_GE(p.low[k], 0.0);
+    EXPECT_LE(p.high[k], 1.0);
+  }
+  EXPECT_EQ(stats::fraction_above(x, -1.5), 1.0);  // left of every step
+  EXPECT_LT(p.low[1], p.high[1]) << "a mixed sample has a band of positive width";
+  EXPECT_EQ(p.low.back(), 0.0);  // nothing exceeds the largest score in any resample
+  EXPECT_EQ(p.high.back(), 0.0);
+
+  // Reproducible from its stream, and another stream gives another band.
+  const stats::ScoreProfile again = stats::performance_profile(x, 2000, stats::kBootstrapSeed, "figures.profile");
+  EXPECT_EQ(again.low, p.low);
+  EXPECT_EQ(again.high, p.high);
+  const stats::ScoreProfile other = stats::performance_profile(Values(40, 0.0), 2000, 1, "x");
+  ASSERT_EQ(other.tau, (Values{0.0}));
+  EXPECT_EQ(other.fraction, (Values{0.0}));
+
+  // One run's band is degenerate, and an empty sample has no profile.
+  const stats::ScoreProfile one = stats::performance_profile(Values{0.5}, 100, 1, "x");
+  EXPECT_EQ(one.low, (Values{0.0}));
+  EXPECT_EQ(one.high, (Values{0.0}));
+  EXPECT_TRUE(stats::performance_profile(Values{}, 100, 1, "x").tau.empty());
+  EXPECT_TRUE(std::isnan(stats::fraction_above(Values{}, 0.0)));
+
+  // The band narrows with more runs of the same mixture.
+  Values small, large;
+  for (int i = 0; i < 10; ++i) small.push_back(i % 2 == 0 ? 0.0 : 1.0);
+  for (int i = 0; i < 160; ++i) large.push_back(i % 2 == 0 ? 0.0 : 1.0);
+  const stats::ScoreProfile ps = stats::performance_profile(small, 2000, stats::kBootstrapSeed, "figures.profile");
+  const stats::ScoreProfile pl = stats::performance_profile(large, 2000, stats::kBootstrapSeed, "figures.profile");
+  EXPECT_GT(ps.high[0] - ps.low[0], pl.high[0] - pl.low[0]);
+}
+
 }  // namespace
 }  // namespace maorl::testing

@@ -13,6 +13,9 @@ against an independent numpy computation.
      n, and has zero width on a constant sample.
   4. End to end: `maorl sweep --aggregate-only` over fake run folders writes
      the same IQMs, intervals and P(X > Y) into table.csv and improvement.csv.
+  5. The performance profile (fraction of runs above tau, its bootstrap band)
+     against numpy, from the probe and end to end from `maorl figures`, whose
+     interval plot must print exactly table.csv's IQM and interval.
 
 usage: test_harness_stats.py STATS_PROBE MAORL
 Exits 77 (ctest's skip code here) when numpy is not installed.
@@ -130,6 +133,36 @@ def boot_improve(stream_seed, x, y, reps):
         ry = resample(rng, y)
         out.append(improvement(rx, ry))
     return np.array(out)
+
+
+def boot_profile(stream_seed, x, taus, reps):
+    """rliable's run-score distribution, resampled: per resample, mean(run > tau) for every tau."""
+    rng = Rng(stream_seed)
+    return np.array([np.mean(np.asarray(resample(rng, x))[:, None] > taus[None, :], axis=0) for _ in range(reps)])
+
+
+def check_profile(stream_seed, values, rows, reps, label, tolerance):
+    """rows: one (tau, fraction, low, high) per step, as the probe or profile_*.csv gives them."""
+    values = np.asarray(values, dtype=float)
+    rows = np.asarray(rows, dtype=float)
+    taus = np.unique(values)
+    check(rows.shape == (taus.size, 4), f"{label}: {rows.shape} steps, numpy has {taus.size} distinct scores")
+    if rows.shape != (taus.size, 4):
+        return
+    check(np.allclose(rows[:, 0], taus, rtol=0, atol=tolerance), f"{label}: steps {rows[:, 0]} vs numpy {taus}")
+    want = np.array([np.mean(values > t) for t in taus])
+    check(np.allclose(rows[:, 1], want, rtol=0, atol=tolerance), f"{label}: fractions {rows[:, 1]} vs numpy {want}")
+    lo, hi = np.percentile(boot_profile(stream_seed, list(values), taus, reps), [2.5, 97.5], axis=0)
+    check(np.allclose(rows[:, 2], lo, rtol=0, atol=tolerance) and np.allclose(rows[:, 3], hi, rtol=0, atol=tolerance),
+          f"{label}: band low {rows[:, 2]} high {rows[:, 3]} vs numpy {lo} {hi}")
+    check(np.all(np.diff(rows[:, 1]) <= 0), f"{label}: the profile increases somewhere: {rows[:, 1]}")
+    check(np.all(rows[:, 2] <= rows[:, 1]) and np.all(rows[:, 1] <= rows[:, 3]), f"{label}: the band misses the profile")
+
+
+def check_profiles(stream_seed):
+    for values in FIXED:
+        rows = [[float(v) for v in line.split()] for line in probe("profile", 2000, *map(text, values))]
+        check_profile(stream_seed, values, rows, 2000, f"profile of {values}", 1e-12)
 
 
 def parse_estimates(lines):
@@ -264,6 +297,45 @@ def write_run(directory, rng, episodes, goal_share):
     return sum(round(v * 1e6) for v, _ in last) / len(last) / 1e6, sum(g for _, g in last) / len(last)
 
 
+def check_figures(out, table_rows, scores, resamples):
+    """`maorl figures` on the sweep folder: the interval plot's numbers are table.csv's, the
+    profiles are numpy's."""
+    for agent in scores:
+        for seed in range(7):
+            with open(os.path.join(out, "runs", f"v1-{agent}-seed{seed}", "config.toml"), "w") as f:
+                f.write(f'[run]\nenv = "v1"\nagent = "{agent}"\nseed = {seed}\n')
+    figures = os.path.join(out, "figs")
+    result = subprocess.run([MAORL, "figures", out, "--out", figures, "--format", "svg"], capture_output=True, text=True)
+    check(result.returncode == 0, "maorl figures failed: " + result.stdout + result.stderr)
+    if result.returncode != 0:
+        return
+    with open(os.path.join(figures, "interval_iqm_v1.csv")) as f:
+        interval_rows = list(csv.DictReader(f))
+    check(len(interval_rows) == 4, f"interval_iqm_v1.csv has {len(interval_rows)} rows, expected 4")
+    with open(os.path.join(figures, "interval_iqm_v1.svg")) as f:
+        svg = f.read()
+    for row in interval_rows:
+        table = table_rows[row["agent"]]
+        name = row["score"]
+        for column, table_column in (("iqm", f"iqm_last50_{name}"), ("ci_low", f"iqm_last50_{name}_ci_low"),
+                                     ("ci_high", f"iqm_last50_{name}_ci_high")):
+            check(row[column] == table[table_column],
+                  f"interval plot {row['agent']} {name} {column} = {row[column]}, table.csv {table[table_column]}")
+        decimals = 2 if name == "success" else 3
+        label = "%.*f [%.*f, %.*f]" % (decimals, float(table[f"iqm_last50_{name}"]), decimals,
+                                       float(table[f"iqm_last50_{name}_ci_low"]), decimals,
+                                       float(table[f"iqm_last50_{name}_ci_high"]))
+        check(label in svg, f"interval_iqm_v1.svg does not print {label!r} for {row['agent']} {name}")
+    profile_seed = int(probe("stream-seed", "figures.profile")[0], 16)
+    for column, name in ((0, "return"), (1, "success")):
+        with open(os.path.join(figures, f"profile_{name}_v1.csv")) as f:
+            profile_rows = list(csv.DictReader(f))
+        for agent, values in scores.items():
+            rows = [[float(r[k]) for k in ("tau", "fraction_above", "band_low", "band_high")]
+                    for r in profile_rows if r["agent"] == agent]
+            check_profile(profile_seed, values[column], rows, resamples, f"profile_{name}_v1.csv {agent}", 6e-7)
+
+
 def check_sweep_tables(stream_seed, resamples):
     out = tempfile.mkdtemp(prefix="maorl_stats_e2e_")
     rng = np.random.default_rng(7)
@@ -289,6 +361,7 @@ def check_sweep_tables(stream_seed, resamples):
                                  (f"iqm_last50_{name}_ci_high", hi)):
                 got = float(row[column])
                 check(abs(got - want) <= 6e-7, f"table.csv {agent} {column} = {got}, numpy {want:.7f}")
+    check_figures(out, rows, scores, resamples)
     with open(os.path.join(out, "improvement.csv")) as f:
         improvement_rows = list(csv.DictReader(f))
     check(len(improvement_rows) == 4, f"improvement.csv has {len(improvement_rows)} rows, expected 4")
@@ -319,6 +392,7 @@ def main():
     check_point_estimates()
     check_bootstrap(stream_seed, resamples)
     check_sanity()
+    check_profiles(stream_seed)
     check_sweep_tables(stream_seed, resamples)
     if FAILURES:
         print(f"{len(FAILURES)} checks failed")
