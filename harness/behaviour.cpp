@@ -1,9 +1,15 @@
 #include "harness/behaviour.h"
 
+#include <algorithm>
 #include <cstring>
+#include <dirent.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <vector>
 
 #include "core/rng.h"
+#include "harness/engine.h"
+#include "models/dqn.h"
 
 namespace maorl {
 
@@ -25,6 +31,7 @@ const char* behaviour_policy_name(BehaviourPolicy policy) {
     case BehaviourPolicy::Random: return "random";
     case BehaviourPolicy::Medium: return "medium";
     case BehaviourPolicy::Expert: return "expert";
+    case BehaviourPolicy::Network: return "run";
   }
   return "?";
 }
@@ -34,6 +41,7 @@ double behaviour_default_epsilon(BehaviourPolicy policy) {
     case BehaviourPolicy::Random: return 1.0;
     case BehaviourPolicy::Medium: return 0.5;
     case BehaviourPolicy::Expert: return 0.1;
+    case BehaviourPolicy::Network: return 0.0;
   }
   return 1.0;
 }
@@ -94,6 +102,32 @@ int32_t shortest_path_action(const GridWorldConfig& env, const int32_t* distance
   return best_action;  // -1: no way to the goal from here
 }
 
+Status load_run_policy(const char* run_dir, SnapshotPolicy* out, std::string* snapshot_path) {
+  struct stat info;
+  if (::stat(run_dir, &info) != 0 || !S_ISDIR(info.st_mode)) {
+    return Status::error("--policy run:%s: '%s' is not a folder (give a run folder written by 'maorl run --out')", run_dir, run_dir);
+  }
+  const std::string dir = run_dir;
+  if (::access((dir + "/summary.json").c_str(), F_OK) != 0) {
+    return Status::error("--policy run:%s: '%s' holds no finished run (no summary.json); finish it with 'maorl resume' first",
+                         run_dir, run_dir);
+  }
+  // step_<12 digits>.snap, zero padded, so the last name is the last step
+  // (a .snap.tmp left by a crash mid-write is not a snapshot).
+  std::vector<std::string> names;
+  if (DIR* listing = ::opendir((dir + "/snapshots").c_str())) {
+    while (dirent* entry = ::readdir(listing)) {
+      const std::string name = entry->d_name;
+      if (name.size() == 22 && name.compare(0, 5, "step_") == 0 && name.compare(17, 5, ".snap") == 0) names.push_back(name);
+    }
+    ::closedir(listing);
+  }
+  if (names.empty()) return Status::error("--policy run:%s: '%s/snapshots' holds no snapshot (step_*.snap)", run_dir, run_dir);
+  std::sort(names.begin(), names.end());
+  *snapshot_path = dir + "/snapshots/" + names.back();
+  return snapshot_load_policy(snapshot_path->c_str(), out).with_context("--policy run:%s", run_dir);
+}
+
 Status collect_episodes(const GridWorldConfig& env, const CollectConfig& config, EpisodeStore* out) {
   if (config.episodes < 1 || config.episodes > 1000000) {
     return Status::error("--episodes is %lld, but it must be between 1 and 1000000", (long long)config.episodes);
@@ -104,9 +138,11 @@ Status collect_episodes(const GridWorldConfig& env, const CollectConfig& config,
     return Status::error("%lld episodes of up to %d steps may exceed %lld steps; ask for fewer episodes",
                          (long long)config.episodes, env.max_steps, (long long)kMinariStepsMax);
   }
+  const bool network = config.policy == BehaviourPolicy::Network;
+  if (network && config.network == nullptr) return Status::error("the run policy has no network loaded");
   std::vector<int32_t> distance((size_t)kGridCells * kNumDirections);
   shortest_path_distances(env, distance.data());
-  if (config.policy != BehaviourPolicy::Random &&
+  if ((config.policy == BehaviourPolicy::Medium || config.policy == BehaviourPolicy::Expert) &&
       distance[pose_index(env.layout.start_x, env.layout.start_y, 0)] == kUnreachable) {
     return Status::error("the goal cannot be reached from the start without lava; the %s policy is undefined",
                          behaviour_policy_name(config.policy));
@@ -129,12 +165,20 @@ Status collect_episodes(const GridWorldConfig& env, const CollectConfig& config,
       // for every policy, so the stream's use does not depend on the data.
       const double explore = rng.uniform_double();
       const int32_t random_action = rng.uniform_int(kNumActions);
-      if (config.policy != BehaviourPolicy::Random && explore >= epsilon) {
+      if (network && explore >= epsilon) {
+        // The engine's greedy action on the observation the network saw in
+        // training (engine_evaluate): argmax of the online Q-values.
+        float q[kNumActions];
+        SnapshotPolicy& p = *config.network;
+        dqn_q_values(p.dqn_cfg, p.dqn.online, p.workspace, obs, q);
+        action = argmax_action(q, kNumActions);
+      } else if (config.policy != BehaviourPolicy::Random && explore >= epsilon) {
         action = shortest_path_action(env, distance.data(), state.x[0], state.y[0], state.dir[0]);
       }
       if (action < 0) action = random_action;
       const StepResult step = gridworld_step(env, state, action);
       out->observations.insert(out->observations.end(), step.obs, step.obs + kStateDim);
+      std::memcpy(obs, step.obs, sizeof(obs));
       out->actions.push_back(action);
       out->rewards.push_back((double)step.reward);
       out->terminations.push_back(step.terminal);

@@ -8,9 +8,14 @@
 //           epsilon-greedy with epsilon 0.1 by default;
 //   medium  the same policy with epsilon 0.5 (every other action, on
 //           average, uniformly random): a per-step mixture of expert and random.
+//   run:DIR the online network of a finished run (its last snapshot), greedy
+//           (argmax Q, the lowest action on ties, as the engine acts) unless
+//           --epsilon makes it epsilon-greedy (docs/decisions.md, "Issue 13,
+//           remainder").
 #pragma once
 
 #include <cstdint>
+#include <string>
 
 #include "core/status.h"
 #include "env/gridworld.h"
@@ -18,12 +23,15 @@
 
 namespace maorl {
 
-enum class BehaviourPolicy : int32_t { Random = 0, Medium = 1, Expert = 2 };
+enum class BehaviourPolicy : int32_t { Random = 0, Medium = 1, Expert = 2, Network = 3 };
 
-// "random", "medium", "expert"; false for any other name.
+struct SnapshotPolicy;  // harness/engine.h
+
+// "random", "medium", "expert"; false for any other name ("run:DIR" is
+// parsed by the caller, which loads the network).
 bool parse_behaviour_policy(const char* name, BehaviourPolicy* out);
 const char* behaviour_policy_name(BehaviourPolicy policy);
-// The epsilon a policy uses unless told otherwise (random: 1).
+// The epsilon a policy uses unless told otherwise (random: 1, network: 0).
 double behaviour_default_epsilon(BehaviourPolicy policy);
 
 struct CollectConfig {
@@ -31,7 +39,14 @@ struct CollectConfig {
   double epsilon = -1.0;  // < 0: behaviour_default_epsilon(policy)
   int64_t episodes = 10;
   uint64_t seed = 0;
+  // BehaviourPolicy::Network: the network that acts (not owned; its
+  // workspace is scratch for the forward pass).
+  SnapshotPolicy* network = nullptr;
 };
+
+// The last snapshot of a finished run folder (one with summary.json), loaded
+// as a policy; every refusal names the folder.
+Status load_run_policy(const char* run_dir, SnapshotPolicy* out, std::string* snapshot_path);
 
 // Actions to the goal from each pose (index (y * kGridSize + x) * 4 + dir)
 // under the true dynamics, never entering lava; -1 where the goal cannot be

@@ -8,12 +8,14 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
 
 #include <string>
 
 #include "env/dataset.h"
 #include "env/gridworld.h"
 #include "harness/behaviour.h"
+#include "harness/engine.h"
 #include "harness/minari.h"
 
 namespace maorl {
@@ -36,7 +38,7 @@ const char* const kDatasetUsage =
     "                            [--exclude-lava-neighbours] [--no-deduplicate] [--gamma G]\n"
     "                            [--reward-mode small|large] [--step-penalty X] [--wall-penalty X]\n"
     "                            [--format csv|minari] --out FILE|DIR\n"
-    "       maorl dataset collect [--env v0|v1|FILE] --policy random|medium|expert [--epsilon E]\n"
+    "       maorl dataset collect [--env v0|v1|FILE] --policy random|medium|expert|run:RUN_DIR [--epsilon E]\n"
     "                             --episodes N [--seed S] [--max-steps M] [--n-step N] [--gamma G]\n"
     "                             [--reward-mode small|large] [--step-penalty X] [--wall-penalty X]\n"
     "                             [--format csv|minari] --out FILE|DIR\n"
@@ -44,11 +46,14 @@ const char* const kDatasetUsage =
     "       maorl dataset info FILE|DIR [--n-step N] [--gamma G]\n"
     "\n"
     "--format minari writes DIR/data/main_data.hdf5 (Minari 0.4 layout, docs/dataset_format.md).\n"
+    "--policy run:RUN_DIR acts with the online network of a finished run's last snapshot, greedy\n"
+    "unless --epsilon E, in the run's environment (layout and rewards; no --env or reward options).\n"
     "A Minari file is turned into n-step rows with --n-step (default 2) and --gamma (default 0.98).\n";
 
 // Everything the env and dataset subcommands can be told.
 struct Options {
   const char* env = "v0";
+  bool env_set = false;
   const char* reward_mode = nullptr;  // "small" or "large"; nullptr = small
   bool step_penalty_set = false;
   double step_penalty = 0.0;
@@ -154,7 +159,10 @@ Status parse_options(int argc, char** argv, const char* command, const int* allo
                            long_index >= 0 ? kLongOptions[long_index].name : "help");
     }
     switch (id) {
-      case kOptEnv: options->env = optarg; break;
+      case kOptEnv:
+        options->env = optarg;
+        options->env_set = true;
+        break;
       case kOptRewardMode:
         if (std::strcmp(optarg, "small") != 0 && std::strcmp(optarg, "large") != 0) {
           return Status::error("option --reward-mode expects 'small' or 'large', got '%s'", optarg);
@@ -194,8 +202,10 @@ Status parse_options(int argc, char** argv, const char* command, const int* allo
       case kOptOut: options->out = optarg; break;
       case kOptPolicy: {
         BehaviourPolicy policy;
-        if (!parse_behaviour_policy(optarg, &policy)) {
-          return Status::error("option --policy: unknown policy '%s' (supported: random, medium, expert)", optarg);
+        if (std::strncmp(optarg, "run:", 4) == 0) {
+          if (optarg[4] == '\0') return Status::error("option --policy run: needs a run folder (--policy run:RUN_DIR)");
+        } else if (!parse_behaviour_policy(optarg, &policy)) {
+          return Status::error("option --policy: unknown policy '%s' (supported: random, medium, expert, run:RUN_DIR)", optarg);
         }
         options->policy = optarg;
         break;
@@ -393,16 +403,35 @@ int dataset_collect(const Options& options) {
   }
   if (!options.episodes_set) return fail(kExitUsage, Status::error("'maorl dataset collect' needs --episodes N"));
   CollectConfig config;
-  parse_behaviour_policy(options.policy, &config.policy);
+  const char* run_dir = std::strncmp(options.policy, "run:", 4) == 0 ? options.policy + 4 : nullptr;
+  std::unique_ptr<SnapshotPolicy> network;
+  std::string snapshot;
+  GridWorldConfig env;
+  Status status;
+  if (run_dir != nullptr) {
+    // The network acts in the environment it was trained in: another layout
+    // or reward would be a different experiment, asked for by training there.
+    if (options.env_set || options.reward_mode != nullptr || options.step_penalty_set || options.wall_penalty_set) {
+      return fail(kExitUsage, Status::error("--policy run:%s acts in the run's own environment; drop --env, --reward-mode, "
+                                            "--step-penalty and --wall-penalty", run_dir));
+    }
+    config.policy = BehaviourPolicy::Network;
+    network.reset(new SnapshotPolicy());
+    status = load_run_policy(run_dir, network.get(), &snapshot);
+    if (!status.is_ok()) return fail(kExitRuntime, status);
+    config.network = network.get();
+    env = network->env_cfg;
+  } else {
+    parse_behaviour_policy(options.policy, &config.policy);
+    status = make_env_config(options, &env);
+    if (!status.is_ok()) return fail(kExitRuntime, status);
+  }
   if (config.policy == BehaviourPolicy::Random && options.epsilon_set) {
     return fail(kExitUsage, Status::error("option --epsilon does not apply to the random policy (it is always random)"));
   }
   config.epsilon = options.epsilon_set ? options.epsilon : -1.0;
   config.episodes = options.episodes;
   config.seed = (uint64_t)options.seed;
-  GridWorldConfig env;
-  Status status = make_env_config(options, &env);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
   env.max_steps = options.max_steps;
   EpisodeStore episodes;
   status = collect_episodes(env, config, &episodes);
@@ -415,9 +444,14 @@ int dataset_collect(const Options& options) {
   if (wants_minari(options)) {
     MinariMetadata metadata = minari_metadata(options, env);
     metadata.dataset_id = dataset_id(env, behaviour_policy_name(config.policy));
-    char algorithm[96];
-    std::snprintf(algorithm, sizeof(algorithm), "%s (epsilon %g, seed %lld)", behaviour_policy_name(config.policy),
-                  config.epsilon < 0.0 ? behaviour_default_epsilon(config.policy) : config.epsilon, (long long)options.seed);
+    char algorithm[1200];
+    if (run_dir != nullptr) {
+      std::snprintf(algorithm, sizeof(algorithm), "run network %s (epsilon %g, seed %lld)", snapshot.c_str(),
+                    config.epsilon < 0.0 ? behaviour_default_epsilon(config.policy) : config.epsilon, (long long)options.seed);
+    } else {
+      std::snprintf(algorithm, sizeof(algorithm), "%s (epsilon %g, seed %lld)", behaviour_policy_name(config.policy),
+                    config.epsilon < 0.0 ? behaviour_default_epsilon(config.policy) : config.epsilon, (long long)options.seed);
+    }
     metadata.algorithm_name = algorithm;
     metadata.step_actions = 1;
     status = minari_write(options.out, episodes, metadata);

@@ -7,12 +7,17 @@
 
 #include <hdf5.h>
 
+#include <algorithm>
+#include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "harness/behaviour.h"
+#include "harness/engine.h"
 #include "harness/minari.h"
+#include "models/dqn.h"
 #include "tests/harness_test_util.h"
 
 namespace maorl {
@@ -468,6 +473,114 @@ TEST(HarnessBehaviour, CollectIsDeterministicAndValidated) {
     EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.output;
     EXPECT_EQ(r.output.rfind("maorl: error: ", 0), 0u) << r.output;
   }
+}
+
+// --policy run:RUN_DIR: the online network of a finished run acts. With
+// epsilon 0 every recorded action is the network's argmax at the recorded
+// observation; the same seed gives the same bytes in both formats; a bad run
+// folder is refused in one line.
+class BehaviourRun : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    run_dir_ = new std::string(temp_dir("behaviour_run") + "/run");
+    const testing::CommandResult run = run_maorl("run --env v0 --agent online --episodes 4 --seed 3 --out " + *run_dir_);
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+  }
+  static void TearDownTestSuite() {
+    delete run_dir_;
+    run_dir_ = nullptr;
+  }
+  static std::string* run_dir_;
+};
+std::string* BehaviourRun::run_dir_ = nullptr;
+
+TEST_F(BehaviourRun, GreedyActionsAreTheNetworksArgmax) {
+  std::unique_ptr<SnapshotPolicy> network(new SnapshotPolicy());
+  std::string snapshot;
+  const Status loaded = load_run_policy(run_dir_->c_str(), network.get(), &snapshot);
+  ASSERT_TRUE(loaded.is_ok()) << loaded.message();
+  EXPECT_NE(snapshot.find("/snapshots/step_"), std::string::npos) << snapshot;
+  for (double epsilon : {0.0, 0.5}) {
+    CollectConfig config;
+    config.policy = BehaviourPolicy::Network;
+    config.network = network.get();
+    config.epsilon = epsilon;
+    config.episodes = 6;
+    config.seed = 11;
+    EpisodeStore store;
+    const Status collected = collect_episodes(network->env_cfg, config, &store);
+    ASSERT_TRUE(collected.is_ok()) << collected.message();
+    int64_t steps = 0, argmax = 0;
+    for (int64_t e = 0; e < store.episodes(); ++e) {
+      for (int64_t t = store.offset[e]; t < store.offset[e + 1]; ++t) {
+        // Observation t + e is the one the action at step t was chosen on
+        // (each episode stores T + 1 observations).
+        float q[kNumActions];
+        dqn_q_values(network->dqn_cfg, network->dqn.online, network->workspace, store.observations.data() + 3 * (t + e), q);
+        const bool greedy = store.actions[t] == argmax_action(q, kNumActions);
+        if (epsilon == 0.0) {
+          EXPECT_TRUE(greedy) << "episode " << e << " step " << t;
+        }
+        argmax += greedy;
+        ++steps;
+      }
+    }
+    ASSERT_GT(steps, 100);
+    // epsilon 0.5: half the steps draw uniformly, so about 1 - 0.5 * 2/3 of
+    // the actions are the argmax (sd < 0.03 over > 100 steps; 0.1 is > 3 sd).
+    if (epsilon > 0.0) {
+      EXPECT_NEAR((double)argmax / (double)steps, 1.0 - epsilon * 2.0 / 3.0, 0.1);
+    }
+  }
+}
+
+TEST_F(BehaviourRun, SameSeedSameBytesInBothFormats) {
+  const std::string dir = temp_dir("behaviour_run_cli");
+  for (const char* format : {"csv", "minari"}) {
+    const std::string a = dir + "/a_" + format, b = dir + "/b_" + format, c = dir + "/c_" + format, d = dir + "/d_" + format;
+    const std::string args = "dataset collect --policy run:" + *run_dir_ + " --episodes 3 --format " + format + " --out ";
+    ASSERT_EQ(run_maorl(args + a + " --seed 7").exit_code, 0);
+    ASSERT_EQ(run_maorl(args + b + " --seed 7").exit_code, 0);
+    ASSERT_EQ(run_maorl(args + c + " --seed 7 --epsilon 0.4").exit_code, 0);
+    const testing::CommandResult again = run_maorl(args + d + " --seed 7 --epsilon 0.4");
+    ASSERT_EQ(again.exit_code, 0) << again.output;
+    const std::string suffix = std::string(format) == "minari" ? "/data/main_data.hdf5" : "";
+    EXPECT_FALSE(read_text(a + suffix).empty()) << format;
+    EXPECT_EQ(read_text(a + suffix), read_text(b + suffix)) << format;
+    EXPECT_EQ(read_text(c + suffix), read_text(d + suffix)) << format;
+    EXPECT_NE(read_text(a + suffix), read_text(c + suffix)) << format << ": epsilon 0.4 changes the actions";
+  }
+}
+
+TEST_F(BehaviourRun, BadRunFoldersAreRefusedInOneLine) {
+  const std::string dir = temp_dir("behaviour_run_bad");
+  const std::string unfinished = dir + "/unfinished", no_snapshots = dir + "/no_snapshots", damaged = dir + "/damaged";
+  ASSERT_EQ(std::system(("mkdir -p " + unfinished + " && cp -r " + *run_dir_ + " " + no_snapshots + " && rm -r " + no_snapshots +
+                         "/snapshots/* && cp -r " + *run_dir_ + " " + damaged + " && for f in " + damaged +
+                         "/snapshots/*.snap; do truncate -s 100 $f; done")
+                            .c_str()),
+            0);
+  struct Bad {
+    std::string policy;
+    int exit_code;
+    const char* message;
+  };
+  const Bad cases[] = {
+      {"run:" + dir + "/missing", 1, "is not a folder"},
+      {"run:" + unfinished, 1, "no summary.json"},
+      {"run:" + no_snapshots, 1, "holds no snapshot"},
+      {"run:" + damaged, 1, damaged.c_str()},
+      {"run:", 2, "needs a run folder"},
+      {"run:" + *run_dir_ + " --env v1", 2, "acts in the run's own environment"},
+  };
+  for (const Bad& c : cases) {
+    const testing::CommandResult r = run_maorl("dataset collect --policy " + c.policy + " --episodes 2 --out " + dir + "/out.csv");
+    EXPECT_EQ(r.exit_code, c.exit_code) << c.policy << ": " << r.output;
+    EXPECT_EQ(r.output.rfind("maorl: error: ", 0), 0u) << c.policy << ": " << r.output;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.policy << ": " << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << "one line: " << r.output;
+  }
+  EXPECT_TRUE(read_text(dir + "/out.csv").empty()) << "nothing is written on a refusal";
 }
 
 }  // namespace
