@@ -18,13 +18,36 @@
 #include <vector>
 
 #include "core/determinism.h"
+#include "harness/learned_model.h"
 #include "harness/json_io.h"
 #include "harness/png.h"
+#include "harness/progress.h"
 #include "harness/run_config.h"
 #include "harness/svg.h"
 
 namespace maorl {
 namespace {
+
+// The fit's progress line: epochs done, elapsed, ETA, every 2 s (0.5 s on a
+// terminal) and at the last epoch. The clock is read here, in the driver.
+struct FitProgress {
+  ProgressReporter reporter;
+  std::chrono::steady_clock::time_point started;
+  std::chrono::steady_clock::time_point last;
+};
+
+void report_fit_epoch(void* context, int32_t epochs_done, int32_t epochs) {
+  FitProgress* p = static_cast<FitProgress*>(context);
+  const auto now = std::chrono::steady_clock::now();
+  const double every = p->reporter.terminal() ? 0.5 : 2.0;
+  if (epochs_done < epochs && std::chrono::duration<double>(now - p->last).count() < every) return;
+  p->last = now;
+  const double elapsed = std::chrono::duration<double>(now - p->started).count();
+  char text[160];
+  std::snprintf(text, sizeof(text), "maorl model train: epoch %d/%d  elapsed %s  %s", epochs_done, epochs,
+                format_duration(elapsed).c_str(), eta_text(elapsed, (double)epochs_done, (double)(epochs - epochs_done)).c_str());
+  p->reporter.status(text);
+}
 
 constexpr int kExitRuntime = 1;
 constexpr int kExitUsage = 2;
@@ -294,7 +317,12 @@ int model_train(int argc, char** argv) {
   if (!status.is_ok()) return fail(kExitRuntime, status);
   LearnedModel model;
   const auto started = std::chrono::steady_clock::now();
-  status = learned_model_init(config, env, with_reward_model, true, arena, &model);
+  FitProgress fit_progress{ProgressReporter(stderr, ProgressReporter::stream_is_terminal(stderr)), started, started};
+  SngpEpochHook hook;
+  hook.on_epoch = report_fit_epoch;
+  hook.context = &fit_progress;
+  status = learned_model_init(config, env, with_reward_model, true, arena, &model, &hook);
+  fit_progress.reporter.finish();
   const double fit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   if (!status.is_ok()) return fail(kExitRuntime, status);
 

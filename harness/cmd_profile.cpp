@@ -23,6 +23,7 @@
 #include "harness/engine.h"
 #include "harness/files.h"
 #include "harness/json_io.h"
+#include "harness/progress.h"
 #include "harness/run_config.h"
 
 namespace maorl {
@@ -276,7 +277,22 @@ int cmd_profile(int argc, char** argv) {
   std::vector<double> rollout_us;
   std::fprintf(stderr, "maorl profile: %s, %" PRId64 " steps of gradalign (M = %" PRId64 " dataset rows, N = %" PRId64 ")\n",
                cl.config.run.env, steps, engine->dataset.count, cl.config.align.ring_capacity);
+  // Progress between steps, outside every timed region (the clock reads
+  // below are the driver's own).
+  ProgressReporter reporter(stderr, ProgressReporter::stream_is_terminal(stderr));
+  const double progress_every = reporter.terminal() ? 0.5 : 2.0;
+  const Clock::time_point progress_started = Clock::now();
+  Clock::time_point last_progress = progress_started;
   for (int64_t t = 0; t < steps; ++t) {
+    const Clock::time_point now = Clock::now();
+    if (t > 0 && std::chrono::duration<double>(now - last_progress).count() >= progress_every) {
+      const double elapsed = std::chrono::duration<double>(now - progress_started).count();
+      char text[160];
+      std::snprintf(text, sizeof(text), "maorl profile: step %" PRId64 "/%" PRId64 "  elapsed %s  %s", t, steps,
+                    format_duration(elapsed).c_str(), eta_text(elapsed, (double)t, (double)(steps - t)).c_str());
+      reporter.status(text);
+      last_progress = now;
+    }
     std::memset(recorder.step_us, 0, sizeof(recorder.step_us));
     std::memset(recorder.step_ran, 0, sizeof(recorder.step_ran));
     const Clock::time_point t0 = Clock::now();
@@ -292,6 +308,14 @@ int cmd_profile(int argc, char** argv) {
       aligned = aligned || p == (int)AlignPhase::kGradientAdam;
     }
     if (aligned) whole.push_back(total);
+  }
+  {
+    const double elapsed = std::chrono::duration<double>(Clock::now() - progress_started).count();
+    char text[160];
+    std::snprintf(text, sizeof(text), "maorl profile: step %" PRId64 "/%" PRId64 "  elapsed %s  %s", steps, steps,
+                  format_duration(elapsed).c_str(), eta_text(elapsed, (double)steps, 0.0).c_str());
+    reporter.status(text);
+    reporter.finish();
   }
   aligner->phase_hook = nullptr;
   engine->phase_hook = nullptr;

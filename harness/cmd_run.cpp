@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <dirent.h>
+#include <memory>
 #include <string>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -24,6 +25,7 @@
 #include "harness/json_io.h"
 #include "harness/learned_model.h"
 #include "harness/memory_budget.h"
+#include "harness/progress.h"
 #include "harness/run_config.h"
 
 namespace maorl {
@@ -167,6 +169,14 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
   std::string last_snapshot = "(none: rerun from the seed)";
   Clock::time_point last_progress = Clock::now();
   int64_t last_progress_steps = engine.run.global_step[0];
+  // The ETA extrapolates this process's rate: a resumed run counts from the
+  // episode it resumed at.
+  const Clock::time_point progress_started = Clock::now();
+  const int64_t first_episode = engine.run.episode[0];
+  std::unique_ptr<ProgressReporter> reporter;
+  if (control.progress) reporter.reset(new ProgressReporter(stderr, ProgressReporter::stream_is_terminal(stderr)));
+  // A terminal's line is cheap to rewrite, so it updates more often.
+  const double progress_every = reporter != nullptr && reporter->terminal() ? 0.5 : 2.0;
   EpisodeMetrics m{};
   while (!engine_finished(engine)) {
     const bool episode_ended = engine_step(engine, &m);
@@ -189,10 +199,15 @@ Status drive(Engine& engine, const std::string& dir, FILE* metrics, Clock::time_
       }
       const Clock::time_point now = Clock::now();
       const double since = std::chrono::duration<double>(now - last_progress).count();
-      if (control.progress && (since >= 2.0 || engine_finished(engine))) {
+      if (reporter != nullptr && (since >= progress_every || engine_finished(engine))) {
         const double rate = (double)(engine.run.global_step[0] - last_progress_steps) / (since > 0 ? since : 1.0);
-        std::fprintf(stderr, "episode %" PRId64 "/%d  steps/s %.0f  last greedy return %.3f (%s)\n", m.episode,
-                     engine.config.run.episodes, rate, m.greedy.episode_return, terminal_reason_name(m.greedy.reason));
+        const double elapsed = std::chrono::duration<double>(now - progress_started).count();
+        char text[256];
+        std::snprintf(text, sizeof(text), "episode %" PRId64 "/%d  steps/s %.0f  last greedy return %.3f (%s)  elapsed %s  %s",
+                      m.episode, engine.config.run.episodes, rate, m.greedy.episode_return, terminal_reason_name(m.greedy.reason),
+                      format_duration(elapsed).c_str(),
+                      eta_text(elapsed, (double)(m.episode - first_episode), (double)(engine.config.run.episodes - m.episode)).c_str());
+        reporter->status(text);
         last_progress = now;
         last_progress_steps = engine.run.global_step[0];
       }

@@ -34,6 +34,7 @@
 
 #include "env/layout.h"
 #include "harness/json_io.h"
+#include "harness/progress.h"
 #include "harness/run_config.h"
 #include "harness/run_scores.h"
 #include "harness/stats.h"
@@ -631,12 +632,29 @@ struct Progress {
   size_t skipped = 0;
   size_t failed = 0;
   Clock::time_point started;
+  ProgressReporter* reporter = nullptr;
 };
 
+// The sweep's status: counts, elapsed, and the ETA from the runs this
+// sweep has completed (skipped ones took no time). With an event: when stderr
+// is not a terminal, one line with the event at its end, as before; on a
+// terminal the event is a line of its own above the status line.
 void print_progress(const Progress& progress, size_t running, const char* event) {
   const double elapsed = std::chrono::duration<double>(Clock::now() - progress.started).count();
-  std::fprintf(stderr, "maorl sweep: %zu/%zu done (%zu skipped), %zu running, %zu failed, elapsed %.1fs%s%s\n", progress.done,
-               progress.total, progress.skipped, running, progress.failed, elapsed, event[0] != '\0' ? "  " : "", event);
+  char status[512];
+  std::snprintf(status, sizeof(status), "maorl sweep: %zu/%zu done (%zu skipped), %zu running, %zu failed, elapsed %s, %s",
+                progress.done, progress.total, progress.skipped, running, progress.failed, format_duration(elapsed).c_str(),
+                eta_text(elapsed, (double)(progress.done - progress.skipped), (double)(progress.total - progress.done)).c_str());
+  if (progress.reporter->terminal()) {
+    const std::string text = status;
+    if (event[0] != '\0') {
+      progress.reporter->line(std::string("maorl sweep: ") + event, &text);
+    } else {
+      progress.reporter->status(text);
+    }
+  } else {
+    progress.reporter->status(std::string(status) + (event[0] != '\0' ? "  " : "") + event);
+  }
 }
 
 void sleep_milliseconds(long milliseconds) {
@@ -667,9 +685,13 @@ std::string disk_full_line(const std::string& log_path) {
 
 size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& runs, const std::vector<FolderInspection>& folders,
                     const std::string& binary, std::string* disk_full) {
+  ProgressReporter reporter(stderr, ProgressReporter::stream_is_terminal(stderr));
   Progress progress;
   progress.total = runs.size();
   progress.started = Clock::now();
+  progress.reporter = &reporter;
+  // On a terminal the elapsed time ticks every second; a log gets a line every 30 s.
+  const double report_every = reporter.terminal() ? 1.0 : 30.0;
   std::vector<size_t> queue;
   for (size_t i = 0; i < runs.size(); ++i) {
     if (folders[i].state == FolderState::kFinished) {
@@ -693,8 +715,10 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
       stopping = true;
       next = queue.size();
       for (const RunningRun& r : running) ::kill(r.pid, SIGTERM);
-      std::fprintf(stderr, "maorl sweep: stopping %zu runs (signal %d); rerun the sweep to continue them\n", running.size(),
-                   (int)g_stop_signal);
+      char stop_line[160];
+      std::snprintf(stop_line, sizeof(stop_line), "maorl sweep: stopping %zu runs (signal %d); rerun the sweep to continue them",
+                    running.size(), (int)g_stop_signal);
+      reporter.line(stop_line);
     }
     while (next < queue.size() && (int64_t)running.size() < options.jobs) {
       const size_t index = queue[next++];
@@ -740,7 +764,7 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
         for (const RunningRun& r : running) prune_snapshots(runs[r.run].dir, options.keep_snapshots);
         last_prune = Clock::now();
       }
-      if (std::chrono::duration<double>(Clock::now() - last_report).count() >= 30.0) {
+      if (std::chrono::duration<double>(Clock::now() - last_report).count() >= report_every) {
         print_progress(progress, running.size(), "");
         last_report = Clock::now();
       }
@@ -789,6 +813,7 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
     print_progress(progress, running.size(), event);
     last_report = Clock::now();
   }
+  reporter.finish();
   for (const std::string& failure : failures) std::fprintf(stderr, "maorl sweep: failed run %s\n", failure.c_str());
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);

@@ -106,8 +106,25 @@ int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig&
   return dataset_plan_bytes_for_rows(rows) + std::max(dataset_scratch_plan_bytes(d), model_bytes);
 }
 
+namespace {
+
+// Forwards one fit's epochs to the caller's hook as part of a count over
+// every fit of the model.
+struct FitCounter {
+  const SngpEpochHook* outer;
+  int32_t before;  // epochs of the fits already done
+  int32_t total;   // epochs of all fits
+};
+
+void count_epoch(void* context, int32_t epochs_done, int32_t /*epochs*/) {
+  const FitCounter* c = static_cast<const FitCounter*>(context);
+  c->outer->on_epoch(c->outer->context, c->before + epochs_done, c->total);
+}
+
+}  // namespace
+
 Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, bool train,
-                          Arena& arena, LearnedModel* m) {
+                          Arena& arena, LearnedModel* m, const SngpEpochHook* progress) {
   m->dynamics_cfg = dynamics_config_from(config);
   m->mdp_cfg.halt_threshold = config.sngp.halt_threshold;
   m->mdp_cfg.snap_to_lattice = config.sngp.snap_to_lattice;
@@ -140,10 +157,17 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, b
   }
   if (!train) return Status::ok();
   const uint64_t seed = (uint64_t)config.run.seed;
-  MAORL_TRY(sngp_fit(m->dynamics_cfg, m->dynamics, m->dynamics_ws, m->inputs, m->delta_targets, rows, seed)
+  const int32_t total_epochs = m->dynamics_cfg.epochs + (with_reward_model ? m->reward_cfg.epochs : 0);
+  FitCounter counter{progress, 0, total_epochs};
+  SngpEpochHook hook;
+  hook.on_epoch = count_epoch;
+  hook.context = &counter;
+  const SngpEpochHook* fit_hook = progress != nullptr && progress->on_epoch != nullptr ? &hook : nullptr;
+  MAORL_TRY(sngp_fit(m->dynamics_cfg, m->dynamics, m->dynamics_ws, m->inputs, m->delta_targets, rows, seed, fit_hook)
                 .with_context("training the SNGP dynamics model"));
   if (with_reward_model) {
-    MAORL_TRY(sngp_fit(m->reward_cfg, m->reward, m->reward_ws, m->inputs, m->reward_targets, rows, seed ^ 0x5eed)
+    counter.before = m->dynamics_cfg.epochs;
+    MAORL_TRY(sngp_fit(m->reward_cfg, m->reward, m->reward_ws, m->inputs, m->reward_targets, rows, seed ^ 0x5eed, fit_hook)
                   .with_context("training the SNGP reward model"));
   }
   return Status::ok();

@@ -85,9 +85,11 @@ int32_t lattice_index(const float state[3]);  // -1 when off the grid
 SngpConfig dynamics_config_from(const RunConfig& config);
 int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model);
 // Builds the model's memory and tables; trains when `train` (else the caller
-// restores or loads the SNGP state).
+// restores or loads the SNGP state). `progress`, when given, is told after
+// every epoch of the dynamics model's fit and then of the reward model's, as
+// one count over both (`maorl model train`'s progress line).
 Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, bool train,
-                          Arena& arena, LearnedModel* model);
+                          Arena& arena, LearnedModel* model, const SngpEpochHook* progress = nullptr);
 
 // One step of the learned MDP: a table read at a lattice state once the
 // table is built, else the live SNGP query (learned_model_step_live).

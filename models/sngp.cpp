@@ -637,7 +637,7 @@ Status sngp_finalize(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws,
 }
 
 Status sngp_fit(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
-                const float* targets, int64_t rows, uint64_t run_seed) {
+                const float* targets, int64_t rows, uint64_t run_seed, const SngpEpochHook* hook) {
   MAORL_TRY(sngp_validate_config(cfg));
   if (rows < 1 || rows > ws.max_train_rows) {
     return Status::error("SNGP fit: %lld training rows, but the workspace was sized for 1..%lld", (long long)rows,
@@ -652,6 +652,7 @@ Status sngp_fit(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, cons
       return Status::error("SNGP training diverged: loss %g at epoch %d; lower the learning rate (%g)",
                            (double)loss, epoch, (double)cfg.lr);
     }
+    if (hook != nullptr && hook->on_epoch != nullptr) hook->on_epoch(hook->context, epoch + 1, cfg.epochs);
   }
   if (cfg.refit_beta) MAORL_TRY(sngp_refit_beta(cfg, state, ws, inputs, targets, rows));
   return sngp_finalize(cfg, state, ws, inputs, rows);

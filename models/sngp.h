@@ -166,11 +166,18 @@ Status sngp_finalize(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws,
 Status sngp_refit_beta(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
                        const float* targets, int64_t rows);
 
+// Told after every training epoch (epochs_done of cfg.epochs), so a caller
+// can report progress; it sees counts only and changes nothing of the fit.
+struct SngpEpochHook {
+  void (*on_epoch)(void* context, int32_t epochs_done, int32_t epochs) = nullptr;
+  void* context = nullptr;
+};
+
 // sngp_init, cfg.epochs epochs, sngp_refit_beta when cfg.refit_beta, and
 // sngp_finalize, with the named streams
 // "sngp.init" and "sngp.shuffle" derived from run_seed.
 Status sngp_fit(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, const float* inputs,
-                const float* targets, int64_t rows, uint64_t run_seed);
+                const float* targets, int64_t rows, uint64_t run_seed, const SngpEpochHook* hook = nullptr);
 
 // Mean (output_dim floats) and, when the model is finalised and the pointer
 // is not null, the normalised predictive variance of one input.

@@ -97,6 +97,10 @@ TEST(ProfileCommand, PrintsPhasesTheDenseBaselineAndScaling) {
   EXPECT_NE(r.output.find("2M"), std::string::npos);
   EXPECT_NE(testing::read_text(dir + "/trace.json").find("\"traceEvents\""), std::string::npos);
   EXPECT_NE(testing::read_text(dir + "/warm_start.csv").find("optimisation,warm_us"), std::string::npos);
+  // The progress line when stderr is not a terminal: one line, no carriage return.
+  EXPECT_NE(r.output.find("\nmaorl profile: step 200/200  elapsed "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("  ETA 0.0s\n"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find('\r'), std::string::npos);
 }
 
 }  // namespace

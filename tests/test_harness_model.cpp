@@ -89,6 +89,14 @@ GridWorldConfig v0_env() {
 
 TEST_F(ModelTrainCommand, WritesModelMetricsAndFigures) {
   ASSERT_EQ(result_->exit_code, 0) << result_->output;
+  // The fit's progress when stderr is not a terminal: whole lines, the last
+  // one at the last epoch with nothing left.
+  EXPECT_NE(result_->output.find("maorl model train: epoch " + std::to_string(kEpochs) + "/" + std::to_string(kEpochs) +
+                                 "  elapsed "),
+            std::string::npos)
+      << result_->output;
+  EXPECT_NE(result_->output.find("  ETA 0.0s\n"), std::string::npos) << result_->output;
+  EXPECT_EQ(result_->output.find('\r'), std::string::npos);
   struct stat info;
   EXPECT_EQ(::stat((*dir_ + "/model.snap").c_str(), &info), 0);
   const std::string json = read_text(*dir_ + "/halt_metrics.json");
