@@ -132,14 +132,20 @@ Status load_run(const std::string& dir, RunData* out) {
   const std::string metrics = read_text(dir + "/metrics.csv");
   const auto rows = read_csv(dir + "/metrics.csv");
   if (rows.size() < 2) return Status::error("'%s/metrics.csv' has no rows", dir.c_str());
+  // As `maorl sweep` does, a run whose summary.json or metrics.csv cannot be
+  // read is left out of the scores with a warning; its curves still draw.
   Json summary;
   std::string state_hash;
   if (::access((dir + "/summary.json").c_str(), F_OK) == 0) {
-    MAORL_TRY(json_read_object_file(dir + "/summary.json", &summary));
-    if (json_get_string(summary, "state_hash", &state_hash) && !state_hash.empty()) {
-      std::string problem;
-      if (!run_scores_from_metrics(metrics, dir + "/metrics.csv", &out->scores, &problem)) return Status::error("%s", problem.c_str());
-      out->scored = true;
+    const Status read = json_read_object_file(dir + "/summary.json", &summary);
+    std::string problem;
+    if (!read.is_ok()) {
+      problem = read.message();
+    } else if (json_get_string(summary, "state_hash", &state_hash) && !state_hash.empty()) {
+      out->scored = run_scores_from_metrics(metrics, dir + "/metrics.csv", &out->scores, &problem);
+    }
+    if (!problem.empty()) {
+      std::fprintf(stderr, "maorl figures: warning: %s; run left out of the profiles and interval plots\n", problem.c_str());
     }
   }
   const std::vector<std::string>& header = rows[0];

@@ -200,6 +200,21 @@ TEST_F(Figures, ReportNamesPolicyMapOutFolderAndBadOptions) {
   EXPECT_NE(policy.find(">greedy value max_a Q(s, a), mean over the 4 headings</text>"), std::string::npos);
   EXPECT_NE(policy.find(" reach the goal, "), std::string::npos);
 
+  // A damaged summary.json leaves the run out of the scores, as the sweep's
+  // table does, with one warning; the curves are still drawn.
+  const std::string damaged = copy_of_run("figures_damaged");
+  FILE* truncated = std::fopen((damaged + "/summary.json").c_str(), "wb");
+  ASSERT_NE(truncated, nullptr);
+  std::fputs("{\"state_hash\": ", truncated);
+  std::fclose(truncated);
+  const std::string damaged_out = temp_dir("figures_damaged_out") + "/figs";
+  const CommandResult partial = run_maorl("figures " + damaged + " --out " + damaged_out + " --format svg");
+  EXPECT_EQ(partial.exit_code, 0) << partial.output;
+  EXPECT_NE(partial.output.find("maorl figures: warning: "), std::string::npos) << partial.output;
+  EXPECT_NE(partial.output.find("run left out of the profiles and interval plots"), std::string::npos) << partial.output;
+  EXPECT_FALSE(read_text(damaged_out + "/fig6_1_rollout_return_v0.svg").empty());
+  EXPECT_TRUE(read_text(damaged_out + "/interval_iqm_v0.svg").empty()) << "no finished run, no interval plot";
+
   struct Bad {
     std::string args;
     int exit_code;
