@@ -1,6 +1,7 @@
 // maorl align: gradient-based alignment (Eq. 4.2, Algorithm 4) of a dataset
 // file's priorities to a rollout file, for use outside the step loop.
 #include "harness/cmd_align.h"
+#include "harness/cli.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -22,16 +23,6 @@
 
 namespace maorl {
 namespace {
-
-[[gnu::format(printf, 1, 2)]] int usage_error(const char* fmt, ...) {
-  char message[512];
-  va_list args;
-  va_start(args, fmt);
-  std::vsnprintf(message, sizeof(message), fmt, args);
-  va_end(args);
-  std::fprintf(stderr, "maorl: error: %s\n", message);
-  return 2;
-}
 
 bool parse_double(const char* text, double* out) {
   errno = 0;
@@ -184,38 +175,38 @@ int cmd_align(int argc, char** argv) {
       case kRollout: rollout_path = optarg; break;
       case kOut: out_path = optarg; break;
       case kLengthscale:
-        if (!parse_double(optarg, &value) || !(value > 0)) return usage_error("--lengthscale expects a positive number, got '%s'", optarg);
+        if (!parse_double(optarg, &value) || !(value > 0)) return cli_errorf(kExitUsage, "--lengthscale expects a positive number, got '%s'", optarg);
         lengthscale = value;
         break;
       case kTruncate:
-        if (!parse_double(optarg, &value) || value < 0 || value >= 1) return usage_error("--truncate expects a number in [0, 1), got '%s'", optarg);
+        if (!parse_double(optarg, &value) || value < 0 || value >= 1) return cli_errorf(kExitUsage, "--truncate expects a number in [0, 1), got '%s'", optarg);
         truncation = value;
         break;
       case kIterations:
         if (!parse_double(optarg, &value) || value < 1 || value > 1e6 || value != (double)(int64_t)value) {
-          return usage_error("--iterations expects an integer in [1, 1000000], got '%s'", optarg);
+          return cli_errorf(kExitUsage, "--iterations expects an integer in [1, 1000000], got '%s'", optarg);
         }
         iterations = value;
         break;
       case kCapacity:
-        if (!parse_double(optarg, &value) || !(value > 0)) return usage_error("--capacity-sum expects a positive number, got '%s'", optarg);
+        if (!parse_double(optarg, &value) || !(value > 0)) return cli_errorf(kExitUsage, "--capacity-sum expects a positive number, got '%s'", optarg);
         capacity_sum = value;
         break;
       case kOptimizer: optimizer = optarg; break;
       case kTolerance:
-        if (!parse_double(optarg, &value) || value < 0 || value >= 1) return usage_error("--tolerance expects a number in [0, 1), got '%s'", optarg);
+        if (!parse_double(optarg, &value) || value < 0 || value >= 1) return cli_errorf(kExitUsage, "--tolerance expects a number in [0, 1), got '%s'", optarg);
         tolerance = value;
         break;
       case kBoost:
-        if (!parse_double(optarg, &value) || value < 0) return usage_error("--reward-boost expects a number >= 0, got '%s'", optarg);
+        if (!parse_double(optarg, &value) || value < 0) return cli_errorf(kExitUsage, "--reward-boost expects a number >= 0, got '%s'", optarg);
         boost = value;
         break;
-      default: return usage_error("'maorl align' does not know the option '%s'", argv[optind - 1]);
+      default: return cli_errorf(kExitUsage, "'maorl align' does not know the option '%s'", argv[optind - 1]);
     }
   }
-  if (optind < argc) return usage_error("'maorl align' takes no positional argument '%s'", argv[optind]);
+  if (optind < argc) return cli_errorf(kExitUsage, "'maorl align' takes no positional argument '%s'", argv[optind]);
   if (dataset_path == nullptr || rollout_path == nullptr || out_path == nullptr) {
-    return usage_error("%s", "usage: maorl align --dataset FILE --rollout FILE [--lengthscale L] [--truncate T] "
+    return cli_errorf(kExitUsage, "%s", "usage: maorl align --dataset FILE --rollout FILE [--lengthscale L] [--truncate T] "
                              "[--iterations K] [--capacity-sum C] [--reward-boost B] [--optimizer adam|pgd|solve] "
                              "[--tolerance T] --out PRIORITIES.csv");
   }

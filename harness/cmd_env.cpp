@@ -1,4 +1,5 @@
 #include "harness/cmd_env.h"
+#include "harness/cli.h"
 
 #include <getopt.h>
 
@@ -18,14 +19,6 @@
 
 namespace maorl {
 namespace {
-
-constexpr int kExitRuntime = 1;
-constexpr int kExitUsage = 2;
-
-int fail(int exit_code, const Status& status) {
-  std::fprintf(stderr, "maorl: error: %s\n", status.message());
-  return exit_code;
-}
 
 const char* const kEnvUsage =
     "usage: maorl env show [--env v0|v1|FILE]\n"
@@ -262,7 +255,7 @@ void skip_group_word(const char* group, int* argc, char*** argv) {
 
 int finish_stdout() {
   if (std::fflush(stdout) != 0 || std::ferror(stdout)) {
-    return fail(kExitRuntime, Status::error("writing to standard output failed"));
+    return cli_error(kExitRuntime, Status::error("writing to standard output failed"));
   }
   return 0;
 }
@@ -270,7 +263,7 @@ int finish_stdout() {
 int env_show(const Options& options) {
   GridWorldConfig cfg;
   const Status status = make_env_config(options, &cfg);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   char text[kLayoutTextCapacity];
   format_layout(cfg.layout, text, sizeof(text));
   std::fputs(text, stdout);
@@ -283,7 +276,7 @@ int env_show(const Options& options) {
 int env_transitions(const Options& options) {
   GridWorldConfig cfg;
   const Status status = make_env_config(options, &cfg);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::fputs("x,y,dir,action,nx,ny,ndir,reward,done\n", stdout);
   for (int32_t y = 0; y < kGridSize; ++y) {
     for (int32_t x = 0; x < kGridSize; ++x) {
@@ -329,17 +322,17 @@ MinariMetadata minari_metadata(const Options& options, const GridWorldConfig& en
 
 int dataset_export(const Options& options) {
   if (options.out == nullptr) {
-    return fail(kExitUsage, Status::error("'maorl dataset export' needs --out FILE"));
+    return cli_error(kExitUsage, Status::error("'maorl dataset export' needs --out FILE"));
   }
   GridWorldConfig env;
   Status status = make_env_config(options, &env);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   Arena arena;
   status = arena.init("offline dataset", dataset_plan_bytes(env.layout, options.dataset));
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   Dataset dataset;
   status = generate_dataset(env, options.dataset, arena, &dataset);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   if (wants_minari(options)) {
     EpisodeStore episodes;
     episodes_from_rows(dataset, &episodes);
@@ -351,13 +344,13 @@ int dataset_export(const Options& options) {
     // Each row is one stored step of n_step actions (its reward the discounted sum).
     metadata.step_actions = options.dataset.n_step;
     status = minari_write(options.out, episodes, metadata);
-    if (!status.is_ok()) return fail(kExitRuntime, status);
+    if (!status.is_ok()) return cli_error(kExitRuntime, status);
     std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions (one single-step episode each) to %s/data/main_data.hdf5\n",
                  dataset.count, options.out);
     return 0;
   }
   status = write_dataset_csv(dataset, options.out);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions to %s\n", dataset.count, options.out);
   return 0;
 }
@@ -373,40 +366,40 @@ Status read_any_dataset(const Options& options, const char* path, Arena& arena, 
 
 int dataset_import(const Options& options) {
   if (options.positional_count != 1) {
-    return fail(kExitUsage, Status::error("'maorl dataset import' takes exactly one dataset file or folder"));
+    return cli_error(kExitUsage, Status::error("'maorl dataset import' takes exactly one dataset file or folder"));
   }
-  if (options.out == nullptr) return fail(kExitUsage, Status::error("'maorl dataset import' needs --out FILE.csv"));
+  if (options.out == nullptr) return cli_error(kExitUsage, Status::error("'maorl dataset import' needs --out FILE.csv"));
   Arena arena;
   Dataset dataset;
   Status status = read_any_dataset(options, options.positional[0], arena, &dataset);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   status = write_dataset_csv(dataset, options.out);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions to %s\n", dataset.count, options.out);
   return 0;
 }
 
 int dataset_collect(const Options& options) {
-  if (options.out == nullptr) return fail(kExitUsage, Status::error("'maorl dataset collect' needs --out FILE|DIR"));
+  if (options.out == nullptr) return cli_error(kExitUsage, Status::error("'maorl dataset collect' needs --out FILE|DIR"));
   if (options.policy == nullptr) {
-    return fail(kExitUsage, Status::error("'maorl dataset collect' needs --policy random|medium|expert"));
+    return cli_error(kExitUsage, Status::error("'maorl dataset collect' needs --policy random|medium|expert"));
   }
-  if (!options.episodes_set) return fail(kExitUsage, Status::error("'maorl dataset collect' needs --episodes N"));
+  if (!options.episodes_set) return cli_error(kExitUsage, Status::error("'maorl dataset collect' needs --episodes N"));
   CollectConfig config;
   parse_behaviour_policy(options.policy, &config.policy);
   if (config.policy == BehaviourPolicy::Random && options.epsilon_set) {
-    return fail(kExitUsage, Status::error("option --epsilon does not apply to the random policy (it is always random)"));
+    return cli_error(kExitUsage, Status::error("option --epsilon does not apply to the random policy (it is always random)"));
   }
   config.epsilon = options.epsilon_set ? options.epsilon : -1.0;
   config.episodes = options.episodes;
   config.seed = (uint64_t)options.seed;
   GridWorldConfig env;
   Status status = make_env_config(options, &env);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   env.max_steps = options.max_steps;
   EpisodeStore episodes;
   status = collect_episodes(env, config, &episodes);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   int64_t goals = 0;
   for (int64_t e = 0; e < episodes.episodes(); ++e) {
     const int64_t last = episodes.offset[e + 1] - 1;
@@ -421,7 +414,7 @@ int dataset_collect(const Options& options) {
     metadata.algorithm_name = algorithm;
     metadata.step_actions = 1;
     status = minari_write(options.out, episodes, metadata);
-    if (!status.is_ok()) return fail(kExitRuntime, status);
+    if (!status.is_ok()) return cli_error(kExitRuntime, status);
     std::fprintf(stderr, "maorl: wrote %" PRId64 " episodes, %" PRId64 " steps (%" PRId64 " reached the goal) to %s/data/main_data.hdf5\n",
                  episodes.episodes(), episodes.steps(), goals, options.out);
     return 0;
@@ -429,13 +422,13 @@ int dataset_collect(const Options& options) {
   Arena arena;
   status = arena.init("collected dataset",
                       dataset_plan_bytes_for_rows(dataset_rows_from_episodes_count(episodes.view(), options.dataset.n_step)));
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   Dataset dataset;
   status = dataset_from_episodes(episodes.view(), options.dataset.n_step, options.dataset.gamma, "collected episodes",
                                  arena, &dataset);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   status = write_dataset_csv(dataset, options.out);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions from %" PRId64 " episodes (%" PRId64 " reached the goal) to %s\n",
                dataset.count, episodes.episodes(), goals, options.out);
   return 0;
@@ -443,13 +436,13 @@ int dataset_collect(const Options& options) {
 
 int dataset_info(const Options& options) {
   if (options.positional_count != 1) {
-    return fail(kExitUsage, Status::error("'maorl dataset info' takes exactly one dataset file"));
+    return cli_error(kExitUsage, Status::error("'maorl dataset info' takes exactly one dataset file"));
   }
   const char* path = options.positional[0];
   Arena arena;
   Dataset dataset;
   const Status status = read_any_dataset(options, path, arena, &dataset);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   print_counts(dataset_counts(dataset));
   return finish_stdout();
 }
@@ -459,7 +452,7 @@ int dataset_info(const Options& options) {
 int cmd_env(int argc, char** argv) {
   skip_group_word("env", &argc, &argv);
   if (argc < 1) {
-    return fail(kExitUsage, Status::error("'maorl env' needs a subcommand: show or transitions (see 'maorl env --help')"));
+    return cli_error(kExitUsage, Status::error("'maorl env' needs a subcommand: show or transitions (see 'maorl env --help')"));
   }
   if (std::strcmp(argv[0], "--help") == 0 || std::strcmp(argv[0], "-h") == 0) {
     std::fputs(kEnvUsage, stdout);
@@ -468,20 +461,20 @@ int cmd_env(int argc, char** argv) {
   const bool show = std::strcmp(argv[0], "show") == 0;
   const bool transitions = std::strcmp(argv[0], "transitions") == 0;
   if (!show && !transitions) {
-    return fail(kExitUsage, Status::error("'maorl env' has no subcommand '%s' (expected show or transitions)", argv[0]));
+    return cli_error(kExitUsage, Status::error("'maorl env' has no subcommand '%s' (expected show or transitions)", argv[0]));
   }
   Options options;
   static const int kShowOptions[] = {kOptEnv};
   static const int kTransitionOptions[] = {kOptEnv, kOptRewardMode, kOptStepPenalty, kOptWallPenalty};
   const Status status = show ? parse_options(argc, argv, "env show", kShowOptions, 1, &options)
                              : parse_options(argc, argv, "env transitions", kTransitionOptions, 4, &options);
-  if (!status.is_ok()) return fail(kExitUsage, status);
+  if (!status.is_ok()) return cli_error(kExitUsage, status);
   if (options.help) {
     std::fputs(kEnvUsage, stdout);
     return 0;
   }
   if (options.positional_count > 0) {
-    return fail(kExitUsage, Status::error("'maorl env %s' takes no argument '%s' (use --env)", argv[0],
+    return cli_error(kExitUsage, Status::error("'maorl env %s' takes no argument '%s' (use --env)", argv[0],
                                           options.positional[0]));
   }
   return show ? env_show(options) : env_transitions(options);
@@ -490,7 +483,7 @@ int cmd_env(int argc, char** argv) {
 int cmd_dataset(int argc, char** argv) {
   skip_group_word("dataset", &argc, &argv);
   if (argc < 1) {
-    return fail(kExitUsage, Status::error("'maorl dataset' needs a subcommand: export, collect, import or info (see 'maorl dataset --help')"));
+    return cli_error(kExitUsage, Status::error("'maorl dataset' needs a subcommand: export, collect, import or info (see 'maorl dataset --help')"));
   }
   if (std::strcmp(argv[0], "--help") == 0 || std::strcmp(argv[0], "-h") == 0) {
     std::fputs(kDatasetUsage, stdout);
@@ -501,7 +494,7 @@ int cmd_dataset(int argc, char** argv) {
   const bool import = std::strcmp(argv[0], "import") == 0;
   const bool collect = std::strcmp(argv[0], "collect") == 0;
   if (!do_export && !info && !import && !collect) {
-    return fail(kExitUsage, Status::error("'maorl dataset' has no subcommand '%s' (expected export, collect, import or info)",
+    return cli_error(kExitUsage, Status::error("'maorl dataset' has no subcommand '%s' (expected export, collect, import or info)",
                                           argv[0]));
   }
   Options options;
@@ -525,13 +518,13 @@ int cmd_dataset(int argc, char** argv) {
   } else {
     status = parse_options(argc, argv, "dataset info", kInfoOptions, 2, &options);
   }
-  if (!status.is_ok()) return fail(kExitUsage, status);
+  if (!status.is_ok()) return cli_error(kExitUsage, status);
   if (options.help) {
     std::fputs(kDatasetUsage, stdout);
     return 0;
   }
   if ((do_export || collect) && options.positional_count > 0) {
-    return fail(kExitUsage, Status::error("'maorl dataset %s' takes no argument '%s' (use --out FILE)", argv[0],
+    return cli_error(kExitUsage, Status::error("'maorl dataset %s' takes no argument '%s' (use --out FILE)", argv[0],
                                           options.positional[0]));
   }
   if (do_export) return dataset_export(options);

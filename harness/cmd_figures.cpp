@@ -19,6 +19,8 @@
 // (--band iqr). A PNG is rendered beside each SVG (--format svg,png, the
 // default; harness/png.h).
 #include "harness/cmd_figures.h"
+#include "harness/cli.h"
+#include "harness/files.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -80,23 +82,14 @@ std::string read_text(const std::string& path) {
   return text;
 }
 
+// Every newline-terminated line of the file, split into cells.
 std::vector<std::vector<std::string>> read_csv(const std::string& path) {
   std::vector<std::vector<std::string>> rows;
   const std::string text = read_text(path);
-  std::vector<std::string> row;
-  std::string cell;
-  for (char c : text) {
-    if (c == ',') {
-      row.push_back(cell);
-      cell.clear();
-    } else if (c == '\n') {
-      row.push_back(cell);
-      rows.push_back(row);
-      row.clear();
-      cell.clear();
-    } else if (c != '\r') {
-      cell.push_back(c);
-    }
+  size_t start = 0;
+  for (size_t end = text.find('\n'); end != std::string::npos; end = text.find('\n', start)) {
+    rows.push_back(split_csv_line(text.substr(start, end - start)));
+    start = end + 1;
   }
   return rows;
 }
@@ -429,11 +422,6 @@ bool parse_int(const char* text, long long low, long long high, long long* out) 
   return true;
 }
 
-int fail(int code, const Status& status) {
-  std::fprintf(stderr, "maorl: error: %s\n", status.message());
-  return code;
-}
-
 }  // namespace
 
 SeedCurve seed_curve(const std::vector<std::vector<double>>& runs, int window, bool interquartile) {
@@ -550,7 +538,7 @@ int cmd_figures(int argc, char** argv) {
   }
   std::vector<RunData> runs;
   for (const std::string& root : roots) {
-    if (!is_dir(root)) return fail(1, Status::error("'%s' is not a folder", root.c_str()));
+    if (!is_dir(root)) return cli_error(1, Status::error("'%s' is not a folder", root.c_str()));
     std::vector<std::string> run_dirs;
     if (is_dir(root + "/runs")) {
       for (const std::string& name : list_dir(root + "/runs")) {
@@ -565,11 +553,11 @@ int cmd_figures(int argc, char** argv) {
       if (::stat((dir + "/metrics.csv").c_str(), &info) != 0) continue;
       RunData data;
       const Status status = load_run(dir, &data);
-      if (!status.is_ok()) return fail(1, status);
+      if (!status.is_ok()) return cli_error(1, status);
       // Two folders with the same agent and seed would average one run twice.
       for (const RunData& other : runs) {
         if (other.env == data.env && other.agent == data.agent && other.seed == data.seed) {
-          return fail(1, Status::error("the run %s %s seed %lld is in both '%s' and '%s'; pass one of them", data.env.c_str(),
+          return cli_error(1, Status::error("the run %s %s seed %lld is in both '%s' and '%s'; pass one of them", data.env.c_str(),
                                        data.agent.c_str(), (long long)data.seed, other.dir.c_str(), data.dir.c_str()));
         }
       }
@@ -578,12 +566,12 @@ int cmd_figures(int argc, char** argv) {
     }
     const bool has_warm_start = ::access((root + "/warm_start.csv").c_str(), R_OK) == 0;
     if (found == 0 && !has_warm_start) {
-      return fail(1, Status::error("'%s' holds no run folders with metrics.csv (and no warm_start.csv)", root.c_str()));
+      return cli_error(1, Status::error("'%s' holds no run folders with metrics.csv (and no warm_start.csv)", root.c_str()));
     }
   }
   const std::string figures = out_dir;
   ::mkdir(figures.c_str(), 0755);
-  if (!is_dir(figures)) return fail(1, Status::error("cannot create '%s'", figures.c_str()));
+  if (!is_dir(figures)) return cli_error(1, Status::error("cannot create '%s'", figures.c_str()));
   // env -> agent -> runs
   std::map<std::string, std::map<std::string, std::vector<const RunData*>>> groups;
   for (const RunData& r : runs) groups[r.env][r.agent].push_back(&r);
@@ -639,7 +627,7 @@ int cmd_figures(int argc, char** argv) {
                        [](const ChartSeries& a, const ChartSeries& b) { return agent_order(a.name) < agent_order(b.name); });
       const std::string path = figures + "/" + f.stem + "_" + env + ".svg";
       const Status status = write_line_chart_svg(path.c_str(), chart);
-      if (!status.is_ok()) return fail(1, status);
+      if (!status.is_ok()) return cli_error(1, status);
       written.push_back(path);
     }
     for (const auto& [agent, agent_runs] : agents) {
@@ -650,7 +638,7 @@ int cmd_figures(int argc, char** argv) {
       Status status = load_layout(first->env_source.c_str(), &layout).with_context("run '%s'", first->dir.c_str());
       if (status.is_ok()) status = heatmaps_for(*first, layout, heatmap_episodes, figures, &written);
       if (status.is_ok()) status = policy_map_for(*first, figures, &written);
-      if (!status.is_ok()) return fail(1, status);
+      if (!status.is_ok()) return cli_error(1, status);
     }
   }
   // Figure 6.8 from a profile's warm-start table (the first folder that has one).
@@ -680,7 +668,7 @@ int cmd_figures(int argc, char** argv) {
     chart.series = {warm_series, cold_series};
     const std::string path = figures + "/fig6_8_warm_start.svg";
     const Status status = write_line_chart_svg(path.c_str(), chart);
-    if (!status.is_ok()) return fail(1, status);
+    if (!status.is_ok()) return cli_error(1, status);
     written.push_back(path);
     break;
   }
@@ -696,7 +684,7 @@ int cmd_figures(int argc, char** argv) {
       for (const std::string& svg : written) {
         std::string png;
         const Status status = svg_to_png(converter, svg, &png);
-        if (!status.is_ok()) return fail(1, status);
+        if (!status.is_ok()) return cli_error(1, status);
         ++pngs;
         if (!formats.svg) ::unlink(svg.c_str());
       }

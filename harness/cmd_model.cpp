@@ -1,6 +1,7 @@
 // maorl model train (see cmd_model.h). The wall clock is read only for the
 // fit time printed in the summary; nothing it measures reaches a file.
 #include "harness/files.h"
+#include "harness/cli.h"
 #include "harness/cmd_model.h"
 
 #include <algorithm>
@@ -26,8 +27,6 @@
 namespace maorl {
 namespace {
 
-constexpr int kExitRuntime = 1;
-constexpr int kExitUsage = 2;
 // The thresholds of the table in halt_metrics.json, besides the configured one.
 constexpr double kTableThresholds[] = {0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2, 1.5};
 // The budget for false HALTs; the JSON reports the best recall any
@@ -37,29 +36,6 @@ constexpr double kFalseHaltBudget = 0.05;
 const char* const kUsage =
     "usage: maorl model train --env v0|v1|FILE [--seed N] [--agent mborl] [--config FILE] "
     "[--set table.key=value ...] --out DIR";
-
-int fail(int code, const Status& status) {
-  std::fprintf(stderr, "maorl: error: %s\n", status.message());
-  return code;
-}
-
-Status write_text_atomic(const std::string& path, const std::string& text) {
-  const std::string temp = path + ".tmp";
-  FILE* f = std::fopen(temp.c_str(), "wb");
-  if (f == nullptr) return Status::error("cannot write '%s': %s", temp.c_str(), std::strerror(errno));
-  const bool written = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-  const bool flushed = std::fflush(f) == 0;
-  std::fclose(f);
-  if (!written || !flushed) {
-    ::unlink(temp.c_str());
-    return Status::error("cannot write '%s' (disk full?)", path.c_str());
-  }
-  if (std::rename(temp.c_str(), path.c_str()) != 0) {
-    ::unlink(temp.c_str());
-    return Status::error("cannot move '%s' into place: %s", path.c_str(), std::strerror(errno));
-  }
-  return Status::ok();
-}
 
 
 double fraction(int64_t numerator, int64_t denominator) {
@@ -271,51 +247,51 @@ int model_train(int argc, char** argv) {
   }
   RunCommandLine command_line;
   Status status = parse_run_command_line(argc, argv, "model train", &command_line);
-  if (!status.is_ok()) return fail(kExitUsage, status);
+  if (!status.is_ok()) return cli_error(kExitUsage, status);
   const RunConfig& config = command_line.config;
   if (command_line.out_dir[0] == '\0') {
-    return fail(kExitUsage, Status::error("'maorl model train' needs --out DIR (%s)", kUsage));
+    return cli_error(kExitUsage, Status::error("'maorl model train' needs --out DIR (%s)", kUsage));
   }
   const std::string dir = command_line.out_dir;
   const std::string model_path = dir + "/model.snap";
   // A model file is an experiment's input; never replace one silently.
   if (path_exists(model_path)) {
-    return fail(kExitRuntime, Status::error("'%s' already exists; choose another --out folder or remove it first",
+    return cli_error(kExitRuntime, Status::error("'%s' already exists; choose another --out folder or remove it first",
                                             model_path.c_str()));
   }
   GridWorldConfig env;
   status = env_config_from(config, &env);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   const bool with_reward_model = std::strcmp(config.run.agent, "mborl") == 0;
 
   pin_numeric_environment();
   Arena arena;
   status = arena.init("model", learned_model_plan_bytes(config, env, with_reward_model) + 16 * kArenaAlignment);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   LearnedModel model;
   const auto started = std::chrono::steady_clock::now();
   status = learned_model_init(config, env, with_reward_model, true, arena, &model);
   const double fit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
 
   status = make_dirs(dir);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   if (path_exists(model_path)) {
-    return fail(kExitRuntime, Status::error("'%s' appeared while training; not overwriting it", model_path.c_str()));
+    return cli_error(kExitRuntime, Status::error("'%s' appeared while training; not overwriting it", model_path.c_str()));
   }
   status = learned_model_save(model, config, model_path.c_str());
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
 
   std::vector<MoveEvaluation> moves((size_t)floor_cell_count(env.layout) * kNumDirections * kNumActions);
   const int64_t count = evaluate_model_moves(model, env, moves.data());
   mark_shortest_path_moves(env, moves.data(), count);
   const HaltMetrics m = halt_metrics_at(moves.data(), count, model.mdp_cfg.halt_threshold);
   const RunHaltMetrics run = run_halt_metrics(moves.data(), count, m.threshold);
-  status = write_text_atomic(dir + "/halt_metrics.json",
+  status = write_file_atomic(dir + "/halt_metrics.json",
                              metrics_json(config, model.dynamics_cfg, m, moves.data(), count, model.one_step.count));
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   status = write_maps(dir, env, moves.data(), count, m);
-  if (!status.is_ok()) return fail(kExitRuntime, status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   // PNG copies of the two maps (harness/png.h); without the converter, the
   // SVGs alone and a note.
   const std::string converter = png_converter();
@@ -327,7 +303,7 @@ int model_train(int argc, char** argv) {
     for (const char* map : {"/halt_map.svg", "/variance_map.svg", "/halt_figure.svg"}) {
       std::string png;
       status = svg_to_png(converter, dir + map, &png);
-      if (!status.is_ok()) return fail(kExitRuntime, status);
+      if (!status.is_ok()) return cli_error(kExitRuntime, status);
     }
   }
 
@@ -519,12 +495,12 @@ int cmd_model(int argc, char** argv) {
     ++argv;
   }
   if (argc < 1 || std::strcmp(argv[0], "--help") == 0 || std::strcmp(argv[0], "-h") == 0) {
-    if (argc < 1) return fail(kExitUsage, Status::error("'maorl model' needs a subcommand: train (%s)", kUsage));
+    if (argc < 1) return cli_error(kExitUsage, Status::error("'maorl model' needs a subcommand: train (%s)", kUsage));
     std::puts(kUsage);
     return 0;
   }
   if (std::strcmp(argv[0], "train") != 0) {
-    return fail(kExitUsage, Status::error("'maorl model' has no subcommand '%s' (expected train)", argv[0]));
+    return cli_error(kExitUsage, Status::error("'maorl model' has no subcommand '%s' (expected train)", argv[0]));
   }
   return model_train(argc, argv);
 }

@@ -3,6 +3,7 @@
 // reads the wall clock, and only for the progress line and the wall-time
 // column: neither feeds back into the engine.
 #include "harness/files.h"
+#include "harness/cli.h"
 #include "harness/cmd_run.h"
 
 #include <algorithm>
@@ -61,11 +62,6 @@ void record_align_phase(void* context, AlignPhase phase, bool begin) {
   }
   r.out->align_seconds[p] += std::chrono::duration<double>(now - r.align_open[p]).count();
   r.out->align_calls[p] += 1;
-}
-
-int fail(const Status& status) {
-  std::fprintf(stderr, "maorl: error: %s\n", status.message());
-  return 1;
 }
 
 // Every metrics.csv column once: X(name, printf format, value of EpisodeMetrics m).
@@ -237,16 +233,7 @@ Status summarise_metrics(const std::string& path, RunTotals* totals, int64_t* ro
   *rows_out = (int64_t)rows.size();
   const size_t first_window = rows.size() > 50 ? rows.size() - 50 : 0;
   for (size_t i = 0; i < rows.size(); ++i) {
-    std::vector<std::string> cols;
-    std::string cell;
-    for (char c : rows[i]) {
-      if (c == ',' || c == '\n') {
-        cols.push_back(cell);
-        cell.clear();
-      } else {
-        cell.push_back(c);
-      }
-    }
+    const std::vector<std::string> cols = split_csv_line(rows[i]);
     if (cols.size() < (size_t)kMetricsColumnCount) return Status::error("'%s' row %zu is malformed", path.c_str(), i + 2);
     const bool greedy_goal = cols[kColumn_greedy_reason] == "goal";
     if (greedy_goal && totals->first_success_episode < 0) totals->first_success_episode = std::atoll(cols[kColumn_episode].c_str());
@@ -505,7 +492,7 @@ int cmd_run(int argc, char** argv) {
   RunProfile profile;
   if (cl.profile) control.profile = &profile;
   status = run_to_folder(cl.config, cl.out_dir, control, &outcome);
-  if (!status.is_ok()) return fail(status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   print_outcome_line(outcome.dir);
   if (cl.profile) std::fputs(format_run_profile(profile).c_str(), stdout);
   std::printf("run_dir=%s\nwall_seconds=%.3f\nstate_hash=0x%016" PRIx64 "\n", outcome.dir.c_str(), outcome.wall_seconds,
@@ -585,7 +572,7 @@ int cmd_resume(int argc, char** argv) {
   }
   RunOutcome outcome;
   const Status status = resume_from_snapshot(snapshot, out, RunControl(), &outcome);
-  if (!status.is_ok()) return fail(status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::printf("run_dir=%s\nstate_hash=0x%016" PRIx64 "\n", outcome.dir.c_str(), outcome.state_hash);
   return 0;
 }
@@ -680,7 +667,7 @@ int cmd_verify(int argc, char** argv) {
   std::vector<std::string> lines;
   int verified = 0, mismatches = 0;
   const Status status = verify_run_folder(argv[1], stdout, &lines, &verified, &mismatches);
-  if (!status.is_ok()) return fail(status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::printf("verified=%d mismatches=%d\n", verified, mismatches);
   return mismatches == 0 ? 0 : 1;
 }
@@ -699,7 +686,7 @@ int cmd_config(int argc, char** argv) {
   }
   static char text[1 << 16];
   const int64_t n = write_run_config_toml(cl.config, text, sizeof(text));
-  if (n < 0) return fail(Status::error("configuration text too large"));
+  if (n < 0) return cli_error(kExitRuntime, Status::error("configuration text too large"));
   std::fwrite(text, 1, (size_t)n, stdout);
   return 0;
 }
@@ -713,7 +700,7 @@ int cmd_plan(int argc, char** argv) {
   }
   MemoryPlan plan;
   status = engine_plan(cl.config, &plan);
-  if (!status.is_ok()) return fail(status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::printf("memory plan: env %s, agent %s\n", cl.config.run.env, cl.config.run.agent);
   std::printf("%-12s %14s\n", "component", "bytes");
   for (int i = 0; i < plan.count(); ++i) {
@@ -723,7 +710,7 @@ int cmd_plan(int argc, char** argv) {
   std::printf("total_bytes=%" PRId64 "\n", plan.total_bytes());
   MemoryLimit limit;
   status = memory_limit(&limit);
-  if (!status.is_ok()) return fail(status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::printf("memory_limit_bytes=%" PRId64 " (%s)\n", limit.bytes, limit.source);
   const Status budget = check_memory_budget(plan);
   std::printf("within_limit=%s\n", budget.is_ok() ? "yes" : "no: a run of this configuration is refused");

@@ -8,6 +8,7 @@
 // Like cmd_run.cpp this file reads the wall clock, but only for the progress
 // line: nothing it measures feeds back into a run.
 #include "harness/files.h"
+#include "harness/cli.h"
 #include "harness/cmd_sweep.h"
 
 #include <algorithm>
@@ -142,16 +143,6 @@ struct RunResult {
   double last50_return = 0.0;
   double last50_success = 0.0;
 };
-
-int usage_error(const Status& status) {
-  std::fprintf(stderr, "maorl: error: %s\n", status.message());
-  return 2;
-}
-
-int runtime_error(const Status& status) {
-  std::fprintf(stderr, "maorl: error: %s\n", status.message());
-  return 1;
-}
 
 bool is_regular_file(const std::string& path) {
   struct stat info;
@@ -536,19 +527,6 @@ Status move_aside(const std::string& dir, std::string* moved_to) {
     return Status::ok();
   }
   return Status::error("too many '%s.partial-<n>' folders; clean some up", dir.c_str());
-}
-
-// Splits one CSV line (no quoting in metrics.csv) into cells.
-std::vector<std::string> split_csv_line(const std::string& line) {
-  std::vector<std::string> cells(1);
-  for (char c : line) {
-    if (c == ',') {
-      cells.emplace_back();
-    } else if (c != '\n' && c != '\r') {
-      cells.back().push_back(c);
-    }
-  }
-  return cells;
 }
 
 RunResult read_run_result(const RunSpec& run, std::string* problem) {
@@ -1334,7 +1312,7 @@ Status emit_slurm(const SweepOptions& options, const std::vector<RunSpec>& runs,
 int cmd_sweep(int argc, char** argv) {
   SweepOptions options;
   Status status = parse_sweep_options(argc, argv, &options);
-  if (!status.is_ok()) return usage_error(status);
+  if (!status.is_ok()) return cli_error(kExitUsage, status);
   if (options.emit_slurm) {
     // Cluster nodes start in another folder: every path the scripts hold is absolute.
     options.out_dir = absolute_path(options.out_dir);
@@ -1346,10 +1324,10 @@ int cmd_sweep(int argc, char** argv) {
   // A map file that cannot be read would fail every one of its runs; say so once, now.
   for (const std::string& env : options.envs) {
     Layout* layout = new (std::nothrow) Layout();
-    if (layout == nullptr) return runtime_error(Status::error("out of memory"));
+    if (layout == nullptr) return cli_error(kExitRuntime, Status::error("out of memory"));
     status = load_layout(env.c_str(), layout);
     delete layout;
-    if (!status.is_ok()) return usage_error(status.with_context("--envs"));
+    if (!status.is_ok()) return cli_error(kExitUsage, status.with_context("--envs"));
   }
   // With --variants each variant is the sweep `--out OUT/<variant>` with the
   // variant's settings appended to --set: the same run folders, arguments
@@ -1360,7 +1338,7 @@ int cmd_sweep(int argc, char** argv) {
   } else {
     std::vector<SweepVariant> variants;
     status = load_sweep_variants(options.variants_path, &variants);
-    if (!status.is_ok()) return usage_error(status);
+    if (!status.is_ok()) return cli_error(kExitUsage, status);
     for (const SweepVariant& variant : variants) {
       SubSweep sub{variant.name, options, 0, 0};
       sub.options.variants_path.clear();
@@ -1379,7 +1357,7 @@ int cmd_sweep(int argc, char** argv) {
   for (size_t i = 0; i < runs.size(); ++i) {
     for (size_t j = 0; j < i; ++j) {
       if (runs[i].dir == runs[j].dir) {
-        return usage_error(Status::error("--envs '%s' and '%s' would share run folders named '%s'", runs[j].env.c_str(),
+        return cli_error(kExitUsage, Status::error("--envs '%s' and '%s' would share run folders named '%s'", runs[j].env.c_str(),
                                          runs[i].env.c_str(), runs[i].name.c_str()));
       }
     }
@@ -1397,12 +1375,12 @@ int cmd_sweep(int argc, char** argv) {
       }
     }
   }
-  if (!status.is_ok()) return usage_error(status);
+  if (!status.is_ok()) return cli_error(kExitUsage, status);
   const std::string binary = self_binary();
-  if (binary.empty()) return runtime_error(Status::error("cannot find this program's own path (/proc/self/exe)"));
+  if (binary.empty()) return cli_error(kExitRuntime, Status::error("cannot find this program's own path (/proc/self/exe)"));
   if (options.emit_slurm) {
     status = emit_slurm(options, runs, binary);
-    return status.is_ok() ? 0 : runtime_error(status);
+    return status.is_ok() ? 0 : cli_error(kExitRuntime, status);
   }
 
   std::vector<FolderInspection> folders;
@@ -1412,9 +1390,9 @@ int cmd_sweep(int argc, char** argv) {
       status = check_folder_config(runs[i], configs[i]);
     }
   }
-  if (!status.is_ok()) return runtime_error(status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   for (size_t s = 0; s < subs.size() && status.is_ok(); ++s) status = make_dirs(subs[s].options.out_dir + "/runs");
-  if (!status.is_ok()) return runtime_error(status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
 
   size_t failed = 0;
   if (!options.aggregate_only) {
@@ -1430,7 +1408,7 @@ int cmd_sweep(int argc, char** argv) {
       const std::string lock_path = dir + "/.sweep.lock";
       const int lock = ::open(lock_path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC, 0644);
       if (lock < 0 || ::flock(lock, LOCK_EX | LOCK_NB) != 0) {
-        return runtime_error(Status::error("another maorl sweep is running in '%s' (lock file %s)", dir.c_str(), lock_path.c_str()));
+        return cli_error(kExitRuntime, Status::error("another maorl sweep is running in '%s' (lock file %s)", dir.c_str(), lock_path.c_str()));
       }
     }
     std::string disk_full;
@@ -1438,7 +1416,7 @@ int cmd_sweep(int argc, char** argv) {
     if (!disk_full.empty()) {
       // The table would be written onto the same full disk, and from runs
       // that did not finish; the old table (if any) is left as it was.
-      return runtime_error(Status::error("the disk is full (%s); the sweep stopped and did not write its table; free "
+      return cli_error(kExitRuntime, Status::error("the disk is full (%s); the sweep stopped and did not write its table; free "
                                          "space and rerun the same command to continue from the snapshots",
                                          disk_full.c_str()));
     }
@@ -1454,7 +1432,7 @@ int cmd_sweep(int argc, char** argv) {
     all_cells.insert(all_cells.end(), cells.begin(), cells.end());
   }
   if (status.is_ok() && !options.variants_path.empty()) status = write_variant_tables(options, all_cells);
-  if (!status.is_ok()) return runtime_error(status);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   std::fprintf(stderr, "maorl sweep: table of %zu of %zu runs in %s/table.md and %s/table.csv\n", runs.size() - missing, runs.size(),
                options.out_dir.c_str(), options.out_dir.c_str());
   if (missing > 0 && options.aggregate_only) {

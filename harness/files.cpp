@@ -58,4 +58,16 @@ bool read_text_file(const std::string& path, std::string* text) {
   return ok;
 }
 
+std::vector<std::string> split_csv_line(const std::string& line) {
+  std::vector<std::string> cells(1);
+  for (char c : line) {
+    if (c == ',') {
+      cells.emplace_back();
+    } else if (c != '\n' && c != '\r') {
+      cells.back().push_back(c);
+    }
+  }
+  return cells;
+}
+
 }  // namespace maorl

@@ -1,5 +1,7 @@
 #include "harness/svg.h"
 
+#include "harness/files.h"
+
 #include <algorithm>
 #include <cerrno>
 #include <cstdarg>
@@ -81,24 +83,6 @@ size_t utf8_length(const char* text) {
   size_t n = 0;
   for (const char* p = text; *p != '\0'; ++p) n += ((unsigned char)*p & 0xC0) != 0x80 ? 1 : 0;
   return n;
-}
-
-Status write_text_atomic(const char* path, const std::string& text) {
-  const std::string temp = std::string(path) + ".tmp";
-  FILE* f = std::fopen(temp.c_str(), "wb");
-  if (f == nullptr) return Status::error("cannot write '%s': %s", temp.c_str(), std::strerror(errno));
-  const bool written = std::fwrite(text.data(), 1, text.size(), f) == text.size();
-  const bool flushed = std::fflush(f) == 0;
-  std::fclose(f);
-  if (!written || !flushed) {
-    ::unlink(temp.c_str());
-    return Status::error("cannot write '%s' (disk full?)", path);
-  }
-  if (std::rename(temp.c_str(), path) != 0) {
-    ::unlink(temp.c_str());
-    return Status::error("cannot move '%s' into place: %s", path, std::strerror(errno));
-  }
-  return Status::ok();
 }
 
 Status check_map(const char* path, const GridHeatmap& map) {
@@ -319,7 +303,7 @@ Status write_maps(const char* path, const char* title, const GridHeatmap* maps, 
   if (any_no_value) swatch(kNoValueColour, kNoValueColour, 0.5, "floor, no value", nullptr);
   if (any_marks) swatch("none", kMarkColour, 2.5, mark_legend, nullptr);
   out += "</svg>\n";
-  return write_text_atomic(path, out);
+  return write_file_atomic(path, out);
 }
 
 }  // namespace
