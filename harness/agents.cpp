@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "core/rng.h"
+#include "harness/agents_baselines.h"
 #include "harness/agents_maorl.h"
 
 namespace maorl {
@@ -92,8 +93,11 @@ static bool is_maorl_family(AgentKind kind) {
   return kind == AgentKind::GradAlign || kind == AgentKind::Nsa || kind == AgentKind::Mborl;
 }
 
+static bool is_baseline(AgentKind kind) { return kind == AgentKind::Cql || kind == AgentKind::Bcq; }
+
 Status agents_plan(const Engine& e, MemoryPlan* plan) {
   if (is_maorl_family(e.agent)) return maorl_agents_plan(e, plan);
+  if (is_baseline(e.agent)) return baselines_plan(e, plan);
   plan->add("model", 0);
   plan->add("align", 0);
   return Status::ok();
@@ -101,21 +105,28 @@ Status agents_plan(const Engine& e, MemoryPlan* plan) {
 
 Status agents_init(Engine& e, bool fresh) {
   if (is_maorl_family(e.agent)) return maorl_agents_init(e, fresh);
+  if (is_baseline(e.agent)) return baselines_init(e, fresh);
   return Status::ok();
 }
 
 void agents_hash(const Engine& e, Hasher& hasher) {
   if (is_maorl_family(e.agent)) maorl_agents_hash(e, hasher);
+  if (is_baseline(e.agent)) baselines_hash(e, hasher);
 }
 
-int agents_section_count(const Engine& e) { return is_maorl_family(e.agent) ? maorl_agents_section_count(e) : 0; }
+int agents_section_count(const Engine& e) {
+  if (is_maorl_family(e.agent)) return maorl_agents_section_count(e);
+  return is_baseline(e.agent) ? baselines_section_count(e) : 0;
+}
 
 Status agents_write_sections(const Engine& e, SnapshotWriter& writer) {
-  return is_maorl_family(e.agent) ? maorl_agents_write_sections(e, writer) : Status::ok();
+  if (is_maorl_family(e.agent)) return maorl_agents_write_sections(e, writer);
+  return is_baseline(e.agent) ? baselines_write_sections(e, writer) : Status::ok();
 }
 
 Status agents_read_sections(Engine& e, const SnapshotReader& reader) {
-  return is_maorl_family(e.agent) ? maorl_agents_read_sections(e, reader) : Status::ok();
+  if (is_maorl_family(e.agent)) return maorl_agents_read_sections(e, reader);
+  return is_baseline(e.agent) ? baselines_read_sections(e, reader) : Status::ok();
 }
 
 Status agents_after_restore(Engine& e) { return is_maorl_family(e.agent) ? maorl_agents_after_restore(e) : Status::ok(); }
@@ -147,7 +158,9 @@ void agent_store_transition(Engine& e, const TransitionRecord& t) {
   switch (e.agent) {
     case AgentKind::Online:
     case AgentKind::Mborl: replay_push(e.replay, e.replay_cfg.capacity, t); break;
-    case AgentKind::Offline: break;  // paced by the true environment, never learns from it (docs/decisions.md D15)
+    case AgentKind::Offline:
+    case AgentKind::Cql:
+    case AgentKind::Bcq: break;  // paced by the true environment, never learns from it (docs/decisions.md D15)
     case AgentKind::GradAlign:
     case AgentKind::Nsa: maorl_store_transition(e, t); break;
   }
@@ -161,11 +174,24 @@ bool agent_sample_minibatch(Engine& e) {
   switch (e.agent) {
     case AgentKind::Online:
     case AgentKind::Mborl: return sample_replay_uniform(e);
-    case AgentKind::Offline: return sample_dataset_uniform(e);
+    case AgentKind::Offline:
+    case AgentKind::Cql:
+    case AgentKind::Bcq: return sample_dataset_uniform(e);
     case AgentKind::GradAlign:
     case AgentKind::Nsa: return maorl_sample_minibatch(e);
   }
   return false;
+}
+
+int32_t agent_greedy_action(Engine& e, const float* obs, float* q) {
+  dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, obs, q);
+  if (e.agent == AgentKind::Bcq) return baselines_bcq_greedy_action(e, obs, q);
+  return argmax_action(q, kNumActions);
+}
+
+DqnStepStats agent_train_step(Engine& e, const DqnBatch& batch) {
+  if (is_baseline(e.agent)) return baselines_train_step(e, batch);
+  return dqn_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, batch);
 }
 
 void add_cell_mass(const float* state, double weight, double* mass) {
@@ -180,7 +206,7 @@ void agent_sampling_mass(const Engine& e, double* mass) {
       const int64_t slot = (e.replay.head[0] + i) % e.replay_cfg.capacity;
       add_cell_mass(e.replay.state + 3 * slot, 1.0 / (double)size, mass);
     }
-  } else if (e.agent == AgentKind::Offline) {
+  } else if (agent_learns_offline(e.agent)) {
     for (int64_t i = 0; i < e.dataset.count; ++i) add_cell_mass(e.dataset.state + 3 * i, 1.0 / (double)e.dataset.count, mass);
   } else {
     maorl_sampling_mass(e, mass);
@@ -200,7 +226,7 @@ void agent_buffer_rows(const Engine& e, MmdProbe& probe) {
       const int64_t slot = (e.replay.head[0] + i) % e.replay_cfg.capacity;
       add(e.replay.state + 3 * slot, e.replay.action[slot], e.replay.next_state + 3 * slot);
     }
-  } else if (e.agent == AgentKind::Offline) {
+  } else if (agent_learns_offline(e.agent)) {
     for (int64_t i = 0; i < e.dataset.count; ++i) add(e.dataset.state + 3 * i, e.dataset.action[i], e.dataset.next_state + 3 * i);
   } else if (e.agent == AgentKind::Nsa) {
     maorl_nsa_buffer_rows(e, probe);
@@ -208,13 +234,14 @@ void agent_buffer_rows(const Engine& e, MmdProbe& probe) {
 }
 
 Status agents_check_finite(const Engine& e) {
+  if (is_baseline(e.agent)) return baselines_check_finite(e);
   return is_maorl_family(e.agent) ? maorl_check_finite(e) : Status::ok();
 }
 
 AgentDiagnostics agent_end_episode(Engine& e) {
   AgentDiagnostics d{};
   if (is_maorl_family(e.agent)) d = maorl_end_episode(e);
-  if (e.agent == AgentKind::Offline) {
+  if (agent_learns_offline(e.agent)) {
     // Uniform sampling: the goal mass is the dataset's share of goal rows.
     int64_t goal_rows = 0;
     for (int64_t i = 0; i < e.dataset.count; ++i) goal_rows += e.dataset.end_reason[i] == (uint8_t)TerminalReason::Goal;

@@ -69,7 +69,7 @@ constexpr ReportNumber kReportNumbers[] = {
     {"v0", "offline", -2.949}, {"v0", "gradalign", -0.428}, {"v0", "online", -0.174},
     {"v1", "offline", 0.0},    {"v1", "gradalign", 0.42},   {"v1", "online", 0.39},
 };
-constexpr const char* kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl"};
+constexpr const char* kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl", "cql", "bcq"};
 // The window of the per-run scores, as summary.json's *_last50 rates.
 constexpr size_t kLastEvaluations = 50;
 
@@ -295,7 +295,7 @@ Status parse_sweep_options(int argc, char** argv, SweepOptions* out) {
         bool found = false;
         for (const char* name : kAgents) found = found || agent == name;
         if (!found) {
-          return Status::error("--agents: unknown agent '%s' (choose from online, offline, gradalign, nsa, mborl)", agent.c_str());
+          return Status::error("--agents: unknown agent '%s' (choose from online, offline, gradalign, nsa, mborl, cql, bcq)", agent.c_str());
         }
       }
     } else if (take_value(argc, argv, &i, "--seeds", &value)) {

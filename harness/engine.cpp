@@ -8,6 +8,7 @@
 #include "core/determinism.h"
 #include "core/rng.h"
 #include "harness/agents.h"
+#include "harness/agents_baselines.h"
 #include "harness/agents_maorl.h"
 
 namespace maorl {
@@ -19,6 +20,8 @@ const char* agent_name(AgentKind kind) {
     case AgentKind::GradAlign: return "gradalign";
     case AgentKind::Nsa: return "nsa";
     case AgentKind::Mborl: return "mborl";
+    case AgentKind::Cql: return "cql";
+    case AgentKind::Bcq: return "bcq";
   }
   return "?";
 }
@@ -39,6 +42,8 @@ static AgentKind parse_agent(const char* name) {
   if (std::strcmp(name, "gradalign") == 0) return AgentKind::GradAlign;
   if (std::strcmp(name, "nsa") == 0) return AgentKind::Nsa;
   if (std::strcmp(name, "mborl") == 0) return AgentKind::Mborl;
+  if (std::strcmp(name, "cql") == 0) return AgentKind::Cql;
+  if (std::strcmp(name, "bcq") == 0) return AgentKind::Bcq;
   return AgentKind::Online;
 }
 
@@ -62,7 +67,8 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   e->dataset_cfg.bootstrap_last_step = config.dataset.bootstrap_last_step;
   // The naive offline baseline has the penalised lava transitions (§6.1.1);
   // the MAORL agents must discover OOD moves themselves (§5.2.2).
-  e->dataset_cfg.include_lava_actions = e->agent == AgentKind::Offline;
+  // cql and bcq learn from the same dataset as the naive offline baseline.
+  e->dataset_cfg.include_lava_actions = agent_learns_offline(e->agent);
 
   DqnConfig& d = e->dqn_cfg;
   d.net.input = kStateDim;
@@ -92,7 +98,7 @@ static int64_t greedy_trace_bytes(const GridWorldConfig& env) {
 // rollout's length limit if that is larger.
 static int64_t mmd_probe_capacity(const Engine& e) {
   int64_t buffer = e.replay_cfg.capacity;
-  if (e.agent == AgentKind::Offline) buffer = dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg);
+  if (agent_learns_offline(e.agent)) buffer = dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg);
   if (e.agent == AgentKind::Nsa) buffer = e.config.nsa.queue_capacity;
   return std::max<int64_t>(buffer, e.env_cfg.max_steps);
 }
@@ -188,7 +194,10 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   return agents_init(*e, fresh);
 }
 
-Engine::~Engine() { maorl_extras_destroy(extras.maorl); }
+Engine::~Engine() {
+  maorl_extras_destroy(extras.maorl);
+  baselines_extras_destroy(extras.baselines);
+}
 
 static Status engine_restore_sections(Engine& e, const SnapshotReader& reader, const char* path);
 
@@ -300,8 +309,7 @@ EvalResult engine_evaluate(Engine& e, double epsilon) {
     if (epsilon > 0.0 && rng.uniform_double() < epsilon) {
       action = rng.uniform_int(kNumActions);
     } else {
-      dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, obs, q);
-      action = argmax_action(q, kNumActions);
+      action = agent_greedy_action(e, obs, q);
     }
     const StepResult step = gridworld_step(e.env_cfg, e.eval_env, action);
     if (record) {
@@ -341,7 +349,7 @@ static double greedy_rollout_mmd(Engine& e) {
   mmd_probe_begin(probe);
   agent_buffer_rows(e, probe);
   mmd_probe_end(probe, 1);
-  return mmd_probe_value(probe, e.agent == AgentKind::Offline);
+  return mmd_probe_value(probe, agent_learns_offline(e.agent));
 }
 
 // ---- the step loop ----------------------------------------------------------------
@@ -419,8 +427,7 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
   if (explore.uniform_double() < epsilon) {
     action = explore.uniform_int(kNumActions);
   } else {
-    dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, r.obs, e.batch.q);
-    action = argmax_action(e.batch.q, kNumActions);
+    action = agent_greedy_action(e, r.obs, e.batch.q);
   }
   std::memcpy(r.rng_explore, explore.s, sizeof(explore.s));
   if (hook != nullptr) hook->mark(hook->context, RunPhase::kAct, false);
@@ -488,7 +495,7 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
     batch.done = e.batch.done;
     batch.bootstrap_discount = e.batch.discount;
     batch.size = e.dqn_cfg.batch_size;
-    const DqnStepStats stats = dqn_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, batch);  // syncs the target every 1000 steps
+    const DqnStepStats stats = agent_train_step(e, batch);  // syncs the target every 1000 steps
     r.loss_sum[0] += (double)stats.loss;
     r.loss_count[0] += 1;
     if (!std::isfinite(stats.loss) || !std::isfinite(stats.grad_norm)) {

@@ -21,7 +21,12 @@
 
 namespace maorl {
 
-enum class AgentKind : int32_t { Online = 0, Offline = 1, GradAlign = 2, Nsa = 3, Mborl = 4 };
+enum class AgentKind : int32_t { Online = 0, Offline = 1, GradAlign = 2, Nsa = 3, Mborl = 4, Cql = 5, Bcq = 6 };
+// offline, cql and bcq: paced by the true environment, learning only from the
+// static dataset, uniformly (docs/decisions.md D15, docs/baselines.md).
+inline bool agent_learns_offline(AgentKind kind) {
+  return kind == AgentKind::Offline || kind == AgentKind::Cql || kind == AgentKind::Bcq;
+}
 const char* agent_name(AgentKind kind);
 const char* terminal_reason_name(TerminalReason reason);
 
@@ -102,7 +107,7 @@ struct ArenaSet {
   Arena dataset;  // the static dataset
   Arena dqn;      // networks, Adam moments, workspaces
   Arena replay;   // FIFO replay / NSA queue
-  Arena model;    // SNGP dynamics (and reward) model
+  Arena model;    // SNGP dynamics (and reward) model; bcq's behaviour-cloning network
   Arena align;    // the gradient aligner
 };
 

@@ -14,7 +14,7 @@ void print_help() {
       "\n"
       "usage: maorl <command> [options]\n"
       "\n"
-      "  run      [--env v0|v1|FILE] [--agent online|offline|gradalign|nsa|mborl] [--seed N] [--episodes N]\n"
+      "  run      [--env v0|v1|FILE] [--agent online|offline|gradalign|nsa|mborl|cql|bcq] [--seed N] [--episodes N]\n"
       "           [--config FILE] [--out DIR] [--snapshot-every STEPS] [--rollout-mdp learned|true]\n"
       "           [--set table.key=value ...] [--profile]\n"
       "                                           run an experiment (default: v0, gradalign, seed 0);\n"

@@ -9,7 +9,7 @@
 namespace maorl {
 namespace {
 
-const char* const kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl", nullptr};
+const char* const kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl", "cql", "bcq", nullptr};
 const char* const kRewardModes[] = {"small", "large", nullptr};
 const char* const kRolloutMdps[] = {"learned", "true", nullptr};
 const char* const kOptimizers[] = {"adam", "pgd", "solve", nullptr};
@@ -96,6 +96,12 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("nsa", "rollout_mdp", T::Choice, c->nsa.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
   add("nsa", "tolerance", T::Double, &c->nsa.tolerance, 0, 100, nullptr, 0, "find tolerance");
   add("nsa", "queue_capacity", T::Int64, &c->nsa.queue_capacity, 1, 1e8, nullptr, 0, "FIFO queue capacity");
+
+  add("cql", "alpha", T::Double, &c->cql.alpha, 0, 1e6, nullptr, 0, "weight of the CQL regulariser logsumexp_a Q(s,a) - Q(s,a_data); 0 = naive offline DQN");
+  add("bcq", "threshold", T::Double, &c->bcq.threshold, 0, 0.99, nullptr, 0, "tau: only actions with G(a|s) / max G(.|s) > tau are greedy or target actions; 0 = no constraint");
+  add("bcq", "hidden", T::Int32, &c->bcq.hidden, 1, 4096, nullptr, 0, "behaviour-cloning network width (depth: dqn.hidden_layers)");
+  add("bcq", "lr", T::Double, &c->bcq.lr, 1e-9, 1, nullptr, 0, "behaviour-cloning network Adam learning rate");
+  add("bcq", "beta", T::Double, &c->bcq.beta, 0, 1e6, nullptr, 0, "behaviour-cloning logit penalty beta * mean(logit^2)");
   out->count = n;
 }
 

@@ -115,6 +115,18 @@ struct NsaSettings {
   int64_t queue_capacity = 10000;
 };
 
+// The offline baselines (models/offline_baselines.h, docs/baselines.md).
+struct CqlSettings {
+  double alpha = 1.0;  // weight of the CQL regulariser (d3rlpy's default)
+};
+
+struct BcqSettings {
+  double threshold = 0.3;  // tau: a is allowed when G(a|s) / max G > tau (d3rlpy's action_flexibility)
+  int32_t hidden = 32;     // BC network width (its depth is dqn.hidden_layers)
+  double lr = 1e-3;        // BC network Adam learning rate
+  double beta = 0.5;       // d3rlpy's logit penalty beta * mean(l^2)
+};
+
 struct RunConfig {
   RunSettings run;
   EnvSettings env;
@@ -123,6 +135,8 @@ struct RunConfig {
   SngpSettings sngp;
   AlignSettings align;
   NsaSettings nsa;
+  CqlSettings cql;
+  BcqSettings bcq;
 };
 
 // The binding table over one RunConfig instance.

@@ -86,11 +86,10 @@ void dqn_targets(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& work
   }
 }
 
-float dqn_loss_gradient(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& workspace, const DqnBatch& batch,
-                        float* grad_params) {
+float dqn_squared_error_grad_q(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& workspace,
+                               const DqnBatch& batch) {
   const int32_t actions = cfg.net.output;
   const int32_t size = batch.size;
-  dqn_targets(cfg, state, workspace, batch, workspace.targets);
   mlp_forward(cfg.net, state.online, batch.state, size, workspace.train, workspace.q);
 
   // L = (1/B) sum_i (Q(s_i, a_i) - y_i)^2, so dL/dQ(s_i, a_i) = 2 (Q(s_i, a_i) - y_i) / B
@@ -105,14 +104,20 @@ float dqn_loss_gradient(const DqnConfig& cfg, const DqnState& state, DqnWorkspac
     squared_error_sum += td_error * td_error;
     workspace.grad_q[(int64_t)i * actions + action] = 2.0f * td_error * inverse_size;
   }
-  mlp_backward(cfg.net, state.online, size, workspace.train, workspace.grad_q, grad_params);
   return squared_error_sum * inverse_size;
 }
 
-DqnStepStats dqn_train_step(const DqnConfig& cfg, DqnState& state, DqnWorkspace& workspace, const DqnBatch& batch) {
+float dqn_loss_gradient(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& workspace, const DqnBatch& batch,
+                        float* grad_params) {
+  dqn_targets(cfg, state, workspace, batch, workspace.targets);
+  const float loss = dqn_squared_error_grad_q(cfg, state, workspace, batch);
+  mlp_backward(cfg.net, state.online, batch.size, workspace.train, workspace.grad_q, grad_params);
+  return loss;
+}
+
+DqnStepStats dqn_apply_gradient(const DqnConfig& cfg, DqnState& state, DqnWorkspace& workspace) {
   const int64_t count = state.online_count;
   DqnStepStats stats{};
-  stats.loss = dqn_loss_gradient(cfg, state, workspace, batch, workspace.grads);
   // Appendix A.1: gradient clipping at norm 1 (a non-positive limit disables it).
   if (cfg.grad_clip_norm > 0.0f) {
     stats.grad_norm = clip_grad_norm(workspace.grads, count, cfg.grad_clip_norm);
@@ -125,6 +130,13 @@ DqnStepStats dqn_train_step(const DqnConfig& cfg, DqnState& state, DqnWorkspace&
   // Appendix A.1: hard target update every 1000 iterations, after the update of that iteration.
   stats.target_synced = state.gradient_steps[0] % cfg.target_sync_every == 0;
   if (stats.target_synced) std::memcpy(state.target, state.online, sizeof(float) * (size_t)count);
+  return stats;
+}
+
+DqnStepStats dqn_train_step(const DqnConfig& cfg, DqnState& state, DqnWorkspace& workspace, const DqnBatch& batch) {
+  const float loss = dqn_loss_gradient(cfg, state, workspace, batch, workspace.grads);
+  DqnStepStats stats = dqn_apply_gradient(cfg, state, workspace);
+  stats.loss = loss;
   return stats;
 }
 

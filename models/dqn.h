@@ -102,6 +102,17 @@ void dqn_targets(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& work
 float dqn_loss_gradient(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& workspace, const DqnBatch& batch,
                         float* grad_params);
 
+// The pieces the offline baselines (models/offline_baselines.h) reuse; the
+// three calls in order are dqn_loss_gradient + dqn_apply_gradient = dqn_train_step.
+// Forward of the online network on batch.state into workspace.q and the
+// squared-error part of dL/dQ into workspace.grad_q (zero off the data
+// action), from the targets already in workspace.targets. Returns that loss.
+float dqn_squared_error_grad_q(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& workspace,
+                               const DqnBatch& batch);
+// Clips workspace.grads, takes the Adam step on the online network and
+// syncs the target when due (stats.loss is left 0 for the caller to fill).
+DqnStepStats dqn_apply_gradient(const DqnConfig& cfg, DqnState& state, DqnWorkspace& workspace);
+
 // Q(s, .) of one state (net.input floats) under `params` (online or target).
 void dqn_q_values(const DqnConfig& cfg, const float* params, DqnWorkspace& workspace, const float* state,
                   float* q_out);

@@ -1,0 +1,36 @@
+// The field's offline baselines as agents: cql (conservative Q-learning) and
+// bcq (batch-constrained Q-learning), discrete forms (models/offline_baselines.h,
+// docs/baselines.md). Both learn exactly as the naive offline agent does --
+// paced by the true environment, a uniform minibatch of the static dataset
+// every step, the same Double-DQN network and hyperparameters -- and differ
+// only in the gradient step (cql, bcq) and the greedy action (bcq).
+#pragma once
+
+#include "harness/agents.h"
+#include "models/offline_baselines.h"
+
+namespace maorl {
+
+// bcq's behaviour-cloning configuration as the engine derives it from the
+// run configuration (exposed for tests and maorl plan).
+BcConfig baselines_bc_config(const RunConfig& config, const DqnConfig& dqn);
+
+Status baselines_plan(const Engine& e, MemoryPlan* plan);
+Status baselines_init(Engine& e, bool fresh);
+void baselines_hash(const Engine& e, Hasher& hasher);
+int baselines_section_count(const Engine& e);
+Status baselines_write_sections(const Engine& e, SnapshotWriter& writer);
+Status baselines_read_sections(Engine& e, const SnapshotReader& reader);
+Status baselines_check_finite(const Engine& e);
+void baselines_extras_destroy(BaselineExtras* extras);
+
+DqnStepStats baselines_train_step(Engine& e, const DqnBatch& batch);
+// bcq's greedy action at obs given q = Q_online(obs, .).
+int32_t baselines_bcq_greedy_action(Engine& e, const float* obs, const float* q);
+
+// Tests: bcq's behaviour-cloning state, workspace and log tau (nullptr / 0 for other agents).
+const BcState* baselines_bc_state(const Engine& e);
+BcWorkspace* baselines_bc_workspace(Engine& e);
+float baselines_bcq_log_threshold(const Engine& e);
+
+}  // namespace maorl

@@ -1,0 +1,219 @@
+#include "models/offline_baselines.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+namespace maorl {
+
+namespace {
+int64_t buffer_bytes(int64_t floats) { return align_up(floats * (int64_t)sizeof(float), kArenaAlignment); }
+
+// log sum_a exp(x_a) of one row, in double around the row maximum.
+struct RowSoftmax {
+  double max;
+  double sum;  // sum_a exp(x_a - max), in [1, actions]
+  double log_sum_exp() const { return max + std::log(sum); }
+  double probability(float x) const { return std::exp((double)x - max) / sum; }
+};
+
+RowSoftmax row_softmax(const float* x, int32_t actions) {
+  RowSoftmax r{(double)x[0], 0.0};
+  for (int32_t a = 1; a < actions; ++a) r.max = std::max(r.max, (double)x[a]);
+  for (int32_t a = 0; a < actions; ++a) r.sum += std::exp((double)x[a] - r.max);
+  return r;
+}
+}  // namespace
+
+// ---- CQL ------------------------------------------------------------------------------
+
+float cql_regulariser(const float* q, const int32_t* action, int32_t batch, int32_t actions, float scale,
+                      float* grad_q) {
+  double sum = 0.0;
+  for (int32_t i = 0; i < batch; ++i) {
+    const float* row = q + (int64_t)i * actions;
+    const int32_t data_action = action[i];
+    MAORL_ASSERT(data_action >= 0 && data_action < actions);
+    const RowSoftmax soft = row_softmax(row, actions);
+    sum += soft.log_sum_exp() - (double)row[data_action];
+    if (grad_q == nullptr) continue;
+    // d/dq_a [logsumexp q - q_{a_i}] = softmax(q)_a - [a == a_i]; the 1/B of
+    // the batch mean and alpha are in `scale`.
+    float* grad_row = grad_q + (int64_t)i * actions;
+    for (int32_t a = 0; a < actions; ++a) {
+      const double d = soft.probability(row[a]) - (a == data_action ? 1.0 : 0.0);
+      grad_row[a] += scale * (float)d;
+    }
+  }
+  return (float)(sum / (double)batch);
+}
+
+float cql_loss_gradient(const DqnConfig& cfg, float alpha, const DqnState& state, DqnWorkspace& workspace,
+                        const DqnBatch& batch, float* grad_params, CqlStepParts* parts) {
+  dqn_targets(cfg, state, workspace, batch, workspace.targets);
+  const float squared_error = dqn_squared_error_grad_q(cfg, state, workspace, batch);
+  // The regulariser acts on the same forward of s that the Bellman error used
+  // (workspace.q), so one backward carries both (Kumar et al. 2020, Eq. 4 in
+  // its discrete form, as d3rlpy's DiscreteCQL computes it).
+  const float scale = alpha / (float)batch.size;
+  const float regulariser = cql_regulariser(workspace.q, batch.action, batch.size, cfg.net.output, scale,
+                                            workspace.grad_q);
+  mlp_backward(cfg.net, state.online, batch.size, workspace.train, workspace.grad_q, grad_params);
+  if (parts != nullptr) *parts = CqlStepParts{squared_error, regulariser};
+  return squared_error + alpha * regulariser;
+}
+
+DqnStepStats cql_train_step(const DqnConfig& cfg, float alpha, DqnState& state, DqnWorkspace& workspace,
+                            const DqnBatch& batch) {
+  const float loss = cql_loss_gradient(cfg, alpha, state, workspace, batch, workspace.grads, nullptr);
+  DqnStepStats stats = dqn_apply_gradient(cfg, state, workspace);
+  stats.loss = loss;
+  return stats;
+}
+
+// ---- BCQ: the behaviour-cloning network --------------------------------------------
+
+Status bc_validate(const BcConfig& cfg) {
+  MAORL_TRY(mlp_validate(cfg.net));
+  if (cfg.batch_size < 1) return Status::error("the BC batch size is %d; it must be at least 1", cfg.batch_size);
+  if (!(cfg.adam.lr > 0.0)) return Status::error("the BC learning rate is %g; it must be positive", cfg.adam.lr);
+  if (!(cfg.beta >= 0.0f) || !std::isfinite(cfg.beta)) {
+    return Status::error("the BC logit penalty is %g; it must be finite and >= 0", (double)cfg.beta);
+  }
+  return Status::ok();
+}
+
+void bc_init(const BcConfig& cfg, BcState& state, Rng& init_rng) {
+  const int64_t count = mlp_param_count(cfg.net);
+  MAORL_ASSERT(state.params_count == count);
+  mlp_init(cfg.net, state.params, init_rng);
+  std::memset(state.adam_m, 0, sizeof(float) * (size_t)count);
+  std::memset(state.adam_v, 0, sizeof(float) * (size_t)count);
+  state.adam_step[0] = 0;
+}
+
+int64_t bc_workspace_bytes(const BcConfig& cfg) {
+  const int64_t batch_by_actions = (int64_t)cfg.batch_size * cfg.net.output;
+  return mlp_workspace_bytes(cfg.net, cfg.batch_size) * 2 + 3 * buffer_bytes(batch_by_actions) +
+         buffer_bytes(mlp_param_count(cfg.net));
+}
+
+Status bc_workspace_init(const BcConfig& cfg, Arena& arena, BcWorkspace* workspace) {
+  MAORL_TRY(bc_validate(cfg));
+  *workspace = BcWorkspace{};
+  MAORL_TRY(mlp_workspace_init(cfg.net, cfg.batch_size, arena, &workspace->train));
+  MAORL_TRY(mlp_workspace_init(cfg.net, cfg.batch_size, arena, &workspace->evaluate));
+  const int64_t batch_by_actions = (int64_t)cfg.batch_size * cfg.net.output;
+  MAORL_TRY(arena.allocate(batch_by_actions, &workspace->logits));
+  MAORL_TRY(arena.allocate(batch_by_actions, &workspace->logits_next));
+  MAORL_TRY(arena.allocate(batch_by_actions, &workspace->grad_logits));
+  MAORL_TRY(arena.allocate(mlp_param_count(cfg.net), &workspace->grads));
+  return Status::ok();
+}
+
+float bc_loss_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& workspace, const float* states,
+                       const int32_t* actions, int32_t size, float* grad_params) {
+  MAORL_ASSERT(size >= 1 && size <= cfg.batch_size);
+  const int32_t n = cfg.net.output;
+  mlp_forward(cfg.net, state.params, states, size, workspace.train, workspace.logits);
+  const double inverse_size = 1.0 / (double)size;
+  const double penalty_scale = (double)cfg.beta / ((double)size * (double)n);
+  double cross_entropy = 0.0;
+  double squares = 0.0;
+  for (int32_t i = 0; i < size; ++i) {
+    const float* row = workspace.logits + (int64_t)i * n;
+    float* grad_row = workspace.grad_logits + (int64_t)i * n;
+    const int32_t data_action = actions[i];
+    MAORL_ASSERT(data_action >= 0 && data_action < n);
+    const RowSoftmax soft = row_softmax(row, n);
+    cross_entropy += soft.log_sum_exp() - (double)row[data_action];
+    for (int32_t a = 0; a < n; ++a) {
+      squares += (double)row[a] * (double)row[a];
+      // d/dl_a of -log softmax(l)_{a_i} is softmax(l)_a - [a == a_i];
+      // d/dl_a of beta * mean(l^2) is 2 beta l_a / (B A).
+      const double d = (soft.probability(row[a]) - (a == data_action ? 1.0 : 0.0)) * inverse_size +
+                       2.0 * penalty_scale * (double)row[a];
+      grad_row[a] = (float)d;
+    }
+  }
+  mlp_backward(cfg.net, state.params, size, workspace.train, workspace.grad_logits, grad_params);
+  return (float)(cross_entropy * inverse_size + penalty_scale * squares);
+}
+
+float bc_train_step(const BcConfig& cfg, BcState& state, BcWorkspace& workspace, const float* states,
+                    const int32_t* actions, int32_t size) {
+  const int64_t count = state.params_count;
+  const float loss = bc_loss_gradient(cfg, state, workspace, states, actions, size, workspace.grads);
+  clip_grad_norm(workspace.grads, count,
+                 cfg.grad_clip_norm > 0.0f ? cfg.grad_clip_norm : std::numeric_limits<float>::infinity());
+  state.adam_step[0] += 1;
+  adam_step(cfg.adam, count, state.params, workspace.grads, state.adam_m, state.adam_v, state.adam_step[0]);
+  return loss;
+}
+
+// ---- BCQ: the constrained argmax and the Q step -------------------------------------
+
+float bcq_log_threshold(double threshold) {
+  if (!(threshold > 0.0)) return -std::numeric_limits<float>::infinity();
+  return (float)std::log(threshold);
+}
+
+bool bcq_allowed(const float* logits, int32_t actions, int32_t a, float log_threshold) {
+  float max_logit = logits[0];
+  for (int32_t b = 1; b < actions; ++b) max_logit = std::max(max_logit, logits[b]);
+  // G(a|s) / max G = exp(l_a - max l): the ratio test in the log domain, which
+  // cannot underflow to 0 for a large logit gap the way exp() would.
+  return logits[a] - max_logit > log_threshold;
+}
+
+int32_t bcq_constrained_argmax(const float* q, const float* logits, int32_t actions, float log_threshold) {
+  MAORL_ASSERT(actions >= 1);
+  float max_logit = logits[0];
+  for (int32_t b = 1; b < actions; ++b) max_logit = std::max(max_logit, logits[b]);
+  int32_t best = -1;
+  for (int32_t a = 0; a < actions; ++a) {
+    if (!(logits[a] - max_logit > log_threshold)) continue;
+    // A strict > keeps the first of equal values, as argmax_action does.
+    if (best < 0 || q[a] > q[best]) best = a;
+  }
+  // Only a NaN logit leaves the set empty; the fault checks report it, and
+  // the unconstrained argmax keeps the step defined meanwhile.
+  return best >= 0 ? best : argmax_action(q, actions);
+}
+
+void bcq_targets(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& workspace, const BcConfig& bc_cfg,
+                 const BcState& bc, BcWorkspace& bc_workspace, float log_threshold, const DqnBatch& batch,
+                 float* targets_out) {
+  MAORL_ASSERT(batch.size >= 1 && batch.size <= cfg.batch_size && batch.size <= bc_cfg.batch_size);
+  MAORL_ASSERT(bc_cfg.net.output == cfg.net.output);
+  const int32_t actions = cfg.net.output;
+  mlp_forward(cfg.net, state.online, batch.next_state, batch.size, workspace.evaluate, workspace.q_online_next);
+  mlp_forward(cfg.net, state.target, batch.next_state, batch.size, workspace.evaluate, workspace.q_target_next);
+  mlp_forward(bc_cfg.net, bc.params, batch.next_state, batch.size, bc_workspace.evaluate, bc_workspace.logits_next);
+  for (int32_t i = 0; i < batch.size; ++i) {
+    // Double DQN with the batch constraint: the online network selects among
+    // the actions G supports at s', the target network evaluates.
+    const int32_t best_next = bcq_constrained_argmax(workspace.q_online_next + (int64_t)i * actions,
+                                                     bc_workspace.logits_next + (int64_t)i * actions, actions,
+                                                     log_threshold);
+    const float q_next = workspace.q_target_next[(int64_t)i * actions + best_next];
+    const float not_done = batch.done[i] != 0 ? 0.0f : 1.0f;
+    targets_out[i] = batch.reward[i] + batch.bootstrap_discount[i] * q_next * not_done;
+  }
+}
+
+DqnStepStats bcq_train_step(const DqnConfig& cfg, DqnState& state, DqnWorkspace& workspace, const BcConfig& bc_cfg,
+                            BcState& bc, BcWorkspace& bc_workspace, float log_threshold, const DqnBatch& batch,
+                            float* bc_loss) {
+  bcq_targets(cfg, state, workspace, bc_cfg, bc, bc_workspace, log_threshold, batch, workspace.targets);
+  const float loss = dqn_squared_error_grad_q(cfg, state, workspace, batch);
+  mlp_backward(cfg.net, state.online, batch.size, workspace.train, workspace.grad_q, workspace.grads);
+  DqnStepStats stats = dqn_apply_gradient(cfg, state, workspace);
+  stats.loss = loss;
+  const float behaviour_loss = bc_train_step(bc_cfg, bc, bc_workspace, batch.state, batch.action, batch.size);
+  if (bc_loss != nullptr) *bc_loss = behaviour_loss;
+  return stats;
+}
+
+}  // namespace maorl
