@@ -82,7 +82,7 @@ TEST_P(Determinism, StepLoopDoesNotAllocate) {
   EXPECT_GE(episodes, 1);
 }
 
-INSTANTIATE_TEST_SUITE_P(Agents, Determinism, ::testing::Values("online", "offline"));
+INSTANTIATE_TEST_SUITE_P(Agents, Determinism, ::testing::Values("online", "offline", "cql", "bcq"));
 
 TEST(Engine, TargetSyncHappensEveryThousandGradientSteps) {
   auto engine = make_engine(make_config("v0", "offline", 1, 2));

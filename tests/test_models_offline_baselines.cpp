@@ -303,7 +303,8 @@ TEST(Bcq, ConstrainedArgmaxNeverPicksAnActionBelowTheThreshold) {
   // A ratio exactly at the threshold is excluded (G / max G > tau is strict): ratio 0.5 = exp(-log 2).
   const float half[2] = {0.0f, -(float)std::log(2.0)};
   const float qh[2] = {0.0f, 1.0f};
-  EXPECT_EQ(bcq_constrained_argmax(qh, half, 2, bcq_log_threshold(0.25)), 1);
+  EXPECT_EQ(bcq_constrained_argmax(qh, half, 2, bcq_log_threshold(0.5)), 0);
+  EXPECT_EQ(bcq_constrained_argmax(qh, half, 2, bcq_log_threshold(0.49)), 1);
 }
 
 TEST(Bcq, TargetsBootstrapOnlyFromAllowedActions) {
