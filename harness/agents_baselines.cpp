@@ -105,12 +105,8 @@ Status baselines_check_finite(const Engine& e) {
 DqnStepStats baselines_train_step(Engine& e, const DqnBatch& batch) {
   BaselineExtras& x = *e.extras.baselines;
   if (e.agent == AgentKind::Cql) return cql_train_step(e.dqn_cfg, x.cql_alpha, e.dqn, e.dqn_ws, batch);
-  float bc_loss = 0.0f;
-  DqnStepStats stats = bcq_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, x.bc_cfg, x.bc, x.bc_ws, x.log_threshold, batch,
-                                      &bc_loss);
-  // A non-finite BC loss is a numeric fault like a non-finite Q loss.
-  if (!std::isfinite(bc_loss)) stats.loss = bc_loss;
-  return stats;
+  // A non-finite BC weight is found by the once-per-episode scan (baselines_check_finite).
+  return bcq_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, x.bc_cfg, x.bc, x.bc_ws, x.log_threshold, batch, nullptr);
 }
 
 int32_t baselines_bcq_greedy_action(Engine& e, const float* obs, const float* q) {

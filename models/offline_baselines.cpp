@@ -1,5 +1,6 @@
 #include "models/offline_baselines.h"
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -10,19 +11,32 @@ namespace maorl {
 namespace {
 int64_t buffer_bytes(int64_t floats) { return align_up(floats * (int64_t)sizeof(float), kArenaAlignment); }
 
-// log sum_a exp(x_a) of one row, in double around the row maximum.
+// The softmax of one row, in double around the row maximum. The
+// exponentials are computed once per entry (they dominate the cost of the
+// regulariser and of the BC loss; docs/performance.md) and kept for rows of up
+// to kCachedActions entries; wider rows recompute them, with the same values.
+constexpr int32_t kCachedActions = 8;
 struct RowSoftmax {
-  double max;
-  double sum;  // sum_a exp(x_a - max), in [1, actions]
+  const float* x = nullptr;
+  double max = 0.0;
+  double sum = 0.0;  // sum_a exp(x_a - max), in [1, actions]
+  double exps[kCachedActions] = {};
+  bool cached = false;
   double log_sum_exp() const { return max + std::log(sum); }
-  double probability(float x) const { return std::exp((double)x - max) / sum; }
+  double probability(int32_t a) const { return (cached ? exps[a] : std::exp((double)x[a] - max)) / sum; }
 };
 
-RowSoftmax row_softmax(const float* x, int32_t actions) {
-  RowSoftmax r{(double)x[0], 0.0};
-  for (int32_t a = 1; a < actions; ++a) r.max = std::max(r.max, (double)x[a]);
-  for (int32_t a = 0; a < actions; ++a) r.sum += std::exp((double)x[a] - r.max);
-  return r;
+void row_softmax(const float* x, int32_t actions, RowSoftmax* r) {
+  r->x = x;
+  r->max = (double)x[0];
+  for (int32_t a = 1; a < actions; ++a) r->max = std::max(r->max, (double)x[a]);
+  r->sum = 0.0;
+  r->cached = actions <= kCachedActions;
+  for (int32_t a = 0; a < actions; ++a) {
+    const double e = std::exp((double)x[a] - r->max);
+    if (r->cached) r->exps[a] = e;
+    r->sum += e;
+  }
 }
 }  // namespace
 
@@ -35,14 +49,15 @@ float cql_regulariser(const float* q, const int32_t* action, int32_t batch, int3
     const float* row = q + (int64_t)i * actions;
     const int32_t data_action = action[i];
     MAORL_ASSERT(data_action >= 0 && data_action < actions);
-    const RowSoftmax soft = row_softmax(row, actions);
+    RowSoftmax soft;
+    row_softmax(row, actions, &soft);
     sum += soft.log_sum_exp() - (double)row[data_action];
     if (grad_q == nullptr) continue;
     // d/dq_a [logsumexp q - q_{a_i}] = softmax(q)_a - [a == a_i]; the 1/B of
     // the batch mean and alpha are in `scale`.
     float* grad_row = grad_q + (int64_t)i * actions;
     for (int32_t a = 0; a < actions; ++a) {
-      const double d = soft.probability(row[a]) - (a == data_action ? 1.0 : 0.0);
+      const double d = soft.probability(a) - (a == data_action ? 1.0 : 0.0);
       grad_row[a] += scale * (float)d;
     }
   }
@@ -112,44 +127,74 @@ Status bc_workspace_init(const BcConfig& cfg, Arena& arena, BcWorkspace* workspa
   return Status::ok();
 }
 
-float bc_loss_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& workspace, const float* states,
-                       const int32_t* actions, int32_t size, float* grad_params) {
+// The BC gradient (and, when loss_out is not null, L_BC). The softmax is
+// float32 with Eigen's vectorised exp over the whole batch at once: a scalar
+// double exp per entry made the BC step cost as much as the Q step
+// (docs/performance.md). Eigen's exp follows the instruction-set level, like
+// every other vectorised kernel here (docs/architecture.md).
+static void bc_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& workspace, const float* states,
+                        const int32_t* actions, int32_t size, float* grad_params, float* loss_out) {
   MAORL_ASSERT(size >= 1 && size <= cfg.batch_size);
   const int32_t n = cfg.net.output;
+  const int64_t entries = (int64_t)size * n;
   mlp_forward(cfg.net, state.params, states, size, workspace.train, workspace.logits);
-  const double inverse_size = 1.0 / (double)size;
-  const double penalty_scale = (double)cfg.beta / ((double)size * (double)n);
-  double cross_entropy = 0.0;
-  double squares = 0.0;
+  // grad_logits <- exp(l - max_row l), then softmax and the gradient in place.
+  for (int32_t i = 0; i < size; ++i) {
+    const float* row = workspace.logits + (int64_t)i * n;
+    float max_logit = row[0];
+    for (int32_t a = 1; a < n; ++a) max_logit = std::max(max_logit, row[a]);
+    float* out = workspace.grad_logits + (int64_t)i * n;
+    for (int32_t a = 0; a < n; ++a) out[a] = row[a] - max_logit;
+  }
+  Eigen::Map<Eigen::ArrayXf, Eigen::Aligned64> shifted(workspace.grad_logits, entries);
+  if (loss_out != nullptr) {
+    // -log softmax(l)_{a_i} = log sum_a exp(l_a - max) - (l_{a_i} - max), before exp overwrites the shifts.
+    double cross_entropy = 0.0, squares = 0.0;
+    for (int32_t i = 0; i < size; ++i) {
+      const float* shift_row = workspace.grad_logits + (int64_t)i * n;
+      double sum = 0.0;
+      for (int32_t a = 0; a < n; ++a) sum += std::exp((double)shift_row[a]);
+      cross_entropy += std::log(sum) - (double)shift_row[actions[i]];
+    }
+    for (int64_t k = 0; k < entries; ++k) squares += (double)workspace.logits[k] * (double)workspace.logits[k];
+    *loss_out = (float)(cross_entropy / (double)size + (double)cfg.beta * squares / (double)entries);
+  }
+  shifted = shifted.exp();
+  const float inverse_size = 1.0f / (float)size;
+  const float penalty = 2.0f * cfg.beta / (float)entries;
   for (int32_t i = 0; i < size; ++i) {
     const float* row = workspace.logits + (int64_t)i * n;
     float* grad_row = workspace.grad_logits + (int64_t)i * n;
     const int32_t data_action = actions[i];
     MAORL_ASSERT(data_action >= 0 && data_action < n);
-    const RowSoftmax soft = row_softmax(row, n);
-    cross_entropy += soft.log_sum_exp() - (double)row[data_action];
+    float sum = 0.0f;
+    for (int32_t a = 0; a < n; ++a) sum += grad_row[a];
+    const float inverse_sum = 1.0f / sum;
     for (int32_t a = 0; a < n; ++a) {
-      squares += (double)row[a] * (double)row[a];
       // d/dl_a of -log softmax(l)_{a_i} is softmax(l)_a - [a == a_i];
       // d/dl_a of beta * mean(l^2) is 2 beta l_a / (B A).
-      const double d = (soft.probability(row[a]) - (a == data_action ? 1.0 : 0.0)) * inverse_size +
-                       2.0 * penalty_scale * (double)row[a];
-      grad_row[a] = (float)d;
+      const float p = grad_row[a] * inverse_sum;
+      grad_row[a] = (p - (a == data_action ? 1.0f : 0.0f)) * inverse_size + penalty * row[a];
     }
   }
   mlp_backward(cfg.net, state.params, size, workspace.train, workspace.grad_logits, grad_params);
-  return (float)(cross_entropy * inverse_size + penalty_scale * squares);
 }
 
-float bc_train_step(const BcConfig& cfg, BcState& state, BcWorkspace& workspace, const float* states,
-                    const int32_t* actions, int32_t size) {
+float bc_loss_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& workspace, const float* states,
+                       const int32_t* actions, int32_t size, float* grad_params) {
+  float loss = 0.0f;
+  bc_gradient(cfg, state, workspace, states, actions, size, grad_params, &loss);
+  return loss;
+}
+
+void bc_train_step(const BcConfig& cfg, BcState& state, BcWorkspace& workspace, const float* states,
+                   const int32_t* actions, int32_t size, float* loss_out) {
   const int64_t count = state.params_count;
-  const float loss = bc_loss_gradient(cfg, state, workspace, states, actions, size, workspace.grads);
+  bc_gradient(cfg, state, workspace, states, actions, size, workspace.grads, loss_out);
   clip_grad_norm(workspace.grads, count,
                  cfg.grad_clip_norm > 0.0f ? cfg.grad_clip_norm : std::numeric_limits<float>::infinity());
   state.adam_step[0] += 1;
   adam_step(cfg.adam, count, state.params, workspace.grads, state.adam_m, state.adam_v, state.adam_step[0]);
-  return loss;
 }
 
 // ---- BCQ: the constrained argmax and the Q step -------------------------------------
@@ -211,8 +256,7 @@ DqnStepStats bcq_train_step(const DqnConfig& cfg, DqnState& state, DqnWorkspace&
   mlp_backward(cfg.net, state.online, batch.size, workspace.train, workspace.grad_q, workspace.grads);
   DqnStepStats stats = dqn_apply_gradient(cfg, state, workspace);
   stats.loss = loss;
-  const float behaviour_loss = bc_train_step(bc_cfg, bc, bc_workspace, batch.state, batch.action, batch.size);
-  if (bc_loss != nullptr) *bc_loss = behaviour_loss;
+  bc_train_step(bc_cfg, bc, bc_workspace, batch.state, batch.action, batch.size, bc_loss);
   return stats;
 }
 

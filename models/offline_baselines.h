@@ -98,9 +98,11 @@ Status bc_workspace_init(const BcConfig& cfg, Arena& arena, BcWorkspace* workspa
 float bc_loss_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& workspace, const float* states,
                        const int32_t* actions, int32_t size, float* grad_params);
 
-// bc_loss_gradient, clipping and one Adam step; returns L_BC before the update.
-float bc_train_step(const BcConfig& cfg, BcState& state, BcWorkspace& workspace, const float* states,
-                    const int32_t* actions, int32_t size);
+// The BC gradient, clipping and one Adam step; L_BC before the update into
+// *loss_out when it is not null (the value costs a log per row and nothing in
+// the step needs it).
+void bc_train_step(const BcConfig& cfg, BcState& state, BcWorkspace& workspace, const float* states,
+                   const int32_t* actions, int32_t size, float* loss_out);
 
 // ---- BCQ: the constrained argmax and the Q step -------------------------------------
 
@@ -123,7 +125,9 @@ void bcq_targets(const DqnConfig& cfg, const DqnState& state, DqnWorkspace& work
 // One BCQ update: the Q step with the constrained targets (then clipping,
 // Adam and the sync of dqn_train_step) and one BC step on the batch's
 // (s, a). The Q targets use G before this step's BC update (as d3rlpy's
-// joint loss does). *bc_loss receives L_BC when not null.
+// joint loss does). *bc_loss receives L_BC when not null (computing it costs
+// a log per row; the engine leaves it null and scans the BC weights once per
+// episode instead).
 DqnStepStats bcq_train_step(const DqnConfig& cfg, DqnState& state, DqnWorkspace& workspace, const BcConfig& bc_cfg,
                             BcState& bc, BcWorkspace& bc_workspace, float log_threshold, const DqnBatch& batch,
                             float* bc_loss);

@@ -256,7 +256,7 @@ TEST(Bc, LearnsTheActionFrequenciesOfTheData) {
     actions.push_back(k < 5 ? 0 : (k < 7 ? 1 : 2));
   }
   for (int step = 0; step < 3000; ++step) {
-    bc_train_step(f.bc_cfg, f.bc, f.bc_ws, states.data(), actions.data(), f.bc_cfg.batch_size);
+    bc_train_step(f.bc_cfg, f.bc, f.bc_ws, states.data(), actions.data(), f.bc_cfg.batch_size, nullptr);
   }
   float logits[3];
   mlp_forward(f.bc_cfg.net, f.bc.params, states.data(), 1, f.bc_ws.evaluate, logits);

@@ -9,6 +9,7 @@
 #include "alloc/arena.h"
 #include "core/rng.h"
 #include "models/dqn.h"
+#include "models/offline_baselines.h"
 
 namespace maorl {
 namespace {
@@ -81,6 +82,66 @@ void BM_DqnQValues(benchmark::State& bench) {
   }
 }
 BENCHMARK(BM_DqnQValues);
+
+// The offline baselines' gradient steps on the same batch (issue 19: each
+// within 2x of BM_DqnTrainStep). CQL adds the log-sum-exp regulariser to the
+// same forward and backward; BCQ adds a forward of the BC network on s' and a
+// whole BC gradient step (forward, backward, clip, Adam) of a 3-32-3 network.
+void BM_CqlTrainStep(benchmark::State& bench) {
+  DqnConfig cfg;
+  Arena arena;
+  if (!arena.init("bench", DqnState::plan_bytes(cfg) + dqn_workspace_bytes(cfg)).is_ok()) bench.SkipWithError("arena");
+  DqnState state;
+  DqnWorkspace workspace;
+  if (!state.allocate(arena, cfg).is_ok() || !dqn_workspace_init(cfg, arena, &workspace).is_ok()) {
+    bench.SkipWithError("allocation");
+    return;
+  }
+  Rng rng = Rng::from_stream(0, "bench");
+  dqn_init(cfg, state, rng);
+  BenchBatch batch;
+  fill(batch, rng);
+  const DqnBatch view = batch.view();
+  for (auto _ : bench) {
+    DqnStepStats stats = cql_train_step(cfg, 1.0f, state, workspace, view);
+    benchmark::DoNotOptimize(stats);
+  }
+}
+BENCHMARK(BM_CqlTrainStep);
+
+void BM_BcqTrainStep(benchmark::State& bench) {
+  DqnConfig cfg;
+  BcConfig bc_cfg;
+  bc_cfg.net = cfg.net;
+  Arena arena;
+  if (!arena
+           .init("bench", DqnState::plan_bytes(cfg) + dqn_workspace_bytes(cfg) + BcState::plan_bytes(bc_cfg) +
+                              bc_workspace_bytes(bc_cfg))
+           .is_ok()) {
+    bench.SkipWithError("arena");
+  }
+  DqnState state;
+  DqnWorkspace workspace;
+  BcState bc;
+  BcWorkspace bc_ws;
+  if (!state.allocate(arena, cfg).is_ok() || !dqn_workspace_init(cfg, arena, &workspace).is_ok() ||
+      !bc.allocate(arena, bc_cfg).is_ok() || !bc_workspace_init(bc_cfg, arena, &bc_ws).is_ok()) {
+    bench.SkipWithError("allocation");
+    return;
+  }
+  Rng rng = Rng::from_stream(0, "bench");
+  dqn_init(cfg, state, rng);
+  bc_init(bc_cfg, bc, rng);
+  BenchBatch batch;
+  fill(batch, rng);
+  const DqnBatch view = batch.view();
+  const float log_tau = bcq_log_threshold(0.3);
+  for (auto _ : bench) {
+    DqnStepStats stats = bcq_train_step(cfg, state, workspace, bc_cfg, bc, bc_ws, log_tau, view, nullptr);
+    benchmark::DoNotOptimize(stats);
+  }
+}
+BENCHMARK(BM_BcqTrainStep);
 
 // The pieces of a gradient step: one forward of the batch (a step does
 // three: online on s, online and target on s') and one backward.
