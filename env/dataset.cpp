@@ -59,16 +59,23 @@ uint64_t outcome_hash(const Dataset& d, int64_t i) {
   return h ^ (h >> 31);
 }
 
+// The dataset's columns once: the plan calls it with a null arena.
+static Status carve_rows(Arena* arena, int64_t rows, Dataset* d, int64_t* bytes) {
+  d->capacity = rows;
+  MAORL_TRY(carve(arena, rows * kStateDim, &d->state, bytes));
+  MAORL_TRY(carve(arena, rows, &d->action, bytes));
+  MAORL_TRY(carve(arena, rows, &d->reward, bytes));
+  MAORL_TRY(carve(arena, rows * kStateDim, &d->next_state, bytes));
+  MAORL_TRY(carve(arena, rows, &d->done, bytes));
+  MAORL_TRY(carve(arena, rows, &d->steps, bytes));
+  MAORL_TRY(carve(arena, rows, &d->end_reason, bytes));
+  return Status::ok();
+}
+
 Status allocate_rows(Arena& arena, int64_t rows, Dataset* out) {
   Dataset d;
-  d.capacity = rows;
-  MAORL_TRY(arena.allocate(rows * kStateDim, &d.state));
-  MAORL_TRY(arena.allocate(rows, &d.action));
-  MAORL_TRY(arena.allocate(rows, &d.reward));
-  MAORL_TRY(arena.allocate(rows * kStateDim, &d.next_state));
-  MAORL_TRY(arena.allocate(rows, &d.done));
-  MAORL_TRY(arena.allocate(rows, &d.steps));
-  MAORL_TRY(arena.allocate(rows, &d.end_reason));
+  int64_t bytes = 0;
+  MAORL_TRY(carve_rows(&arena, rows, &d, &bytes));
   *out = d;
   return Status::ok();
 }
@@ -171,15 +178,18 @@ int64_t dataset_capacity_bound(const Layout& layout, const DatasetConfig& cfg) {
 }
 
 int64_t dataset_plan_bytes_for_rows(int64_t rows) {
-  return align_up(rows * kStateDim * (int64_t)sizeof(float), kArenaAlignment) * 2 +
-         align_up(rows * (int64_t)sizeof(int32_t), kArenaAlignment) * 2 +
-         align_up(rows * (int64_t)sizeof(float), kArenaAlignment) + align_up(rows, kArenaAlignment) * 2 +
-         kArenaAlignment;  // the arena may start this request mid-line
+  Dataset d;
+  int64_t bytes = 0;
+  (void)carve_rows(nullptr, rows, &d, &bytes);
+  return bytes;
+}
+
+int64_t dataset_scratch_plan_bytes(const DatasetConfig& cfg) {
+  return cfg.deduplicate ? align_up(dedupe_slot_count(cfg.n_step) * (int64_t)sizeof(int64_t), kArenaAlignment) : 0;
 }
 
 int64_t dataset_plan_bytes(const Layout& layout, const DatasetConfig& cfg) {
-  return dataset_plan_bytes_for_rows(dataset_capacity_bound(layout, cfg)) +
-         align_up(dedupe_slot_count(cfg.n_step) * (int64_t)sizeof(int64_t), kArenaAlignment);
+  return dataset_plan_bytes_for_rows(dataset_capacity_bound(layout, cfg)) + dataset_scratch_plan_bytes(cfg);
 }
 
 // Listing D.1, with two departures (docs/decisions.md D5, D6): a sequence whose end
@@ -267,6 +277,108 @@ Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Ar
       }
     }
   }
+  *out = d;
+  return Status::ok();
+}
+
+Status dataset_allocate(Arena& arena, int64_t rows, Dataset* out) { return allocate_rows(arena, rows, out); }
+
+// The inference of read_dataset_csv, row by row (the CSV reader keeps its
+// own copy inline so that its refusals name the line; tests compare both).
+Status dataset_infer_steps_and_reasons(Dataset* dataset, const char* source) {
+  Dataset& d = *dataset;
+  MinimumActions minimum;
+  compute_minimum_actions(&minimum);
+  int32_t n_step_inferred = 1;
+  for (int64_t row = 0; row < d.count; ++row) {
+    const float* s = d.state + kStateDim * row;
+    const float* ns = d.next_state + kStateDim * row;
+    const bool poses = is_integer_in(s[0], -10, 10) && is_integer_in(s[1], -10, 10) && is_integer_in(s[2], -1, 2) &&
+                       is_integer_in(ns[0], -10, 10) && is_integer_in(ns[1], -10, 10) && is_integer_in(ns[2], -1, 2);
+    if (!poses) return Status::error("%s, row %lld: a state is not a grid pose", source, (long long)row + 1);
+    const bool done = d.done[row] != 0;
+    d.end_reason[row] = (uint8_t)(!done ? TerminalReason::None
+                                        : d.reward[row] > 0.0f ? TerminalReason::Goal : TerminalReason::Lava);
+    const int dx = (int)(ns[0] - s[0]);
+    const int dy = (int)(ns[1] - s[1]);
+    int32_t least = kDatasetStepsMax + 1;
+    if (dx >= -kReach && dx <= kReach && dy >= -kReach && dy <= kReach) {
+      const uint8_t value = minimum.count[(int)s[2] + 1][dy + kReach][dx + kReach][(int)ns[2] + 1];
+      if (value != kUnreached) least = value;
+    }
+    if (least > kDatasetStepsMax) {
+      return Status::error("%s, row %lld: the pose change needs more than %d actions", source, (long long)row + 1,
+                           kDatasetStepsMax);
+    }
+    d.steps[row] = least < 1 ? 1 : least;
+    if (!done && least > n_step_inferred) n_step_inferred = least;
+  }
+  for (int64_t row = 0; row < d.count; ++row) {
+    if (!d.done[row]) d.steps[row] = n_step_inferred;
+  }
+  return Status::ok();
+}
+
+// One row starting at step t of an episode ending before step `end`: false
+// when the window reaches `end` before rows_steps steps without terminating.
+static bool episode_row(const EpisodeView& v, int64_t first_observation, int64_t t, int64_t end, int32_t rows_steps,
+                        double gamma, float* reward, int64_t* next_observation, bool* done) {
+  double sum = 0.0;
+  double discount = 1.0;
+  for (int32_t i = 0; i < rows_steps; ++i) {
+    const int64_t step = t + i;
+    if (step >= end) return false;
+    sum += discount * v.rewards[step];  // Appendix D: sum of gamma^i r_i
+    discount *= gamma;
+    if (v.terminations[step] != 0 || i == rows_steps - 1) {
+      *reward = (float)sum;
+      *next_observation = first_observation + (step + 1 - t);
+      *done = v.terminations[step] != 0;
+      return true;
+    }
+  }
+  return false;
+}
+
+int64_t dataset_rows_from_episodes_count(const EpisodeView& v, int32_t rows_steps) {
+  int64_t rows = 0;
+  for (int64_t e = 0; e < v.episodes; ++e) {
+    for (int64_t t = v.offset[e]; t < v.offset[e + 1]; ++t) {
+      float reward;
+      int64_t next;
+      bool done;
+      rows += episode_row(v, 0, t, v.offset[e + 1], rows_steps, 1.0, &reward, &next, &done);
+    }
+  }
+  return rows;
+}
+
+Status dataset_from_episodes(const EpisodeView& v, int32_t rows_steps, double gamma, const char* source, Arena& arena,
+                             Dataset* out) {
+  if (rows_steps < 1 || rows_steps > kDatasetStepsMax) {
+    return Status::error("%s: %d actions per row is outside 1..%d", source, rows_steps, kDatasetStepsMax);
+  }
+  Dataset d;
+  MAORL_TRY(allocate_rows(arena, dataset_rows_from_episodes_count(v, rows_steps), &d).with_context("%s", source));
+  for (int64_t e = 0; e < v.episodes; ++e) {
+    const int64_t begin = v.offset[e];
+    const int64_t end = v.offset[e + 1];
+    for (int64_t t = begin; t < end; ++t) {
+      // Observation of step t is at index t + e (each episode has one extra).
+      const int64_t observation = t + e;
+      float reward;
+      int64_t next;
+      bool done;
+      if (!episode_row(v, observation, t, end, rows_steps, gamma, &reward, &next, &done)) continue;
+      const int64_t row = d.count++;
+      std::memcpy(d.state + kStateDim * row, v.observations + kStateDim * observation, sizeof(float) * kStateDim);
+      std::memcpy(d.next_state + kStateDim * row, v.observations + kStateDim * next, sizeof(float) * kStateDim);
+      d.action[row] = v.actions[t];
+      d.reward[row] = reward;
+      d.done[row] = done;
+    }
+  }
+  MAORL_TRY(dataset_infer_steps_and_reasons(&d, source));
   *out = d;
   return Status::ok();
 }

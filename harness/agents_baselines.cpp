@@ -74,21 +74,14 @@ Status baselines_init(Engine& e, bool fresh) {
   return Status::ok();
 }
 
-void baselines_hash(const Engine& e, Hasher& hasher) {
+void baselines_tables(const Engine& e, StateTableList* list) {
   const BaselineExtras& x = *e.extras.baselines;
-  if (x.has_bc) hash_state(hasher, x.bc);
+  if (x.has_bc) list->add(x.bc);
 }
 
-int baselines_section_count(const Engine& e) { return e.extras.baselines->has_bc ? 1 : 0; }
-
-Status baselines_write_sections(const Engine& e, SnapshotWriter& writer) {
-  const BaselineExtras& x = *e.extras.baselines;
-  return x.has_bc ? write_state_section(writer, x.bc) : Status::ok();
-}
-
-Status baselines_read_sections(Engine& e, const SnapshotReader& reader) {
+void baselines_tables(Engine& e, StateTableList* list) {
   BaselineExtras& x = *e.extras.baselines;
-  return x.has_bc ? read_state_section(reader, x.bc) : Status::ok();
+  if (x.has_bc) list->add(x.bc);
 }
 
 Status baselines_check_finite(const Engine& e) {

@@ -17,10 +17,9 @@ BcConfig baselines_bc_config(const RunConfig& config, const DqnConfig& dqn);
 
 Status baselines_plan(const Engine& e, MemoryPlan* plan);
 Status baselines_init(Engine& e, bool fresh);
-void baselines_hash(const Engine& e, Hasher& hasher);
-int baselines_section_count(const Engine& e);
-Status baselines_write_sections(const Engine& e, SnapshotWriter& writer);
-Status baselines_read_sections(Engine& e, const SnapshotReader& reader);
+// bcq's BcState (cql has no table of its own), for the engine's one list of tables.
+void baselines_tables(const Engine& e, StateTableList* list);
+void baselines_tables(Engine& e, StateTableList* list);
 Status baselines_check_finite(const Engine& e);
 void baselines_extras_destroy(BaselineExtras* extras);
 

@@ -69,7 +69,6 @@ constexpr ReportNumber kReportNumbers[] = {
     {"v0", "offline", -2.949}, {"v0", "gradalign", -0.428}, {"v0", "online", -0.174},
     {"v1", "offline", 0.0},    {"v1", "gradalign", 0.42},   {"v1", "online", 0.39},
 };
-constexpr const char* kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl", "cql", "bcq"};
 // The window of the per-run scores, as summary.json's *_last50 rates.
 constexpr size_t kLastEvaluations = 50;
 
@@ -293,10 +292,12 @@ Status parse_sweep_options(int argc, char** argv, SweepOptions* out) {
       MAORL_TRY(parse_name_list("--agents", value, &out->agents));
       for (const std::string& agent : out->agents) {
         bool found = false;
-        for (const char* name : kAgents) found = found || agent == name;
-        if (!found) {
-          return Status::error("--agents: unknown agent '%s' (choose from online, offline, gradalign, nsa, mborl, cql, bcq)", agent.c_str());
+        std::string choices;
+        for (int a = 0; a < kAgentCount; ++a) {
+          found = found || agent == kAgentNames[a];
+          choices += (a > 0 ? ", " : "") + std::string(kAgentNames[a]);
         }
+        if (!found) return Status::error("--agents: unknown agent '%s' (choose from %s)", agent.c_str(), choices.c_str());
       }
     } else if (take_value(argc, argv, &i, "--seeds", &value)) {
       if (value == nullptr) return Status::error("--seeds needs a value like 0-6, 0,2,5 or 0-2,7");
@@ -656,7 +657,17 @@ Status spawn_run(const std::string& binary, const std::vector<std::string>& args
   posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
   posix_spawn_file_actions_addopen(&actions, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
   posix_spawn_file_actions_adddup2(&actions, 1, 2);
-  const int error = posix_spawn(pid, binary.c_str(), &actions, nullptr, argv.data(), environ);
+  // MAORL_SWEEP_PID makes the run die with this process (harness/main.cpp),
+  // so a sweep killed by SIGKILL leaves no orphan writing into a folder
+  // that its rerun resumes.
+  std::vector<std::string> environment{"MAORL_SWEEP_PID=" + std::to_string((long long)::getpid())};
+  for (char** e = environ; *e != nullptr; ++e) {
+    if (std::strncmp(*e, "MAORL_SWEEP_PID=", 16) != 0) environment.push_back(*e);
+  }
+  std::vector<char*> envp;
+  for (std::string& e : environment) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  const int error = posix_spawn(pid, binary.c_str(), &actions, nullptr, argv.data(), envp.data());
   posix_spawn_file_actions_destroy(&actions);
   if (error != 0) return Status::error("cannot start '%s': %s", binary.c_str(), std::strerror(error));
   return Status::ok();
@@ -696,8 +707,26 @@ void sleep_milliseconds(long milliseconds) {
 
 // Runs every unfinished run, at most options.jobs at a time. Returns the
 // number of runs that failed (a failure does not stop the others).
+// A run that failed because a write found the disk full (ENOSPC, or EFBIG
+// under a file-size limit): its last log line, else empty.
+std::string disk_full_line(const std::string& log_path) {
+  FILE* f = std::fopen(log_path.c_str(), "rb");
+  if (f == nullptr) return "";
+  char line[1024];
+  std::string found;
+  while (std::fgets(line, sizeof(line), f) != nullptr) {
+    if (std::strstr(line, "No space left on device") != nullptr || std::strstr(line, "File too large") != nullptr ||
+        std::strstr(line, "disk full") != nullptr) {
+      found = line;
+    }
+  }
+  std::fclose(f);
+  while (!found.empty() && (found.back() == '\n' || found.back() == '\r')) found.pop_back();
+  return found;
+}
+
 size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& runs, const std::vector<FolderInspection>& folders,
-                    const std::string& binary) {
+                    const std::string& binary, std::string* disk_full) {
   Progress progress;
   progress.total = runs.size();
   progress.started = Clock::now();
@@ -810,6 +839,12 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
       }
       std::snprintf(event, sizeof(event), "FAILED %s (%s); log: %s/log.txt", run.name.c_str(), reason, run.dir.c_str());
       failures.push_back(run.name + " (" + reason + "); log: " + run.dir + "/log.txt");
+      // Every later write would fail the same way: start nothing more.
+      const std::string full = disk_full_line(run.dir + "/log.txt");
+      if (!full.empty() && disk_full->empty()) {
+        *disk_full = run.name + ": " + full;
+        next = queue.size();
+      }
     }
     print_progress(progress, running.size(), event);
     last_report = Clock::now();
@@ -1229,8 +1264,12 @@ Status emit_slurm(const SweepOptions& options, const std::vector<RunSpec>& runs,
       "  local count=$(( ${#all[@]} - KEEP_SNAPSHOTS ))\n"
       "  if (( count > 0 )); then rm -f -- \"${all[@]:0:count}\"; fi\n"
       "}\n"
+      "# The task's own output (DIR/slurm/run-<job>_<task>.out) ends with the run's state hash, as the local\n"
+      "# sweep's progress line does.\n"
+      "state_hash() { sed -n 's/.*\"state_hash\": *\"\\([^\"]*\\)\".*/\\1/p' \"$DIR/summary.json\"; }\n"
+      "report_finished() { echo \"maorl sweep: finished $DIR, state_hash=$(state_hash)\"; }\n"
       "if [[ -f \"$DIR/summary.json\" ]] && grep -q '\"state_hash\"' \"$DIR/summary.json\"; then\n"
-      "  echo \"maorl sweep: $DIR already finished\"\n"
+      "  echo \"maorl sweep: $DIR already finished, state_hash=$(state_hash)\"\n"
       "  exit 0\n"
       "fi\n"
       "if [[ -f \"$DIR/metrics.csv\" || -f \"$DIR/summary.json\" ]]; then\n"
@@ -1243,6 +1282,7 @@ Status emit_slurm(const SweepOptions& options, const std::vector<RunSpec>& runs,
       "    echo \"maorl sweep: resuming $DIR from $LATEST\"\n"
       "    \"$MAORL\" resume \"$LATEST\" >>\"$DIR/log.txt\" 2>&1\n"
       "    prune_snapshots\n"
+      "    report_finished\n"
       "    exit 0\n"
       "  fi\n"
       "  # Interrupted before its first snapshot: keep the partial run, start again.\n"
@@ -1254,7 +1294,8 @@ Status emit_slurm(const SweepOptions& options, const std::vector<RunSpec>& runs,
       "echo \"maorl sweep: running $DIR\"\n"
       "\"$MAORL\" run --env \"${ENVS[$TASK]}\" --agent \"${AGENTS[$TASK]}\" --seed \"${SEEDS[$TASK]}\" \"${COMMON_FLAGS[@]}\" "
       "--out \"$DIR\" >>\"$DIR/log.txt\" 2>&1\n"
-      "prune_snapshots\n";
+      "prune_snapshots\n"
+      "report_finished\n";
 
   std::string aggregate = "#!/bin/bash\n";
   aggregate += "#SBATCH --job-name=maorl-aggregate\n#SBATCH --ntasks=1\n#SBATCH --cpus-per-task=1\n";
@@ -1392,7 +1433,15 @@ int cmd_sweep(int argc, char** argv) {
         return runtime_error(Status::error("another maorl sweep is running in '%s' (lock file %s)", dir.c_str(), lock_path.c_str()));
       }
     }
-    failed = execute_runs(options, runs, folders, binary);
+    std::string disk_full;
+    failed = execute_runs(options, runs, folders, binary, &disk_full);
+    if (!disk_full.empty()) {
+      // The table would be written onto the same full disk, and from runs
+      // that did not finish; the old table (if any) is left as it was.
+      return runtime_error(Status::error("the disk is full (%s); the sweep stopped and did not write its table; free "
+                                         "space and rerun the same command to continue from the snapshots",
+                                         disk_full.c_str()));
+    }
   }
   size_t missing = 0;
   std::vector<TableCell> all_cells;

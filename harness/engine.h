@@ -12,6 +12,7 @@
 #include "core/hash.h"
 #include "core/snapshot.h"
 #include "core/state_table.h"
+#include "core/state_table_list.h"
 #include "env/dataset.h"
 #include "env/gridworld.h"
 #include "harness/agent_state.h"
@@ -21,13 +22,17 @@
 
 namespace maorl {
 
-enum class AgentKind : int32_t { Online = 0, Offline = 1, GradAlign = 2, Nsa = 3, Mborl = 4, Cql = 5, Bcq = 6 };
+#define MAORL_AGENT_ENUM(member, name) member,
+enum class AgentKind : int32_t { MAORL_AGENTS(MAORL_AGENT_ENUM) };
+#undef MAORL_AGENT_ENUM
 // offline, cql and bcq: paced by the true environment, learning only from the
 // static dataset, uniformly (docs/decisions.md D15, docs/baselines.md).
 inline bool agent_learns_offline(AgentKind kind) {
   return kind == AgentKind::Offline || kind == AgentKind::Cql || kind == AgentKind::Bcq;
 }
 const char* agent_name(AgentKind kind);
+// False for a name that is not in MAORL_AGENTS.
+bool parse_agent(const char* name, AgentKind* kind);
 const char* terminal_reason_name(TerminalReason reason);
 
 // What one evaluation rollout in the true environment measured (§6.1.3, docs/decisions.md D12).
@@ -122,6 +127,11 @@ struct Engine {
   RunStateConfig run_cfg;
   ReplayConfig replay_cfg;
   Dataset dataset;  // what the offline-family agents learn from
+  // Rows of config.dataset.path for this n_step (-1: the dataset is generated).
+  int64_t dataset_file_rows = -1;
+  // XXH3 of a file dataset's rows (every field), mixed into the state hash;
+  // 0 and left out when the dataset is generated from the configuration.
+  uint64_t dataset_hash = 0;
   bool uses_learned_mdp = false;
   AgentExtras extras;  // learned model and aligners (agent_state.h)
 
@@ -169,6 +179,12 @@ struct Engine {
 // Computes what every component will allocate, from the configuration alone.
 Status engine_plan(const RunConfig& config, MemoryPlan* plan);
 
+// The offline dataset of a run: read from config.dataset.path when it is set
+// (CSV or Minari, harness/minari.h), generated from the true GridWorld
+// otherwise; and the arena bytes that takes.
+int64_t engine_dataset_plan_bytes(const Engine& engine);
+Status engine_load_dataset(const Engine& engine, Arena& arena, Dataset* out);
+
 // Builds the engine: arenas, layout, dataset, networks. When `fresh` is true
 // the state is initialised from the run seed (and a learned model trained if
 // the agent needs one and none is configured); when false the caller restores
@@ -180,6 +196,20 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* engine);
 bool engine_step(Engine& engine, EpisodeMetrics* metrics);
 
 bool engine_finished(const Engine& engine);
+
+// The one list of the run's state tables, the engine's and then the agent's,
+// in hash and snapshot order (docs/decisions.md D48). The state hash, the
+// snapshot writer and reader walk it; nothing else lists tables.
+void engine_tables(const Engine& engine, StateTableList* list);
+void engine_tables(Engine& engine, StateTableList* list);
+// Whether the list covers every state table the engine's arenas hold: the
+// bytes carved by state-table allocate() calls against the list's bytes.
+struct StateTableCoverage {
+  int64_t allocated_bytes;
+  int64_t listed_bytes;
+};
+StateTableCoverage engine_table_coverage(const Engine& engine, const StateTableList& list);
+
 uint64_t engine_state_hash(const Engine& engine);
 
 // Snapshots: every state table plus the resolved configuration text.
@@ -188,6 +218,20 @@ Status engine_write_snapshot(const Engine& engine, const char* path);
 Status snapshot_read_config(const char* path, RunConfig* config);
 Status engine_restore_snapshot(Engine& engine, const char* path);
 
+
+// The online network of a run snapshot, read without building the run (no
+// dataset, no model fit): what the policy map of `maorl figures` draws. The
+// snapshot reader checks the file and the DQN section's checksum, field
+// names and sizes against the snapshot's own configuration.
+struct SnapshotPolicy {
+  RunConfig config;
+  GridWorldConfig env_cfg;
+  DqnConfig dqn_cfg;
+  Arena arena;
+  DqnState dqn;
+  DqnWorkspace workspace;
+};
+Status snapshot_load_policy(const char* path, SnapshotPolicy* out);
 
 // Greedy (epsilon = 0) or epsilon-greedy rollout of the current online
 // network in the true environment from its start state.

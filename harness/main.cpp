@@ -1,7 +1,11 @@
 // maorl: the harness binary. Dispatches to the subcommands; every error is
 // one line "maorl: error: ..." on stderr and a non-zero exit status.
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <sys/prctl.h>
+#include <unistd.h>
 
 #include "core/determinism.h"
 #include "harness/commands.h"
@@ -16,7 +20,7 @@ void print_help() {
       "\n"
       "  run      [--env v0|v1|FILE] [--agent online|offline|gradalign|nsa|mborl|cql|bcq] [--seed N] [--episodes N]\n"
       "           [--config FILE] [--out DIR] [--snapshot-every STEPS] [--rollout-mdp learned|true]\n"
-      "           [--set table.key=value ...] [--profile]\n"
+      "           [--set table.key=value ...] [--profile] [--memory-limit MIB]\n"
       "                                           run an experiment (default: v0, gradalign, seed 0);\n"
       "                                           --profile adds wall time by phase of the whole run\n"
       "  resume   SNAPSHOT [--out DIR]            continue a run from a snapshot to its configured end\n"
@@ -24,7 +28,8 @@ void print_help() {
       "  plan     [run options]                   print the memory plan (bytes per component)\n"
       "  config   [--reference] [run options]     print the resolved configuration (or the key table)\n"
       "  env      show|transitions --env ...      print a layout or its one-step transition table\n"
-      "  dataset  export|info ...                 write or inspect the offline dataset\n"
+      "  dataset  export|collect|import|info ... write, collect (random|medium|expert), import or inspect\n"
+      "                                           a dataset (the CSV, or Minari HDF5 with --format minari)\n"
       "  model    train --env ... --out DIR       train the SNGP dynamics model and report HALT quality\n"
       "  align    --dataset F --rollout F ...     run PGD alignment on files and print the MMD\n"
       "  figures  DIR [--format svg,png|svg|png]  SVG figures and a PNG beside each (DIR/figures)\n"
@@ -40,7 +45,23 @@ void print_help() {
 
 }  // namespace
 
+// A run started by `maorl sweep` (which sets MAORL_SWEEP_PID) dies with the
+// sweep, even when the sweep is killed by SIGKILL: an orphan would go on
+// writing into a folder that the rerun of the sweep resumes (issue 16).
+static bool follow_sweep_parent() {
+  const char* parent = std::getenv("MAORL_SWEEP_PID");
+  if (parent == nullptr) return true;
+  const long long parent_pid = std::atoll(parent);
+  unsetenv("MAORL_SWEEP_PID");
+  prctl(PR_SET_PDEATHSIG, SIGKILL);
+  return (long long)getppid() == parent_pid;  // false: the sweep died before prctl
+}
+
 int main(int argc, char** argv) {
+  if (!follow_sweep_parent()) {
+    std::fprintf(stderr, "maorl: error: the sweep that started this run has already exited\n");
+    return 1;
+  }
   const maorl::Status isa = maorl::check_cpu_supports_build_isa();
   if (!isa.is_ok()) {
     std::fprintf(stderr, "maorl: error: %s\n", isa.message());

@@ -6,10 +6,11 @@
 #include <cstring>
 #include <getopt.h>
 
+#include "harness/memory_budget.h"
+
 namespace maorl {
 namespace {
 
-const char* const kAgents[] = {"online", "offline", "gradalign", "nsa", "mborl", "cql", "bcq", nullptr};
 const char* const kRewardModes[] = {"small", "large", nullptr};
 const char* const kRolloutMdps[] = {"learned", "true", nullptr};
 const char* const kOptimizers[] = {"adam", "pgd", "solve", nullptr};
@@ -28,7 +29,7 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   };
   using T = ConfigType;
   add("run", "env", T::String, c->run.env, 0, 0, nullptr, kPathCapacity, "layout: v0, v1 or a map file");
-  add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgents, kNameCapacity, "agent");
+  add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgentNames, kNameCapacity, "agent");
   add("run", "seed", T::Int64, &c->run.seed, 0, 9.0e15, nullptr, 0, "run seed");
   add("run", "episodes", T::Int32, &c->run.episodes, 1, 1000000, nullptr, 0, "training episodes");
   add("run", "snapshot_every", T::Int64, &c->run.snapshot_every, 0, kHuge, nullptr, 0, "snapshot interval in steps, 0 = final only");
@@ -45,6 +46,8 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("dataset", "exclude_lava_neighbours", T::Bool, &c->dataset.exclude_lava_neighbours, 0, 0, nullptr, 0, "drop start cells next to lava");
   add("dataset", "goal_start_rows", T::Bool, &c->dataset.goal_start_rows, 0, 0, nullptr, 0, "also enumerate rows that start on the goal cell (the author's dataset)");
   add("dataset", "bootstrap_last_step", T::Bool, &c->dataset.bootstrap_last_step, 0, 0, nullptr, 0, "n-step rows (n >= 2) that terminate on their last action keep done = 0 (the author's dataset)");
+
+  add("dataset", "path", T::String, c->dataset.path, 0, 0, nullptr, kPathCapacity, "dataset file (CSV or Minari HDF5/folder) instead of the generated dataset; empty = generate");
 
   add("dqn", "hidden", T::Int32, &c->dqn.hidden, 1, 4096, nullptr, 0, "hidden layer width");
   add("dqn", "hidden_layers", T::Int32, &c->dqn.hidden_layers, 1, 4, nullptr, 0, "hidden layers");
@@ -145,6 +148,17 @@ uint64_t run_config_hash(const RunConfig& config) {
   copy.run.snapshot_every = 0;
   RunConfigBindings bindings;
   bind_run_config(&copy, &bindings);
+  // dataset.path names where the data is, not what it is: the engine hashes
+  // a file's rows into the state hash instead (Engine::dataset_hash), so the
+  // same rows from a CSV and from a Minari file are the same run, a changed
+  // file is not, and runs without a file hash as before the key existed.
+  int kept = 0;
+  for (int i = 0; i < bindings.count; ++i) {
+    const ConfigBinding& b = bindings.items[i];
+    if (std::strcmp(b.table, "dataset") == 0 && std::strcmp(b.key, "path") == 0) continue;
+    bindings.items[kept++] = b;
+  }
+  bindings.count = kept;
   return config_hash(bindings.items, bindings.count);
 }
 
@@ -166,7 +180,7 @@ static Status parse_int64(const char* flag, const char* text, int64_t lo, int64_
 }
 
 Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out) {
-  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile };
+  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile, kMemoryLimit };
   static const option kOptions[] = {
       {"env", required_argument, nullptr, kEnv},           {"agent", required_argument, nullptr, kAgent},
       {"seed", required_argument, nullptr, kSeed},         {"episodes", required_argument, nullptr, kEpisodes},
@@ -175,6 +189,7 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
       {"set", required_argument, nullptr, kSet},           {"steps", required_argument, nullptr, kSteps},
       {"trace", required_argument, nullptr, kTrace},       {"rollout-mdp", required_argument, nullptr, kRolloutMdp},
       {"profile", no_argument, nullptr, kProfile},
+      {"memory-limit", required_argument, nullptr, kMemoryLimit},
       {nullptr, 0, nullptr, 0}};
 
   // First pass: collect flags; layout defaults must be applied before the
@@ -186,7 +201,10 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
   const char* episodes_flag = nullptr;
   const char* snapshot_flag = nullptr;
   const char* rollout_flag = nullptr;
-  const char* sets[64];
+  // Room for every key of the binding table twice (a full configuration on
+  // the command line; found by the config fuzzer at 64).
+  constexpr int kSetsMax = 2 * kMaxRunBindings;
+  const char* sets[kSetsMax];
   int set_count = 0;
   opterr = 0;
   optind = 1;
@@ -205,7 +223,7 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
         break;
       case kSnapshotEvery: snapshot_flag = optarg; break;
       case kSet:
-        if (set_count == 64) return Status::error("too many --set options (at most 64)");
+        if (set_count == kSetsMax) return Status::error("too many --set options (at most %d)", kSetsMax);
         sets[set_count++] = optarg;
         break;
       case kSteps: MAORL_TRY(parse_int64("--steps", optarg, 1, 100000000, &out->profile_steps)); break;
@@ -215,6 +233,14 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
         if (std::strcmp(command, "run") != 0) return Status::error("'maorl %s' does not know the option '--profile' (it is 'maorl run --profile')", command);
         out->profile = true;
         break;
+      case kMemoryLimit: {
+        // The flag is the environment variable, so the limit also holds for
+        // the processes this one starts (harness/memory_budget.h).
+        int64_t mib = 0;
+        MAORL_TRY(parse_int64("--memory-limit", optarg, 1, INT64_MAX / (1 << 20), &mib));
+        setenv(kMemoryLimitVariable, optarg, 1);
+        break;
+      }
       case '?':
       default:
         if (optopt != 0) {
@@ -268,9 +294,26 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
     *equals = '\0';
     MAORL_TRY(config_set_from_string(bindings.items, bindings.count, buffer, dot + 1, equals + 1).with_context("--set"));
   }
+  return run_config_validate(config);
+}
+
+Status run_config_validate(const RunConfig& config) {
   if (config.dqn.epsilon_end > config.dqn.epsilon_start) {
     return Status::error("dqn.epsilon_end (%g) must not exceed dqn.epsilon_start (%g)", config.dqn.epsilon_end,
                          config.dqn.epsilon_start);
+  }
+  // The dataset's n-step rows discount by gamma (env/dataset.cpp needs it in
+  // (0, 1]); the online agent has no dataset and may learn with gamma = 0.
+  if (std::strcmp(config.run.agent, "online") != 0 && !(config.dqn.gamma > 0.0)) {
+    return Status::error("dqn.gamma = 0 leaves the %s agent's dataset rows undiscountable; it must be in (0, 1] for every "
+                         "agent but online", config.run.agent);
+  }
+  // The fixed input layer is a c-scaled isometry (docs/sngp.md): its h x 4
+  // weight needs orthonormal columns, which h < 4 cannot hold.
+  if (agent_uses_learned_model(config) && !config.sngp.train_input_layer && config.sngp.hidden < kSngpInputs) {
+    return Status::error("sngp.hidden = %d is below the model's %d inputs; with sngp.train_input_layer = false the fixed "
+                         "input layer needs sngp.hidden >= %d (or set sngp.train_input_layer = true)",
+                         config.sngp.hidden, kSngpInputs, kSngpInputs);
   }
   return Status::ok();
 }

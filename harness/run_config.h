@@ -12,6 +12,24 @@
 
 namespace maorl {
 
+// Every agent once: X(enum member, name). The AgentKind enum (engine.h), the
+// names, the run.agent choice list and the sweep's --agents check all come
+// from this list (docs/decisions.md D48).
+#define MAORL_AGENTS(X)      \
+  X(Online, "online")        \
+  X(Offline, "offline")      \
+  X(GradAlign, "gradalign")  \
+  X(Nsa, "nsa")              \
+  X(Mborl, "mborl")          \
+  X(Cql, "cql")              \
+  X(Bcq, "bcq")
+
+#define MAORL_AGENT_NAME(member, name) name,
+// The agents' names in list order, then nullptr (a choice list).
+inline constexpr const char* kAgentNames[] = {MAORL_AGENTS(MAORL_AGENT_NAME) nullptr};
+#undef MAORL_AGENT_NAME
+inline constexpr int kAgentCount = (int)(sizeof(kAgentNames) / sizeof(kAgentNames[0])) - 1;
+
 inline constexpr int kNameCapacity = 32;
 inline constexpr int kPathCapacity = 1024;
 
@@ -41,6 +59,10 @@ struct DatasetSettings {
   // n-step rows whose last action terminates keep done = 0 (they bootstrap).
   bool goal_start_rows = false;
   bool bootstrap_last_step = false;
+  // A dataset file (the engine's CSV, or a Minari file or folder) that the
+  // offline-family agents learn from instead of the generated dataset; empty
+  // = generate it (docs/dataset_format.md "Runs on a dataset file").
+  char path[kPathCapacity] = "";
 };
 
 struct DqnSettings {
@@ -165,6 +187,12 @@ struct RunCommandLine {
   bool profile = false;  // `maorl run --profile`
 };
 Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out);
+
+// The checks that involve more than one key (each key's own range is in the
+// binding table). The command line, engine_plan and engine_init all apply it,
+// so a configuration from a file or a snapshot is held to the same rules.
+inline constexpr int kSngpInputs = 4;  // (x, y, direction, action)
+Status run_config_validate(const RunConfig& config);
 
 // Writes the resolved configuration as TOML; returns bytes or -1.
 int64_t write_run_config_toml(const RunConfig& config, char* out, size_t capacity);

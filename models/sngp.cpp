@@ -114,15 +114,7 @@ void linear_init(float* weight, float* bias, int32_t rows, int32_t cols, Rng& rn
   for (int32_t i = 0; i < rows; ++i) bias[i] = (2.0f * rng.uniform_float() - 1.0f) * bound;
 }
 
-// Carves the workspace from `arena`, or only counts its bytes when arena is
-// null, so the plan and the allocation cannot disagree.
-template <typename T>
-Status carve(Arena* arena, int64_t count, T** out, int64_t* bytes) {
-  *bytes += align_up((int64_t)sizeof(T) * count, kArenaAlignment);
-  if (arena == nullptr) return Status::ok();
-  return arena->allocate(count, out);
-}
-
+// The workspace is one carve() list (alloc/arena.h): its plan and its allocation cannot disagree.
 Status carve_workspace(const SngpConfig& cfg, int64_t max_train_rows, Arena* arena, SngpWorkspace* ws,
                        int64_t* bytes) {
   const int64_t batch = cfg.batch_size;
@@ -422,6 +414,10 @@ Status sngp_validate_config(const SngpConfig& cfg) {
   }
   if (cfg.hidden > kMaxHidden) {
     return Status::error("SNGP hidden width %d is above the supported maximum %d", cfg.hidden, kMaxHidden);
+  }
+  if (!cfg.train_input_layer && cfg.hidden < cfg.input_dim) {
+    return Status::error("SNGP hidden width %d is below the input dimension %d, which a fixed isometric input layer needs",
+                         cfg.hidden, cfg.input_dim);
   }
   if (cfg.batch_size < 1 || cfg.epochs < 0) {
     return Status::error("SNGP batch_size must be at least 1 (got %d) and epochs non-negative (got %d)",

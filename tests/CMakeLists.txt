@@ -53,6 +53,10 @@ if(MAORL_TEST_PYTHON)
   add_test(NAME HarnessStats.NumpyCrossCheck
            COMMAND ${MAORL_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_harness_stats.py $<TARGET_FILE:stats_probe> $<TARGET_FILE:maorl>)
   set_tests_properties(HarnessStats.NumpyCrossCheck PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+  # The Minari exports read with h5py (python3-h5py); exit 77 without it.
+  add_test(NAME HarnessMinari.H5pyLayout
+           COMMAND ${MAORL_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_harness_minari_h5py.py $<TARGET_FILE:maorl>)
+  set_tests_properties(HarnessMinari.H5pyLayout PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
 else()
   message(STATUS "python3 not found: the numpy cross-check of the sweep statistics (HarnessStats.NumpyCrossCheck) is not registered")
 endif()
@@ -69,4 +73,18 @@ if(MAORL_PYTHON)
       ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MAORL_BIN=$<TARGET_FILE:maorl>;PYTHONDONTWRITEBYTECODE=1"
       TIMEOUT 600)
   endforeach()
+endif()
+
+# The scripts of `maorl sweep --emit slurm` submitted to a real one-node Slurm that
+# scripts/slurm-local.sh starts in a temporary folder (installing slurm-wlm and munge
+# when they are missing): job array, afterok aggregation, a scancel and a time-limit
+# kill, resubmission, and the state hashes against the local sweep (docs/scaling.md).
+# Exit 77 (skipped, with the reason) only where Slurm cannot be set up on the machine;
+# about two minutes, most of it waiting for Slurm's one-minute time limit to fire.
+find_program(MAORL_BASH bash)
+if(MAORL_BASH)
+  add_test(NAME Slurm.SweepArray
+           COMMAND ${MAORL_BASH} ${CMAKE_CURRENT_SOURCE_DIR}/test_slurm_sweep.sh $<TARGET_FILE:maorl> ${PROJECT_SOURCE_DIR})
+  # COST: started first, so its waiting for the time limit overlaps the CPU-bound tests.
+  set_tests_properties(Slurm.SweepArray PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 COST 10000)
 endif()

@@ -124,7 +124,13 @@ TEST(Baselines, BehaviourNetworkIsInTheHashAndTheSnapshot) {
   // cql holds no extra table.
   auto cql = make_engine(make_config("v1", "cql", 1, 1));
   EXPECT_EQ(baselines_bc_state(*cql), nullptr);
-  EXPECT_EQ(agents_section_count(*cql), 0);
+  StateTableList cql_tables;
+  agents_tables(*cql, &cql_tables);
+  EXPECT_EQ(cql_tables.count, 0);
+  StateTableList bcq_tables;
+  agents_tables(*engine, &bcq_tables);
+  ASSERT_EQ(bcq_tables.count, 1);
+  EXPECT_STREQ(bcq_tables.items[0].section, "BcState");
 }
 
 }  // namespace
