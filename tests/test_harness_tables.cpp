@@ -107,7 +107,7 @@ TEST_P(TablesPerAgent, ArenasHoldExactlyThePlan) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Agents, TablesPerAgent, ::testing::Values("online", "offline", "gradalign", "nsa", "mborl"),
+INSTANTIATE_TEST_SUITE_P(Agents, TablesPerAgent, ::testing::Values("online", "offline", "gradalign", "nsa", "mborl", "cql", "bcq"),
                          [](const ::testing::TestParamInfo<const char*>& param_info) { return std::string(param_info.param); });
 
 TEST(Tables, AgentNamesRoundTripAndUnknownNamesAreRefused) {
