@@ -25,6 +25,11 @@ namespace maorl {
 #define MAORL_AGENT_ENUM(member, name) member,
 enum class AgentKind : int32_t { MAORL_AGENTS(MAORL_AGENT_ENUM) };
 #undef MAORL_AGENT_ENUM
+// offline, cql and bcq: paced by the true environment, learning only from the
+// static dataset, uniformly (docs/decisions.md D15, docs/baselines.md).
+inline bool agent_learns_offline(AgentKind kind) {
+  return kind == AgentKind::Offline || kind == AgentKind::Cql || kind == AgentKind::Bcq;
+}
 const char* agent_name(AgentKind kind);
 // False for a name that is not in MAORL_AGENTS.
 bool parse_agent(const char* name, AgentKind* kind);
@@ -107,7 +112,7 @@ struct ArenaSet {
   Arena dataset;  // the static dataset
   Arena dqn;      // networks, Adam moments, workspaces
   Arena replay;   // FIFO replay / NSA queue
-  Arena model;    // SNGP dynamics (and reward) model
+  Arena model;    // SNGP dynamics (and reward) model; bcq's behaviour-cloning network
   Arena align;    // the gradient aligner
 };
 

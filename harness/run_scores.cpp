@@ -5,24 +5,9 @@
 #include <cstdlib>
 #include <vector>
 
+#include "harness/files.h"
+
 namespace maorl {
-namespace {
-
-// Splits one CSV line (no quoting in metrics.csv) into cells.
-std::vector<std::string> split_line(const std::string& line) {
-  std::vector<std::string> cells(1);
-  for (char c : line) {
-    if (c == ',') {
-      cells.emplace_back();
-    } else if (c != '\n' && c != '\r') {
-      cells.back().push_back(c);
-    }
-  }
-  return cells;
-}
-
-}  // namespace
-
 bool run_scores_from_metrics(std::string metrics, const std::string& name, RunScores* out, std::string* problem) {
   while (!metrics.empty() && metrics.back() == '\n') metrics.pop_back();
   const size_t header_end = metrics.find('\n');
@@ -31,7 +16,7 @@ bool run_scores_from_metrics(std::string metrics, const std::string& name, RunSc
     *problem = name + " has no episode rows";
     return false;
   }
-  const std::vector<std::string> header = split_line(metrics.substr(0, header_end));
+  const std::vector<std::string> header = split_csv_line(metrics.substr(0, header_end));
   int greedy_distance_column = -1;
   int explore_return_column = -1;
   int greedy_return_column = -1;
@@ -53,7 +38,7 @@ bool run_scores_from_metrics(std::string metrics, const std::string& name, RunSc
   while (rows.size() < kLastEvaluations && end > header_end + 1) {
     const size_t newline = metrics.find_last_of('\n', end - 1);
     const size_t begin = newline == std::string::npos || newline < header_end ? header_end + 1 : newline + 1;
-    rows.push_back(split_line(metrics.substr(begin, end - begin)));
+    rows.push_back(split_csv_line(metrics.substr(begin, end - begin)));
     if (rows.back().size() != header.size()) {
       *problem = name + " has a row whose column count differs from its header";
       return false;

@@ -1,12 +1,11 @@
 #include "harness/svg_interval.h"
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <limits>
-#include <unistd.h>
+
+#include "harness/files.h"
 
 namespace maorl {
 namespace {
@@ -138,16 +137,7 @@ Status write_interval_plot_svg(const char* path, const IntervalPlot& plot) {
   }
   svg += "</svg>\n";
 
-  const std::string temp = std::string(path) + ".tmp";
-  FILE* f = std::fopen(temp.c_str(), "wb");
-  if (f == nullptr) return Status::error("cannot write figure '%s': %s", path, std::strerror(errno));
-  const bool ok = std::fwrite(svg.data(), 1, svg.size(), f) == svg.size() && std::fflush(f) == 0;
-  std::fclose(f);
-  if (!ok || std::rename(temp.c_str(), path) != 0) {
-    ::unlink(temp.c_str());
-    return Status::error("cannot write figure '%s'", path);
-  }
-  return Status::ok();
+  return write_file_atomic(path, svg);
 }
 
 }  // namespace maorl
