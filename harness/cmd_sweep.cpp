@@ -35,7 +35,9 @@
 
 #include "env/layout.h"
 #include "harness/json_io.h"
+#include "harness/progress.h"
 #include "harness/run_config.h"
+#include "harness/run_scores.h"
 #include "harness/stats.h"
 #include "harness/sweep_variants.h"
 
@@ -70,8 +72,6 @@ constexpr ReportNumber kReportNumbers[] = {
     {"v0", "offline", -2.949}, {"v0", "gradalign", -0.428}, {"v0", "online", -0.174},
     {"v1", "offline", 0.0},    {"v1", "gradalign", 0.42},   {"v1", "online", 0.39},
 };
-// The window of the per-run scores, as summary.json's *_last50 rates.
-constexpr size_t kLastEvaluations = 50;
 
 struct SweepOptions {
   std::vector<std::string> envs{"v0", "v1"};
@@ -555,58 +555,12 @@ RunResult read_run_result(const RunSpec& run, std::string* problem) {
     *problem = "cannot read " + run.dir + "/metrics.csv";
     return result;
   }
-  while (!metrics.empty() && metrics.back() == '\n') metrics.pop_back();
-  const size_t header_end = metrics.find('\n');
-  const size_t line_start = metrics.find_last_of('\n');
-  if (header_end == std::string::npos || line_start == std::string::npos) {
-    *problem = run.dir + "/metrics.csv has no episode rows";
-    return result;
-  }
-  const std::vector<std::string> header = split_csv_line(metrics.substr(0, header_end));
-  int greedy_distance_column = -1;
-  int explore_return_column = -1;
-  int greedy_return_column = -1;
-  int greedy_reason_column = -1;
-  for (int i = 0; i < (int)header.size(); ++i) {
-    if (header[(size_t)i] == "greedy_distance") greedy_distance_column = i;
-    if (header[(size_t)i] == "explore_return") explore_return_column = i;
-    if (header[(size_t)i] == "greedy_return") greedy_return_column = i;
-    if (header[(size_t)i] == "greedy_reason") greedy_reason_column = i;
-  }
-  if (greedy_distance_column < 0 || explore_return_column < 0 || greedy_return_column < 0 || greedy_reason_column < 0) {
-    *problem = run.dir + "/metrics.csv does not have the columns greedy_return, greedy_reason, greedy_distance and explore_return";
-    return result;
-  }
-  // The last kLastEvaluations rows, found from the end so a long run's file
-  // is scanned only once.
-  std::vector<std::vector<std::string>> rows;
-  size_t end = metrics.size();
-  while (rows.size() < kLastEvaluations && end > header_end + 1) {
-    const size_t newline = metrics.find_last_of('\n', end - 1);
-    const size_t begin = newline == std::string::npos || newline < header_end ? header_end + 1 : newline + 1;
-    rows.push_back(split_csv_line(metrics.substr(begin, end - begin)));
-    if (rows.back().size() != header.size()) {
-      *problem = run.dir + "/metrics.csv has a row whose column count differs from its header";
-      return result;
-    }
-    end = begin - 1;
-  }
-  const std::vector<std::string>& last = rows.front();
-  result.final_greedy_distance = std::atof(last[(size_t)greedy_distance_column].c_str());
-  result.final_explore_return = std::atof(last[(size_t)explore_return_column].c_str());
-  // metrics.csv holds returns with 6 decimals; summing them as whole
-  // millionths is exact, so the mean is the correctly rounded value of the
-  // true mean and two runs with equal means tie exactly in P(X > Y), however
-  // many episodes each averaged (a floating-point sum would let 30 and 50
-  // evaluations of -8.82 differ in the last bit).
-  int64_t micro_sum = 0;
-  size_t goals = 0;
-  for (const std::vector<std::string>& row : rows) {
-    micro_sum += std::llround(std::atof(row[(size_t)greedy_return_column].c_str()) * 1e6);
-    goals += row[(size_t)greedy_reason_column] == "goal" ? 1 : 0;
-  }
-  result.last50_return = (double)micro_sum / (double)rows.size() / 1e6;
-  result.last50_success = (double)goals / (double)rows.size();
+  RunScores scores;
+  if (!run_scores_from_metrics(std::move(metrics), run.dir + "/metrics.csv", &scores, problem)) return result;
+  result.final_greedy_distance = scores.final_greedy_distance;
+  result.final_explore_return = scores.final_explore_return;
+  result.last50_return = scores.last50_return;
+  result.last50_success = scores.last50_success;
   result.present = true;
   return result;
 }
@@ -669,12 +623,29 @@ struct Progress {
   size_t skipped = 0;
   size_t failed = 0;
   Clock::time_point started;
+  ProgressReporter* reporter = nullptr;
 };
 
+// The sweep's status: counts, elapsed, and the ETA from the runs this
+// sweep has completed (skipped ones took no time). With an event: when stderr
+// is not a terminal, one line with the event at its end, as before; on a
+// terminal the event is a line of its own above the status line.
 void print_progress(const Progress& progress, size_t running, const char* event) {
   const double elapsed = std::chrono::duration<double>(Clock::now() - progress.started).count();
-  std::fprintf(stderr, "maorl sweep: %zu/%zu done (%zu skipped), %zu running, %zu failed, elapsed %.1fs%s%s\n", progress.done,
-               progress.total, progress.skipped, running, progress.failed, elapsed, event[0] != '\0' ? "  " : "", event);
+  char status[512];
+  std::snprintf(status, sizeof(status), "maorl sweep: %zu/%zu done (%zu skipped), %zu running, %zu failed, elapsed %s, %s",
+                progress.done, progress.total, progress.skipped, running, progress.failed, format_duration(elapsed).c_str(),
+                eta_text(elapsed, (double)(progress.done - progress.skipped), (double)(progress.total - progress.done)).c_str());
+  if (progress.reporter->terminal()) {
+    const std::string text = status;
+    if (event[0] != '\0') {
+      progress.reporter->line(std::string("maorl sweep: ") + event, &text);
+    } else {
+      progress.reporter->status(text);
+    }
+  } else {
+    progress.reporter->status(std::string(status) + (event[0] != '\0' ? "  " : "") + event);
+  }
 }
 
 void sleep_milliseconds(long milliseconds) {
@@ -705,9 +676,13 @@ std::string disk_full_line(const std::string& log_path) {
 
 size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& runs, const std::vector<FolderInspection>& folders,
                     const std::string& binary, std::string* disk_full) {
+  ProgressReporter reporter(stderr, ProgressReporter::stream_is_terminal(stderr));
   Progress progress;
   progress.total = runs.size();
   progress.started = Clock::now();
+  progress.reporter = &reporter;
+  // On a terminal the elapsed time ticks every second; a log gets a line every 30 s.
+  const double report_every = reporter.terminal() ? 1.0 : 30.0;
   std::vector<size_t> queue;
   for (size_t i = 0; i < runs.size(); ++i) {
     if (folders[i].state == FolderState::kFinished) {
@@ -731,8 +706,10 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
       stopping = true;
       next = queue.size();
       for (const RunningRun& r : running) ::kill(r.pid, SIGTERM);
-      std::fprintf(stderr, "maorl sweep: stopping %zu runs (signal %d); rerun the sweep to continue them\n", running.size(),
-                   (int)g_stop_signal);
+      char stop_line[160];
+      std::snprintf(stop_line, sizeof(stop_line), "maorl sweep: stopping %zu runs (signal %d); rerun the sweep to continue them",
+                    running.size(), (int)g_stop_signal);
+      reporter.line(stop_line);
     }
     while (next < queue.size() && (int64_t)running.size() < options.jobs) {
       const size_t index = queue[next++];
@@ -778,7 +755,7 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
         for (const RunningRun& r : running) prune_snapshots(runs[r.run].dir, options.keep_snapshots);
         last_prune = Clock::now();
       }
-      if (std::chrono::duration<double>(Clock::now() - last_report).count() >= 30.0) {
+      if (std::chrono::duration<double>(Clock::now() - last_report).count() >= report_every) {
         print_progress(progress, running.size(), "");
         last_report = Clock::now();
       }
@@ -827,6 +804,7 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
     print_progress(progress, running.size(), event);
     last_report = Clock::now();
   }
+  reporter.finish();
   for (const std::string& failure : failures) std::fprintf(stderr, "maorl sweep: failed run %s\n", failure.c_str());
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);

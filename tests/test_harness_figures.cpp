@@ -181,18 +181,39 @@ TEST_F(Figures, ReportNamesPolicyMapOutFolderAndBadOptions) {
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_FALSE(is_directory(dir + "/figures")) << "--out writes nothing into the run folder";
   for (const char* name : {"fig6_1_rollout_return_v0.svg", "fig6_3_final_distance_v0.svg", "return_explore_v0.svg",
-                           "policy_v0_online_seed0.svg"}) {
+                           "policy_v0_online_seed0.svg", "profile_success_v0.svg", "profile_return_v0.svg",
+                           "interval_iqm_v0.svg", "interval_iqm_v0.csv"}) {
     EXPECT_FALSE(read_text(out + "/" + name).empty()) << name << "\n" << result.output;
   }
   const std::string chart = read_text(out + "/fig6_1_rollout_return_v0.svg");
   EXPECT_NE(chart.find("trailing mean of 2 episodes"), std::string::npos);
   EXPECT_NE(chart.find("inter-quartile range"), std::string::npos);
   EXPECT_NE(chart.find(">training episode</text>"), std::string::npos);
+  // One finished run: its profile falls from 1 to 0 at its score, and the
+  // interval plot has one row whose interval is the score itself.
+  const std::string interval = read_text(out + "/interval_iqm_v0.csv");
+  EXPECT_EQ(interval.rfind("env,agent,score,runs,iqm,ci_low,ci_high\nv0,online,success,1,", 0), 0u) << interval;
+  EXPECT_NE(read_text(out + "/profile_return_v0.svg").find(">online (1 run)</text>"), std::string::npos);
   const std::string policy = read_text(out + "/policy_v0_online_seed0.svg");
   EXPECT_NE(policy.find("class=\"goal\""), std::string::npos);
   EXPECT_NE(policy.find("class=\"start\""), std::string::npos);
   EXPECT_NE(policy.find(">greedy value max_a Q(s, a), mean over the 4 headings</text>"), std::string::npos);
   EXPECT_NE(policy.find(" reach the goal, "), std::string::npos);
+
+  // A damaged summary.json leaves the run out of the scores, as the sweep's
+  // table does, with one warning; the curves are still drawn.
+  const std::string damaged = copy_of_run("figures_damaged");
+  FILE* truncated = std::fopen((damaged + "/summary.json").c_str(), "wb");
+  ASSERT_NE(truncated, nullptr);
+  std::fputs("{\"state_hash\": ", truncated);
+  std::fclose(truncated);
+  const std::string damaged_out = temp_dir("figures_damaged_out") + "/figs";
+  const CommandResult partial = run_maorl("figures " + damaged + " --out " + damaged_out + " --format svg");
+  EXPECT_EQ(partial.exit_code, 0) << partial.output;
+  EXPECT_NE(partial.output.find("maorl figures: warning: "), std::string::npos) << partial.output;
+  EXPECT_NE(partial.output.find("run left out of the profiles and interval plots"), std::string::npos) << partial.output;
+  EXPECT_FALSE(read_text(damaged_out + "/fig6_1_rollout_return_v0.svg").empty());
+  EXPECT_TRUE(read_text(damaged_out + "/interval_iqm_v0.svg").empty()) << "no finished run, no interval plot";
 
   struct Bad {
     std::string args;
