@@ -52,6 +52,17 @@ static int32_t pose_index(int32_t x, int32_t y, int32_t dir) { return (y * kGrid
 // more than the best successor's, the goal's successor counting 0 and lava
 // never. 1,764 poses and at most that many sweeps; it converges in about
 // the longest path's number of sweeps.
+// Actions to the goal when `action` is taken at pose (x, y, dir) and the
+// shortest path followed after it: 1 if it reaches the goal, kUnreachable if
+// it ends elsewhere or its successor has no path yet.
+static int32_t steps_via(const GridWorldConfig& env, const int32_t* distance, int32_t x, int32_t y, int32_t dir,
+                         int32_t action) {
+  const CellTransition t = gridworld_transition(env, x, y, dir, action);
+  if (t.terminal) return t.reason == TerminalReason::Goal ? 1 : kUnreachable;
+  const int32_t after = distance[pose_index(t.x, t.y, t.dir)];
+  return after == kUnreachable ? kUnreachable : after + 1;
+}
+
 void shortest_path_distances(const GridWorldConfig& env, int32_t* distance) {
   for (int32_t i = 0; i < kGridCells * kNumDirections; ++i) distance[i] = kUnreachable;
   bool changed = true;
@@ -63,13 +74,7 @@ void shortest_path_distances(const GridWorldConfig& env, int32_t* distance) {
         for (int32_t dir = 0; dir < kNumDirections; ++dir) {
           int32_t best = kUnreachable;
           for (int32_t action = 0; action < kNumActions; ++action) {
-            const CellTransition t = gridworld_transition(env, x, y, dir, action);
-            int32_t via = kUnreachable;
-            if (t.terminal) {
-              via = t.reason == TerminalReason::Goal ? 1 : kUnreachable;
-            } else if (distance[pose_index(t.x, t.y, t.dir)] != kUnreachable) {
-              via = distance[pose_index(t.x, t.y, t.dir)] + 1;
-            }
+            const int32_t via = steps_via(env, distance, x, y, dir, action);
             if (via != kUnreachable && (best == kUnreachable || via < best)) best = via;
           }
           int32_t& slot = distance[pose_index(x, y, dir)];
@@ -87,13 +92,7 @@ int32_t shortest_path_action(const GridWorldConfig& env, const int32_t* distance
   int32_t best_action = -1;
   int32_t best = kUnreachable;
   for (int32_t action = 0; action < kNumActions; ++action) {
-    const CellTransition t = gridworld_transition(env, x, y, dir, action);
-    int32_t via = kUnreachable;
-    if (t.terminal) {
-      via = t.reason == TerminalReason::Goal ? 1 : kUnreachable;
-    } else if (distance[pose_index(t.x, t.y, t.dir)] != kUnreachable) {
-      via = distance[pose_index(t.x, t.y, t.dir)] + 1;
-    }
+    const int32_t via = steps_via(env, distance, x, y, dir, action);
     if (via != kUnreachable && (best == kUnreachable || via < best)) {
       best = via;
       best_action = action;

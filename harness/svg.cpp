@@ -1,5 +1,7 @@
 #include "harness/svg.h"
 
+#include "harness/svg_text.h"
+
 #include "harness/files.h"
 
 #include <algorithm>
@@ -54,19 +56,6 @@ void append(std::string& out, const char* fmt, ...) {
   const int n = std::vsnprintf(buffer, sizeof(buffer), fmt, args);
   va_end(args);
   if (n > 0) out.append(buffer, (size_t)std::min(n, (int)sizeof(buffer) - 1));
-}
-
-// Text content must not contain raw markup characters.
-void append_escaped(std::string& out, const char* text) {
-  for (const char* p = text; p != nullptr && *p != '\0'; ++p) {
-    switch (*p) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += *p;
-    }
-  }
 }
 
 void colour_hex(const Rgb& c, char out[8]) {
@@ -164,7 +153,7 @@ void render_panel(std::string& out, const GridHeatmap& map, int gx, int gy) {
         const size_t n = utf8_length(label);
         append(out, "<text x=\"%d\" y=\"%d\" font-size=\"%d\" text-anchor=\"middle\" fill=\"%s\">", px + kCellPixels / 2,
                py + kCellPixels / 2 + 4, n > 2 ? 8 : 11, text_colour_on(colour));
-        append_escaped(out, label);
+        svg_append_escaped(out, label);
         out += "</text>\n";
       }
     }
@@ -207,7 +196,7 @@ void render_panel(std::string& out, const GridHeatmap& map, int gx, int gy) {
   }
   append(out, "<text x=\"%d\" y=\"%d\" font-size=\"12\" text-anchor=\"middle\">", gx + bar_w / 2,
          bar_y + kColourBarPixels + 32);
-  append_escaped(out, map.value_legend);
+  svg_append_escaped(out, map.value_legend);
   out += "</text>\n";
   if (map.footnote != nullptr && map.footnote[0] != '\0') {
     // One <text> per line ('\n' separates them): SVG text does not wrap.
@@ -219,7 +208,7 @@ void render_panel(std::string& out, const GridHeatmap& map, int gx, int gy) {
         continue;
       }
       append(out, "<text x=\"%d\" y=\"%d\" font-size=\"11\" fill=\"#333333\">", gx, line_y);
-      append_escaped(out, line.c_str());
+      svg_append_escaped(out, line.c_str());
       out += "</text>\n";
       line.clear();
       line_y += 15;
@@ -267,13 +256,13 @@ Status write_maps(const char* path, const char* title, const GridHeatmap* maps, 
   }
   out += "</linearGradient></defs>\n";
   append(out, "<text x=\"%d\" y=\"%d\" font-size=\"14\">", kMarginPixels, kMarginPixels + 16);
-  append_escaped(out, title);
+  svg_append_escaped(out, title);
   out += "</text>\n";
   int gx = kMarginPixels;
   for (int k = 0; k < count; ++k) {
     if (panel_titles) {
       append(out, "<text x=\"%d\" y=\"%d\" font-size=\"12\">", gx, top - 6);
-      append_escaped(out, maps[k].title);
+      svg_append_escaped(out, maps[k].title);
       out += "</text>\n";
     }
     render_panel(out, maps[k], gx, top);
@@ -290,7 +279,7 @@ Status write_maps(const char* path, const char* title, const GridHeatmap* maps, 
              ly + 11, glyph);
     }
     append(out, "<text x=\"%d\" y=\"%d\" font-size=\"11\">", lx + 19, ly + 11);
-    append_escaped(out, text);
+    svg_append_escaped(out, text);
     out += "</text>\n";
     lx += 19 + 7 * (int)std::strlen(text) + 18;
   };

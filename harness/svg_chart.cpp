@@ -1,5 +1,7 @@
 #include "harness/svg_chart.h"
 
+#include "harness/svg_text.h"
+
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
@@ -10,30 +12,6 @@
 
 namespace maorl {
 namespace {
-
-std::string escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '<') {
-      out += "&lt;";
-    } else if (c == '>') {
-      out += "&gt;";
-    } else if (c == '&') {
-      out += "&amp;";
-    } else if (c == '"') {
-      out += "&quot;";
-    } else {
-      out += c;
-    }
-  }
-  return out;
-}
-
-std::string number(double v) {
-  char text[32];
-  std::snprintf(text, sizeof(text), "%.1f", v);
-  return text;
-}
 
 bool has_band(const ChartSeries& s) { return s.band_low.size() == s.x.size() && s.band_high.size() == s.x.size() && !s.x.empty(); }
 
@@ -103,37 +81,37 @@ Status write_line_chart_svg(const char* path, const LineChart& chart) {
   auto py = [&](double y) { return top + (1.0 - (y - ya.low) / (ya.high - ya.low)) * plot_h; };
 
   std::string svg;
-  svg += "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + number(width) + "\" height=\"" + number(height) +
-         "\" viewBox=\"0 0 " + number(width) + " " + number(height) + "\" font-family=\"sans-serif\" font-size=\"12\">\n";
+  svg += "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + svg_number(width) + "\" height=\"" + svg_number(height) +
+         "\" viewBox=\"0 0 " + svg_number(width) + " " + svg_number(height) + "\" font-family=\"sans-serif\" font-size=\"12\">\n";
   svg += "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
-  svg += "<defs><clipPath id=\"plot\"><rect x=\"" + number(left) + "\" y=\"" + number(top) + "\" width=\"" + number(plot_w) +
-         "\" height=\"" + number(plot_h) + "\"/></clipPath></defs>\n";
-  svg += "<text x=\"" + number(left) + "\" y=\"24\" font-size=\"14\">" + escape(chart.title) + "</text>\n";
+  svg += "<defs><clipPath id=\"plot\"><rect x=\"" + svg_number(left) + "\" y=\"" + svg_number(top) + "\" width=\"" + svg_number(plot_w) +
+         "\" height=\"" + svg_number(plot_h) + "\"/></clipPath></defs>\n";
+  svg += "<text x=\"" + svg_number(left) + "\" y=\"24\" font-size=\"14\">" + svg_escape(chart.title) + "</text>\n";
   // Grid lines and ticks at the round values.
   for (double t : ya.ticks) {
     const double sy = py(t);
-    svg += "<line x1=\"" + number(left) + "\" x2=\"" + number(left + plot_w) + "\" y1=\"" + number(sy) + "\" y2=\"" +
-           number(sy) + "\" stroke=\"#e6e6e6\"/>\n";
-    svg += "<line x1=\"" + number(left - 4) + "\" x2=\"" + number(left) + "\" y1=\"" + number(sy) + "\" y2=\"" + number(sy) +
+    svg += "<line x1=\"" + svg_number(left) + "\" x2=\"" + svg_number(left + plot_w) + "\" y1=\"" + svg_number(sy) + "\" y2=\"" +
+           svg_number(sy) + "\" stroke=\"#e6e6e6\"/>\n";
+    svg += "<line x1=\"" + svg_number(left - 4) + "\" x2=\"" + svg_number(left) + "\" y1=\"" + svg_number(sy) + "\" y2=\"" + svg_number(sy) +
            "\" stroke=\"#555\"/>\n";
-    svg += "<text x=\"" + number(left - 7) + "\" y=\"" + number(sy + 4) + "\" text-anchor=\"end\">" + tick_label(ya, t) +
+    svg += "<text x=\"" + svg_number(left - 7) + "\" y=\"" + svg_number(sy + 4) + "\" text-anchor=\"end\">" + tick_label(ya, t) +
            "</text>\n";
   }
   for (double t : xa.ticks) {
     const double sx = px(t);
-    svg += "<line x1=\"" + number(sx) + "\" x2=\"" + number(sx) + "\" y1=\"" + number(top) + "\" y2=\"" + number(top + plot_h) +
+    svg += "<line x1=\"" + svg_number(sx) + "\" x2=\"" + svg_number(sx) + "\" y1=\"" + svg_number(top) + "\" y2=\"" + svg_number(top + plot_h) +
            "\" stroke=\"#e6e6e6\"/>\n";
-    svg += "<line x1=\"" + number(sx) + "\" x2=\"" + number(sx) + "\" y1=\"" + number(top + plot_h) + "\" y2=\"" +
-           number(top + plot_h + 4) + "\" stroke=\"#555\"/>\n";
-    svg += "<text x=\"" + number(sx) + "\" y=\"" + number(top + plot_h + 18) + "\" text-anchor=\"middle\">" + tick_label(xa, t) +
+    svg += "<line x1=\"" + svg_number(sx) + "\" x2=\"" + svg_number(sx) + "\" y1=\"" + svg_number(top + plot_h) + "\" y2=\"" +
+           svg_number(top + plot_h + 4) + "\" stroke=\"#555\"/>\n";
+    svg += "<text x=\"" + svg_number(sx) + "\" y=\"" + svg_number(top + plot_h + 18) + "\" text-anchor=\"middle\">" + tick_label(xa, t) +
            "</text>\n";
   }
-  svg += "<rect x=\"" + number(left) + "\" y=\"" + number(top) + "\" width=\"" + number(plot_w) + "\" height=\"" +
-         number(plot_h) + "\" fill=\"none\" stroke=\"#555\"/>\n";
-  svg += "<text x=\"" + number(left + plot_w / 2) + "\" y=\"" + number(height - 14) + "\" text-anchor=\"middle\">" +
-         escape(chart.x_label) + "</text>\n";
-  svg += "<text transform=\"translate(18," + number(top + plot_h / 2) + ") rotate(-90)\" text-anchor=\"middle\">" +
-         escape(chart.y_label) + "</text>\n";
+  svg += "<rect x=\"" + svg_number(left) + "\" y=\"" + svg_number(top) + "\" width=\"" + svg_number(plot_w) + "\" height=\"" +
+         svg_number(plot_h) + "\" fill=\"none\" stroke=\"#555\"/>\n";
+  svg += "<text x=\"" + svg_number(left + plot_w / 2) + "\" y=\"" + svg_number(height - 14) + "\" text-anchor=\"middle\">" +
+         svg_escape(chart.x_label) + "</text>\n";
+  svg += "<text transform=\"translate(18," + svg_number(top + plot_h / 2) + ") rotate(-90)\" text-anchor=\"middle\">" +
+         svg_escape(chart.y_label) + "</text>\n";
   // Bands first, all of them, then the lines on top: a line is never hidden
   // under another series' band.
   svg += "<g clip-path=\"url(#plot)\">\n";
@@ -141,8 +119,8 @@ Status write_line_chart_svg(const char* path, const LineChart& chart) {
     if (!has_band(s)) continue;
     for (const auto& [begin, end] : finite_runs(s, true)) {
       std::string points;
-      for (size_t i = begin; i < end; ++i) points += number(px(s.x[i])) + "," + number(py(s.band_high[i])) + " ";
-      for (size_t i = end; i-- > begin;) points += number(px(s.x[i])) + "," + number(py(s.band_low[i])) + " ";
+      for (size_t i = begin; i < end; ++i) points += svg_number(px(s.x[i])) + "," + svg_number(py(s.band_high[i])) + " ";
+      for (size_t i = end; i-- > begin;) points += svg_number(px(s.x[i])) + "," + svg_number(py(s.band_low[i])) + " ";
       points.pop_back();
       svg += "<polygon points=\"" + points + "\" fill=\"" + s.colour + "\" fill-opacity=\"0.13\" stroke=\"" + s.colour +
              "\" stroke-opacity=\"0.35\" stroke-width=\"0.6\"/>\n";
@@ -151,7 +129,7 @@ Status write_line_chart_svg(const char* path, const LineChart& chart) {
   for (const ChartSeries& s : chart.series) {
     for (const auto& [begin, end] : finite_runs(s, false)) {
       std::string points;
-      for (size_t i = begin; i < end; ++i) points += number(px(s.x[i])) + "," + number(py(s.y[i])) + " ";
+      for (size_t i = begin; i < end; ++i) points += svg_number(px(s.x[i])) + "," + svg_number(py(s.y[i])) + " ";
       points.pop_back();
       svg += "<polyline points=\"" + points + "\" fill=\"none\" stroke=\"" + s.colour + "\" stroke-width=\"1.8\"" +
              (s.dashed ? " stroke-dasharray=\"6,3\"" : "") + " stroke-linejoin=\"round\"/>\n";
@@ -163,18 +141,18 @@ Status write_line_chart_svg(const char* path, const LineChart& chart) {
   double ly = top + 10;
   for (const ChartSeries& s : chart.series) {
     if (has_band(s)) {
-      svg += "<rect x=\"" + number(lx) + "\" y=\"" + number(ly - 9) + "\" width=\"24\" height=\"10\" fill=\"" + s.colour +
+      svg += "<rect x=\"" + svg_number(lx) + "\" y=\"" + svg_number(ly - 9) + "\" width=\"24\" height=\"10\" fill=\"" + s.colour +
              "\" fill-opacity=\"0.13\" stroke=\"" + s.colour + "\" stroke-opacity=\"0.35\" stroke-width=\"0.6\"/>\n";
     }
-    svg += "<line x1=\"" + number(lx) + "\" x2=\"" + number(lx + 24) + "\" y1=\"" + number(ly - 4) + "\" y2=\"" +
-           number(ly - 4) + "\" stroke=\"" + s.colour + "\" stroke-width=\"2\"" + (s.dashed ? " stroke-dasharray=\"6,3\"" : "") +
+    svg += "<line x1=\"" + svg_number(lx) + "\" x2=\"" + svg_number(lx + 24) + "\" y1=\"" + svg_number(ly - 4) + "\" y2=\"" +
+           svg_number(ly - 4) + "\" stroke=\"" + s.colour + "\" stroke-width=\"2\"" + (s.dashed ? " stroke-dasharray=\"6,3\"" : "") +
            "/>\n";
-    svg += "<text x=\"" + number(lx + 30) + "\" y=\"" + number(ly) + "\">" + escape(s.name) + "</text>\n";
+    svg += "<text x=\"" + svg_number(lx + 30) + "\" y=\"" + svg_number(ly) + "\">" + svg_escape(s.name) + "</text>\n";
     ly += 19;
   }
   ly += 8;
   for (const std::string& note : chart.notes) {
-    svg += "<text x=\"" + number(lx) + "\" y=\"" + number(ly) + "\" font-size=\"10.5\" fill=\"#444\">" + escape(note) +
+    svg += "<text x=\"" + svg_number(lx) + "\" y=\"" + svg_number(ly) + "\" font-size=\"10.5\" fill=\"#444\">" + svg_escape(note) +
            "</text>\n";
     ly += 14;
   }

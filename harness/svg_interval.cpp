@@ -1,5 +1,7 @@
 #include "harness/svg_interval.h"
 
+#include "harness/svg_text.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -9,30 +11,6 @@
 
 namespace maorl {
 namespace {
-
-std::string escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '<') {
-      out += "&lt;";
-    } else if (c == '>') {
-      out += "&gt;";
-    } else if (c == '&') {
-      out += "&amp;";
-    } else if (c == '"') {
-      out += "&quot;";
-    } else {
-      out += c;
-    }
-  }
-  return out;
-}
-
-std::string number(double v) {
-  char text[32];
-  std::snprintf(text, sizeof(text), "%.1f", v);
-  return text;
-}
 
 // A printed estimate as table.md and the tick labels print it, never "-0.00".
 std::string value_text(double v, int decimals) {
@@ -62,13 +40,13 @@ Status write_interval_plot_svg(const char* path, const IntervalPlot& plot) {
   const double plot_h = (double)std::max<size_t>(rows, 1) * row_h;
   const double height = top + plot_h + axis_h + 14.0 * (double)plot.notes.size() + 10;
   std::string svg;
-  svg += "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + number(width) + "\" height=\"" + number(height) +
-         "\" viewBox=\"0 0 " + number(width) + " " + number(height) + "\" font-family=\"sans-serif\" font-size=\"12\">\n";
+  svg += "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + svg_number(width) + "\" height=\"" + svg_number(height) +
+         "\" viewBox=\"0 0 " + svg_number(width) + " " + svg_number(height) + "\" font-family=\"sans-serif\" font-size=\"12\">\n";
   svg += "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
-  svg += "<text x=\"16\" y=\"24\" font-size=\"14\">" + escape(plot.title) + "</text>\n";
+  svg += "<text x=\"16\" y=\"24\" font-size=\"14\">" + svg_escape(plot.title) + "</text>\n";
   for (size_t r = 0; r < rows; ++r) {
-    svg += "<text x=\"" + number(label_w - 12) + "\" y=\"" + number(top + ((double)r + 0.5) * row_h + 4) +
-           "\" text-anchor=\"end\">" + escape(plot.row_names[r]) + "</text>\n";
+    svg += "<text x=\"" + svg_number(label_w - 12) + "\" y=\"" + svg_number(top + ((double)r + 0.5) * row_h + 4) +
+           "\" text-anchor=\"end\">" + svg_escape(plot.row_names[r]) + "</text>\n";
   }
   const double inf = std::numeric_limits<double>::infinity();
   for (size_t p = 0; p < plot.panels.size(); ++p) {
@@ -84,26 +62,26 @@ Status write_interval_plot_svg(const char* path, const IntervalPlot& plot) {
     }
     const Axis axis = nice_axis(lo, hi, 5, panel.x_kind);
     auto px = [&](double x) { return left + (x - axis.low) / (axis.high - axis.low) * panel_w; };
-    svg += "<text x=\"" + number(left + panel_w / 2) + "\" y=\"" + number(top - 12) + "\" text-anchor=\"middle\" font-size=\"13\">" +
-           escape(panel.title) + "</text>\n";
+    svg += "<text x=\"" + svg_number(left + panel_w / 2) + "\" y=\"" + svg_number(top - 12) + "\" text-anchor=\"middle\" font-size=\"13\">" +
+           svg_escape(panel.title) + "</text>\n";
     for (double t : axis.ticks) {
       const double sx = px(t);
-      svg += "<line x1=\"" + number(sx) + "\" x2=\"" + number(sx) + "\" y1=\"" + number(top) + "\" y2=\"" + number(top + plot_h) +
+      svg += "<line x1=\"" + svg_number(sx) + "\" x2=\"" + svg_number(sx) + "\" y1=\"" + svg_number(top) + "\" y2=\"" + svg_number(top + plot_h) +
              "\" stroke=\"#e6e6e6\"/>\n";
-      svg += "<line x1=\"" + number(sx) + "\" x2=\"" + number(sx) + "\" y1=\"" + number(top + plot_h) + "\" y2=\"" +
-             number(top + plot_h + 4) + "\" stroke=\"#555\"/>\n";
-      svg += "<text x=\"" + number(sx) + "\" y=\"" + number(top + plot_h + 18) + "\" text-anchor=\"middle\">" +
+      svg += "<line x1=\"" + svg_number(sx) + "\" x2=\"" + svg_number(sx) + "\" y1=\"" + svg_number(top + plot_h) + "\" y2=\"" +
+             svg_number(top + plot_h + 4) + "\" stroke=\"#555\"/>\n";
+      svg += "<text x=\"" + svg_number(sx) + "\" y=\"" + svg_number(top + plot_h + 18) + "\" text-anchor=\"middle\">" +
              tick_label(axis, t) + "</text>\n";
     }
-    svg += "<rect x=\"" + number(left) + "\" y=\"" + number(top) + "\" width=\"" + number(panel_w) + "\" height=\"" +
-           number(plot_h) + "\" fill=\"none\" stroke=\"#555\"/>\n";
-    svg += "<text x=\"" + number(left + panel_w / 2) + "\" y=\"" + number(top + plot_h + 38) + "\" text-anchor=\"middle\">" +
-           escape(panel.x_label) + "</text>\n";
+    svg += "<rect x=\"" + svg_number(left) + "\" y=\"" + svg_number(top) + "\" width=\"" + svg_number(panel_w) + "\" height=\"" +
+           svg_number(plot_h) + "\" fill=\"none\" stroke=\"#555\"/>\n";
+    svg += "<text x=\"" + svg_number(left + panel_w / 2) + "\" y=\"" + svg_number(top + plot_h + 38) + "\" text-anchor=\"middle\">" +
+           svg_escape(panel.x_label) + "</text>\n";
     for (size_t r = 0; r < rows; ++r) {
       const IntervalRow& row = panel.rows[r];
       const double centre = top + ((double)r + 0.5) * row_h - 5;
       if (!std::isfinite(row.point)) {
-        svg += "<text x=\"" + number(left + panel_w / 2) + "\" y=\"" + number(centre + 4) +
+        svg += "<text x=\"" + svg_number(left + panel_w / 2) + "\" y=\"" + svg_number(centre + 4) +
                "\" text-anchor=\"middle\" fill=\"#777\">no finished runs</text>\n";
         continue;
       }
@@ -116,23 +94,23 @@ Status write_interval_plot_svg(const char* path, const IntervalPlot& plot) {
           x0 = mid - 1.0;
           x1 = mid + 1.0;
         }
-        svg += "<rect class=\"interval\" x=\"" + number(x0) + "\" y=\"" + number(centre - 8) + "\" width=\"" + number(x1 - x0) +
+        svg += "<rect class=\"interval\" x=\"" + svg_number(x0) + "\" y=\"" + svg_number(centre - 8) + "\" width=\"" + svg_number(x1 - x0) +
                "\" height=\"16\" fill=\"" + plot.row_colours[r] + "\" fill-opacity=\"0.7\" stroke=\"" + plot.row_colours[r] + "\"" +
                (plot.row_dashed[r] ? " stroke-dasharray=\"4,2\" stroke-width=\"1.5\"" : "") + "/>\n";
       }
-      svg += "<line class=\"point\" x1=\"" + number(px(row.point)) + "\" x2=\"" + number(px(row.point)) + "\" y1=\"" +
-             number(centre - 10) + "\" y2=\"" + number(centre + 10) + "\" stroke=\"black\" stroke-width=\"2\"/>\n";
+      svg += "<line class=\"point\" x1=\"" + svg_number(px(row.point)) + "\" x2=\"" + svg_number(px(row.point)) + "\" y1=\"" +
+             svg_number(centre - 10) + "\" y2=\"" + svg_number(centre + 10) + "\" stroke=\"black\" stroke-width=\"2\"/>\n";
       std::string numbers = value_text(row.point, panel.decimals);
       if (std::isfinite(row.low) && std::isfinite(row.high)) {
         numbers += " [" + value_text(row.low, panel.decimals) + ", " + value_text(row.high, panel.decimals) + "]";
       }
-      svg += "<text x=\"" + number(left + panel_w - 4) + "\" y=\"" + number(centre + 20) +
-             "\" text-anchor=\"end\" font-size=\"10.5\" fill=\"#333\">" + escape(numbers) + "</text>\n";
+      svg += "<text x=\"" + svg_number(left + panel_w - 4) + "\" y=\"" + svg_number(centre + 20) +
+             "\" text-anchor=\"end\" font-size=\"10.5\" fill=\"#333\">" + svg_escape(numbers) + "</text>\n";
     }
   }
   double ny = top + plot_h + axis_h + 8;
   for (const std::string& note : plot.notes) {
-    svg += "<text x=\"16\" y=\"" + number(ny) + "\" font-size=\"10.5\" fill=\"#444\">" + escape(note) + "</text>\n";
+    svg += "<text x=\"16\" y=\"" + svg_number(ny) + "\" font-size=\"10.5\" fill=\"#444\">" + svg_escape(note) + "</text>\n";
     ny += 14;
   }
   svg += "</svg>\n";
