@@ -41,6 +41,10 @@ Status Arena::allocate_bytes(int64_t bytes, void** out) {
   }
   used_bytes_ = end;
   if (used_bytes_ > peak_bytes_) peak_bytes_ = used_bytes_;
+  // An arena with a zero budget has no block at all: a zero-byte request
+  // (an empty dataset, a table with no rows) gets a null pointer, never
+  // null + offset or a memset on null, both undefined behaviour.
+  if (base_ == nullptr) return Status::ok();
   unsigned char* p = base_ + start;
   std::memset(p, 0, (size_t)bytes);
   *out = p;

@@ -36,6 +36,20 @@ TEST(Arena, AllocationsAreAlignedAndZeroed) {
   }
 }
 
+TEST(Arena, AZeroBudgetArenaGrantsZeroBytesAndRefusesMore) {
+  // An empty dataset plans a zero-byte arena; the sanitizer build caught a
+  // memset on its null block (UBSan, HarnessCorpus replay of an empty CSV).
+  Arena arena;
+  ASSERT_TRUE(arena.init("empty", 0).is_ok());
+  float* a = reinterpret_cast<float*>(&arena);
+  ASSERT_TRUE(arena.allocate(0, &a).is_ok());
+  EXPECT_EQ(a, nullptr);
+  EXPECT_EQ(arena.used_bytes(), 0);
+  float* b = nullptr;
+  EXPECT_FALSE(arena.allocate(1, &b).is_ok());
+  EXPECT_EQ(b, nullptr);
+}
+
 TEST(Arena, ScratchFrameRewinds) {
   Arena arena;
   ASSERT_TRUE(arena.init("t", 1 << 12).is_ok());

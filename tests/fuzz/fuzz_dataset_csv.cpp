@@ -66,10 +66,13 @@ inline Status fuzz_dataset_csv_one(const uint8_t* data, size_t size, char* path_
   status = read_dataset_csv(file.path, arena, &d);
   if (!status.is_ok()) return status;
   MAORL_FUZZ_CHECK(lenient_status.is_ok(), "the lenient reader refuses a file the strict reader accepts");
-  MAORL_FUZZ_CHECK(std::memcmp(d.state, lenient.state, (size_t)d.count * 12) == 0 &&
+  // A header-only file is a legal empty dataset whose columns are null
+  // (a zero-byte arena); memcmp on null is undefined even for zero bytes.
+  MAORL_FUZZ_CHECK(d.count == 0 ||
+                       (std::memcmp(d.state, lenient.state, (size_t)d.count * 12) == 0 &&
                        std::memcmp(d.next_state, lenient.next_state, (size_t)d.count * 12) == 0 &&
                        std::memcmp(d.action, lenient.action, (size_t)d.count * 4) == 0 &&
-                       std::memcmp(d.steps, lenient.steps, (size_t)d.count * 4) == 0,
+                       std::memcmp(d.steps, lenient.steps, (size_t)d.count * 4) == 0),
                    "the lenient reader reads a strictly valid file differently");
   MAORL_FUZZ_CHECK(d.count == rows, "an accepted file has a different row count than counted");
   for (int64_t i = 0; i < d.count; ++i) {
