@@ -15,6 +15,14 @@ namespace maorl {
 
 enum class ConfigType : uint8_t { Int32, Int64, Double, Float, Bool, String, Choice };
 
+// How a key enters a configuration's identity hash (docs/decisions.md D69).
+// Always: every key the engine had when run identities were fixed.
+// UnlessDefault: a key added later, whose default reproduces the behaviour
+// from before it existed; at that value it stays out of the hash, so adding
+// a setting never changes an existing run's identity or refuses its
+// snapshots. Never: a key that names where something is, not what it is.
+enum class ConfigHashRule : uint8_t { Always, UnlessDefault, Never };
+
 struct ConfigBinding {
   const char* table;  // TOML table ("env", "dqn", ...)
   const char* key;
@@ -25,6 +33,7 @@ struct ConfigBinding {
   const char* const* choices;  // nullptr-terminated list for Choice
   int string_capacity;         // for String and Choice (char array size)
   const char* doc;
+  ConfigHashRule hash_rule = ConfigHashRule::Always;
 };
 
 // Parses `text` as TOML and applies it to the bindings. `source_name` names the

@@ -27,6 +27,12 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
     MAORL_ASSERT(n < kMaxRunBindings);
     out->items[n++] = ConfigBinding{table, key, type, target, lo, hi, choices, capacity, doc};
   };
+  // Marks the key just added as one that came after runs already existed
+  // (ConfigHashRule::UnlessDefault, D69). Every key added from now on gets
+  // this mark, with a default that reproduces the behaviour before it and
+  // does not depend on the layout.
+  auto added_later = [&]() { out->items[n - 1].hash_rule = ConfigHashRule::UnlessDefault; };
+  auto not_hashed = [&]() { out->items[n - 1].hash_rule = ConfigHashRule::Never; };
   using T = ConfigType;
   add("run", "env", T::String, c->run.env, 0, 0, nullptr, kPathCapacity, "layout: v0, v1 or a map file");
   add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgentNames, kNameCapacity, "agent");
@@ -48,6 +54,7 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("dataset", "bootstrap_last_step", T::Bool, &c->dataset.bootstrap_last_step, 0, 0, nullptr, 0, "n-step rows (n >= 2) that terminate on their last action keep done = 0 (the author's dataset)");
 
   add("dataset", "path", T::String, c->dataset.path, 0, 0, nullptr, kPathCapacity, "dataset file (CSV or Minari HDF5/folder) instead of the generated dataset; empty = generate");
+  not_hashed();
 
   add("dqn", "hidden", T::Int32, &c->dqn.hidden, 1, 4096, nullptr, 0, "hidden layer width");
   add("dqn", "hidden_layers", T::Int32, &c->dqn.hidden_layers, 1, 4, nullptr, 0, "hidden layers");
@@ -101,10 +108,15 @@ void bind_run_config(RunConfig* c, RunConfigBindings* out) {
   add("nsa", "queue_capacity", T::Int64, &c->nsa.queue_capacity, 1, 1e8, nullptr, 0, "FIFO queue capacity");
 
   add("cql", "alpha", T::Double, &c->cql.alpha, 0, 1e6, nullptr, 0, "weight of the CQL regulariser logsumexp_a Q(s,a) - Q(s,a_data); 0 = naive offline DQN");
+  added_later();
   add("bcq", "threshold", T::Double, &c->bcq.threshold, 0, 0.99, nullptr, 0, "tau: only actions with G(a|s) / max G(.|s) > tau are greedy or target actions; 0 = no constraint");
+  added_later();
   add("bcq", "hidden", T::Int32, &c->bcq.hidden, 1, 4096, nullptr, 0, "behaviour-cloning network width (depth: dqn.hidden_layers)");
+  added_later();
   add("bcq", "lr", T::Double, &c->bcq.lr, 1e-9, 1, nullptr, 0, "behaviour-cloning network Adam learning rate");
+  added_later();
   add("bcq", "beta", T::Double, &c->bcq.beta, 0, 1e6, nullptr, 0, "behaviour-cloning logit penalty beta * mean(logit^2)");
+  added_later();
   out->count = n;
 }
 
@@ -148,14 +160,26 @@ uint64_t run_config_hash(const RunConfig& config) {
   copy.run.snapshot_every = 0;
   RunConfigBindings bindings;
   bind_run_config(&copy, &bindings);
-  // dataset.path names where the data is, not what it is: the engine hashes
-  // a file's rows into the state hash instead (Engine::dataset_hash), so the
-  // same rows from a CSV and from a Minari file are the same run, a changed
-  // file is not, and runs without a file hash as before the key existed.
+  RunConfig defaults;
+  RunConfigBindings default_bindings;
+  bind_run_config(&defaults, &default_bindings);
+  // dataset.path (Never) names where the data is, not what it is: the engine
+  // hashes a file's rows into the state hash instead (Engine::dataset_hash),
+  // so the same rows from a CSV and from a Minari file are the same run and a
+  // changed file is not. Keys added later (UnlessDefault, D69) count only
+  // when they differ from their default, compared as the TOML they write.
   int kept = 0;
   for (int i = 0; i < bindings.count; ++i) {
     const ConfigBinding& b = bindings.items[i];
-    if (std::strcmp(b.table, "dataset") == 0 && std::strcmp(b.key, "path") == 0) continue;
+    if (b.hash_rule == ConfigHashRule::Never) continue;
+    if (b.hash_rule == ConfigHashRule::UnlessDefault) {
+      char value[kPathCapacity + 256];
+      char default_value[kPathCapacity + 256];
+      const int64_t n = config_write_toml(&b, 1, value, sizeof(value));
+      const int64_t m = config_write_toml(&default_bindings.items[i], 1, default_value, sizeof(default_value));
+      MAORL_ASSERT(n >= 0 && m >= 0);
+      if (n == m && std::memcmp(value, default_value, (size_t)n) == 0) continue;
+    }
     bindings.items[kept++] = b;
   }
   bindings.count = kept;

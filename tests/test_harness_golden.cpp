@@ -8,6 +8,7 @@
 
 #include <cinttypes>
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -69,6 +70,50 @@ TEST(Golden, StateHashesMatchPinnedValues) {
     EXPECT_EQ(hash, g.hash) << g.env << " " << g.agent << " seed " << g.seed << " episodes " << g.episodes
                             << ": actual " << actual;
   }
+}
+
+// A snapshot written before the cql and bcq keys existed (main at d1c73be,
+// tests/golden/legacy/README.md) must still be read and resumed to the state
+// hash the old binary printed: keys added later stay out of the config hash
+// at their defaults (ConfigHashRule::UnlessDefault, docs/decisions.md D69).
+TEST(Golden, SnapshotsFromBeforeTheNewestKeysResumeToTheSameHash) {
+  const std::string path = std::string(MAORL_SOURCE_DIR) + "/tests/golden/legacy/d1c73be-v4-v1-online-step600.snap";
+  RunConfig config;
+  const Status read = snapshot_read_config(path.c_str(), &config);
+  ASSERT_TRUE(read.is_ok()) << read.message();
+  EXPECT_STREQ(config.run.agent, "online");
+  EXPECT_EQ(config.dqn.replay_capacity, 500);
+  if (std::string(build_isa_name()) != "x86-64-v4") {
+    GTEST_SKIP() << "the fixture's state hash is pinned for x86-64-v4, this build is " << build_isa_name();
+  }
+  std::unique_ptr<Engine> engine(new Engine());
+  ASSERT_TRUE(engine_init(config, false, engine.get()).is_ok());
+  const Status restored = engine_restore_snapshot(*engine, path.c_str());
+  ASSERT_TRUE(restored.is_ok()) << restored.message();
+  EXPECT_EQ(engine->run.global_step[0], 600);
+  while (!engine_finished(*engine)) engine_step(*engine, nullptr);
+  EXPECT_EQ(engine_state_hash(*engine), 0x6a1331c2693fe5b2ull);
+}
+
+// The identity rule itself: a key added later counts only away from its
+// default, and an original key always counts.
+TEST(Golden, KeysAddedLaterEnterTheConfigHashOnlyAwayFromTheirDefault) {
+  const RunConfig base = testing::make_config("v1", "online", 0, 3);
+  RunConfig alpha = base;
+  alpha.cql.alpha = 2.0;
+  EXPECT_NE(run_config_hash(alpha), run_config_hash(base));
+  RunConfig back = alpha;
+  back.cql.alpha = RunConfig().cql.alpha;
+  EXPECT_EQ(run_config_hash(back), run_config_hash(base));
+  RunConfig bcq = base;
+  bcq.bcq.threshold = 0.5;
+  EXPECT_NE(run_config_hash(bcq), run_config_hash(base));
+  RunConfig seed = base;
+  seed.run.seed = 1;
+  EXPECT_NE(run_config_hash(seed), run_config_hash(base));
+  RunConfig path = base;
+  std::snprintf(path.dataset.path, sizeof(path.dataset.path), "%s", "/somewhere/else.csv");
+  EXPECT_EQ(run_config_hash(path), run_config_hash(base));
 }
 
 }  // namespace
