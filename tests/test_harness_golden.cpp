@@ -9,6 +9,7 @@
 #include <cinttypes>
 #include <cstdio>
 #include <memory>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -55,21 +56,44 @@ TEST(Golden, FileHoldsRowsForBothPinnedLevels) {
   }
 }
 
-TEST(Golden, StateHashesMatchPinnedValues) {
+// One test per pinned row of this build's level, so the rows run in parallel
+// and each stays well inside the per-test time limit under the sanitizers
+// (the gradalign rows take minutes there).
+std::vector<Golden> goldens_for_this_build() {
   std::vector<Golden> goldens;
   for (const Golden& g : read_goldens()) {
     if (g.isa == build_isa_name()) goldens.push_back(g);
   }
-  if (goldens.empty()) GTEST_SKIP() << "no golden hashes are pinned for " << build_isa_name();
-  for (const Golden& g : goldens) {
-    auto engine = testing::make_engine(testing::make_config(g.env.c_str(), g.agent.c_str(), g.seed, g.episodes));
-    while (!engine_finished(*engine)) engine_step(*engine, nullptr);
-    const uint64_t hash = engine_state_hash(*engine);
-    char actual[32];
-    std::snprintf(actual, sizeof(actual), "0x%016" PRIx64, hash);
-    EXPECT_EQ(hash, g.hash) << g.env << " " << g.agent << " seed " << g.seed << " episodes " << g.episodes
-                            << ": actual " << actual;
-  }
+  return goldens;
+}
+
+// gtest names each case by this (not by the row's bytes, which hold addresses).
+void PrintTo(const Golden& g, std::ostream* os) { *os << g.isa << " " << g.env << " " << g.agent << " seed " << g.seed; }
+
+class GoldenRow : public ::testing::TestWithParam<Golden> {};
+
+TEST_P(GoldenRow, StateHashMatchesPinnedValue) {
+  const Golden& g = GetParam();
+  auto engine = testing::make_engine(testing::make_config(g.env.c_str(), g.agent.c_str(), g.seed, g.episodes));
+  while (!engine_finished(*engine)) engine_step(*engine, nullptr);
+  const uint64_t hash = engine_state_hash(*engine);
+  char actual[32];
+  std::snprintf(actual, sizeof(actual), "0x%016" PRIx64, hash);
+  EXPECT_EQ(hash, g.hash) << g.env << " " << g.agent << " seed " << g.seed << " episodes " << g.episodes
+                          << ": actual " << actual;
+}
+
+INSTANTIATE_TEST_SUITE_P(Pinned, GoldenRow, ::testing::ValuesIn(goldens_for_this_build()),
+                         [](const ::testing::TestParamInfo<Golden>& row) {
+                           return row.param.env + "_" + row.param.agent + "_seed" + std::to_string(row.param.seed);
+                         });
+// A build level without pinned rows instantiates nothing; that is reported
+// by FileHoldsRowsForBothPinnedLevels, not as an error here.
+GTEST_ALLOW_UNINSTANTIATED_PARAMETERIZED_TEST(GoldenRow);
+
+TEST(Golden, ThisBuildsLevelHasPinnedRows) {
+  if (goldens_for_this_build().empty()) GTEST_SKIP() << "no golden hashes are pinned for " << build_isa_name();
+  EXPECT_GE(goldens_for_this_build().size(), 10u);
 }
 
 // A snapshot written before the cql and bcq keys existed (main at d1c73be,
