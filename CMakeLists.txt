@@ -84,13 +84,13 @@ if(NOT TOMLPP_INCLUDE_DIR)
 endif()
 
 # JSON files of the harness (summary.json, halt_metrics.json, the profile
-# trace), without exceptions: harness/json_io.h. The engine core never uses it.
+# trace), without exceptions: harness/io/json_io.h. The engine core never uses it.
 find_package(nlohmann_json 3.10 CONFIG QUIET)
 if(NOT nlohmann_json_FOUND)
   message(FATAL_ERROR "nlohmann-json not found. Install it with: apt-get install nlohmann-json3-dev")
 endif()
 
-# Minari datasets (HDF5, the C API: no exceptions), harness/minari.cpp only.
+# Minari datasets (HDF5, the C API: no exceptions), harness/io/minari.cpp only.
 find_package(HDF5 COMPONENTS C QUIET)
 if(NOT HDF5_FOUND)
   message(FATAL_ERROR "HDF5 not found. Install it with: apt-get install libhdf5-dev")

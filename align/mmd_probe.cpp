@@ -1,4 +1,4 @@
-#include "harness/mmd_probe.h"
+#include "align/mmd_probe.h"
 
 #include <algorithm>
 #include <cmath>

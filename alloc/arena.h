@@ -66,7 +66,7 @@ class Arena {
 
   // Bytes carved by state tables (core/state_table.h allocate()), so the
   // engine can check that its one list of tables covers everything it
-  // allocated as state (harness/engine.cpp, docs/decisions.md D48).
+  // allocated as state (harness/engine/engine.cpp, docs/decisions.md D48).
   void note_state_table_bytes(int64_t bytes) { state_table_bytes_ += bytes; }
   int64_t state_table_bytes() const { return state_table_bytes_; }
 

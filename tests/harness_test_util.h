@@ -9,8 +9,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "harness/engine.h"
-#include "harness/run_config.h"
+#include "harness/engine/engine.h"
+#include "harness/engine/run_config.h"
 
 namespace maorl::testing {
 

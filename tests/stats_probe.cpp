@@ -1,4 +1,4 @@
-// Prints harness/stats.h results for the numpy cross-check
+// Prints harness/report/stats.h results for the numpy cross-check
 // (tests/test_harness_stats.py), which cannot link the C++ code. Numbers are
 // printed with 17 significant digits so they read back as the same doubles.
 //
@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "core/rng.h"
-#include "harness/stats.h"
+#include "harness/report/stats.h"
 
 namespace {
 

@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "core/rng.h"
-#include "harness/mmd_probe.h"
+#include "align/mmd_probe.h"
 
 namespace maorl {
 namespace {

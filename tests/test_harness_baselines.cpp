@@ -1,4 +1,4 @@
-// The offline baselines as agents (harness/agents_baselines.cpp): cql with
+// The offline baselines as agents (harness/agents/agents_baselines.cpp): cql with
 // alpha = 0 is the naive offline agent bit for bit, bcq's greedy actions in a
 // run respect its threshold, and the behaviour-cloning network is in the
 // state hash and the snapshot. Resume and allocation freedom are in
@@ -11,8 +11,8 @@
 #include <vector>
 
 #include "core/snapshot.h"
-#include "harness/agents.h"
-#include "harness/agents_baselines.h"
+#include "harness/agents/agents.h"
+#include "harness/agents/agents_baselines.h"
 #include "harness_test_util.h"
 
 namespace maorl {

@@ -38,9 +38,9 @@
 #include <vector>
 
 #include "core/rng.h"
-#include "harness/engine.h"
-#include "harness/memory_budget.h"
-#include "harness/run_config.h"
+#include "harness/engine/engine.h"
+#include "harness/engine/memory_budget.h"
+#include "harness/engine/run_config.h"
 #include "harness_test_util.h"
 
 namespace maorl {

@@ -30,7 +30,7 @@
 
 #include "core/rng.h"
 #include "core/snapshot.h"
-#include "harness/engine.h"
+#include "harness/engine/engine.h"
 #include "harness_test_util.h"
 
 namespace maorl {

@@ -1,4 +1,4 @@
-// The JSON files of the harness go through nlohmann-json (harness/json_io.h):
+// The JSON files of the harness go through nlohmann-json (harness/io/json_io.h):
 // a run on a map whose path holds quotes, a backslash and non-ASCII letters
 // writes a summary.json that JSON parsers (Debian's python3 and nlohmann)
 // read back with the path intact, the sweep aggregates such a run, the
@@ -14,7 +14,7 @@
 #include <sys/stat.h>
 #include <vector>
 
-#include "harness/json_io.h"
+#include "harness/io/json_io.h"
 #include "tests/harness_test_util.h"
 
 namespace maorl::testing {

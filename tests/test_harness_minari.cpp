@@ -1,5 +1,5 @@
-// Minari datasets (harness/minari.h) and behaviour-policy datasets
-// (harness/behaviour.h): CSV -> Minari -> rows bit for bit, the same run
+// Minari datasets (harness/io/minari.h) and behaviour-policy datasets
+// (harness/cli/behaviour.h): CSV -> Minari -> rows bit for bit, the same run
 // state hash from a CSV and a Minari copy, resume on a file dataset,
 // refusals that name the file, the group and the field, and one property
 // per behaviour policy that a wrong implementation breaks.
@@ -14,9 +14,9 @@
 #include <string>
 #include <vector>
 
-#include "harness/behaviour.h"
-#include "harness/engine.h"
-#include "harness/minari.h"
+#include "harness/cli/behaviour.h"
+#include "harness/engine/engine.h"
+#include "harness/io/minari.h"
 #include "models/dqn.h"
 #include "tests/harness_test_util.h"
 

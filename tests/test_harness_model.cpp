@@ -12,10 +12,10 @@
 #include <vector>
 
 #include "core/determinism.h"
-#include "harness/cmd_model.h"
+#include "harness/cli/cmd_model.h"
 #include "harness_test_util.h"
-#include "harness/learned_model.h"
-#include "harness/svg.h"
+#include "harness/agents/learned_model.h"
+#include "harness/report/svg.h"
 
 namespace maorl {
 namespace {

@@ -13,9 +13,9 @@
 #include <vector>
 
 #include "alloc/heap_counter/heap_counter.h"
-#include "harness/agents_maorl.h"
-#include "harness/cmd_run.h"
-#include "harness/learned_model.h"
+#include "harness/agents/agents_maorl.h"
+#include "harness/cli/cmd_run.h"
+#include "harness/agents/learned_model.h"
 #include "harness_test_util.h"
 
 namespace maorl {

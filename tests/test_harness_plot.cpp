@@ -11,11 +11,11 @@
 #include <vector>
 
 #include "env/layout.h"
-#include "harness/cmd_figures.h"
-#include "harness/plot_axis.h"
-#include "harness/stats.h"
-#include "harness/svg.h"
-#include "harness/svg_chart.h"
+#include "harness/report/cmd_figures.h"
+#include "harness/report/plot_axis.h"
+#include "harness/report/stats.h"
+#include "harness/report/svg.h"
+#include "harness/report/svg_chart.h"
 #include "tests/harness_test_util.h"
 
 namespace maorl::testing {

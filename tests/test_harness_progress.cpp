@@ -1,4 +1,4 @@
-// Progress with an ETA (harness/progress.h): the duration and ETA texts, the
+// Progress with an ETA (harness/io/progress.h): the duration and ETA texts, the
 // two forms of the reporter byte for byte, and the commands' lines when
 // stderr is a pipe (one line per update, no carriage return) and when it is a
 // pseudo-terminal (one line rewritten in place).
@@ -14,7 +14,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "harness/progress.h"
+#include "harness/io/progress.h"
 #include "tests/harness_test_util.h"
 
 namespace maorl::testing {

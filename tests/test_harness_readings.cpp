@@ -8,8 +8,8 @@
 #include <string>
 
 #include "align/aligner.h"
-#include "harness/agents_maorl.h"
-#include "harness/learned_model.h"
+#include "harness/agents/agents_maorl.h"
+#include "harness/agents/learned_model.h"
 #include "harness_test_util.h"
 
 namespace maorl {

@@ -7,7 +7,7 @@
 #include <sys/stat.h>
 #include <string>
 
-#include "harness/engine.h"
+#include "harness/engine/engine.h"
 #include "harness_test_util.h"
 
 namespace maorl {

@@ -1,4 +1,4 @@
-// harness/stats.h on hand-computed values, so the definitions are pinned
+// harness/report/stats.h on hand-computed values, so the definitions are pinned
 // even where numpy is missing (tests/test_harness_stats.py cross-checks the
 // same functions against numpy and a Python replay of the generator).
 #include <gtest/gtest.h>
@@ -6,7 +6,7 @@
 #include <cmath>
 #include <vector>
 
-#include "harness/stats.h"
+#include "harness/report/stats.h"
 
 namespace maorl::testing {
 namespace {

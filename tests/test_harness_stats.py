@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Cross-checks harness/stats.cpp (the sweep's rliable-style statistics)
+"""Cross-checks harness/report/stats.cpp (the sweep's rliable-style statistics)
 against an independent numpy computation.
 
   1. IQM and P(X > Y) point estimates against scipy's trim_mean formula and

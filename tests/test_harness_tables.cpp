@@ -9,7 +9,7 @@
 #include <type_traits>
 #include <string>
 
-#include "harness/engine.h"
+#include "harness/engine/engine.h"
 #include "harness_test_util.h"
 
 namespace maorl {

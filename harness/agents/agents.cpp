@@ -1,13 +1,33 @@
-#include "harness/agents.h"
+#include "harness/agents/agents.h"
 
 #include <cmath>
 #include <cstring>
 
 #include "core/rng.h"
-#include "harness/agents_baselines.h"
-#include "harness/agents_maorl.h"
+#include "harness/agents/agents_baselines.h"
+#include "harness/agents/agents_maorl.h"
+#include "harness/io/minari.h"
 
 namespace maorl {
+
+// ---- the offline dataset ------------------------------------------------------------
+
+int64_t agents_dataset_plan_bytes(const Engine& e) {
+  if (e.dataset_file_rows >= 0) return dataset_plan_bytes_for_rows(e.dataset_file_rows);
+  return dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg);
+}
+
+Status agents_load_dataset(const Engine& e, Arena& arena, Dataset* out) {
+  if (e.dataset_file_rows < 0) return generate_dataset(e.env_cfg, e.dataset_cfg, arena, out);
+  MAORL_TRY(dataset_file_read(e.config.dataset.path, e.config.dataset.n_step, e.config.dqn.gamma, arena, out)
+                .with_context("dataset.path"));
+  if (out->count != e.dataset_file_rows) {
+    return Status::error("dataset.path: '%s' changed while the run started (%lld rows, then %lld)", e.config.dataset.path,
+                         (long long)e.dataset_file_rows, (long long)out->count);
+  }
+  if (out->count == 0) return Status::error("dataset.path: '%s' holds no transitions", e.config.dataset.path);
+  return Status::ok();
+}
 
 // ---- shared pieces ----------------------------------------------------------------
 

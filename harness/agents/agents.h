@@ -7,7 +7,7 @@
 
 #include "core/hash.h"
 #include "core/snapshot.h"
-#include "harness/engine.h"
+#include "harness/engine/engine.h"
 
 namespace maorl {
 
@@ -29,6 +29,12 @@ struct TransitionRecord {
   float discount;
   int32_t steps;
 };
+
+// The offline dataset of a run: read from config.dataset.path when it is set
+// (CSV or Minari, harness/io/minari.h), generated from the true GridWorld
+// otherwise; and the arena bytes that takes.
+int64_t agents_dataset_plan_bytes(const Engine& engine);
+Status agents_load_dataset(const Engine& engine, Arena& arena, Dataset* out);
 
 Status agents_plan(const Engine& engine, MemoryPlan* plan);
 Status agents_init(Engine& engine, bool fresh);

@@ -4,7 +4,7 @@
 //   minibatch ~ U(dataset)         the naive offline sampling      agent_sample_minibatch
 //   cql: one step of L_DQN + alpha R                                baselines_train_step
 //   bcq: one Q step with targets over A_tau(s'), one BC step on (s, a)
-#include "harness/agents_baselines.h"
+#include "harness/agents/agents_baselines.h"
 
 #include <cmath>
 #include <cstring>

@@ -6,7 +6,7 @@
 // only in the gradient step (cql, bcq) and the greedy action (bcq).
 #pragma once
 
-#include "harness/agents.h"
+#include "harness/agents/agents.h"
 #include "models/offline_baselines.h"
 
 namespace maorl {

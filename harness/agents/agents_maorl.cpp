@@ -7,7 +7,7 @@
 //   update pi_beta towards the rollout's visitation         maorl_store_transition + maorl_sample_minibatch
 //   sample a minibatch from pi_beta over the REAL dataset   maorl_sample_minibatch
 //   one Double-DQN step                                     (engine_step)
-#include "harness/agents_maorl.h"
+#include "harness/agents/agents_maorl.h"
 
 #include <cmath>
 #include <cstring>
@@ -15,7 +15,7 @@
 
 #include "align/aligner.h"
 #include "align/nsa.h"
-#include "harness/learned_model.h"
+#include "harness/agents/learned_model.h"
 
 namespace maorl {
 
@@ -117,12 +117,12 @@ Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
   if (has_aligner_family(e.agent)) {
     Arena temp;
     const int64_t bound = e.dataset_file_rows >= 0 ? e.dataset_file_rows : dataset_capacity_bound(e.env_cfg.layout, e.dataset_cfg);
-    int64_t temp_bytes = engine_dataset_plan_bytes(e);
+    int64_t temp_bytes = agents_dataset_plan_bytes(e);
     float* rows = nullptr;
     (void)carve(nullptr, bound * 7, &rows, &temp_bytes);
     MAORL_TRY(temp.init("plan", temp_bytes));
     Dataset d;
-    MAORL_TRY(engine_load_dataset(e, temp, &d));
+    MAORL_TRY(agents_load_dataset(e, temp, &d));
     MAORL_TRY(temp.allocate(d.count * 7, &rows));
     fill_dataset_rows(d, rows);
     MAORL_TRY(carve_maorl_buffers(d.count, nullptr, &layout, &align_bytes));

@@ -3,7 +3,7 @@
 // alignment (Algorithm 2 + 4 + 5) and NSA queue alignment (Algorithm 3).
 #pragma once
 
-#include "harness/agents.h"
+#include "harness/agents/agents.h"
 
 namespace maorl {
 

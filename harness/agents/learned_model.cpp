@@ -1,4 +1,4 @@
-#include "harness/learned_model.h"
+#include "harness/agents/learned_model.h"
 
 #include <cmath>
 #include <cstdio>

@@ -8,7 +8,7 @@
 
 #include "env/dataset.h"
 #include "env/gridworld.h"
-#include "harness/run_config.h"
+#include "harness/engine/run_config.h"
 #include "models/learned_mdp.h"
 #include "models/sngp.h"
 

@@ -1,4 +1,4 @@
-#include "harness/behaviour.h"
+#include "harness/cli/behaviour.h"
 
 #include <algorithm>
 #include <cstring>
@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "core/rng.h"
-#include "harness/engine.h"
+#include "harness/engine/engine.h"
 #include "models/dqn.h"
 
 namespace maorl {

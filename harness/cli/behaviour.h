@@ -19,13 +19,13 @@
 
 #include "core/status.h"
 #include "env/gridworld.h"
-#include "harness/minari.h"
+#include "harness/io/minari.h"
 
 namespace maorl {
 
 enum class BehaviourPolicy : int32_t { Random = 0, Medium = 1, Expert = 2, Network = 3 };
 
-struct SnapshotPolicy;  // harness/engine.h
+struct SnapshotPolicy;  // harness/engine/engine.h
 
 // "random", "medium", "expert"; false for any other name ("run:DIR" is
 // parsed by the caller, which loads the network).

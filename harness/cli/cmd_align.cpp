@@ -1,7 +1,7 @@
 // maorl align: gradient-based alignment (Eq. 4.2, Algorithm 4) of a dataset
 // file's priorities to a rollout file, for use outside the step loop.
-#include "harness/cmd_align.h"
-#include "harness/cli.h"
+#include "harness/cli/cmd_align.h"
+#include "harness/io/cli.h"
 
 #include <algorithm>
 #include <cerrno>

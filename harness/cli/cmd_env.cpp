@@ -1,5 +1,5 @@
-#include "harness/cmd_env.h"
-#include "harness/cli.h"
+#include "harness/cli/cmd_env.h"
+#include "harness/io/cli.h"
 
 #include <getopt.h>
 
@@ -15,9 +15,9 @@
 
 #include "env/dataset.h"
 #include "env/gridworld.h"
-#include "harness/behaviour.h"
-#include "harness/engine.h"
-#include "harness/minari.h"
+#include "harness/cli/behaviour.h"
+#include "harness/engine/engine.h"
+#include "harness/io/minari.h"
 
 namespace maorl {
 namespace {

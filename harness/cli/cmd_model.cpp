@@ -1,8 +1,8 @@
 // maorl model train (see cmd_model.h). The wall clock is read only for the
 // fit time printed in the summary; nothing it measures reaches a file.
-#include "harness/files.h"
-#include "harness/cli.h"
-#include "harness/cmd_model.h"
+#include "harness/io/files.h"
+#include "harness/io/cli.h"
+#include "harness/cli/cmd_model.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -19,12 +19,12 @@
 #include <vector>
 
 #include "core/determinism.h"
-#include "harness/learned_model.h"
-#include "harness/json_io.h"
-#include "harness/png.h"
-#include "harness/progress.h"
-#include "harness/run_config.h"
-#include "harness/svg.h"
+#include "harness/agents/learned_model.h"
+#include "harness/io/json_io.h"
+#include "harness/report/png.h"
+#include "harness/io/progress.h"
+#include "harness/engine/run_config.h"
+#include "harness/report/svg.h"
 
 namespace maorl {
 namespace {
@@ -320,7 +320,7 @@ int model_train(int argc, char** argv) {
   if (!status.is_ok()) return cli_error(kExitRuntime, status);
   status = write_maps(dir, env, moves.data(), count, m);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  // PNG copies of the two maps (harness/png.h); without the converter, the
+  // PNG copies of the two maps (harness/report/png.h); without the converter, the
   // SVGs alone and a note.
   const std::string converter = png_converter();
   const char* png_note = ", halt_map.png, variance_map.png, halt_figure.png";

@@ -18,7 +18,7 @@
 #include <cstdint>
 
 #include "env/gridworld.h"
-#include "harness/learned_model.h"
+#include "harness/agents/learned_model.h"
 
 namespace maorl {
 

@@ -4,7 +4,7 @@
 // M and N are halved and doubled, and the warm-start effect (Figure 6.8).
 // The phase clock lives here, in the harness: the aligner only calls a hook,
 // so the engine state is the same with and without profiling.
-#include "harness/cmd_profile.h"
+#include "harness/cli/cmd_profile.h"
 
 #include <algorithm>
 #include <chrono>
@@ -19,12 +19,12 @@
 
 #include "align/aligner.h"
 #include "align/dense_reference.h"
-#include "harness/agents_maorl.h"
-#include "harness/engine.h"
-#include "harness/files.h"
-#include "harness/json_io.h"
-#include "harness/progress.h"
-#include "harness/run_config.h"
+#include "harness/agents/agents_maorl.h"
+#include "harness/engine/engine.h"
+#include "harness/io/files.h"
+#include "harness/io/json_io.h"
+#include "harness/io/progress.h"
+#include "harness/engine/run_config.h"
 
 namespace maorl {
 namespace {

@@ -2,9 +2,9 @@
 // summary.json, snapshots and their replay. This is the only place that
 // reads the wall clock, and only for the progress line and the wall-time
 // column: neither feeds back into the engine.
-#include "harness/files.h"
-#include "harness/cli.h"
-#include "harness/cmd_run.h"
+#include "harness/io/files.h"
+#include "harness/io/cli.h"
+#include "harness/cli/cmd_run.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -21,13 +21,13 @@
 #include <vector>
 
 #include "core/determinism.h"
-#include "harness/agents_maorl.h"
-#include "harness/engine.h"
-#include "harness/json_io.h"
-#include "harness/learned_model.h"
-#include "harness/memory_budget.h"
-#include "harness/progress.h"
-#include "harness/run_config.h"
+#include "harness/agents/agents_maorl.h"
+#include "harness/engine/engine.h"
+#include "harness/io/json_io.h"
+#include "harness/agents/learned_model.h"
+#include "harness/engine/memory_budget.h"
+#include "harness/io/progress.h"
+#include "harness/engine/run_config.h"
 
 namespace maorl {
 namespace {

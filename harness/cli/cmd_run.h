@@ -10,8 +10,8 @@
 
 #include "align/aligner.h"
 #include "core/status.h"
-#include "harness/engine.h"
-#include "harness/run_config.h"
+#include "harness/engine/engine.h"
+#include "harness/engine/run_config.h"
 
 namespace maorl {
 

@@ -1,13 +1,13 @@
 // The table of maorl subcommands.
 #pragma once
 
-#include "harness/cmd_align.h"
-#include "harness/cmd_env.h"
-#include "harness/cmd_figures.h"
-#include "harness/cmd_model.h"
-#include "harness/cmd_profile.h"
-#include "harness/cmd_run.h"
-#include "harness/cmd_sweep.h"
+#include "harness/cli/cmd_align.h"
+#include "harness/cli/cmd_env.h"
+#include "harness/report/cmd_figures.h"
+#include "harness/cli/cmd_model.h"
+#include "harness/cli/cmd_profile.h"
+#include "harness/cli/cmd_run.h"
+#include "harness/sweep/cmd_sweep.h"
 
 namespace maorl {
 

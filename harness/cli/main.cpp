@@ -8,7 +8,7 @@
 #include <unistd.h>
 
 #include "core/determinism.h"
-#include "harness/commands.h"
+#include "harness/cli/commands.h"
 
 namespace {
 

@@ -82,9 +82,9 @@ struct AgentDiagnostics {
 };
 
 // Components only the model-aligned agents use (learned MDP, aligner, NSA),
-// defined in harness/agents_maorl.cpp; the engine owns the object.
+// defined in harness/agents/agents_maorl.cpp; the engine owns the object.
 struct MaorlExtras;
-// The offline baselines' parts (cql, bcq), defined in harness/agents_baselines.cpp.
+// The offline baselines' parts (cql, bcq), defined in harness/agents/agents_baselines.cpp.
 struct BaselineExtras;
 struct AgentExtras {
   MaorlExtras* maorl = nullptr;

@@ -1,4 +1,4 @@
-#include "harness/engine.h"
+#include "harness/engine/engine.h"
 
 #include <algorithm>
 #include <cmath>
@@ -8,11 +8,11 @@
 
 #include "core/determinism.h"
 #include "core/rng.h"
-#include "harness/agents.h"
-#include "harness/agents_baselines.h"
-#include "harness/agents_maorl.h"
-#include "harness/memory_budget.h"
-#include "harness/minari.h"
+#include "harness/agents/agents.h"
+#include "harness/agents/agents_baselines.h"
+#include "harness/agents/agents_maorl.h"
+#include "harness/engine/memory_budget.h"
+#include "harness/io/minari.h"
 
 namespace maorl {
 
@@ -106,23 +106,6 @@ static uint64_t dataset_content_hash(const Dataset& d) {
   return hasher.digest();
 }
 
-int64_t engine_dataset_plan_bytes(const Engine& e) {
-  if (e.dataset_file_rows >= 0) return dataset_plan_bytes_for_rows(e.dataset_file_rows);
-  return dataset_plan_bytes(e.env_cfg.layout, e.dataset_cfg);
-}
-
-Status engine_load_dataset(const Engine& e, Arena& arena, Dataset* out) {
-  if (e.dataset_file_rows < 0) return generate_dataset(e.env_cfg, e.dataset_cfg, arena, out);
-  MAORL_TRY(dataset_file_read(e.config.dataset.path, e.config.dataset.n_step, e.config.dqn.gamma, arena, out)
-                .with_context("dataset.path"));
-  if (out->count != e.dataset_file_rows) {
-    return Status::error("dataset.path: '%s' changed while the run started (%lld rows, then %lld)", e.config.dataset.path,
-                         (long long)e.dataset_file_rows, (long long)out->count);
-  }
-  if (out->count == 0) return Status::error("dataset.path: '%s' holds no transitions", e.config.dataset.path);
-  return Status::ok();
-}
-
 // Rows on each side of the MMD probe: the buffer's capacity, or the greedy
 // rollout's length limit if that is larger.
 static int64_t mmd_probe_capacity(const Engine& e) {
@@ -165,7 +148,7 @@ Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
     plan->add("run", RunState::plan_bytes(e->run_cfg) + scratch_bytes +
                          (e->agent == AgentKind::GradAlign ? 0 : mmd_probe_plan_bytes(mmd_probe_capacity(*e))));
     plan->add("env", 2 * GridWorldState::plan_bytes(e->env_cfg));
-    plan->add("dataset", e->agent == AgentKind::Online ? 0 : engine_dataset_plan_bytes(*e));
+    plan->add("dataset", e->agent == AgentKind::Online ? 0 : agents_dataset_plan_bytes(*e));
     plan->add("dqn", DqnState::plan_bytes(e->dqn_cfg) + dqn_workspace_bytes(e->dqn_cfg));
     plan->add("replay", needs_replay ? ReplayState::plan_bytes(e->replay_cfg) : 0);
     status = agents_plan(*e, plan);
@@ -213,7 +196,7 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   if (needs_replay) MAORL_TRY(e->replay.allocate(a.replay, e->replay_cfg));
   if (e->agent != AgentKind::Online) {
     RunPhaseScope phase(e->phase_hook, RunPhase::kDataset);
-    MAORL_TRY(engine_load_dataset(*e, a.dataset, &e->dataset));
+    MAORL_TRY(agents_load_dataset(*e, a.dataset, &e->dataset));
     if (e->dataset_file_rows >= 0) e->dataset_hash = dataset_content_hash(e->dataset);
   }
 

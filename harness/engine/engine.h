@@ -15,9 +15,9 @@
 #include "core/state_table_list.h"
 #include "env/dataset.h"
 #include "env/gridworld.h"
-#include "harness/agent_state.h"
-#include "harness/mmd_probe.h"
-#include "harness/run_config.h"
+#include "harness/engine/agent_state.h"
+#include "align/mmd_probe.h"
+#include "harness/engine/run_config.h"
 #include "models/dqn.h"
 
 namespace maorl {
@@ -62,7 +62,7 @@ struct EpisodeMetrics {
 // Profiling only (maorl run --profile, docs/performance.md "Whole run"): the
 // phases of a whole run. The engine and the run driver call the hook at the
 // start and end of each phase when it is set; the clock is read inside the
-// hook (harness/cmd_run.cpp), never by the engine, and nothing flows back, so
+// hook (harness/cli/cmd_run.cpp), never by the engine, and nothing flows back, so
 // a run's state is the same with and without it.
 enum class RunPhase : int32_t {
   kPlan = 0,        // engine_plan: the memory plan (generates the dataset and sizes K_YY in a scratch arena)
@@ -178,12 +178,6 @@ struct Engine {
 
 // Computes what every component will allocate, from the configuration alone.
 Status engine_plan(const RunConfig& config, MemoryPlan* plan);
-
-// The offline dataset of a run: read from config.dataset.path when it is set
-// (CSV or Minari, harness/minari.h), generated from the true GridWorld
-// otherwise; and the arena bytes that takes.
-int64_t engine_dataset_plan_bytes(const Engine& engine);
-Status engine_load_dataset(const Engine& engine, Arena& arena, Dataset* out);
 
 // Builds the engine: arenas, layout, dataset, networks. When `fresh` is true
 // the state is initialised from the run seed (and a learned model trained if

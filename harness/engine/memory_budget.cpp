@@ -1,4 +1,4 @@
-#include "harness/memory_budget.h"
+#include "harness/engine/memory_budget.h"
 
 #include <cerrno>
 #include <cstdlib>
@@ -10,7 +10,7 @@ namespace {
 
 constexpr int64_t kMiB = 1 << 20;
 
-// Which keys size each arena of the plan (harness/engine.cpp engine_plan,
+// Which keys size each arena of the plan (harness/engine/engine.cpp engine_plan,
 // harness/agents*.cpp agents_plan), so the refusal says what to lower.
 const char* keys_sizing(const char* component) {
   struct Entry {

@@ -1,4 +1,4 @@
-#include "harness/run_config.h"
+#include "harness/engine/run_config.h"
 
 #include <cerrno>
 #include <cstdio>
@@ -6,7 +6,7 @@
 #include <cstring>
 #include <getopt.h>
 
-#include "harness/memory_budget.h"
+#include "harness/engine/memory_budget.h"
 
 namespace maorl {
 namespace {
@@ -259,7 +259,7 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
         break;
       case kMemoryLimit: {
         // The flag is the environment variable, so the limit also holds for
-        // the processes this one starts (harness/memory_budget.h).
+        // the processes this one starts (harness/engine/memory_budget.h).
         int64_t mib = 0;
         MAORL_TRY(parse_int64("--memory-limit", optarg, 1, INT64_MAX / (1 << 20), &mib));
         setenv(kMemoryLimitVariable, optarg, 1);

@@ -1,4 +1,4 @@
-#include "harness/cli.h"
+#include "harness/io/cli.h"
 
 #include <cstdarg>
 #include <cstdio>

@@ -1,4 +1,4 @@
-#include "harness/files.h"
+#include "harness/io/files.h"
 
 #include <cerrno>
 #include <cstdio>

@@ -1,13 +1,13 @@
-#include "harness/json_io.h"
+#include "harness/io/json_io.h"
 
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 
-#include "harness/files.h"
+#include "harness/io/files.h"
 
 #ifndef JSON_NOEXCEPTION
-#error "harness/json_io.cpp must be compiled with JSON_NOEXCEPTION (see harness/CMakeLists.txt)"
+#error "harness/io/json_io.cpp must be compiled with JSON_NOEXCEPTION (see harness/CMakeLists.txt)"
 #endif
 
 namespace maorl {

@@ -1,4 +1,4 @@
-#include "harness/minari.h"
+#include "harness/io/minari.h"
 
 #include <fcntl.h>
 #include <hdf5.h>
@@ -11,8 +11,8 @@
 #include <cstring>
 #include <mutex>
 
-#include "harness/files.h"
-#include "harness/json_io.h"
+#include "harness/io/files.h"
+#include "harness/io/json_io.h"
 
 namespace maorl {
 namespace {

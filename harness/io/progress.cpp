@@ -1,4 +1,4 @@
-#include "harness/progress.h"
+#include "harness/io/progress.h"
 
 #include <cmath>
 #include <sys/ioctl.h>

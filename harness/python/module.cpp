@@ -6,7 +6,7 @@
 // engine's one-line message (ValueError for bad arguments and data, OSError
 // for the file system). Nothing here re-implements engine behaviour: the
 // environment is env/gridworld.h, the dataset env/dataset.h, alignment
-// align_rows (harness/cmd_align.h) and runs the functions cmd_run.cpp's
+// align_rows (harness/cli/cmd_align.h) and runs the functions cmd_run.cpp's
 // commands are built on, so the numbers equal the binary's.
 #include <pybind11/eval.h>
 #include <pybind11/numpy.h>
@@ -30,10 +30,10 @@
 #include "env/dataset.h"
 #include "env/gridworld.h"
 #include "env/layout.h"
-#include "harness/cmd_align.h"
-#include "harness/cmd_run.h"
-#include "harness/engine.h"
-#include "harness/run_config.h"
+#include "harness/cli/cmd_align.h"
+#include "harness/cli/cmd_run.h"
+#include "harness/engine/engine.h"
+#include "harness/engine/run_config.h"
 
 namespace py = pybind11;
 using namespace maorl;

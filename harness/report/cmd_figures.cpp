@@ -19,12 +19,12 @@
 //                                     the table's numbers (data: .csv beside)
 // Curves are a trailing rolling mean per run (--smooth N episodes, default
 // 10), the IQM over seeds, and a band: the IQM's 95% percentile bootstrap
-// interval (--band ci, default; harness/stats.h) or the inter-quartile range
+// interval (--band ci, default; harness/report/stats.h) or the inter-quartile range
 // (--band iqr). A PNG is rendered beside each SVG (--format svg,png, the
-// default; harness/png.h).
-#include "harness/cmd_figures.h"
-#include "harness/cli.h"
-#include "harness/files.h"
+// default; harness/report/png.h).
+#include "harness/report/cmd_figures.h"
+#include "harness/io/cli.h"
+#include "harness/io/files.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -43,16 +43,16 @@
 
 #include "env/gridworld.h"
 #include "env/layout.h"
-#include "harness/engine.h"
-#include "harness/files.h"
-#include "harness/json_io.h"
-#include "harness/png.h"
-#include "harness/run_config.h"
-#include "harness/run_scores.h"
-#include "harness/stats.h"
-#include "harness/svg.h"
-#include "harness/svg_chart.h"
-#include "harness/svg_interval.h"
+#include "harness/engine/engine.h"
+#include "harness/io/files.h"
+#include "harness/io/json_io.h"
+#include "harness/report/png.h"
+#include "harness/engine/run_config.h"
+#include "harness/report/run_scores.h"
+#include "harness/report/stats.h"
+#include "harness/report/svg.h"
+#include "harness/report/svg_chart.h"
+#include "harness/report/svg_interval.h"
 #include "models/dqn.h"
 
 namespace maorl {
@@ -409,7 +409,7 @@ Status policy_map_for(const RunData& run, const std::string& figures, std::vecto
   return Status::ok();
 }
 
-// The two per-run scores of the sweep's rliable statistics (harness/run_scores.h).
+// The two per-run scores of the sweep's rliable statistics (harness/report/run_scores.h).
 struct Score {
   const char* key;  // file names and the data CSVs
   double RunScores::*member;

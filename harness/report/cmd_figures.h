@@ -6,7 +6,7 @@
 namespace maorl {
 
 // One agent's curve over seeds, as the figures draw it: each run smoothed by
-// a trailing rolling mean of `window` episodes (harness/plot_axis.h), then
+// a trailing rolling mean of `window` episodes (harness/report/plot_axis.h), then
 // per episode the IQM over the runs that have a finite value there, and the
 // band: the IQM's 95% percentile bootstrap interval (stats::kBootstrapResamples
 // resamples from a fixed stream restarted per episode) or, with

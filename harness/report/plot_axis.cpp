@@ -1,4 +1,4 @@
-#include "harness/plot_axis.h"
+#include "harness/report/plot_axis.h"
 
 #include <algorithm>
 #include <cmath>

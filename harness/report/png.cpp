@@ -1,4 +1,4 @@
-#include "harness/png.h"
+#include "harness/report/png.h"
 
 #include <cerrno>
 #include <cstdio>

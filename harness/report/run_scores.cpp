@@ -1,11 +1,11 @@
-#include "harness/run_scores.h"
+#include "harness/report/run_scores.h"
 
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <vector>
 
-#include "harness/files.h"
+#include "harness/io/files.h"
 
 namespace maorl {
 bool run_scores_from_metrics(std::string metrics, const std::string& name, RunScores* out, std::string* problem) {

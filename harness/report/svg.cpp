@@ -1,8 +1,8 @@
-#include "harness/svg.h"
+#include "harness/report/svg.h"
 
-#include "harness/svg_text.h"
+#include "harness/report/svg_text.h"
 
-#include "harness/files.h"
+#include "harness/io/files.h"
 
 #include <algorithm>
 #include <cerrno>

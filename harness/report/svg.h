@@ -13,7 +13,7 @@
 
 #include "core/status.h"
 #include "env/layout.h"
-#include "harness/plot_axis.h"
+#include "harness/report/plot_axis.h"
 
 namespace maorl {
 
@@ -24,7 +24,7 @@ struct GridHeatmap {
   // width * height values, row-major (index y * width + x); NaN = no value
   // (a floor cell nothing starts from), drawn light grey.
   const double* values = nullptr;
-  // The colour scale: rounded out to 1-2-5 ticks (harness/plot_axis.h), so
+  // The colour scale: rounded out to 1-2-5 ticks (harness/report/plot_axis.h), so
   // the colour bar's ends are tick values; values outside are clamped.
   double value_min = 0.0;
   double value_max = 1.0;

@@ -1,6 +1,6 @@
-#include "harness/svg_chart.h"
+#include "harness/report/svg_chart.h"
 
-#include "harness/svg_text.h"
+#include "harness/report/svg_text.h"
 
 #include <algorithm>
 #include <cerrno>

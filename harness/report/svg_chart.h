@@ -1,6 +1,6 @@
-// Line charts as SVG (issue 18): axes with 1-2-5 ticks (harness/plot_axis.h)
+// Line charts as SVG (issue 18): axes with 1-2-5 ticks (harness/report/plot_axis.h)
 // and labels that name the quantity and its unit, one line per series with
-// an optional light band (an interval over seeds: harness/cmd_figures.cpp
+// an optional light band (an interval over seeds: harness/report/cmd_figures.cpp
 // draws the IQM's 95% bootstrap interval or the inter-quartile range), and
 // the legend outside the plot so it never covers data. Output is a pure
 // function of the inputs, so figures are reproducible byte for byte.
@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "core/status.h"
-#include "harness/plot_axis.h"
+#include "harness/report/plot_axis.h"
 
 namespace maorl {
 

@@ -1,13 +1,13 @@
-#include "harness/svg_interval.h"
+#include "harness/report/svg_interval.h"
 
-#include "harness/svg_text.h"
+#include "harness/report/svg_text.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 
-#include "harness/files.h"
+#include "harness/io/files.h"
 
 namespace maorl {
 namespace {

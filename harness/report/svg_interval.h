@@ -1,8 +1,8 @@
 // Interval plots as SVG (issue 13): rliable's aggregate-metrics figure, one
 // row per agent and one panel per score, each row a horizontal bar over the
 // 95% interval with a black tick at the point estimate and the numbers
-// printed beside it. The axes follow harness/plot_axis.h and the colours
-// agent_style (harness/svg_chart.h), as every other figure. Output is a pure
+// printed beside it. The axes follow harness/report/plot_axis.h and the colours
+// agent_style (harness/report/svg_chart.h), as every other figure. Output is a pure
 // function of the inputs, so figures are reproducible byte for byte.
 #pragma once
 
@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "core/status.h"
-#include "harness/plot_axis.h"
+#include "harness/report/plot_axis.h"
 
 namespace maorl {
 

@@ -7,9 +7,9 @@
 //
 // Like cmd_run.cpp this file reads the wall clock, but only for the progress
 // line: nothing it measures feeds back into a run.
-#include "harness/files.h"
-#include "harness/cli.h"
-#include "harness/cmd_sweep.h"
+#include "harness/io/files.h"
+#include "harness/io/cli.h"
+#include "harness/sweep/cmd_sweep.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -34,12 +34,12 @@
 #include <vector>
 
 #include "env/layout.h"
-#include "harness/json_io.h"
-#include "harness/progress.h"
-#include "harness/run_config.h"
-#include "harness/run_scores.h"
-#include "harness/stats.h"
-#include "harness/sweep_variants.h"
+#include "harness/io/json_io.h"
+#include "harness/io/progress.h"
+#include "harness/engine/run_config.h"
+#include "harness/report/run_scores.h"
+#include "harness/report/stats.h"
+#include "harness/sweep/sweep_variants.h"
 
 extern char** environ;
 
@@ -424,7 +424,7 @@ std::string sweep_command_line(const SweepOptions& options, const char* binary, 
 // ---------------------------------------------------------------------------
 // Run folders.
 
-// A run folder's summary.json, parsed (harness/json_io.h). False, with
+// A run folder's summary.json, parsed (harness/io/json_io.h). False, with
 // *problem naming the file, when it cannot be read or is not a JSON object.
 bool read_summary(const std::string& dir, Json* summary, std::string* problem) {
   const Status status = json_read_object_file(dir + "/summary.json", summary);
@@ -589,7 +589,7 @@ Status spawn_run(const std::string& binary, const std::vector<std::string>& args
   posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
   posix_spawn_file_actions_addopen(&actions, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
   posix_spawn_file_actions_adddup2(&actions, 1, 2);
-  // MAORL_SWEEP_PID makes the run die with this process (harness/main.cpp),
+  // MAORL_SWEEP_PID makes the run die with this process (harness/cli/main.cpp),
   // so a sweep killed by SIGKILL leaves no orphan writing into a folder
   // that its rerun resumes.
   std::vector<std::string> environment{"MAORL_SWEEP_PID=" + std::to_string((long long)::getpid())};
@@ -813,7 +813,7 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
 
 // ---------------------------------------------------------------------------
 // Aggregation: the report's §6.1.3 table with its spread over seeds, and the
-// rliable statistics (harness/stats.h) of the per-run last-50 scores.
+// rliable statistics (harness/report/stats.h) of the per-run last-50 scores.
 
 struct CellStatistics {
   size_t seeds = 0;

@@ -1,4 +1,4 @@
-#include "harness/sweep_variants.h"
+#include "harness/sweep/sweep_variants.h"
 
 #include <algorithm>
 #include <cstdio>
@@ -15,7 +15,7 @@
 #include <toml++/toml.h>
 #pragma GCC diagnostic pop
 
-#include "harness/files.h"
+#include "harness/io/files.h"
 
 namespace maorl {
 namespace {

@@ -15,22 +15,16 @@ target_compile_options(maorl_flags INTERFACE -Wno-error)
 # is guided by the readers' branches, not only by the target files.
 target_compile_options(maorl_flags INTERFACE -fsanitize=fuzzer-no-link)
 
-# The engine part of the harness (engine, agents, run configuration), without
-# the command-line programs: the fuzzers call the readers directly, and the
-# commands are not needed to restore a snapshot or resolve a configuration.
-file(GLOB fuzz_engine_sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/harness/*.cpp)
-list(FILTER fuzz_engine_sources EXCLUDE REGEX ".*/(main|cmd_[a-z_]+|svg)\\.cpp$")
-add_library(maorl_fuzz_engine STATIC ${fuzz_engine_sources})
-target_link_libraries(maorl_fuzz_engine PUBLIC maorl_engine_flags maorl_env maorl_models maorl_align maorl_core
-                                               nlohmann_json::nlohmann_json maorl_hdf5)
-target_compile_definitions(maorl_fuzz_engine PUBLIC JSON_NOEXCEPTION)
+# The engine room of the harness (engine, agents, io; harness/CMakeLists.txt),
+# without the command-line rooms: the fuzzers call the readers directly, and
+# the commands are not needed to restore a snapshot or resolve a configuration.
 
 set(maorl_fuzzers fuzz_snapshot fuzz_config fuzz_layout fuzz_dataset_csv fuzz_minari)
 foreach(name ${maorl_fuzzers})
   add_executable(${name} ${name}.cpp)
   # All four link the engine: the snapshot and config targets need it and
   # the binding table, and one library keeps the flags uniform.
-  target_link_libraries(${name} PRIVATE maorl_fuzz_engine)
+  target_link_libraries(${name} PRIVATE maorl_harness_engine)
   target_compile_options(${name} PRIVATE -fsanitize=fuzzer)
   target_link_options(${name} PRIVATE -fsanitize=fuzzer)
 endforeach()

@@ -1,5 +1,5 @@
 // libFuzzer target for the configuration reader: parse_run_config_toml
-// (harness/run_config.h), i.e. toml++ plus config_apply_toml over the real
+// (harness/engine/run_config.h), i.e. toml++ plus config_apply_toml over the real
 // binding table of a run.
 //
 // An accepted configuration must (1) write back as TOML that reads back to
@@ -18,8 +18,8 @@
 #include <cstdlib>
 #include <cstring>
 
-#include "harness/engine.h"
-#include "harness/run_config.h"
+#include "harness/engine/engine.h"
+#include "harness/engine/run_config.h"
 
 #include "tests/fuzz/fuzz_check.h"
 

@@ -1,4 +1,4 @@
-// libFuzzer target for the Minari (HDF5) reader (harness/minari.h:
+// libFuzzer target for the Minari (HDF5) reader (harness/io/minari.h:
 // dataset_file_count_rows + dataset_file_read), what `dataset.path`,
 // `maorl dataset import` and `maorl dataset info` call on an outside file.
 //
@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "alloc/arena.h"
-#include "harness/minari.h"
+#include "harness/io/minari.h"
 #include "tests/fuzz/fuzz_check.h"
 #include "tests/fuzz/fuzz_memory_file.h"
 

@@ -1,6 +1,6 @@
 // libFuzzer target for the snapshot reader (core/snapshot.h,
 // SnapshotReader::open_bytes) and the engine restore behind it
-// (harness/engine.h, engine_restore_snapshot and snapshot_read_config).
+// (harness/engine/engine.h, engine_restore_snapshot and snapshot_read_config).
 //
 // The first input byte picks a mode:
 //   0  the rest is handed to open_bytes as it is: the container checks
@@ -35,8 +35,8 @@
 
 #include "core/hash.h"
 #include "core/snapshot.h"
-#include "harness/engine.h"
-#include "harness/run_config.h"
+#include "harness/engine/engine.h"
+#include "harness/engine/run_config.h"
 
 #include "tests/fuzz/fuzz_check.h"
 
