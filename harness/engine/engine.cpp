@@ -526,25 +526,24 @@ static void store_halt_in_place(Engine& e, int32_t action, float reward, const f
   agent_store_transition(e, t);
 }
 
-bool engine_step(Engine& e, EpisodeMetrics* metrics) {
+// Algorithm 2 line 4: a training episode starts at s_init.
+static void begin_training_episode(Engine& e) {
   RunState& r = e.run;
-  MAORL_ASSERT(!engine_finished(e));
-  if (r.in_episode[0] == 0) {
-    agent_begin_episode(e, r.obs);
-    r.in_episode[0] = 1;
-    r.episode_steps[0] = 0;
-    r.episode_return[0] = 0.0;
-    r.episode_reason[0] = (int32_t)TerminalReason::None;
-    r.loss_sum[0] = 0.0;
-    r.loss_count[0] = 0;
-    r.pending_count[0] = 0;
-  }
+  agent_begin_episode(e, r.obs);
+  r.in_episode[0] = 1;
+  r.episode_steps[0] = 0;
+  r.episode_return[0] = 0.0;
+  r.episode_reason[0] = (int32_t)TerminalReason::None;
+  r.loss_sum[0] = 0.0;
+  r.loss_count[0] = 0;
+  r.pending_count[0] = 0;
+}
 
-  // Act: epsilon-greedy on the online network, epsilon linear over episodes (Appendix A.1).
-  const double epsilon = linear_epsilon(e.config.dqn.epsilon_start, e.config.dqn.epsilon_end, r.episode[0],
-                                        e.config.run.episodes);
-  const RunPhaseHook* hook = e.phase_hook;
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kAct, true);
+// Algorithm 2 line 6, a ~ pi(s_cur): epsilon-greedy on the online network,
+// epsilon linear over episodes (Appendix A.1).
+static int32_t act(Engine& e, double epsilon) {
+  RunState& r = e.run;
+  RunPhaseScope phase(e.phase_hook, RunPhase::kAct);
   Rng explore;
   std::memcpy(explore.s, r.rng_explore, sizeof(explore.s));
   int32_t action;
@@ -554,37 +553,57 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
     action = agent_greedy_action(e, r.obs, e.batch.q);
   }
   std::memcpy(r.rng_explore, explore.s, sizeof(explore.s));
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kAct, false);
+  return action;
+}
 
-  // Step the rollout MDP (true or learned, per agent).
+// One step of the rollout MDP and what the rest of the step needs of it.
+struct MdpStep {
+  RolloutStep step;             // after a HALT in place: s' = s_cur, not terminal
+  float halt_next_state[3];     // the model's s' of a HALT (the OOD row's s')
+  bool halt_in_place;           // sngp.halt_ends_episode = false and U(s, a) fired
+  bool truncated;               // the episode reached env.max_steps
+};
+
+// Algorithm 2 lines 7-11: U(s, a) is checked inside the agent's rollout
+// step (the learned MDP, or lava in the true-MDP variants); read literally
+// (halt_ends_episode = false) the OOD action is not executed and the
+// episode goes on from s_cur (docs/decisions.md D43); line 10 otherwise.
+static MdpStep step_rollout_mdp(Engine& e, int32_t action) {
+  RunState& r = e.run;
   const int32_t cell = state_cell_index(r.obs);
   if (cell >= 0) r.cell_visits[cell] += 1;
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kRolloutStep, true);
-  RolloutStep step = agent_rollout_step(e, r.obs, action);
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kRolloutStep, false);
-  // Algorithm 2 lines 7-11 read literally: the OOD action is not executed
-  // and the episode goes on from s_cur (docs/decisions.md D43).
-  const bool halt_in_place = step.halt && !e.config.sngp.halt_ends_episode;
-  float halt_next_state[3];
-  std::memcpy(halt_next_state, step.next_state, sizeof(halt_next_state));
-  if (halt_in_place) {
-    std::memcpy(step.next_state, r.obs, sizeof(step.next_state));
-    step.terminal = false;
-    step.reason = TerminalReason::None;
+  MdpStep out;
+  {
+    RunPhaseScope phase(e.phase_hook, RunPhase::kRolloutStep);
+    out.step = agent_rollout_step(e, r.obs, action);
+  }
+  out.halt_in_place = out.step.halt && !e.config.sngp.halt_ends_episode;
+  std::memcpy(out.halt_next_state, out.step.next_state, sizeof(out.halt_next_state));
+  if (out.halt_in_place) {
+    std::memcpy(out.step.next_state, r.obs, sizeof(out.step.next_state));
+    out.step.terminal = false;
+    out.step.reason = TerminalReason::None;
   }
   r.episode_steps[0] += 1;
   r.global_step[0] += 1;
-  r.episode_return[0] += (double)step.reward;
-  const bool truncated = !step.terminal && r.episode_steps[0] >= e.env_cfg.max_steps;
+  r.episode_return[0] += (double)out.step.reward;
+  out.truncated = !out.step.terminal && r.episode_steps[0] >= e.env_cfg.max_steps;
+  return out;
+}
 
-  // Store / select transitions: n-step windows over the rollout. Which of
-  // the HALT's own rows enters first (X or Y) is align.ood_initial_credit.
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kStore, true);
+// Algorithm 2 lines 8 and 12: the transition enters the agent's sampling
+// mechanism as n-step windows over the rollout (the aligner updates its
+// priorities as rows arrive). Which of the HALT's own rows enters first (X
+// or Y) is align.ood_initial_credit. Ends with s_cur <- s'.
+static void store_transitions(Engine& e, int32_t action, const MdpStep& m) {
+  RunState& r = e.run;
+  const RolloutStep& step = m.step;
+  RunPhaseScope phase(e.phase_hook, RunPhase::kStore);
   const bool credit_first = e.config.align.ood_initial_credit;
-  if (step.halt && credit_first) agent_note_halt(e, r.obs, action, halt_next_state);
-  if (halt_in_place) {
-    store_halt_in_place(e, action, step.reward, halt_next_state);
-    if (truncated) {
+  if (step.halt && credit_first) agent_note_halt(e, r.obs, action, m.halt_next_state);
+  if (m.halt_in_place) {
+    store_halt_in_place(e, action, step.reward, m.halt_next_state);
+    if (m.truncated) {
       while (r.pending_count[0] > 0) emit_oldest_pending(e, r.obs, false);
     }
   } else {
@@ -595,69 +614,57 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
     r.pending_count[0] = k + 1;
     if (step.terminal) {
       while (r.pending_count[0] > 0) emit_oldest_pending(e, step.next_state, true);
-    } else if (truncated) {
+    } else if (m.truncated) {
       while (r.pending_count[0] > 0) emit_oldest_pending(e, step.next_state, false);
     } else if (r.pending_count[0] == e.run_cfg.n_step) {
       emit_oldest_pending(e, step.next_state, false);
     }
   }
-  if (step.halt && !credit_first) agent_note_halt(e, r.obs, action, halt_next_state);
+  if (step.halt && !credit_first) agent_note_halt(e, r.obs, action, m.halt_next_state);
   std::memcpy(r.obs, step.next_state, 3 * sizeof(float));
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kStore, false);
+}
 
-  // Sample a minibatch under the agent's sampling regime and take one gradient step.
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kSample, true);
-  const bool sampled = agent_sample_minibatch(e);
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kSample, false);
-  if (sampled) {
-    RunPhaseScope phase(hook, RunPhase::kDqnUpdate);
-    DqnBatch batch;
-    batch.state = e.batch.state;
-    batch.action = e.batch.action;
-    batch.reward = e.batch.reward;
-    batch.next_state = e.batch.next_state;
-    batch.done = e.batch.done;
-    batch.bootstrap_discount = e.batch.discount;
-    batch.size = e.dqn_cfg.batch_size;
-    const DqnStepStats stats = agent_train_step(e, batch);  // syncs the target every 1000 steps
-    r.loss_sum[0] += (double)stats.loss;
-    r.loss_count[0] += 1;
-    if (!std::isfinite(stats.loss) || !std::isfinite(stats.grad_norm)) {
-      e.fault = Status::error("numeric fault at step %lld (episode %lld): the DQN loss or gradient is not finite (component 'dqn')",
-                              (long long)r.global_step[0], (long long)r.episode[0] + 1);
-    }
+// Algorithm 2 lines 13-14: a minibatch under the agent's sampling regime,
+// then one gradient step (Double DQN, or the cql/bcq step).
+static void train_on_minibatch(Engine& e) {
+  RunState& r = e.run;
+  bool sampled;
+  {
+    RunPhaseScope phase(e.phase_hook, RunPhase::kSample);
+    sampled = agent_sample_minibatch(e);
   }
+  if (!sampled) return;
+  RunPhaseScope phase(e.phase_hook, RunPhase::kDqnUpdate);
+  DqnBatch batch;
+  batch.state = e.batch.state;
+  batch.action = e.batch.action;
+  batch.reward = e.batch.reward;
+  batch.next_state = e.batch.next_state;
+  batch.done = e.batch.done;
+  batch.bootstrap_discount = e.batch.discount;
+  batch.size = e.dqn_cfg.batch_size;
+  const DqnStepStats stats = agent_train_step(e, batch);  // syncs the target every 1000 steps
+  r.loss_sum[0] += (double)stats.loss;
+  r.loss_count[0] += 1;
+  if (!std::isfinite(stats.loss) || !std::isfinite(stats.grad_norm)) {
+    e.fault = Status::error("numeric fault at step %lld (episode %lld): the DQN loss or gradient is not finite (component 'dqn')",
+                            (long long)r.global_step[0], (long long)r.episode[0] + 1);
+  }
+}
 
+static void check_rollout_step_finite(Engine& e, const RolloutStep& step) {
   if (!std::isfinite(step.next_state[0]) || !std::isfinite(step.next_state[1]) || !std::isfinite(step.next_state[2]) ||
       !std::isfinite(step.reward)) {
     e.fault = Status::error("numeric fault at step %lld (episode %lld): the rollout MDP produced a non-finite state or reward (component '%s')",
-                            (long long)r.global_step[0], (long long)r.episode[0] + 1, e.uses_learned_mdp ? "model" : "env");
+                            (long long)e.run.global_step[0], (long long)e.run.episode[0] + 1,
+                            e.uses_learned_mdp ? "model" : "env");
   }
-  if (!step.terminal && !truncated) return false;
+}
 
-  // The training episode ended: evaluate in the true environment and log.
-  r.in_episode[0] = 0;
-  r.episode_reason[0] = (int32_t)(step.terminal ? step.reason : TerminalReason::Truncated);
-  r.episode[0] += 1;
-  if (metrics != nullptr) {
-    metrics->episode = r.episode[0];
-    metrics->steps = r.episode_steps[0];
-    metrics->global_step = r.global_step[0];
-    metrics->train_return = r.episode_return[0];
-    metrics->train_reason = (TerminalReason)r.episode_reason[0];
-    metrics->epsilon = epsilon;
-    metrics->mean_loss = r.loss_count[0] > 0 ? r.loss_sum[0] / (double)r.loss_count[0] : 0.0;
-  }
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kEvaluation, true);
-  EvalResult greedy = engine_evaluate(e, 0.0);
-  EvalResult explore_eval = engine_evaluate(e, e.config.run.eval_epsilon);
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kEvaluation, false);
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kMmdProbe, true);
-  AgentDiagnostics diagnostics = agent_end_episode(e);
-  if (e.has_mmd_probe) diagnostics.mmd = greedy_rollout_mmd(e);
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kMmdProbe, false);
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kEpisodeChecks, true);
-  // Once per episode, a full scan of the weights and the agent's priorities.
+// Once per episode, a full scan of the weights and the agent's priorities.
+static void check_episode_finite(Engine& e) {
+  const RunState& r = e.run;
+  RunPhaseScope phase(e.phase_hook, RunPhase::kEpisodeChecks);
   for (int64_t i = 0; i < e.dqn.online_count && e.fault.is_ok(); ++i) {
     if (!std::isfinite(e.dqn.online[i]) || !std::isfinite(e.dqn.target[i])) {
       e.fault = Status::error("numeric fault after step %lld (episode %lld): network weight %lld is not finite (component 'dqn')",
@@ -671,7 +678,39 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
                               (long long)r.episode[0], agent_status.message());
     }
   }
-  if (hook != nullptr) hook->mark(hook->context, RunPhase::kEpisodeChecks, false);
+}
+
+// The training episode ended (Algorithm 2 line 15): evaluate in the true
+// environment, take the agent's diagnostics and the MMD probe, and log.
+static void end_training_episode(Engine& e, const MdpStep& m, double epsilon, EpisodeMetrics* metrics) {
+  RunState& r = e.run;
+  const RunPhaseHook* hook = e.phase_hook;
+  r.in_episode[0] = 0;
+  r.episode_reason[0] = (int32_t)(m.step.terminal ? m.step.reason : TerminalReason::Truncated);
+  r.episode[0] += 1;
+  if (metrics != nullptr) {
+    metrics->episode = r.episode[0];
+    metrics->steps = r.episode_steps[0];
+    metrics->global_step = r.global_step[0];
+    metrics->train_return = r.episode_return[0];
+    metrics->train_reason = (TerminalReason)r.episode_reason[0];
+    metrics->epsilon = epsilon;
+    metrics->mean_loss = r.loss_count[0] > 0 ? r.loss_sum[0] / (double)r.loss_count[0] : 0.0;
+  }
+  EvalResult greedy;
+  EvalResult explore_eval;
+  {
+    RunPhaseScope phase(hook, RunPhase::kEvaluation);
+    greedy = engine_evaluate(e, 0.0);
+    explore_eval = engine_evaluate(e, e.config.run.eval_epsilon);
+  }
+  AgentDiagnostics diagnostics;
+  {
+    RunPhaseScope phase(hook, RunPhase::kMmdProbe);
+    diagnostics = agent_end_episode(e);
+    if (e.has_mmd_probe) diagnostics.mmd = greedy_rollout_mmd(e);
+  }
+  check_episode_finite(e);
   // The visit counters restart at every heatmap, whether or not anyone
   // writes it out, so the state does not depend on the output options.
   const int32_t heatmap_every = e.config.run.heatmap_every;
@@ -688,6 +727,24 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
     RunPhaseScope phase(hook, RunPhase::kStateHash);
     metrics->state_hash = engine_state_hash(e);
   }
+}
+
+// One step of Algorithm 2 for every agent (docs/decisions.md D15: agents
+// differ only in the hooks): act, step the rollout MDP, store, sample and
+// train; at an episode's end, evaluate.
+bool engine_step(Engine& e, EpisodeMetrics* metrics) {
+  RunState& r = e.run;
+  MAORL_ASSERT(!engine_finished(e));
+  if (r.in_episode[0] == 0) begin_training_episode(e);
+  const double epsilon = linear_epsilon(e.config.dqn.epsilon_start, e.config.dqn.epsilon_end, r.episode[0],
+                                        e.config.run.episodes);
+  const int32_t action = act(e, epsilon);
+  const MdpStep m = step_rollout_mdp(e, action);
+  store_transitions(e, action, m);
+  train_on_minibatch(e);
+  check_rollout_step_finite(e, m.step);
+  if (!m.step.terminal && !m.truncated) return false;
+  end_training_episode(e, m, epsilon, metrics);
   return true;
 }
 
