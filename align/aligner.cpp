@@ -213,8 +213,8 @@ double aligner_rollout_weight(const AlignConfig& config, double reward) {
   return reward > 0.0 ? config.reward_boost : 1.0;  // §4.3.7
 }
 
-Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignPlan* plan) {
-  *plan = AlignPlan{};
+// The configuration and the dataset rows, checked before anything is sized.
+static Status check_align_config(const AlignConfig& config, const float* dataset_rows) {
   const int64_t m = config.dataset_rows;
   if (m <= 0) return Status::error("align: the dataset has %lld rows; the aligner needs at least one", (long long)m);
   if (m + config.ood_capacity > INT32_MAX / 2) {
@@ -251,10 +251,16 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
       return Status::error("align: dataset row %lld has a non-finite value", (long long)i);
     }
   }
+  return Status::ok();
+}
+
+// Counts the dataset block of K_YY through the grid: its entries, its
+// longest row, its column segments and its distinct values (the palette,
+// while it fits). Heap temporaries: plan runs once, before the arena exists.
+static void count_dataset_kernel(const AlignConfig& config, const float* dataset_rows, AlignPlan* plan) {
+  const int64_t m = config.dataset_rows;
   const RbfKernel kernel = RbfKernel::make(config.lengthscale, config.truncation);
   plan->grid = make_grid(dataset_rows, m, kernel.cutoff_radius());
-  // Count the dataset block of K_YY through the grid (heap temporaries: plan
-  // runs once, before the arena exists).
   std::vector<int32_t> cell_start((size_t)plan->grid.cell_count() + 1);
   std::vector<int32_t> cell_rows((size_t)m);
   fill_cells(plan->grid, dataset_rows, m, cell_start.data(), cell_rows.data());
@@ -284,6 +290,12 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
   plan->kyy_segment_count = segments;
   plan->kyy_palette_size = palette_fits ? (int64_t)palette.size() : 0;
   plan->max_dataset_row_nnz = nnz_max;
+}
+
+// The array lengths and byte counts that follow from the counts.
+static void size_align_arrays(const AlignConfig& config, AlignPlan* plan) {
+  const int64_t m = config.dataset_rows;
+  const int32_t nnz_max = plan->max_dataset_row_nnz;
   const int64_t y_capacity = m + config.ood_capacity;
   if (config.max_row_nnz > 0) {
     plan->max_row_nnz = (int32_t)std::min<int64_t>(config.max_row_nnz, y_capacity);
@@ -296,7 +308,6 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
   AlignSizes& sizes = plan->sizes;
   sizes.y_capacity = y_capacity;
   sizes.ring_capacity = config.ring_capacity;
-  sizes.ring_entry_capacity = 0;
   sizes.ood_capacity = config.ood_capacity;
   sizes.extension_capacity = config.ood_capacity * (2 * (int64_t)plan->max_row_nnz + 1);
   sizes.grid_cell_count = plan->grid.cell_count();
@@ -304,6 +315,13 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
   plan->constant_bytes = constant_bytes(*plan, m);
   plan->workspace_bytes = workspace_bytes(sizes, plan->max_row_nnz);
   plan->total_bytes = plan->state_bytes + plan->constant_bytes + plan->workspace_bytes;
+}
+
+Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignPlan* plan) {
+  *plan = AlignPlan{};
+  MAORL_TRY(check_align_config(config, dataset_rows));
+  count_dataset_kernel(config, dataset_rows, plan);
+  size_align_arrays(config, plan);
   return Status::ok();
 }
 
@@ -444,7 +462,7 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   return Status::ok();
 }
 
-Status aligner_rebuild_after_restore(Aligner& a) {
+Status aligner_check_after_restore(Aligner& a) {
   const AlignState& s = a.state;
   const AlignSizes& sizes = a.plan.sizes;
   if (s.ring_size[0] < 0 || s.ring_size[0] > sizes.ring_capacity || s.ring_head[0] < 0 ||

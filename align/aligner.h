@@ -92,7 +92,6 @@ struct AlignConfig {
 struct AlignSizes {
   int64_t y_capacity = 0;          // M + ood_capacity
   int64_t ring_capacity = 0;
-  int64_t ring_entry_capacity = 0; // 0: ring kernel rows are recomputed, not stored (kept for the API)
   int64_t ood_capacity = 0;
   int64_t extension_capacity = 0;  // K_YY entries an OOD row can add: ood_capacity * (2 * max_row_nnz + 1)
   int64_t grid_cell_count = 0;
@@ -244,7 +243,7 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
 // Checks a restored state's counters against the plan (snapshots are written
 // and read by core/ through state.visit()); every cache is in the state, so
 // nothing needs rebuilding.
-Status aligner_rebuild_after_restore(Aligner& aligner);
+Status aligner_check_after_restore(Aligner& aligner);
 
 // ---- rollout ring (X, p_pi) ----------------------------------------------------
 // p_pi weight of a rollout row with reward r: reward_boost if r > 0, else 1 (§4.3.7).
@@ -281,7 +280,9 @@ double aligner_learning_rate(const Aligner& aligner);  // §4.3.7
 void aligner_compute_product(Aligner& aligner);        // product = K_YY p over p's support
 // product = K_YY v for any v whose nonzero entries are rows[0 .. count).
 void aligner_compute_product_of(Aligner& aligner, const double* v, const int32_t* rows, int64_t count);
-void aligner_compute_gradient(Aligner& aligner);       // gradient = 2 (K_YY p - s b), Eq. 4.3
+// gradient = 2 (K_YY p - s b), Eq. 4.3. No step calls it: aligner_step fuses
+// it with the Adam update; the tests hold the fused step to this reference.
+void aligner_compute_gradient(Aligner& aligner);
 // s of the gradient: 1, or C / sum(p_pi) with rollout_mass_match.
 double aligner_rollout_mass_scale(const Aligner& aligner);
 // The pgd / solve step 1 / (2 G) (see AlignOptimizer).

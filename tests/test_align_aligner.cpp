@@ -362,7 +362,7 @@ TEST(Aligner, NoHeapAllocationsPerStep) {
     if (i % 200 == 0) (void)aligner_mmd(a, true);
   }
   EXPECT_EQ(scope.allocations(), 0);
-  EXPECT_TRUE(aligner_rebuild_after_restore(a).is_ok());
+  EXPECT_TRUE(aligner_check_after_restore(a).is_ok());
 }
 
 // Figure 6.8: realigning from the previous optimum (warm start, §4.3.5) needs
