@@ -8,13 +8,16 @@
 
 namespace maorl {
 
-Status aligner_unconstrained_optimum(const Aligner& a, double ridge, double* p_star_out) {
-  if (!(ridge >= 0.0)) return Status::error("align: the ridge of the unconstrained optimum must be >= 0, got %g", ridge);
+namespace {
+
+using SparseColumns = std::vector<std::vector<std::pair<int32_t, double>>>;
+
+// The upper triangle of K_YY + ridge I in compressed columns (K_YY is
+// symmetric, so stored row j is column j), sorted by row within a column.
+SparseColumns upper_triangle_with_ridge(const Aligner& a, double ridge) {
   const AlignState& s = a.state;
   const int64_t n = aligner_active_rows(a);
-  // The upper triangle of K_YY + ridge I in compressed columns (K_YY is
-  // symmetric, so stored row j is column j).
-  std::vector<std::vector<std::pair<int32_t, double>>> columns((size_t)n);
+  SparseColumns columns((size_t)n);
   for (int64_t j = 0; j < n; ++j) {
     auto& column = columns[(size_t)j];
     if (j < a.dataset_count) {
@@ -29,31 +32,48 @@ Status aligner_unconstrained_optimum(const Aligner& a, double ridge, double* p_s
     MAORL_ASSERT(!column.empty() && column.back().first == j);  // k(y, y) = 1 is always stored
     column.back().second += ridge;
   }
+  return columns;
+}
+
+// Copies the columns into CHOLMOD's symmetric (upper) compressed-column form.
+cholmod_sparse* to_cholmod(const SparseColumns& columns, cholmod_common* common) {
+  const size_t n = columns.size();
   size_t nnz = 0;
   for (const auto& column : columns) nnz += column.size();
-
-  cholmod_common common;
-  cholmod_start(&common);
-  common.print = 0;
-  cholmod_sparse* matrix = cholmod_allocate_sparse((size_t)n, (size_t)n, nnz, 1, 1, 1, CHOLMOD_REAL, &common);
-  if (matrix == nullptr) {
-    cholmod_finish(&common);
-    return Status::error("align: CHOLMOD could not allocate K_YY (%lld rows, %zu entries)", (long long)n, nnz);
-  }
+  cholmod_sparse* matrix = cholmod_allocate_sparse(n, n, nnz, 1, 1, 1, CHOLMOD_REAL, common);
+  if (matrix == nullptr) return nullptr;
   int* column_start = static_cast<int*>(matrix->p);
   int* row_index = static_cast<int*>(matrix->i);
   double* values = static_cast<double*>(matrix->x);
   size_t at = 0;
-  for (int64_t j = 0; j < n; ++j) {
+  for (size_t j = 0; j < n; ++j) {
     column_start[j] = (int)at;
-    for (const auto& [row, value] : columns[(size_t)j]) {
+    for (const auto& [row, value] : columns[j]) {
       row_index[at] = row;
       values[at] = value;
       ++at;
     }
   }
   column_start[n] = (int)at;
+  return matrix;
+}
 
+}  // namespace
+
+Status aligner_unconstrained_optimum(const Aligner& a, double ridge, double* p_star_out) {
+  if (!(ridge >= 0.0)) return Status::error("align: the ridge of the unconstrained optimum must be >= 0, got %g", ridge);
+  const AlignState& s = a.state;
+  const int64_t n = aligner_active_rows(a);
+  const SparseColumns columns = upper_triangle_with_ridge(a, ridge);
+
+  cholmod_common common;
+  cholmod_start(&common);
+  common.print = 0;
+  cholmod_sparse* matrix = to_cholmod(columns, &common);
+  if (matrix == nullptr) {
+    cholmod_finish(&common);
+    return Status::error("align: CHOLMOD could not allocate K_YY (%lld rows)", (long long)n);
+  }
   cholmod_dense* rhs = cholmod_allocate_dense((size_t)n, 1, (size_t)n, CHOLMOD_REAL, &common);
   double* rhs_values = static_cast<double*>(rhs->x);
   for (int64_t i = 0; i < n; ++i) rhs_values[i] = s.linear_term[i];  // K_XY^T p_pi

@@ -239,11 +239,44 @@ float prior_scale(const SngpConfig& cfg) {
 
 // Forward and backward of the minibatch in ws.batch_input/batch_target:
 // returns the loss and leaves d loss / d parameters in ws.gradients.
-float loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n) {
+// From dz (in ws.feature_grad) back through the random features and the
+// residual backbone into the parameters' gradients.
+void backward_backbone(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n) {
   const int32_t h = cfg.hidden;
   const int32_t d = cfg.features;
-  const int32_t o = cfg.output_dim;
   const int64_t block = (int64_t)h * cfg.batch_size;
+  const float* params = state.parameters;
+  float* grads = ws.gradients;
+  MatrixMap dz(ws.feature_grad, d, n);
+
+  // Into the last hidden layer: dh_L = W_rff^T dz (the fixed features get no
+  // gradient of their own).
+  ConstMatrixMap w_rff(state.rff_weight, d, h);
+  MatrixMap dh(ws.hidden_grad, h, n);
+  blocked_product(dh, w_rff.transpose(), dz, false);
+
+  // Residual blocks, last to first: dh_{l-1} = dh_l + W_l^T (dh_l * [a_l > 0]).
+  MatrixMap da(ws.preactivation_grad, h, n);
+  for (int32_t l = cfg.residual_layers - 1; l >= 0; --l) {
+    ConstMatrixMap a(ws.preactivation + l * block, h, n);
+    ConstMatrixMap h_prev(ws.hidden + l * block, h, n);
+    ConstMatrixMap w(params + sngp_hidden_weight_offset(cfg, l), h, h);
+    da.array() = (a.array() > 0.0f).select(dh.array(), 0.0f);
+    MatrixMap grad_w(grads + sngp_hidden_weight_offset(cfg, l), h, h);
+    blocked_product(grad_w, da, h_prev.transpose(), false);
+    VectorMap(grads + sngp_hidden_bias_offset(cfg, l), h) = da.rowwise().sum();
+    blocked_product(dh, w.transpose(), da, true);
+  }
+
+  ConstMatrixMap x(ws.batch_input, cfg.input_dim, n);
+  MatrixMap grad_w_in(grads + sngp_input_weight_offset(cfg), h, cfg.input_dim);
+  blocked_product(grad_w_in, dh, x.transpose(), false);
+  VectorMap(grads + sngp_input_bias_offset(cfg), h) = dh.rowwise().sum();
+}
+
+float loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n) {
+  const int32_t d = cfg.features;
+  const int32_t o = cfg.output_dim;
   const float* params = state.parameters;
   float* grads = ws.gradients;
 
@@ -286,31 +319,8 @@ float loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorks
   }
   MatrixMap grad_beta(grads + sngp_beta_offset(cfg), o, d);
   grad_beta = grad_rows.transpose() + (2.0f * scale) * beta;
-  MatrixMap dz(ws.feature_grad, d, n);
 
-  // Into the last hidden layer: dh_L = W_rff^T dz (the fixed features get no
-  // gradient of their own).
-  ConstMatrixMap w_rff(state.rff_weight, d, h);
-  MatrixMap dh(ws.hidden_grad, h, n);
-  blocked_product(dh, w_rff.transpose(), dz, false);
-
-  // Residual blocks, last to first: dh_{l-1} = dh_l + W_l^T (dh_l * [a_l > 0]).
-  MatrixMap da(ws.preactivation_grad, h, n);
-  for (int32_t l = cfg.residual_layers - 1; l >= 0; --l) {
-    ConstMatrixMap a(ws.preactivation + l * block, h, n);
-    ConstMatrixMap h_prev(ws.hidden + l * block, h, n);
-    ConstMatrixMap w(params + sngp_hidden_weight_offset(cfg, l), h, h);
-    da.array() = (a.array() > 0.0f).select(dh.array(), 0.0f);
-    MatrixMap grad_w(grads + sngp_hidden_weight_offset(cfg, l), h, h);
-    blocked_product(grad_w, da, h_prev.transpose(), false);
-    VectorMap(grads + sngp_hidden_bias_offset(cfg, l), h) = da.rowwise().sum();
-    blocked_product(dh, w.transpose(), da, true);
-  }
-
-  ConstMatrixMap x(ws.batch_input, cfg.input_dim, n);
-  MatrixMap grad_w_in(grads + sngp_input_weight_offset(cfg), h, cfg.input_dim);
-  blocked_product(grad_w_in, dh, x.transpose(), false);
-  VectorMap(grads + sngp_input_bias_offset(cfg), h) = dh.rowwise().sum();
+  backward_backbone(cfg, state, ws, n);
   return loss;
 }
 
