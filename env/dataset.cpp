@@ -465,17 +465,17 @@ Status read_dataset_csv(const char* path, Arena& arena, Dataset* out) {
   return read_dataset_csv(path, arena, out, DatasetReadOptions());
 }
 
-Status read_dataset_csv(const char* path, Arena& arena, Dataset* out, const DatasetReadOptions& options) {
-  int64_t rows = 0;
-  MAORL_TRY(count_dataset_csv_rows(path, &rows));
-  std::FILE* file = std::fopen(path, "rb");
-  if (!file) return Status::error("cannot open dataset '%s': %s", path, std::strerror(errno));
+namespace {
 
-  // Reads line `line_number` into `line` without its newline; refuses a
-  // line without one (the file was cut off) and over-long lines.
+// Reads a dataset CSV line by line: each line without its newline; refuses a
+// line without one (the file was cut off) and over-long lines.
+struct CsvLineReader {
+  const char* path;
+  std::FILE* file;
   char line[kCsvLineBytesMax + 2];
   int64_t line_number = 0;
-  auto read_line = [&](Status* status) -> bool {
+
+  bool read(Status* status) {
     ++line_number;
     if (!std::fgets(line, sizeof(line), file)) {
       *status = Status::error("dataset '%s', line %lld: missing (the file changed while it was read?)", path,
@@ -494,114 +494,121 @@ Status read_dataset_csv(const char* path, Arena& arena, Dataset* out, const Data
     line[--length] = '\0';
     if (length > 0 && line[length - 1] == '\r') line[--length] = '\0';
     return true;
-  };
+  }
+};
 
+// The kCsvColumns numbers of one line.
+Status parse_csv_fields(const CsvLineReader& in, float field[kCsvColumns]) {
+  const char* begin = in.line;
+  int column = 0;
+  bool parsed = true;
+  while (parsed) {
+    const char* end = std::strchr(begin, ',');
+    if (!end) end = begin + std::strlen(begin);
+    if (column == kCsvColumns || !parse_float_field(begin, end, &field[column])) {
+      parsed = false;
+      break;
+    }
+    ++column;
+    if (*end == '\0') break;
+    begin = end + 1;
+  }
+  if (!parsed && column < kCsvColumns && field_is_non_finite_number(begin)) {
+    return Status::error("dataset '%s', line %lld, column %d: expected a number, got a non-finite value (NaN and infinity are refused)",
+                         in.path, (long long)in.line_number, column + 1);
+  }
+  if (!parsed || column != kCsvColumns) {
+    return column >= kCsvColumns
+               ? Status::error("dataset '%s', line %lld: more than %d columns", in.path, (long long)in.line_number,
+                               kCsvColumns)
+               : Status::error("dataset '%s', line %lld, column %d: expected a number (a row has %d numbers: %s)",
+                               in.path, (long long)in.line_number, column + 1, kCsvColumns, kCsvHeader);
+  }
+  return Status::ok();
+}
+
+// The row's poses, action and done flag; *on_lattice says whether both
+// states are grid poses (required unless options.require_grid_poses is off).
+Status check_csv_row(const CsvLineReader& in, const float field[kCsvColumns], const DatasetReadOptions& options,
+                     bool* on_lattice) {
+  *on_lattice = is_integer_in(field[0], -10, 10) && is_integer_in(field[1], -10, 10) &&
+                is_integer_in(field[2], -1, 2) && is_integer_in(field[5], -10, 10) &&
+                is_integer_in(field[6], -10, 10) && is_integer_in(field[7], -1, 2);
+  if (!*on_lattice && options.require_grid_poses) {
+    return Status::error("dataset '%s', line %lld: a state is not a grid pose (x - 10 and y - 10 must be integers in -10..10, dir - 1 an integer in -1..2)",
+                         in.path, (long long)in.line_number);
+  }
+  if (!is_integer_in(field[3], 0, kNumActions - 1)) {
+    return Status::error("dataset '%s', line %lld: action %g is not 0, 1 or 2", in.path, (long long)in.line_number,
+                         (double)field[3]);
+  }
+  if (field[8] != 0.0f && field[8] != 1.0f) {
+    return Status::error("dataset '%s', line %lld: done is %g, expected 0 or 1", in.path, (long long)in.line_number,
+                         (double)field[8]);
+  }
+  return Status::ok();
+}
+
+// Stores one checked row; for a grid row also its action count, the fewest
+// actions explaining the pose change (walls can only add actions).
+Status store_csv_row(const CsvLineReader& in, const float field[kCsvColumns], bool on_lattice,
+                     const MinimumActions& minimum, int64_t row, Dataset& d, int32_t* n_step_inferred) {
+  for (int k = 0; k < kStateDim; ++k) {
+    d.state[kStateDim * row + k] = field[k];
+    d.next_state[kStateDim * row + k] = field[5 + k];
+  }
+  d.action[row] = (int32_t)field[3];
+  d.reward[row] = field[4];
+  const bool done = field[8] == 1.0f;
+  d.done[row] = done;
+  // A terminal row ended on the goal when its discounted reward is positive
+  // and on lava otherwise (docs/dataset_format.md).
+  d.end_reason[row] = (uint8_t)(!done ? TerminalReason::None
+                                      : field[4] > 0.0f ? TerminalReason::Goal : TerminalReason::Lava);
+  if (!on_lattice) {
+    d.steps[row] = 1;  // off-lattice: no pose change to count actions for
+    d.count = row + 1;
+    return Status::ok();
+  }
+  const int dx = (int)(field[5] - field[0]);
+  const int dy = (int)(field[6] - field[1]);
+  const int d0 = (int)field[2] + 1;
+  const int d1 = (int)field[7] + 1;
+  int32_t least = kDatasetStepsMax + 1;
+  if (dx >= -kReach && dx <= kReach && dy >= -kReach && dy <= kReach) {
+    const uint8_t value = minimum.count[d0][dy + kReach][dx + kReach][d1];
+    if (value != kUnreached) least = value;
+  }
+  if (least > kDatasetStepsMax) {
+    return Status::error("dataset '%s', line %lld: the pose change needs more than %d actions", in.path,
+                         (long long)in.line_number, kDatasetStepsMax);
+  }
+  d.steps[row] = least < 1 ? 1 : least;
+  if (!done && least > *n_step_inferred) *n_step_inferred = least;
+  d.count = row + 1;
+  return Status::ok();
+}
+
+// The header, the rows' arena and every row, in file order.
+Status read_csv_rows(CsvLineReader& in, int64_t rows, Arena& arena, const DatasetReadOptions& options, Dataset* out) {
   Status status;
+  if (!in.read(&status)) return status;
+  if (std::strcmp(in.line, kCsvHeader) != 0) {
+    return Status::error("dataset '%s', line 1: header is '%.60s', expected '%s'", in.path, in.line, kCsvHeader);
+  }
   Dataset d;
-  if (!read_line(&status)) {
-    std::fclose(file);
-    return status;
-  }
-  if (std::strcmp(line, kCsvHeader) != 0) {
-    std::fclose(file);
-    return Status::error("dataset '%s', line 1: header is '%.60s', expected '%s'", path, line, kCsvHeader);
-  }
-  status = allocate_rows(arena, rows, &d).with_context("dataset '%s'", path);
-  if (!status.is_ok()) {
-    std::fclose(file);
-    return status;
-  }
-
+  MAORL_TRY(allocate_rows(arena, rows, &d).with_context("dataset '%s'", in.path));
   MinimumActions minimum;
   compute_minimum_actions(&minimum);
   int32_t n_step_inferred = 1;
   for (int64_t row = 0; row < rows; ++row) {
-    if (!read_line(&status)) break;
+    if (!in.read(&status)) return status;
     float field[kCsvColumns];
-    const char* begin = line;
-    int column = 0;
-    bool parsed = true;
-    while (parsed) {
-      const char* end = std::strchr(begin, ',');
-      if (!end) end = begin + std::strlen(begin);
-      if (column == kCsvColumns || !parse_float_field(begin, end, &field[column])) {
-        parsed = false;
-        break;
-      }
-      ++column;
-      if (*end == '\0') break;
-      begin = end + 1;
-    }
-    if (!parsed && column < kCsvColumns && field_is_non_finite_number(begin)) {
-      status = Status::error("dataset '%s', line %lld, column %d: expected a number, got a non-finite value (NaN and infinity are refused)",
-                             path, (long long)line_number, column + 1);
-      break;
-    }
-    if (!parsed || column != kCsvColumns) {
-      status = column >= kCsvColumns
-                   ? Status::error("dataset '%s', line %lld: more than %d columns", path, (long long)line_number,
-                                   kCsvColumns)
-                   : Status::error("dataset '%s', line %lld, column %d: expected a number (a row has %d numbers: %s)",
-                                   path, (long long)line_number, column + 1, kCsvColumns, kCsvHeader);
-      break;
-    }
-    const bool states_valid = is_integer_in(field[0], -10, 10) && is_integer_in(field[1], -10, 10) &&
-                              is_integer_in(field[2], -1, 2) && is_integer_in(field[5], -10, 10) &&
-                              is_integer_in(field[6], -10, 10) && is_integer_in(field[7], -1, 2);
-    const bool on_lattice = states_valid;
-    if (!states_valid && options.require_grid_poses) {
-      status = Status::error("dataset '%s', line %lld: a state is not a grid pose (x - 10 and y - 10 must be integers in -10..10, dir - 1 an integer in -1..2)",
-                             path, (long long)line_number);
-      break;
-    }
-    if (!is_integer_in(field[3], 0, kNumActions - 1)) {
-      status = Status::error("dataset '%s', line %lld: action %g is not 0, 1 or 2", path, (long long)line_number,
-                             (double)field[3]);
-      break;
-    }
-    if (field[8] != 0.0f && field[8] != 1.0f) {
-      status = Status::error("dataset '%s', line %lld: done is %g, expected 0 or 1", path, (long long)line_number,
-                             (double)field[8]);
-      break;
-    }
-    for (int k = 0; k < kStateDim; ++k) {
-      d.state[kStateDim * row + k] = field[k];
-      d.next_state[kStateDim * row + k] = field[5 + k];
-    }
-    d.action[row] = (int32_t)field[3];
-    d.reward[row] = field[4];
-    const bool done = field[8] == 1.0f;
-    d.done[row] = done;
-    // A terminal row ended on the goal when its discounted reward is positive
-    // and on lava otherwise (docs/dataset_format.md).
-    d.end_reason[row] = (uint8_t)(!done ? TerminalReason::None
-                                        : field[4] > 0.0f ? TerminalReason::Goal : TerminalReason::Lava);
-    if (!on_lattice) {
-      d.steps[row] = 1;  // off-lattice: no pose change to count actions for
-      d.count = row + 1;
-      continue;
-    }
-    // Fewest actions explaining the pose change; walls can only add actions.
-    const int dx = (int)(field[5] - field[0]);
-    const int dy = (int)(field[6] - field[1]);
-    const int d0 = (int)field[2] + 1;
-    const int d1 = (int)field[7] + 1;
-    int32_t least = kDatasetStepsMax + 1;
-    if (dx >= -kReach && dx <= kReach && dy >= -kReach && dy <= kReach) {
-      const uint8_t value = minimum.count[d0][dy + kReach][dx + kReach][d1];
-      if (value != kUnreached) least = value;
-    }
-    if (least > kDatasetStepsMax) {
-      status = Status::error("dataset '%s', line %lld: the pose change needs more than %d actions", path,
-                             (long long)line_number, kDatasetStepsMax);
-      break;
-    }
-    d.steps[row] = least < 1 ? 1 : least;
-    if (!done && least > n_step_inferred) n_step_inferred = least;
-    d.count = row + 1;
+    bool on_lattice = false;
+    MAORL_TRY(parse_csv_fields(in, field));
+    MAORL_TRY(check_csv_row(in, field, options, &on_lattice));
+    MAORL_TRY(store_csv_row(in, field, on_lattice, minimum, row, d, &n_step_inferred));
   }
-  std::fclose(file);
-  if (!status.is_ok()) return status;
   // Every non-terminal row of an n-step dataset executed all n actions, so
   // they all bootstrap with gamma^n, n being the longest action count any
   // non-terminal row needs.
@@ -610,6 +617,20 @@ Status read_dataset_csv(const char* path, Arena& arena, Dataset* out, const Data
   }
   *out = d;
   return Status::ok();
+}
+
+}  // namespace
+
+Status read_dataset_csv(const char* path, Arena& arena, Dataset* out, const DatasetReadOptions& options) {
+  int64_t rows = 0;
+  MAORL_TRY(count_dataset_csv_rows(path, &rows));
+  CsvLineReader in;
+  in.path = path;
+  in.file = std::fopen(path, "rb");
+  if (!in.file) return Status::error("cannot open dataset '%s': %s", path, std::strerror(errno));
+  const Status status = read_csv_rows(in, rows, arena, options, out);
+  std::fclose(in.file);
+  return status;
 }
 
 }  // namespace maorl
