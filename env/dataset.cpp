@@ -197,6 +197,75 @@ int64_t dataset_plan_bytes(const Layout& layout, const DatasetConfig& cfg) {
 // step and went on), and `done` is set exactly when the sequence terminated
 // (the fork cleared it on the last step of multi-step sequences, kept as
 // bootstrap_last_step; its start cells include the goal, goal_start_rows).
+namespace {
+
+// One action sequence from a start pose rolled through the true GridWorld.
+struct SequenceOutcome {
+  int32_t first_action = -1;
+  int32_t x, y, dir;  // where it ended
+  double reward_sum = 0.0;
+  int32_t steps = 0;
+  TerminalReason reason = TerminalReason::None;
+};
+
+// Action i of the sequence is digit i of `sequence` in base 3, most
+// significant first, so rows follow lexicographic order.
+SequenceOutcome roll_sequence(const GridWorldConfig& env, const DatasetConfig& cfg, int32_t x, int32_t y, int32_t dir,
+                              int64_t sequence, int64_t sequence_count) {
+  SequenceOutcome o;
+  int64_t place = sequence_count / 3;
+  o.x = x;
+  o.y = y;
+  o.dir = dir;
+  double discount = 1.0;
+  for (int32_t i = 0; i < cfg.n_step; ++i) {
+    const int32_t action = (int32_t)((sequence / place) % 3);
+    place /= 3;
+    if (i == 0) o.first_action = action;
+    const CellTransition t = gridworld_transition(env, o.x, o.y, o.dir, action);
+    o.reward_sum += discount * t.reward;  // Appendix D: sum of gamma^i r_i
+    discount *= cfg.gamma;
+    ++o.steps;
+    o.x = t.x;
+    o.y = t.y;
+    o.dir = t.dir;
+    if (t.terminal) {
+      o.reason = t.reason;
+      break;
+    }
+  }
+  return o;
+}
+
+// Writes the outcome as row d.count (not yet counted).
+void write_sequence_row(const DatasetConfig& cfg, int32_t x, int32_t y, int32_t dir, const SequenceOutcome& o,
+                        Dataset& d) {
+  const int64_t row = d.count;
+  MAORL_ASSERT(row < d.capacity);
+  state_vector(x, y, dir, d.state + kStateDim * row);
+  d.action[row] = o.first_action;
+  d.reward[row] = (float)o.reward_sum;
+  state_vector(o.x, o.y, o.dir, d.next_state + kStateDim * row);
+  const bool bootstraps = cfg.bootstrap_last_step && cfg.n_step > 1 && o.steps == cfg.n_step;
+  d.done[row] = o.reason != TerminalReason::None && !bootstraps;
+  d.steps[row] = o.steps;
+  d.end_reason[row] = (uint8_t)o.reason;
+}
+
+// The first row of an outcome claims a slot; a later identical row is not
+// counted, so the next row overwrites its storage. True if row is new.
+bool claim_outcome_slot(const Dataset& d, int64_t row, int64_t* slots, int64_t slot_count) {
+  int64_t slot = (int64_t)(outcome_hash(d, row) & (uint64_t)(slot_count - 1));
+  while (slots[slot] >= 0) {
+    if (same_outcome(d, slots[slot], row)) return false;
+    slot = (slot + 1) & (slot_count - 1);
+  }
+  slots[slot] = row;
+  return true;
+}
+
+}  // namespace
+
 Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Arena& arena, Dataset* out) {
   MAORL_TRY(check_config(cfg));
   Dataset d;
@@ -219,60 +288,11 @@ Status generate_dataset(const GridWorldConfig& env, const DatasetConfig& cfg, Ar
           for (int64_t i = 0; i < slot_count; ++i) slots[i] = -1;
         }
         for (int64_t sequence = 0; sequence < sequence_count; ++sequence) {
-          // Action i of the sequence is digit i of `sequence` in base 3,
-          // most significant first, so rows follow lexicographic order.
-          int64_t place = sequence_count / 3;
-          int32_t px = x, py = y, pdir = dir;
-          double reward_sum = 0.0;
-          double discount = 1.0;
-          int32_t steps = 0;
-          int32_t first_action = -1;
-          TerminalReason reason = TerminalReason::None;
-          for (int32_t i = 0; i < cfg.n_step; ++i) {
-            const int32_t action = (int32_t)((sequence / place) % 3);
-            place /= 3;
-            if (i == 0) first_action = action;
-            const CellTransition t = gridworld_transition(env, px, py, pdir, action);
-            reward_sum += discount * t.reward;  // Appendix D: sum of gamma^i r_i
-            discount *= cfg.gamma;
-            ++steps;
-            px = t.x;
-            py = t.y;
-            pdir = t.dir;
-            if (t.terminal) {
-              reason = t.reason;
-              break;
-            }
-          }
-          if (reason == TerminalReason::Lava && !cfg.include_lava_actions) continue;
-
-          const int64_t row = d.count;
-          MAORL_ASSERT(row < d.capacity);
-          state_vector(x, y, dir, d.state + kStateDim * row);
-          d.action[row] = first_action;
-          d.reward[row] = (float)reward_sum;
-          state_vector(px, py, pdir, d.next_state + kStateDim * row);
-          const bool bootstraps = cfg.bootstrap_last_step && cfg.n_step > 1 && steps == cfg.n_step;
-          d.done[row] = reason != TerminalReason::None && !bootstraps;
-          d.steps[row] = steps;
-          d.end_reason[row] = (uint8_t)reason;
-
-          if (cfg.deduplicate) {
-            // The first row of an outcome claims a slot; a later identical
-            // row is not counted, so the next row overwrites its storage.
-            int64_t slot = (int64_t)(outcome_hash(d, row) & (uint64_t)(slot_count - 1));
-            bool duplicate = false;
-            while (slots[slot] >= 0) {
-              if (same_outcome(d, slots[slot], row)) {
-                duplicate = true;
-                break;
-              }
-              slot = (slot + 1) & (slot_count - 1);
-            }
-            if (duplicate) continue;
-            slots[slot] = row;
-          }
-          d.count = row + 1;
+          const SequenceOutcome o = roll_sequence(env, cfg, x, y, dir, sequence, sequence_count);
+          if (o.reason == TerminalReason::Lava && !cfg.include_lava_actions) continue;
+          write_sequence_row(cfg, x, y, dir, o, d);
+          if (cfg.deduplicate && !claim_outcome_slot(d, d.count, slots, slot_count)) continue;
+          d.count += 1;
         }
       }
     }
