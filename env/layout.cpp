@@ -126,89 +126,111 @@ Status validate_layout(const Layout& layout) {
   return Status::ok();
 }
 
-Status parse_layout(const char* text, size_t length, const char* source_name, Layout* out) {
+namespace {
+
+// What parse_layout has read so far, for its messages.
+struct LayoutReader {
+  const char* source_name;
   Layout layout;
-  std::memset(&layout, 0, sizeof(layout));
-  std::snprintf(layout.name, sizeof(layout.name), "%s", source_name);
   bool start_seen = false;
   bool goal_seen = false;
-
   int32_t row = 0;  // rows of the map read so far
   int line_number = 0;
+};
+
+// One character of a map row at (x, r.row): the cell it stands for, and
+// the second-goal / second-start / unknown-character refusals.
+Status read_layout_cell(LayoutReader& r, int32_t x, char symbol, Cell* cell) {
+  Layout& layout = r.layout;
+  switch (symbol) {
+    case '.': *cell = Cell::Floor; return Status::ok();
+    case '#': *cell = Cell::Wall; return Status::ok();
+    case 'L': *cell = Cell::Lava; return Status::ok();
+    case 'G':
+      if (r.goal_seen) {
+        return Status::error("map '%s', line %d, column %d: a second goal 'G' (the first is at line %d, column %d)",
+                             r.source_name, r.line_number, x + 1, layout.goal_y + 1, layout.goal_x + 1);
+      }
+      r.goal_seen = true;
+      layout.goal_x = x;
+      layout.goal_y = r.row;
+      *cell = Cell::Goal;
+      return Status::ok();
+    case 'S':
+      if (r.start_seen) {
+        return Status::error("map '%s', line %d, column %d: a second start 'S' (the first is at line %d, column %d)",
+                             r.source_name, r.line_number, x + 1, layout.start_y + 1, layout.start_x + 1);
+      }
+      r.start_seen = true;
+      layout.start_x = x;
+      layout.start_y = r.row;
+      *cell = Cell::Floor;  // the start is a floor cell marked 'S'
+      return Status::ok();
+    default: {
+      const unsigned char c = (unsigned char)symbol;
+      if (c >= 0x20 && c < 0x7f) {
+        return Status::error("map '%s', line %d, column %d: unknown character '%c' (expected one of # L G S .)",
+                             r.source_name, r.line_number, x + 1, c);
+      }
+      return Status::error("map '%s', line %d, column %d: unknown character with byte value %u (expected one of # L G S .)",
+                           r.source_name, r.line_number, x + 1, (unsigned)c);
+    }
+  }
+}
+
+// One line of the file that is a map row (line_length without the newline).
+Status read_layout_row(LayoutReader& r, const char* line, size_t line_length) {
+  if (line_length != (size_t)kGridSize) {
+    const int column = line_length < (size_t)kGridSize ? (int)line_length + 1 : kGridSize + 1;
+    return Status::error("map '%s', line %d, column %d: the row has %zu characters, expected %d", r.source_name,
+                         r.line_number, column, line_length, kGridSize);
+  }
+  for (int32_t x = 0; x < kGridSize; ++x) {
+    Cell cell;
+    MAORL_TRY(read_layout_cell(r, x, line[x], &cell));
+    r.layout.cells[cell_index(x, r.row)] = cell;
+    // The border is checked while the line number is known, so the
+    // message points at the character in the file.
+    if (is_border(x, r.row) && line[x] != '#') {
+      return Status::error("map '%s', line %d, column %d: border cell is '%c', but the outer ring must be wall '#'",
+                           r.source_name, r.line_number, x + 1, line[x]);
+    }
+  }
+  ++r.row;
+  return Status::ok();
+}
+
+}  // namespace
+
+Status parse_layout(const char* text, size_t length, const char* source_name, Layout* out) {
+  LayoutReader r;
+  r.source_name = source_name;
+  std::memset(&r.layout, 0, sizeof(r.layout));
+  std::snprintf(r.layout.name, sizeof(r.layout.name), "%s", source_name);
   size_t position = 0;
   while (position < length) {
     const char* line = text + position;
     const char* newline = static_cast<const char*>(std::memchr(line, '\n', length - position));
     size_t line_length = newline ? (size_t)(newline - line) : length - position;
     position += line_length + (newline ? 1 : 0);
-    ++line_number;
+    ++r.line_number;
     // Maps written on Windows end their lines with "\r\n".
     if (line_length > 0 && line[line_length - 1] == '\r') --line_length;
-
-    if (row == kGridSize) {
+    if (r.row == kGridSize) {
       if (is_blank(line, line_length)) continue;  // trailing blank lines are harmless
-      return Status::error("map '%s', line %d, column 1: the map has more than %d rows", source_name, line_number,
+      return Status::error("map '%s', line %d, column 1: the map has more than %d rows", source_name, r.line_number,
                            kGridSize);
     }
-    if (line_length != (size_t)kGridSize) {
-      const int column = line_length < (size_t)kGridSize ? (int)line_length + 1 : kGridSize + 1;
-      return Status::error("map '%s', line %d, column %d: the row has %zu characters, expected %d", source_name,
-                           line_number, column, line_length, kGridSize);
-    }
-    for (int32_t x = 0; x < kGridSize; ++x) {
-      Cell cell;
-      switch (line[x]) {
-        case '.': cell = Cell::Floor; break;
-        case '#': cell = Cell::Wall; break;
-        case 'L': cell = Cell::Lava; break;
-        case 'G':
-          if (goal_seen) {
-            return Status::error("map '%s', line %d, column %d: a second goal 'G' (the first is at line %d, column %d)",
-                                 source_name, line_number, x + 1, layout.goal_y + 1, layout.goal_x + 1);
-          }
-          goal_seen = true;
-          layout.goal_x = x;
-          layout.goal_y = row;
-          cell = Cell::Goal;
-          break;
-        case 'S':
-          if (start_seen) {
-            return Status::error("map '%s', line %d, column %d: a second start 'S' (the first is at line %d, column %d)",
-                                 source_name, line_number, x + 1, layout.start_y + 1, layout.start_x + 1);
-          }
-          start_seen = true;
-          layout.start_x = x;
-          layout.start_y = row;
-          cell = Cell::Floor;  // the start is a floor cell marked 'S'
-          break;
-        default: {
-          const unsigned char c = (unsigned char)line[x];
-          if (c >= 0x20 && c < 0x7f) {
-            return Status::error("map '%s', line %d, column %d: unknown character '%c' (expected one of # L G S .)",
-                                 source_name, line_number, x + 1, c);
-          }
-          return Status::error("map '%s', line %d, column %d: unknown character with byte value %u (expected one of # L G S .)",
-                               source_name, line_number, x + 1, (unsigned)c);
-        }
-      }
-      layout.cells[cell_index(x, row)] = cell;
-      // The border is checked while the line number is known, so the
-      // message points at the character in the file.
-      if (is_border(x, row) && line[x] != '#') {
-        return Status::error("map '%s', line %d, column %d: border cell is '%c', but the outer ring must be wall '#'",
-                             source_name, line_number, x + 1, line[x]);
-      }
-    }
-    ++row;
+    MAORL_TRY(read_layout_row(r, line, line_length));
   }
-  if (row < kGridSize) {
+  if (r.row < kGridSize) {
     return Status::error("map '%s', line %d, column 1: the map ends after %d rows, expected %d", source_name,
-                         line_number + 1, row, kGridSize);
+                         r.line_number + 1, r.row, kGridSize);
   }
-  if (!start_seen) return Status::error("map '%s': no start 'S' in lines 1 to %d", source_name, kGridSize);
-  if (!goal_seen) return Status::error("map '%s': no goal 'G' in lines 1 to %d", source_name, kGridSize);
-  MAORL_TRY(validate_layout(layout));
-  *out = layout;
+  if (!r.start_seen) return Status::error("map '%s': no start 'S' in lines 1 to %d", source_name, kGridSize);
+  if (!r.goal_seen) return Status::error("map '%s': no goal 'G' in lines 1 to %d", source_name, kGridSize);
+  MAORL_TRY(validate_layout(r.layout));
+  *out = r.layout;
   return Status::ok();
 }
 
