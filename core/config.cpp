@@ -240,127 +240,149 @@ void format_where(char* out, size_t capacity, const char* source, const toml::so
 // non-ASCII byte is refused in all of those places before the parser sees
 // the text. Only the last case is ever valid TOML, and it only matters for
 // non-ASCII there.
-Status refuse_unsafe_non_ascii(const char* text, size_t length, const char* source) {
+// The lexer of refuse_unsafe_non_ascii: just enough of TOML to know, for
+// every byte, whether toml++ would classify it as whitespace or not.
+struct NonAsciiScan {
   enum class Lex { Between, Bare, Comment, Basic, Literal, MultiBasic, MultiLiteral };
+  const char* text;
+  size_t length;
+  const char* source;
   Lex lex = Lex::Between;
-  bool in_value = false;          // after '=' on this line (a key otherwise)
-  unsigned char last = '\n';      // the last non-blank byte outside strings and comments
+  bool in_value = false;      // after '=' on this line (a key otherwise)
+  unsigned char last = '\n';  // the last non-blank byte outside strings and comments
   unsigned line = 1;
   size_t line_start = 0;
-  auto at = [&](size_t i, char c) { return i < length && text[i] == c; };
-  auto blank = [](unsigned char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; };
+
+  bool at(size_t i, char c) const { return i < length && text[i] == c; }
+  static bool blank(unsigned char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
+  Status refuse(const char* what, size_t i) const {
+    return Status::error("%s: line %u, column %u: %s", source, line, (unsigned)(i - line_start + 1), what);
+  }
+
   // Escapes are ASCII, and the parser classifies the byte after a backslash
   // (after any spaces) before it knows whether the escape is valid.
-  auto refuse_after_backslash = [&](size_t backslash) -> Status {
+  Status refuse_after_backslash(size_t backslash) const {
     size_t j = backslash + 1;
     while (j < length && (text[j] == ' ' || text[j] == '\t')) ++j;
-    if (j < length && (unsigned char)text[j] >= 0x80) {
-      return Status::error("%s: line %u, column %u: non-ASCII character after a backslash", source, line,
-                           (unsigned)(j - line_start + 1));
-    }
+    if (j < length && (unsigned char)text[j] >= 0x80) return refuse("non-ASCII character after a backslash", j);
     return Status::ok();
-  };
-  for (size_t i = 0; i < length; ++i) {
-    const unsigned char c = (unsigned char)text[i];
-    if ((lex == Lex::Between || lex == Lex::Bare) && c >= 0x80) {
-      return Status::error("%s: line %u, column %u: non-ASCII character outside a string or comment", source, line,
-                           (unsigned)(i - line_start + 1));
+  }
+
+  // Outside strings and comments (Bare: inside an unquoted key or value).
+  void between(size_t& i, unsigned char c) {
+    if (lex == Lex::Bare) {
+      // A key ends at '=', '.' and blanks; a value only at a terminator.
+      if (blank(c) || c == ']' || c == '}' || c == ',' || c == '#' || (!in_value && (c == '=' || c == '.'))) {
+        lex = Lex::Between;
+      } else {
+        last = c;
+        return;
+      }
     }
-    if (c == '\n') {
-      ++line;
-      line_start = i + 1;
-    }
-    switch (lex) {
-      case Lex::Bare:
-        // A key ends at '=', '.' and blanks; a value only at a terminator.
-        if (blank(c) || c == ']' || c == '}' || c == ',' || c == '#' || (!in_value && (c == '=' || c == '.'))) {
-          lex = Lex::Between;
-        } else {
-          last = c;
-          break;
-        }
-        [[fallthrough]];
-      case Lex::Between:
-        if (c == '\n') in_value = false;
-        if (blank(c)) break;
-        if (c == '#') {
-          lex = Lex::Comment;
-        } else if ((c == '"' || c == '\'') && (!in_value || std::strchr("=[,{", (char)last) != nullptr)) {
-          const bool multi = at(i + 1, (char)c) && at(i + 2, (char)c);
-          lex = c == '"' ? (multi ? Lex::MultiBasic : Lex::Basic) : (multi ? Lex::MultiLiteral : Lex::Literal);
-          if (multi) i += 2;
-          last = '"';
-        } else if (c == '=' || c == '[' || c == ']' || c == '{' || c == '}' || c == ',' || c == '.') {
-          if (c == '=') in_value = true;
-          last = c;
-        } else {
-          lex = Lex::Bare;  // also a quote where no string can start
-          last = c;
-        }
-        break;
-      case Lex::Comment:
-        if (c == '\n') {
-          lex = Lex::Between;
-          in_value = false;
-          last = '\n';
-        }
-        break;
-      case Lex::Basic:
-        if (c == '\\') MAORL_TRY(refuse_after_backslash(i));
-        if (c == '\\' && !at(i + 1, '\n')) {
-          ++i;  // an escaped character, possibly a quote
-        } else if (c == '"' || c == '\n') {
-          lex = Lex::Between;
-          if (c == '\n') in_value = false;
-        }
-        break;
-      case Lex::Literal:
-        if (c == '\'' || c == '\n') {
-          lex = Lex::Between;
-          if (c == '\n') in_value = false;
-        }
-        break;
-      case Lex::MultiBasic:
-        if (c == '\\') {
-          MAORL_TRY(refuse_after_backslash(i));
-          size_t j = i + 1;
-          while (j < length && (text[j] == ' ' || text[j] == '\t')) ++j;
-          if (at(j, '\r')) ++j;
-          if (at(j, '\n')) {
-            // A line-ending backslash: the parser skips the blanks that
-            // follow and classifies the first other character.
-            while (j < length && blank((unsigned char)text[j])) {
-              if (text[j] == '\n') {
-                ++line;
-                line_start = j + 1;
-              }
-              ++j;
-            }
-            if (j < length && (unsigned char)text[j] >= 0x80) {
-              return Status::error("%s: line %u, column %u: non-ASCII character right after a line-ending backslash", source,
-                                   line, (unsigned)(j - line_start + 1));
-            }
-            i = j - 1;
-          } else {
-            ++i;  // an escaped character
-          }
-        } else if (c == '"' && at(i + 1, '"') && at(i + 2, '"')) {
-          i += 2;
-          // Up to two more quotes belong to the string (TOML 1.0).
-          for (int extra = 0; extra < 2 && at(i + 1, '"'); ++extra) ++i;
-          lex = Lex::Between;
-        }
-        break;
-      case Lex::MultiLiteral:
-        if (c == '\'' && at(i + 1, '\'') && at(i + 2, '\'')) {
-          i += 2;
-          for (int extra = 0; extra < 2 && at(i + 1, '\''); ++extra) ++i;
-          lex = Lex::Between;
-        }
-        break;
+    if (c == '\n') in_value = false;
+    if (blank(c)) return;
+    if (c == '#') {
+      lex = Lex::Comment;
+    } else if ((c == '"' || c == '\'') && (!in_value || std::strchr("=[,{", (char)last) != nullptr)) {
+      const bool multi = at(i + 1, (char)c) && at(i + 2, (char)c);
+      lex = c == '"' ? (multi ? Lex::MultiBasic : Lex::Basic) : (multi ? Lex::MultiLiteral : Lex::Literal);
+      if (multi) i += 2;
+      last = '"';
+    } else if (c == '=' || c == '[' || c == ']' || c == '{' || c == '}' || c == ',' || c == '.') {
+      if (c == '=') in_value = true;
+      last = c;
+    } else {
+      lex = Lex::Bare;  // also a quote where no string can start
+      last = c;
     }
   }
-  return Status::ok();
+
+  // A single-line string or a comment ends at its quote or the newline.
+  Status single_line(size_t& i, unsigned char c) {
+    if (lex == Lex::Comment) {
+      if (c == '\n') {
+        lex = Lex::Between;
+        in_value = false;
+        last = '\n';
+      }
+      return Status::ok();
+    }
+    if (lex == Lex::Basic && c == '\\') MAORL_TRY(refuse_after_backslash(i));
+    if (lex == Lex::Basic && c == '\\' && !at(i + 1, '\n')) {
+      ++i;  // an escaped character, possibly a quote
+    } else if (c == (lex == Lex::Basic ? '"' : '\'') || c == '\n') {
+      lex = Lex::Between;
+      if (c == '\n') in_value = false;
+    }
+    return Status::ok();
+  }
+
+  // A backslash in a multi-line basic string: an escape, or a line-ending
+  // backslash after which the parser skips the blanks and classifies the
+  // first other byte.
+  Status multi_basic_backslash(size_t& i) {
+    MAORL_TRY(refuse_after_backslash(i));
+    size_t j = i + 1;
+    while (j < length && (text[j] == ' ' || text[j] == '\t')) ++j;
+    if (at(j, '\r')) ++j;
+    if (!at(j, '\n')) {
+      ++i;  // an escaped character
+      return Status::ok();
+    }
+    while (j < length && blank((unsigned char)text[j])) {
+      if (text[j] == '\n') {
+        ++line;
+        line_start = j + 1;
+      }
+      ++j;
+    }
+    if (j < length && (unsigned char)text[j] >= 0x80) {
+      return refuse("non-ASCII character right after a line-ending backslash", j);
+    }
+    i = j - 1;
+    return Status::ok();
+  }
+
+  // A multi-line string ends at three of its quotes; up to two more quotes
+  // belong to the string (TOML 1.0).
+  Status multi_line(size_t& i, unsigned char c) {
+    const char quote = lex == Lex::MultiBasic ? '"' : '\'';
+    if (lex == Lex::MultiBasic && c == '\\') return multi_basic_backslash(i);
+    if (c == (unsigned char)quote && at(i + 1, quote) && at(i + 2, quote)) {
+      i += 2;
+      for (int extra = 0; extra < 2 && at(i + 1, quote); ++extra) ++i;
+      lex = Lex::Between;
+    }
+    return Status::ok();
+  }
+
+  Status run() {
+    for (size_t i = 0; i < length; ++i) {
+      const unsigned char c = (unsigned char)text[i];
+      if ((lex == Lex::Between || lex == Lex::Bare) && c >= 0x80) {
+        return refuse("non-ASCII character outside a string or comment", i);
+      }
+      if (c == '\n') {
+        ++line;
+        line_start = i + 1;
+      }
+      switch (lex) {
+        case Lex::Between:
+        case Lex::Bare: between(i, c); break;
+        case Lex::Comment:
+        case Lex::Basic:
+        case Lex::Literal: MAORL_TRY(single_line(i, c)); break;
+        case Lex::MultiBasic:
+        case Lex::MultiLiteral: MAORL_TRY(multi_line(i, c)); break;
+      }
+    }
+    return Status::ok();
+  }
+};
+
+Status refuse_unsafe_non_ascii(const char* text, size_t length, const char* source) {
+  NonAsciiScan scan{text, length, source};
+  return scan.run();
 }
 
 // Appends printf-formatted text to a fixed buffer, remembering overflow.
