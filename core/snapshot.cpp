@@ -198,6 +198,48 @@ Status SnapshotReader::open(const char* path) {
   return open_bytes(owned_, size, path);
 }
 
+// Section i at *cursor (name length, name, payload length, payload,
+// checksum): checked against the end of the sections and the sections
+// before it, then recorded in sections[i]; *cursor moves past it.
+static Status read_section(const char* src, uint32_t i, const unsigned char*& cursor, const unsigned char* end,
+                           SnapshotSectionView* sections) {
+  if (end - cursor < 4) return Status::error("snapshot '%s' is truncated in section %u", src, i);
+  uint32_t name_length = 0;
+  std::memcpy(&name_length, cursor, 4);
+  cursor += 4;
+  if (name_length == 0 || name_length >= 64 || (uint64_t)(end - cursor) < (uint64_t)name_length + 8) {
+    return Status::error("snapshot '%s' is corrupt in section %u header", src, i);
+  }
+  SnapshotSectionView& view = sections[i];
+  std::memcpy(view.name, cursor, name_length);
+  view.name[name_length] = '\0';
+  char shown[64];  // the name as messages show it
+  printable_name_for_message(cursor, name_length, shown);
+  cursor += name_length;
+  uint64_t payload_bytes = 0;
+  std::memcpy(&payload_bytes, cursor, 8);
+  cursor += 8;
+  const unsigned char* section_start = cursor - 12 - name_length;
+  if ((uint64_t)(end - cursor) < 8 || payload_bytes > (uint64_t)(end - cursor) - 8) {
+    return Status::error("snapshot '%s' is truncated in section '%s'", src, shown);
+  }
+  view.payload = cursor;
+  view.payload_bytes = payload_bytes;
+  cursor += payload_bytes;
+  uint64_t checksum = 0;
+  std::memcpy(&checksum, cursor, 8);
+  cursor += 8;
+  Hasher hasher;
+  hasher.update(section_start, (size_t)(view.payload - section_start) + (size_t)payload_bytes);
+  if (hasher.digest() != checksum) {
+    return Status::error("snapshot '%s' is corrupt: checksum mismatch in section '%s'", src, shown);
+  }
+  for (uint32_t j = 0; j < i; ++j) {
+    if (std::strcmp(sections[j].name, view.name) == 0) return Status::error("snapshot '%s' repeats section '%s'", src, shown);
+  }
+  return Status::ok();
+}
+
 Status SnapshotReader::open_bytes(const unsigned char* data, uint64_t bytes, const char* source_name) {
   if (source_name != source_name_) std::snprintf(source_name_, sizeof(source_name_), "%s", source_name);
   const char* src = source_name_;
@@ -230,42 +272,7 @@ Status SnapshotReader::open_bytes(const unsigned char* data, uint64_t bytes, con
   }
   const unsigned char* end = data + bytes - 16;
   const unsigned char* cursor = data + kHeaderBytes;
-  for (uint32_t i = 0; i < section_count; ++i) {
-    if (end - cursor < 4) return Status::error("snapshot '%s' is truncated in section %u", src, i);
-    uint32_t name_length = 0;
-    std::memcpy(&name_length, cursor, 4);
-    cursor += 4;
-    if (name_length == 0 || name_length >= 64 || (uint64_t)(end - cursor) < (uint64_t)name_length + 8) {
-      return Status::error("snapshot '%s' is corrupt in section %u header", src, i);
-    }
-    SnapshotSectionView& view = sections_[i];
-    std::memcpy(view.name, cursor, name_length);
-    view.name[name_length] = '\0';
-    char shown[64];  // the name as messages show it
-    printable_name_for_message(cursor, name_length, shown);
-    cursor += name_length;
-    uint64_t payload_bytes = 0;
-    std::memcpy(&payload_bytes, cursor, 8);
-    cursor += 8;
-    const unsigned char* section_start = cursor - 12 - name_length;
-    if ((uint64_t)(end - cursor) < 8 || payload_bytes > (uint64_t)(end - cursor) - 8) {
-      return Status::error("snapshot '%s' is truncated in section '%s'", src, shown);
-    }
-    view.payload = cursor;
-    view.payload_bytes = payload_bytes;
-    cursor += payload_bytes;
-    uint64_t checksum = 0;
-    std::memcpy(&checksum, cursor, 8);
-    cursor += 8;
-    Hasher hasher;
-    hasher.update(section_start, (size_t)(view.payload - section_start) + (size_t)payload_bytes);
-    if (hasher.digest() != checksum) {
-      return Status::error("snapshot '%s' is corrupt: checksum mismatch in section '%s'", src, shown);
-    }
-    for (uint32_t j = 0; j < i; ++j) {
-      if (std::strcmp(sections_[j].name, view.name) == 0) return Status::error("snapshot '%s' repeats section '%s'", src, shown);
-    }
-  }
+  for (uint32_t i = 0; i < section_count; ++i) MAORL_TRY(read_section(src, i, cursor, end, sections_));
   if (cursor != end) return Status::error("snapshot '%s' is corrupt: %lld stray bytes after the last section", src, (long long)(end - cursor));
   section_count_ = (int)section_count;
   return Status::ok();
