@@ -20,104 +20,135 @@ constexpr double kHuge = 1e18;
 
 }  // namespace
 
-void bind_run_config(RunConfig* c, RunConfigBindings* out) {
+namespace {
+
+// Appends bindings in declaration order (the order of the TOML file and of
+// the config hash's text).
+struct Binder {
+  RunConfigBindings* out;
   int n = 0;
-  auto add = [&](const char* table, const char* key, ConfigType type, void* target, double lo, double hi,
-                 const char* const* choices, int capacity, const char* doc) {
+  void add(const char* table, const char* key, ConfigType type, void* target, double lo, double hi,
+           const char* const* choices, int capacity, const char* doc) {
     MAORL_ASSERT(n < kMaxRunBindings);
     out->items[n++] = ConfigBinding{table, key, type, target, lo, hi, choices, capacity, doc};
-  };
+  }
   // Marks the key just added as one that came after runs already existed
   // (ConfigHashRule::UnlessDefault, D69). Every key added from now on gets
   // this mark, with a default that reproduces the behaviour before it and
   // does not depend on the layout.
-  auto added_later = [&]() { out->items[n - 1].hash_rule = ConfigHashRule::UnlessDefault; };
-  auto not_hashed = [&]() { out->items[n - 1].hash_rule = ConfigHashRule::Never; };
+  void added_later() { out->items[n - 1].hash_rule = ConfigHashRule::UnlessDefault; }
+  void not_hashed() { out->items[n - 1].hash_rule = ConfigHashRule::Never; }
+};
+
+// [run], [env] and [dataset].
+void bind_run_env_dataset(RunConfig* c, Binder& b) {
   using T = ConfigType;
-  add("run", "env", T::String, c->run.env, 0, 0, nullptr, kPathCapacity, "layout: v0, v1 or a map file");
-  add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgentNames, kNameCapacity, "agent");
-  add("run", "seed", T::Int64, &c->run.seed, 0, 9.0e15, nullptr, 0, "run seed");
-  add("run", "episodes", T::Int32, &c->run.episodes, 1, 1000000, nullptr, 0, "training episodes");
-  add("run", "snapshot_every", T::Int64, &c->run.snapshot_every, 0, kHuge, nullptr, 0, "snapshot interval in steps, 0 = final only");
-  add("run", "eval_epsilon", T::Double, &c->run.eval_epsilon, 0, 1, nullptr, 0, "epsilon of the second evaluation rollout");
-  add("run", "heatmap_every", T::Int32, &c->run.heatmap_every, 0, 1000000, nullptr, 0, "episodes between sampling-mass/visitation heatmaps, 0 = none");
+  b.add("run", "env", T::String, c->run.env, 0, 0, nullptr, kPathCapacity, "layout: v0, v1 or a map file");
+  b.add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgentNames, kNameCapacity, "agent");
+  b.add("run", "seed", T::Int64, &c->run.seed, 0, 9.0e15, nullptr, 0, "run seed");
+  b.add("run", "episodes", T::Int32, &c->run.episodes, 1, 1000000, nullptr, 0, "training episodes");
+  b.add("run", "snapshot_every", T::Int64, &c->run.snapshot_every, 0, kHuge, nullptr, 0, "snapshot interval in steps, 0 = final only");
+  b.add("run", "eval_epsilon", T::Double, &c->run.eval_epsilon, 0, 1, nullptr, 0, "epsilon of the second evaluation rollout");
+  b.add("run", "heatmap_every", T::Int32, &c->run.heatmap_every, 0, 1000000, nullptr, 0, "episodes between sampling-mass/visitation heatmaps, 0 = none");
 
-  add("env", "reward_mode", T::Choice, c->env.reward_mode, 0, 0, kRewardModes, kNameCapacity, "small or large");
-  add("env", "step_penalty", T::Double, &c->env.step_penalty, -100, 100, nullptr, 0, "reward added every step");
-  add("env", "wall_penalty", T::Double, &c->env.wall_penalty, -100, 100, nullptr, 0, "reward added on a wall bump");
-  add("env", "max_steps", T::Int32, &c->env.max_steps, 1, 1000000, nullptr, 0, "episode step limit (truncation)");
+  b.add("env", "reward_mode", T::Choice, c->env.reward_mode, 0, 0, kRewardModes, kNameCapacity, "small or large");
+  b.add("env", "step_penalty", T::Double, &c->env.step_penalty, -100, 100, nullptr, 0, "reward added every step");
+  b.add("env", "wall_penalty", T::Double, &c->env.wall_penalty, -100, 100, nullptr, 0, "reward added on a wall bump");
+  b.add("env", "max_steps", T::Int32, &c->env.max_steps, 1, 1000000, nullptr, 0, "episode step limit (truncation)");
 
-  add("dataset", "n_step", T::Int32, &c->dataset.n_step, 1, 4, nullptr, 0, "actions per dataset transition");
-  add("dataset", "deduplicate", T::Bool, &c->dataset.deduplicate, 0, 0, nullptr, 0, "drop identical rows");
-  add("dataset", "exclude_lava_neighbours", T::Bool, &c->dataset.exclude_lava_neighbours, 0, 0, nullptr, 0, "drop start cells next to lava");
-  add("dataset", "goal_start_rows", T::Bool, &c->dataset.goal_start_rows, 0, 0, nullptr, 0, "also enumerate rows that start on the goal cell (the author's dataset)");
-  add("dataset", "bootstrap_last_step", T::Bool, &c->dataset.bootstrap_last_step, 0, 0, nullptr, 0, "n-step rows (n >= 2) that terminate on their last action keep done = 0 (the author's dataset)");
+  b.add("dataset", "n_step", T::Int32, &c->dataset.n_step, 1, 4, nullptr, 0, "actions per dataset transition");
+  b.add("dataset", "deduplicate", T::Bool, &c->dataset.deduplicate, 0, 0, nullptr, 0, "drop identical rows");
+  b.add("dataset", "exclude_lava_neighbours", T::Bool, &c->dataset.exclude_lava_neighbours, 0, 0, nullptr, 0, "drop start cells next to lava");
+  b.add("dataset", "goal_start_rows", T::Bool, &c->dataset.goal_start_rows, 0, 0, nullptr, 0, "also enumerate rows that start on the goal cell (the author's dataset)");
+  b.add("dataset", "bootstrap_last_step", T::Bool, &c->dataset.bootstrap_last_step, 0, 0, nullptr, 0, "n-step rows (n >= 2) that terminate on their last action keep done = 0 (the author's dataset)");
 
-  add("dataset", "path", T::String, c->dataset.path, 0, 0, nullptr, kPathCapacity, "dataset file (CSV or Minari HDF5/folder) instead of the generated dataset; empty = generate");
-  not_hashed();
+  b.add("dataset", "path", T::String, c->dataset.path, 0, 0, nullptr, kPathCapacity, "dataset file (CSV or Minari HDF5/folder) instead of the generated dataset; empty = generate");
+  b.not_hashed();
+}
 
-  add("dqn", "hidden", T::Int32, &c->dqn.hidden, 1, 4096, nullptr, 0, "hidden layer width");
-  add("dqn", "hidden_layers", T::Int32, &c->dqn.hidden_layers, 1, 4, nullptr, 0, "hidden layers");
-  add("dqn", "lr", T::Double, &c->dqn.lr, 1e-9, 1, nullptr, 0, "Adam learning rate");
-  add("dqn", "batch_size", T::Int32, &c->dqn.batch_size, 1, 4096, nullptr, 0, "minibatch size");
-  add("dqn", "gamma", T::Double, &c->dqn.gamma, 0, 1, nullptr, 0, "discount");
-  add("dqn", "grad_clip_norm", T::Double, &c->dqn.grad_clip_norm, 1e-9, 1e9, nullptr, 0, "global gradient-norm clip");
-  add("dqn", "target_sync_every", T::Int64, &c->dqn.target_sync_every, 1, kHuge, nullptr, 0, "gradient steps between hard target copies");
-  add("dqn", "epsilon_start", T::Double, &c->dqn.epsilon_start, 0, 1, nullptr, 0, "epsilon at the first episode");
-  add("dqn", "epsilon_end", T::Double, &c->dqn.epsilon_end, 0, 1, nullptr, 0, "epsilon at the last episode");
-  add("dqn", "replay_capacity", T::Int64, &c->dqn.replay_capacity, 1, 1e8, nullptr, 0, "FIFO replay capacity");
-  add("dqn", "learning_starts", T::Int64, &c->dqn.learning_starts, 1, 1e8, nullptr, 0, "stored transitions before sampling");
+// [dqn] (Appendix A) and [sngp] (Chapter 5).
+void bind_dqn_sngp(RunConfig* c, Binder& b) {
+  using T = ConfigType;
+  b.add("dqn", "hidden", T::Int32, &c->dqn.hidden, 1, 4096, nullptr, 0, "hidden layer width");
+  b.add("dqn", "hidden_layers", T::Int32, &c->dqn.hidden_layers, 1, 4, nullptr, 0, "hidden layers");
+  b.add("dqn", "lr", T::Double, &c->dqn.lr, 1e-9, 1, nullptr, 0, "Adam learning rate");
+  b.add("dqn", "batch_size", T::Int32, &c->dqn.batch_size, 1, 4096, nullptr, 0, "minibatch size");
+  b.add("dqn", "gamma", T::Double, &c->dqn.gamma, 0, 1, nullptr, 0, "discount");
+  b.add("dqn", "grad_clip_norm", T::Double, &c->dqn.grad_clip_norm, 1e-9, 1e9, nullptr, 0, "global gradient-norm clip");
+  b.add("dqn", "target_sync_every", T::Int64, &c->dqn.target_sync_every, 1, kHuge, nullptr, 0, "gradient steps between hard target copies");
+  b.add("dqn", "epsilon_start", T::Double, &c->dqn.epsilon_start, 0, 1, nullptr, 0, "epsilon at the first episode");
+  b.add("dqn", "epsilon_end", T::Double, &c->dqn.epsilon_end, 0, 1, nullptr, 0, "epsilon at the last episode");
+  b.add("dqn", "replay_capacity", T::Int64, &c->dqn.replay_capacity, 1, 1e8, nullptr, 0, "FIFO replay capacity");
+  b.add("dqn", "learning_starts", T::Int64, &c->dqn.learning_starts, 1, 1e8, nullptr, 0, "stored transitions before sampling");
 
-  add("sngp", "hidden", T::Int32, &c->sngp.hidden, 1, 4096, nullptr, 0, "backbone width");
-  add("sngp", "features", T::Int32, &c->sngp.features, 1, 8192, nullptr, 0, "random Fourier features");
-  add("sngp", "epochs", T::Int32, &c->sngp.epochs, 1, 100000, nullptr, 0, "training epochs");
-  add("sngp", "lr", T::Double, &c->sngp.lr, 1e-9, 1, nullptr, 0, "Adam learning rate");
-  add("sngp", "batch_size", T::Int32, &c->sngp.batch_size, 1, 65536, nullptr, 0, "minibatch size");
-  add("sngp", "ridge", T::Double, &c->sngp.ridge, 1e-12, 1e6, nullptr, 0, "precision ridge");
-  add("sngp", "halt_threshold", T::Double, &c->sngp.halt_threshold, 0, 1e9, nullptr, 0, "normalised variance above which (s,a) is OOD");
-  add("sngp", "halt_penalty", T::Double, &c->sngp.halt_penalty, -1e6, 1e6, nullptr, 0, "reward k of a HALT transition");
-  add("sngp", "snap_to_lattice", T::Bool, &c->sngp.snap_to_lattice, 0, 0, nullptr, 0, "round T(s,a) to the grid");
-  add("sngp", "input_scale", T::Double, &c->sngp.input_scale, 1e-6, 1e3, nullptr, 0, "multiplies the (s, a) input; 1 = the report");
-  add("sngp", "refit_beta", T::Bool, &c->sngp.refit_beta, 0, 0, nullptr, 0, "refit the output layer exactly after training");
-  add("sngp", "variance_quantile", T::Double, &c->sngp.variance_quantile, 1e-6, 1, nullptr, 0, "quantile of training variances used as the normaliser; 1 = max");
-  add("sngp", "normalise_input_layer", T::Bool, &c->sngp.normalise_input_layer, 0, 0, nullptr, 0, "spectrally normalise the input layer too");
-  add("sngp", "spectral_c", T::Double, &c->sngp.spectral_c, 1e-3, 1e3, nullptr, 0, "spectral norm bound c of the backbone weights");
-  add("sngp", "train_input_layer", T::Bool, &c->sngp.train_input_layer, 0, 0, nullptr, 0, "train the input layer (false: fixed c-scaled isometry)");
-  add("sngp", "model_path", T::String, c->sngp.model_path, 0, 0, nullptr, kPathCapacity, "trained model file; empty = train at init");
-  add("sngp", "halt_unknown_states", T::Bool, &c->sngp.halt_unknown_states, 0, 0, nullptr, 0, "HALT when the predicted state starts no dataset row (false: SNGP variance only)");
-  add("sngp", "halt_ends_episode", T::Bool, &c->sngp.halt_ends_episode, 0, 0, nullptr, 0, "a HALT ends the episode (false: Algorithm 2 literally, stay at s_cur)");
+  b.add("sngp", "hidden", T::Int32, &c->sngp.hidden, 1, 4096, nullptr, 0, "backbone width");
+  b.add("sngp", "features", T::Int32, &c->sngp.features, 1, 8192, nullptr, 0, "random Fourier features");
+  b.add("sngp", "epochs", T::Int32, &c->sngp.epochs, 1, 100000, nullptr, 0, "training epochs");
+  b.add("sngp", "lr", T::Double, &c->sngp.lr, 1e-9, 1, nullptr, 0, "Adam learning rate");
+  b.add("sngp", "batch_size", T::Int32, &c->sngp.batch_size, 1, 65536, nullptr, 0, "minibatch size");
+  b.add("sngp", "ridge", T::Double, &c->sngp.ridge, 1e-12, 1e6, nullptr, 0, "precision ridge");
+  b.add("sngp", "halt_threshold", T::Double, &c->sngp.halt_threshold, 0, 1e9, nullptr, 0, "normalised variance above which (s,a) is OOD");
+  b.add("sngp", "halt_penalty", T::Double, &c->sngp.halt_penalty, -1e6, 1e6, nullptr, 0, "reward k of a HALT transition");
+  b.add("sngp", "snap_to_lattice", T::Bool, &c->sngp.snap_to_lattice, 0, 0, nullptr, 0, "round T(s,a) to the grid");
+  b.add("sngp", "input_scale", T::Double, &c->sngp.input_scale, 1e-6, 1e3, nullptr, 0, "multiplies the (s, a) input; 1 = the report");
+  b.add("sngp", "refit_beta", T::Bool, &c->sngp.refit_beta, 0, 0, nullptr, 0, "refit the output layer exactly after training");
+  b.add("sngp", "variance_quantile", T::Double, &c->sngp.variance_quantile, 1e-6, 1, nullptr, 0, "quantile of training variances used as the normaliser; 1 = max");
+  b.add("sngp", "normalise_input_layer", T::Bool, &c->sngp.normalise_input_layer, 0, 0, nullptr, 0, "spectrally normalise the input layer too");
+  b.add("sngp", "spectral_c", T::Double, &c->sngp.spectral_c, 1e-3, 1e3, nullptr, 0, "spectral norm bound c of the backbone weights");
+  b.add("sngp", "train_input_layer", T::Bool, &c->sngp.train_input_layer, 0, 0, nullptr, 0, "train the input layer (false: fixed c-scaled isometry)");
+  b.add("sngp", "model_path", T::String, c->sngp.model_path, 0, 0, nullptr, kPathCapacity, "trained model file; empty = train at init");
+  b.add("sngp", "halt_unknown_states", T::Bool, &c->sngp.halt_unknown_states, 0, 0, nullptr, 0, "HALT when the predicted state starts no dataset row (false: SNGP variance only)");
+  b.add("sngp", "halt_ends_episode", T::Bool, &c->sngp.halt_ends_episode, 0, 0, nullptr, 0, "a HALT ends the episode (false: Algorithm 2 literally, stay at s_cur)");
+}
 
-  add("align", "rollout_mdp", T::Choice, c->align.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
-  add("align", "lengthscale", T::Double, &c->align.lengthscale, 1e-6, 1e6, nullptr, 0, "RBF lengthscale");
-  add("align", "truncation", T::Double, &c->align.truncation, 0, 0.5, nullptr, 0, "kernel values below this are zero");
-  add("align", "iterations", T::Int32, &c->align.iterations, 1, 100000, nullptr, 0, "PGD iterations per step");
-  add("align", "tolerance", T::Double, &c->align.tolerance, 0, 1, nullptr, 0, "early-stop relative change");
-  add("align", "reward_boost", T::Double, &c->align.reward_boost, 0, 1e6, nullptr, 0, "p_pi weight of rewarding rollout rows");
-  add("align", "gamma_dup", T::Double, &c->align.gamma_dup, 0, 1, nullptr, 0, "Algorithm 5 duplicate margin");
-  add("align", "ood_capacity", T::Int64, &c->align.ood_capacity, 0, 1e7, nullptr, 0, "OOD rows that may be appended");
-  add("align", "ring_capacity", T::Int64, &c->align.ring_capacity, 1, 1e7, nullptr, 0, "rollout window N");
-  add("align", "uniform_mix", T::Double, &c->align.uniform_mix, 0, 1, nullptr, 0, "probability floor: uniform share of each minibatch draw");
-  add("align", "prefill_ood", T::Bool, &c->align.prefill_ood, 0, 0, nullptr, 0, "insert OOD (HALT) rows before training");
-  add("align", "optimizer", T::Choice, c->align.optimizer, 0, 0, kOptimizers, kNameCapacity, "adam (projected Adam), pgd (fixed-step Eq. 4.4) or solve (FISTA to tolerance)");
-  add("align", "solve_iterations_max", T::Int32, &c->align.solve_iterations_max, 1, 100000, nullptr, 0, "most FISTA iterations per step (optimizer = solve)");
-  add("align", "rollout_mass", T::Choice, c->align.rollout_mass, 0, 0, kRolloutMasses, kNameCapacity, "ones: p_pi = 1 per rollout row; match: p_pi scaled to sum C");
-  add("align", "ood_initial_credit", T::Bool, &c->align.ood_initial_credit, 0, 0, nullptr, 0, "the HALT's own rollout row credits its new OOD row");
+// [align] (Chapter 4).
+void bind_align(RunConfig* c, Binder& b) {
+  using T = ConfigType;
+  b.add("align", "rollout_mdp", T::Choice, c->align.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
+  b.add("align", "lengthscale", T::Double, &c->align.lengthscale, 1e-6, 1e6, nullptr, 0, "RBF lengthscale");
+  b.add("align", "truncation", T::Double, &c->align.truncation, 0, 0.5, nullptr, 0, "kernel values below this are zero");
+  b.add("align", "iterations", T::Int32, &c->align.iterations, 1, 100000, nullptr, 0, "PGD iterations per step");
+  b.add("align", "tolerance", T::Double, &c->align.tolerance, 0, 1, nullptr, 0, "early-stop relative change");
+  b.add("align", "reward_boost", T::Double, &c->align.reward_boost, 0, 1e6, nullptr, 0, "p_pi weight of rewarding rollout rows");
+  b.add("align", "gamma_dup", T::Double, &c->align.gamma_dup, 0, 1, nullptr, 0, "Algorithm 5 duplicate margin");
+  b.add("align", "ood_capacity", T::Int64, &c->align.ood_capacity, 0, 1e7, nullptr, 0, "OOD rows that may be appended");
+  b.add("align", "ring_capacity", T::Int64, &c->align.ring_capacity, 1, 1e7, nullptr, 0, "rollout window N");
+  b.add("align", "uniform_mix", T::Double, &c->align.uniform_mix, 0, 1, nullptr, 0, "probability floor: uniform share of each minibatch draw");
+  b.add("align", "prefill_ood", T::Bool, &c->align.prefill_ood, 0, 0, nullptr, 0, "insert OOD (HALT) rows before training");
+  b.add("align", "optimizer", T::Choice, c->align.optimizer, 0, 0, kOptimizers, kNameCapacity, "adam (projected Adam), pgd (fixed-step Eq. 4.4) or solve (FISTA to tolerance)");
+  b.add("align", "solve_iterations_max", T::Int32, &c->align.solve_iterations_max, 1, 100000, nullptr, 0, "most FISTA iterations per step (optimizer = solve)");
+  b.add("align", "rollout_mass", T::Choice, c->align.rollout_mass, 0, 0, kRolloutMasses, kNameCapacity, "ones: p_pi = 1 per rollout row; match: p_pi scaled to sum C");
+  b.add("align", "ood_initial_credit", T::Bool, &c->align.ood_initial_credit, 0, 0, nullptr, 0, "the HALT's own rollout row credits its new OOD row");
+}
 
-  add("nsa", "rollout_mdp", T::Choice, c->nsa.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
-  add("nsa", "tolerance", T::Double, &c->nsa.tolerance, 0, 100, nullptr, 0, "find tolerance");
-  add("nsa", "queue_capacity", T::Int64, &c->nsa.queue_capacity, 1, 1e8, nullptr, 0, "FIFO queue capacity");
+// [nsa] (Algorithm 3) and the offline baselines [cql], [bcq] (docs/baselines.md).
+void bind_nsa_baselines(RunConfig* c, Binder& b) {
+  using T = ConfigType;
+  b.add("nsa", "rollout_mdp", T::Choice, c->nsa.rollout_mdp, 0, 0, kRolloutMdps, kNameCapacity, "learned or true");
+  b.add("nsa", "tolerance", T::Double, &c->nsa.tolerance, 0, 100, nullptr, 0, "find tolerance");
+  b.add("nsa", "queue_capacity", T::Int64, &c->nsa.queue_capacity, 1, 1e8, nullptr, 0, "FIFO queue capacity");
 
-  add("cql", "alpha", T::Double, &c->cql.alpha, 0, 1e6, nullptr, 0, "weight of the CQL regulariser logsumexp_a Q(s,a) - Q(s,a_data); 0 = naive offline DQN");
-  added_later();
-  add("bcq", "threshold", T::Double, &c->bcq.threshold, 0, 0.99, nullptr, 0, "tau: only actions with G(a|s) / max G(.|s) > tau are greedy or target actions; 0 = no constraint");
-  added_later();
-  add("bcq", "hidden", T::Int32, &c->bcq.hidden, 1, 4096, nullptr, 0, "behaviour-cloning network width (depth: dqn.hidden_layers)");
-  added_later();
-  add("bcq", "lr", T::Double, &c->bcq.lr, 1e-9, 1, nullptr, 0, "behaviour-cloning network Adam learning rate");
-  added_later();
-  add("bcq", "beta", T::Double, &c->bcq.beta, 0, 1e6, nullptr, 0, "behaviour-cloning logit penalty beta * mean(logit^2)");
-  added_later();
-  out->count = n;
+  b.add("cql", "alpha", T::Double, &c->cql.alpha, 0, 1e6, nullptr, 0, "weight of the CQL regulariser logsumexp_a Q(s,a) - Q(s,a_data); 0 = naive offline DQN");
+  b.added_later();
+  b.add("bcq", "threshold", T::Double, &c->bcq.threshold, 0, 0.99, nullptr, 0, "tau: only actions with G(a|s) / max G(.|s) > tau are greedy or target actions; 0 = no constraint");
+  b.added_later();
+  b.add("bcq", "hidden", T::Int32, &c->bcq.hidden, 1, 4096, nullptr, 0, "behaviour-cloning network width (depth: dqn.hidden_layers)");
+  b.added_later();
+  b.add("bcq", "lr", T::Double, &c->bcq.lr, 1e-9, 1, nullptr, 0, "behaviour-cloning network Adam learning rate");
+  b.added_later();
+  b.add("bcq", "beta", T::Double, &c->bcq.beta, 0, 1e6, nullptr, 0, "behaviour-cloning logit penalty beta * mean(logit^2)");
+  b.added_later();
+}
+
+}  // namespace
+
+void bind_run_config(RunConfig* c, RunConfigBindings* out) {
+  Binder b{out};
+  bind_run_env_dataset(c, b);
+  bind_dqn_sngp(c, b);
+  bind_align(c, b);
+  bind_nsa_baselines(c, b);
+  out->count = b.n;
 }
 
 void apply_layout_defaults(RunConfig* config) {
@@ -203,7 +234,28 @@ static Status parse_int64(const char* flag, const char* text, int64_t lo, int64_
   return Status::ok();
 }
 
-Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out) {
+namespace {
+
+// The flags of `run`, `plan` and `profile` as given; applied in
+// resolve_run_flags. Room for every key of the binding table twice in
+// --set (a full configuration on the command line; found by the config
+// fuzzer at 64).
+struct RunFlags {
+  const char* env = nullptr;
+  const char* agent = nullptr;
+  const char* config_path = nullptr;
+  const char* seed = nullptr;
+  const char* episodes = nullptr;
+  const char* snapshot_every = nullptr;
+  const char* rollout_mdp = nullptr;
+  static constexpr int kSetsMax = 2 * kMaxRunBindings;
+  const char* sets[kSetsMax];
+  int set_count = 0;
+};
+
+// First pass: collect the flags; the layout defaults must be applied before
+// the config file and the overrides, and the layout may come from either.
+Status collect_run_flags(int argc, char** argv, const char* command, RunFlags* f, RunCommandLine* out) {
   enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile, kMemoryLimit };
   static const option kOptions[] = {
       {"env", required_argument, nullptr, kEnv},           {"agent", required_argument, nullptr, kAgent},
@@ -215,44 +267,29 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
       {"profile", no_argument, nullptr, kProfile},
       {"memory-limit", required_argument, nullptr, kMemoryLimit},
       {nullptr, 0, nullptr, 0}};
-
-  // First pass: collect flags; layout defaults must be applied before the
-  // config file and the overrides, and the layout itself may come from either.
-  const char* env_flag = nullptr;
-  const char* agent_flag = nullptr;
-  const char* config_path = nullptr;
-  const char* seed_flag = nullptr;
-  const char* episodes_flag = nullptr;
-  const char* snapshot_flag = nullptr;
-  const char* rollout_flag = nullptr;
-  // Room for every key of the binding table twice (a full configuration on
-  // the command line; found by the config fuzzer at 64).
-  constexpr int kSetsMax = 2 * kMaxRunBindings;
-  const char* sets[kSetsMax];
-  int set_count = 0;
   opterr = 0;
   optind = 1;
   while (true) {
     const int c = getopt_long(argc, argv, "", kOptions, nullptr);
     if (c == -1) break;
     switch (c) {
-      case kEnv: env_flag = optarg; break;
-      case kAgent: agent_flag = optarg; break;
-      case kSeed: seed_flag = optarg; break;
-      case kEpisodes: episodes_flag = optarg; break;
-      case kConfig: config_path = optarg; break;
+      case kEnv: f->env = optarg; break;
+      case kAgent: f->agent = optarg; break;
+      case kSeed: f->seed = optarg; break;
+      case kEpisodes: f->episodes = optarg; break;
+      case kConfig: f->config_path = optarg; break;
       case kOut:
         if (std::strlen(optarg) >= sizeof(out->out_dir)) return Status::error("--out path is too long");
         std::snprintf(out->out_dir, sizeof(out->out_dir), "%s", optarg);
         break;
-      case kSnapshotEvery: snapshot_flag = optarg; break;
+      case kSnapshotEvery: f->snapshot_every = optarg; break;
       case kSet:
-        if (set_count == kSetsMax) return Status::error("too many --set options (at most %d)", kSetsMax);
-        sets[set_count++] = optarg;
+        if (f->set_count == RunFlags::kSetsMax) return Status::error("too many --set options (at most %d)", RunFlags::kSetsMax);
+        f->sets[f->set_count++] = optarg;
         break;
       case kSteps: MAORL_TRY(parse_int64("--steps", optarg, 1, 100000000, &out->profile_steps)); break;
       case kTrace: std::snprintf(out->trace_path, sizeof(out->trace_path), "%s", optarg); break;
-      case kRolloutMdp: rollout_flag = optarg; break;
+      case kRolloutMdp: f->rollout_mdp = optarg; break;
       case kProfile:
         if (std::strcmp(command, "run") != 0) return Status::error("'maorl %s' does not know the option '--profile' (it is 'maorl run --profile')", command);
         out->profile = true;
@@ -274,51 +311,63 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
     }
   }
   if (optind < argc) return Status::error("'maorl %s' takes no positional argument '%s'", command, argv[optind]);
+  return Status::ok();
+}
 
-  RunConfig& config = out->config;
+// One --set table.key=value.
+Status apply_set_flag(const RunConfigBindings& bindings, const char* set) {
+  char buffer[kPathCapacity + 64];
+  std::snprintf(buffer, sizeof(buffer), "%s", set);
+  char* dot = std::strchr(buffer, '.');
+  char* equals = std::strchr(buffer, '=');
+  if (dot == nullptr || equals == nullptr || dot > equals) {
+    return Status::error("--set expects table.key=value, got '%s'", set);
+  }
+  *dot = '\0';
+  *equals = '\0';
+  return config_set_from_string(bindings.items, bindings.count, buffer, dot + 1, equals + 1).with_context("--set");
+}
+
+// Second pass: layout defaults, then the file, then the flags, then --set.
+Status resolve_run_flags(const RunFlags& f, RunConfig& config) {
   config = RunConfig();
   RunConfigBindings bindings;
   bind_run_config(&config, &bindings);
   // The layout decides the defaults, so find it first: flag, else file.
-  if (config_path != nullptr) {
+  if (f.config_path != nullptr) {
     RunConfig probe;
     RunConfigBindings probe_bindings;
     bind_run_config(&probe, &probe_bindings);
-    MAORL_TRY(config_apply_file(config_path, probe_bindings.items, probe_bindings.count));
+    MAORL_TRY(config_apply_file(f.config_path, probe_bindings.items, probe_bindings.count));
     std::snprintf(config.run.env, sizeof(config.run.env), "%s", probe.run.env);
   }
-  if (env_flag != nullptr) MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "env", env_flag));
+  auto set = [&](const char* table, const char* key, const char* value) {
+    return config_set_from_string(bindings.items, bindings.count, table, key, value);
+  };
+  if (f.env != nullptr) MAORL_TRY(set("run", "env", f.env));
   apply_layout_defaults(&config);
-  if (config_path != nullptr) MAORL_TRY(config_apply_file(config_path, bindings.items, bindings.count));
-  if (env_flag != nullptr) MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "env", env_flag));
-  if (agent_flag != nullptr) {
-    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "agent", agent_flag).with_context("--agent"));
+  if (f.config_path != nullptr) MAORL_TRY(config_apply_file(f.config_path, bindings.items, bindings.count));
+  if (f.env != nullptr) MAORL_TRY(set("run", "env", f.env));
+  if (f.agent != nullptr) MAORL_TRY(set("run", "agent", f.agent).with_context("--agent"));
+  if (f.seed != nullptr) MAORL_TRY(set("run", "seed", f.seed).with_context("--seed"));
+  if (f.episodes != nullptr) MAORL_TRY(set("run", "episodes", f.episodes).with_context("--episodes"));
+  if (f.snapshot_every != nullptr) {
+    MAORL_TRY(set("run", "snapshot_every", f.snapshot_every).with_context("--snapshot-every"));
   }
-  if (seed_flag != nullptr) MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "seed", seed_flag).with_context("--seed"));
-  if (episodes_flag != nullptr) {
-    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "episodes", episodes_flag).with_context("--episodes"));
-  }
-  if (snapshot_flag != nullptr) {
-    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, "run", "snapshot_every", snapshot_flag)
-                  .with_context("--snapshot-every"));
-  }
-  if (rollout_flag != nullptr) {
+  if (f.rollout_mdp != nullptr) {
     const char* table = std::strcmp(config.run.agent, "nsa") == 0 ? "nsa" : "align";
-    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, table, "rollout_mdp", rollout_flag).with_context("--rollout-mdp"));
+    MAORL_TRY(set(table, "rollout_mdp", f.rollout_mdp).with_context("--rollout-mdp"));
   }
-  for (int i = 0; i < set_count; ++i) {
-    char buffer[kPathCapacity + 64];
-    std::snprintf(buffer, sizeof(buffer), "%s", sets[i]);
-    char* dot = std::strchr(buffer, '.');
-    char* equals = std::strchr(buffer, '=');
-    if (dot == nullptr || equals == nullptr || dot > equals) {
-      return Status::error("--set expects table.key=value, got '%s'", sets[i]);
-    }
-    *dot = '\0';
-    *equals = '\0';
-    MAORL_TRY(config_set_from_string(bindings.items, bindings.count, buffer, dot + 1, equals + 1).with_context("--set"));
-  }
+  for (int i = 0; i < f.set_count; ++i) MAORL_TRY(apply_set_flag(bindings, f.sets[i]));
   return run_config_validate(config);
+}
+
+}  // namespace
+
+Status parse_run_command_line(int argc, char** argv, const char* command, RunCommandLine* out) {
+  RunFlags flags;
+  MAORL_TRY(collect_run_flags(argc, argv, command, &flags, out));
+  return resolve_run_flags(flags, out->config);
 }
 
 Status run_config_validate(const RunConfig& config) {
