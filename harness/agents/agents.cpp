@@ -108,49 +108,158 @@ static bool sample_dataset_uniform(Engine& e) {
 }
 
 // ---- hooks --------------------------------------------------------------------------
+//
+// Each agent is a family (its own state and hooks) and a buffer (where its
+// minibatches come from), declared once in MAORL_AGENTS (D71). The hooks of
+// engine_step look both up in the two tables below instead of switching on
+// the agent; a hook a family does not have is a null pointer.
 
-static bool is_maorl_family(AgentKind kind) {
-  return kind == AgentKind::GradAlign || kind == AgentKind::Nsa || kind == AgentKind::Mborl;
-}
+namespace {
 
-static bool is_baseline(AgentKind kind) { return kind == AgentKind::Cql || kind == AgentKind::Bcq; }
-
-Status agents_plan(const Engine& e, MemoryPlan* plan) {
-  if (is_maorl_family(e.agent)) return maorl_agents_plan(e, plan);
-  if (is_baseline(e.agent)) return baselines_plan(e, plan);
+Status plain_plan(const Engine&, MemoryPlan* plan) {
   plan->add("model", 0);
   plan->add("align", 0);
   return Status::ok();
 }
+void maorl_tables_const(const Engine& e, StateTableList* list) { maorl_agents_tables(e, list); }
+void maorl_tables(Engine& e, StateTableList* list) { maorl_agents_tables(e, list); }
+void baselines_tables_const(const Engine& e, StateTableList* list) { baselines_tables(e, list); }
+void baselines_tables_mutable(Engine& e, StateTableList* list) { baselines_tables(e, list); }
+int32_t baselines_greedy_action(Engine& e, const float* obs, float* q) {
+  // cql acts greedily like DQN; bcq only among the actions its behaviour
+  // model supports (docs/baselines.md).
+  if (e.agent == AgentKind::Bcq) return baselines_bcq_greedy_action(e, obs, q);
+  return argmax_action(q, kNumActions);
+}
+
+struct FamilyHooks {
+  Status (*plan)(const Engine&, MemoryPlan*);
+  Status (*init)(Engine&, bool);
+  void (*tables_const)(const Engine&, StateTableList*);
+  void (*tables)(Engine&, StateTableList*);
+  Status (*after_restore)(Engine&);
+  void (*begin_episode)(Engine&, float*);
+  void (*note_halt)(Engine&, const float*, int32_t, const float*);
+  int32_t (*greedy_action)(Engine&, const float*, float*);
+  DqnStepStats (*train_step)(Engine&, const DqnBatch&);
+  Status (*check_finite)(const Engine&);
+  AgentDiagnostics (*end_episode)(Engine&);
+};
+
+constexpr FamilyHooks kPlainHooks{plain_plan, nullptr, nullptr, nullptr, nullptr, nullptr,
+                                  nullptr,    nullptr, nullptr, nullptr, nullptr};
+constexpr FamilyHooks kMaorlHooks{maorl_agents_plan,  maorl_agents_init, maorl_tables_const,  maorl_tables,
+                                  maorl_agents_after_restore, maorl_begin_episode, maorl_note_halt, nullptr,
+                                  nullptr,            maorl_check_finite, maorl_end_episode};
+constexpr FamilyHooks kBaselineHooks{baselines_plan, baselines_init, baselines_tables_const, baselines_tables_mutable,
+                                     nullptr,        nullptr,        nullptr,                baselines_greedy_action,
+                                     baselines_train_step, baselines_check_finite, nullptr};
+
+const FamilyHooks& family_hooks(const Engine& e) {
+  switch (agent_family(e.agent)) {
+    case AgentFamily::Plain: return kPlainHooks;
+    case AgentFamily::Maorl: return kMaorlHooks;
+    case AgentFamily::Baseline: return kBaselineHooks;
+  }
+  return kPlainHooks;
+}
+
+// The buffer an agent samples from: what a transition is stored into, how a
+// minibatch is drawn, and its rows and mass for the diagnostics.
+void replay_store(Engine& e, const TransitionRecord& t) { replay_push(e.replay, e.replay_cfg.capacity, t); }
+// Paced by the true environment, never learns from it (docs/decisions.md D15).
+void dataset_store(Engine&, const TransitionRecord&) {}
+
+void replay_mass(const Engine& e, double* mass) {
+  const int64_t size = e.replay.size[0];
+  for (int64_t i = 0; i < size; ++i) {
+    const int64_t slot = (e.replay.head[0] + i) % e.replay_cfg.capacity;
+    add_cell_mass(e.replay.state + 3 * slot, 1.0 / (double)size, mass);
+  }
+}
+void dataset_mass(const Engine& e, double* mass) {
+  for (int64_t i = 0; i < e.dataset.count; ++i) add_cell_mass(e.dataset.state + 3 * i, 1.0 / (double)e.dataset.count, mass);
+}
+
+void add_probe_row(MmdProbe& probe, const float* s, int32_t a, const float* ns) {
+  float row[7];
+  std::memcpy(row, s, 3 * sizeof(float));
+  row[3] = (float)a;
+  std::memcpy(row + 4, ns, 3 * sizeof(float));
+  mmd_probe_add(probe, row, 1.0);
+}
+void replay_rows(const Engine& e, MmdProbe& probe) {
+  for (int64_t i = 0; i < e.replay.size[0]; ++i) {
+    const int64_t slot = (e.replay.head[0] + i) % e.replay_cfg.capacity;
+    add_probe_row(probe, e.replay.state + 3 * slot, e.replay.action[slot], e.replay.next_state + 3 * slot);
+  }
+}
+void dataset_rows(const Engine& e, MmdProbe& probe) {
+  for (int64_t i = 0; i < e.dataset.count; ++i) {
+    add_probe_row(probe, e.dataset.state + 3 * i, e.dataset.action[i], e.dataset.next_state + 3 * i);
+  }
+}
+// gradalign runs no probe: its MMD is the aligner's own objective
+// (maorl_end_episode); of the aligned buffers only NSA's queue is probed.
+void aligned_rows(const Engine& e, MmdProbe& probe) {
+  if (e.agent == AgentKind::Nsa) maorl_nsa_buffer_rows(e, probe);
+}
+
+struct BufferHooks {
+  void (*store)(Engine&, const TransitionRecord&);
+  bool (*sample)(Engine&);
+  void (*sampling_mass)(const Engine&, double*);
+  void (*rows)(const Engine&, MmdProbe&);
+};
+
+constexpr BufferHooks kReplayBuffer{replay_store, sample_replay_uniform, replay_mass, replay_rows};
+constexpr BufferHooks kDatasetBuffer{dataset_store, sample_dataset_uniform, dataset_mass, dataset_rows};
+constexpr BufferHooks kAlignedBuffer{maorl_store_transition, maorl_sample_minibatch, maorl_sampling_mass, aligned_rows};
+
+const BufferHooks& buffer_hooks(const Engine& e) {
+  switch (agent_buffer(e.agent)) {
+    case AgentBuffer::Replay: return kReplayBuffer;
+    case AgentBuffer::Dataset: return kDatasetBuffer;
+    case AgentBuffer::Aligned: return kAlignedBuffer;
+  }
+  return kReplayBuffer;
+}
+
+}  // namespace
+
+Status agents_plan(const Engine& e, MemoryPlan* plan) { return family_hooks(e).plan(e, plan); }
 
 Status agents_init(Engine& e, bool fresh) {
-  if (is_maorl_family(e.agent)) return maorl_agents_init(e, fresh);
-  if (is_baseline(e.agent)) return baselines_init(e, fresh);
-  return Status::ok();
+  const FamilyHooks& h = family_hooks(e);
+  return h.init != nullptr ? h.init(e, fresh) : Status::ok();
 }
 
 void agents_tables(const Engine& e, StateTableList* list) {
-  if (is_maorl_family(e.agent)) maorl_agents_tables(e, list);
-  if (is_baseline(e.agent)) baselines_tables(e, list);
+  const FamilyHooks& h = family_hooks(e);
+  if (h.tables_const != nullptr) h.tables_const(e, list);
 }
 
 void agents_tables(Engine& e, StateTableList* list) {
-  if (is_maorl_family(e.agent)) maorl_agents_tables(e, list);
-  if (is_baseline(e.agent)) baselines_tables(e, list);
+  const FamilyHooks& h = family_hooks(e);
+  if (h.tables != nullptr) h.tables(e, list);
 }
 
-Status agents_after_restore(Engine& e) { return is_maorl_family(e.agent) ? maorl_agents_after_restore(e) : Status::ok(); }
+Status agents_after_restore(Engine& e) {
+  const FamilyHooks& h = family_hooks(e);
+  return h.after_restore != nullptr ? h.after_restore(e) : Status::ok();
+}
 
 void agent_begin_episode(Engine& e, float obs_out[3]) {
   // Every agent's episode starts at the true start state with a random
   // direction (the start distribution is known, §3.5 v_pi(s_0)).
   gridworld_reset(e.env_cfg, e.train_env, obs_out);
-  if (is_maorl_family(e.agent)) maorl_begin_episode(e, obs_out);
+  const FamilyHooks& h = family_hooks(e);
+  if (h.begin_episode != nullptr) h.begin_episode(e, obs_out);
 }
 
 RolloutStep agent_rollout_step(Engine& e, const float obs[3], int32_t action) {
   if (e.uses_learned_mdp) return maorl_learned_step(e, obs, action);
-  if (is_maorl_family(e.agent)) {
+  if (agent_family(e.agent) == AgentFamily::Maorl) {
     const RolloutStep step = maorl_true_step_as_halt(e, true_env_step(e, action));
     if (step.halt && !e.config.sngp.halt_ends_episode) {
       // The OOD move is not executed (Algorithm 2, line 8): the true
@@ -164,43 +273,25 @@ RolloutStep agent_rollout_step(Engine& e, const float obs[3], int32_t action) {
   return true_env_step(e, action);
 }
 
-void agent_store_transition(Engine& e, const TransitionRecord& t) {
-  switch (e.agent) {
-    case AgentKind::Online:
-    case AgentKind::Mborl: replay_push(e.replay, e.replay_cfg.capacity, t); break;
-    case AgentKind::Offline:
-    case AgentKind::Cql:
-    case AgentKind::Bcq: break;  // paced by the true environment, never learns from it (docs/decisions.md D15)
-    case AgentKind::GradAlign:
-    case AgentKind::Nsa: maorl_store_transition(e, t); break;
-  }
-}
+void agent_store_transition(Engine& e, const TransitionRecord& t) { buffer_hooks(e).store(e, t); }
 
 void agent_note_halt(Engine& e, const float state[3], int32_t action, const float next_state[3]) {
-  if (is_maorl_family(e.agent)) maorl_note_halt(e, state, action, next_state);
+  const FamilyHooks& h = family_hooks(e);
+  if (h.note_halt != nullptr) h.note_halt(e, state, action, next_state);
 }
 
-bool agent_sample_minibatch(Engine& e) {
-  switch (e.agent) {
-    case AgentKind::Online:
-    case AgentKind::Mborl: return sample_replay_uniform(e);
-    case AgentKind::Offline:
-    case AgentKind::Cql:
-    case AgentKind::Bcq: return sample_dataset_uniform(e);
-    case AgentKind::GradAlign:
-    case AgentKind::Nsa: return maorl_sample_minibatch(e);
-  }
-  return false;
-}
+bool agent_sample_minibatch(Engine& e) { return buffer_hooks(e).sample(e); }
 
 int32_t agent_greedy_action(Engine& e, const float* obs, float* q) {
   dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, obs, q);
-  if (e.agent == AgentKind::Bcq) return baselines_bcq_greedy_action(e, obs, q);
+  const FamilyHooks& h = family_hooks(e);
+  if (h.greedy_action != nullptr) return h.greedy_action(e, obs, q);
   return argmax_action(q, kNumActions);
 }
 
 DqnStepStats agent_train_step(Engine& e, const DqnBatch& batch) {
-  if (is_baseline(e.agent)) return baselines_train_step(e, batch);
+  const FamilyHooks& h = family_hooks(e);
+  if (h.train_step != nullptr) return h.train_step(e, batch);
   return dqn_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, batch);
 }
 
@@ -209,48 +300,19 @@ void add_cell_mass(const float* state, double weight, double* mass) {
   if (cell >= 0) mass[cell] += weight;
 }
 
-void agent_sampling_mass(const Engine& e, double* mass) {
-  if (e.agent == AgentKind::Online || e.agent == AgentKind::Mborl) {
-    const int64_t size = e.replay.size[0];
-    for (int64_t i = 0; i < size; ++i) {
-      const int64_t slot = (e.replay.head[0] + i) % e.replay_cfg.capacity;
-      add_cell_mass(e.replay.state + 3 * slot, 1.0 / (double)size, mass);
-    }
-  } else if (agent_learns_offline(e.agent)) {
-    for (int64_t i = 0; i < e.dataset.count; ++i) add_cell_mass(e.dataset.state + 3 * i, 1.0 / (double)e.dataset.count, mass);
-  } else {
-    maorl_sampling_mass(e, mass);
-  }
-}
+void agent_sampling_mass(const Engine& e, double* mass) { buffer_hooks(e).sampling_mass(e, mass); }
 
-void agent_buffer_rows(const Engine& e, MmdProbe& probe) {
-  float row[7];
-  auto add = [&](const float* s, int32_t a, const float* ns) {
-    std::memcpy(row, s, 3 * sizeof(float));
-    row[3] = (float)a;
-    std::memcpy(row + 4, ns, 3 * sizeof(float));
-    mmd_probe_add(probe, row, 1.0);
-  };
-  if (e.agent == AgentKind::Online || e.agent == AgentKind::Mborl) {
-    for (int64_t i = 0; i < e.replay.size[0]; ++i) {
-      const int64_t slot = (e.replay.head[0] + i) % e.replay_cfg.capacity;
-      add(e.replay.state + 3 * slot, e.replay.action[slot], e.replay.next_state + 3 * slot);
-    }
-  } else if (agent_learns_offline(e.agent)) {
-    for (int64_t i = 0; i < e.dataset.count; ++i) add(e.dataset.state + 3 * i, e.dataset.action[i], e.dataset.next_state + 3 * i);
-  } else if (e.agent == AgentKind::Nsa) {
-    maorl_nsa_buffer_rows(e, probe);
-  }
-}
+void agent_buffer_rows(const Engine& e, MmdProbe& probe) { buffer_hooks(e).rows(e, probe); }
 
 Status agents_check_finite(const Engine& e) {
-  if (is_baseline(e.agent)) return baselines_check_finite(e);
-  return is_maorl_family(e.agent) ? maorl_check_finite(e) : Status::ok();
+  const FamilyHooks& h = family_hooks(e);
+  return h.check_finite != nullptr ? h.check_finite(e) : Status::ok();
 }
 
 AgentDiagnostics agent_end_episode(Engine& e) {
   AgentDiagnostics d{};
-  if (is_maorl_family(e.agent)) d = maorl_end_episode(e);
+  const FamilyHooks& h = family_hooks(e);
+  if (h.end_episode != nullptr) d = h.end_episode(e);
   if (agent_learns_offline(e.agent)) {
     // Uniform sampling: the goal mass is the dataset's share of goal rows.
     int64_t goal_rows = 0;

@@ -22,14 +22,24 @@
 
 namespace maorl {
 
-#define MAORL_AGENT_ENUM(member, name) member,
+#define MAORL_AGENT_ENUM(member, name, family, buffer) member,
 enum class AgentKind : int32_t { MAORL_AGENTS(MAORL_AGENT_ENUM) };
 #undef MAORL_AGENT_ENUM
+
+// An agent's family and buffer, from MAORL_AGENTS (see there).
+enum class AgentFamily : uint8_t { Plain, Maorl, Baseline };
+enum class AgentBuffer : uint8_t { Replay, Dataset, Aligned };
+#define MAORL_AGENT_FAMILY(member, name, family, buffer) AgentFamily::family,
+inline constexpr AgentFamily kAgentFamilies[] = {MAORL_AGENTS(MAORL_AGENT_FAMILY)};
+#undef MAORL_AGENT_FAMILY
+#define MAORL_AGENT_BUFFER(member, name, family, buffer) AgentBuffer::buffer,
+inline constexpr AgentBuffer kAgentBuffers[] = {MAORL_AGENTS(MAORL_AGENT_BUFFER)};
+#undef MAORL_AGENT_BUFFER
+inline AgentFamily agent_family(AgentKind kind) { return kAgentFamilies[(int)kind]; }
+inline AgentBuffer agent_buffer(AgentKind kind) { return kAgentBuffers[(int)kind]; }
 // offline, cql and bcq: paced by the true environment, learning only from the
 // static dataset, uniformly (docs/decisions.md D15, docs/baselines.md).
-inline bool agent_learns_offline(AgentKind kind) {
-  return kind == AgentKind::Offline || kind == AgentKind::Cql || kind == AgentKind::Bcq;
-}
+inline bool agent_learns_offline(AgentKind kind) { return agent_buffer(kind) == AgentBuffer::Dataset; }
 const char* agent_name(AgentKind kind);
 // False for a name that is not in MAORL_AGENTS.
 bool parse_agent(const char* name, AgentKind* kind);

@@ -12,19 +12,25 @@
 
 namespace maorl {
 
-// Every agent once: X(enum member, name). The AgentKind enum (engine.h), the
-// names, the run.agent choice list and the sweep's --agents check all come
-// from this list (docs/decisions.md D48).
-#define MAORL_AGENTS(X)      \
-  X(Online, "online")        \
-  X(Offline, "offline")      \
-  X(GradAlign, "gradalign")  \
-  X(Nsa, "nsa")              \
-  X(Mborl, "mborl")          \
-  X(Cql, "cql")              \
-  X(Bcq, "bcq")
+// Every agent once: X(enum member, name, family, buffer). The AgentKind enum
+// (engine.h), the names, the run.agent choice list, the sweep's --agents
+// check (docs/decisions.md D48) and the agents' hook tables
+// (harness/agents/agents.cpp, D71) all come from this list. The family owns
+// the agent's own state and hooks: Plain (none), Maorl (learned model,
+// aligner or NSA queue: harness/agents/agents_maorl.cpp), Baseline (cql/bcq:
+// harness/agents/agents_baselines.cpp). The buffer is what its minibatches
+// are drawn from: Replay (FIFO of its own rollouts), Dataset (uniform over
+// the static dataset) or Aligned (the MAORL sampling mechanism g).
+#define MAORL_AGENTS(X)                           \
+  X(Online, "online", Plain, Replay)              \
+  X(Offline, "offline", Plain, Dataset)           \
+  X(GradAlign, "gradalign", Maorl, Aligned)       \
+  X(Nsa, "nsa", Maorl, Aligned)                   \
+  X(Mborl, "mborl", Maorl, Replay)                \
+  X(Cql, "cql", Baseline, Dataset)                \
+  X(Bcq, "bcq", Baseline, Dataset)
 
-#define MAORL_AGENT_NAME(member, name) name,
+#define MAORL_AGENT_NAME(member, name, family, buffer) name,
 // The agents' names in list order, then nullptr (a choice list).
 inline constexpr const char* kAgentNames[] = {MAORL_AGENTS(MAORL_AGENT_NAME) nullptr};
 #undef MAORL_AGENT_NAME
