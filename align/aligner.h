@@ -63,9 +63,9 @@ enum class AlignOptimizer : int32_t { kAdam = 0, kPgd = 1, kSolve = 2 };
 
 struct AlignConfig {
   int64_t dataset_rows = 0;        // M
-  int64_t ood_capacity = 1024;     // most OOD rows Algorithm 5 may append
+  int64_t ood_capacity = 4096;     // most OOD rows Algorithm 5 may append
   int64_t ring_capacity = 10000;   // N, the rollout window X
-  double lengthscale = 1.0;        // l of the RBF kernel
+  double lengthscale = 0.5;        // l of the RBF kernel (the run's default, D72)
   double truncation = 1e-3;        // tau: kernel values below it are zero (0 = dense)
   int32_t iterations = 3;          // PGD iterations per aligner_step
   double tolerance = 0.0;          // stop when |p_new - p_old| / |p_old| < tolerance (0 = run all)

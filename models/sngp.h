@@ -41,7 +41,7 @@ struct SngpConfig {
   // multiple of an isometry, so training cannot contract an input direction
   // (spectral normalisation bounds only the largest singular value).
   // docs/sngp.md, "HALT quality".
-  bool train_input_layer = true;
+  bool train_input_layer = false;  // the run's default (docs/decisions.md D72)
   float lr = 1e-3f;             // Adam, as the reference trainer's default
   int32_t batch_size = 64;
   int32_t epochs = 300;         // Appendix A.2: "Training Epochs 300"
@@ -55,7 +55,7 @@ struct SngpConfig {
   // layer is spectrally normalised and the RFF kernel has unit length scale
   // in h-space, so this sets the GP's length scale to about 1 / input_scale
   // input units (one lattice step at 1). docs/sngp.md, "HALT quality".
-  float input_scale = 1.0f;
+  float input_scale = 1.5f;  // the run's default (D72)
   // variance_max (the normaliser of Eq. 5.3's variance) is this quantile of
   // phi^T Sigma phi over the training inputs; 1 is the maximum (the report's
   // choice), lower values make the threshold independent of the single most
@@ -65,7 +65,7 @@ struct SngpConfig {
   // loss with the backbone fixed (the loss is quadratic in beta: a ridge
   // regression on the final features), so the mean does not depend on how
   // far SGD got on the output layer. docs/sngp.md, "HALT quality".
-  bool refit_beta = false;
+  bool refit_beta = true;  // the run's default (D72)
 };
 
 // Number of trainable floats (backbone weights and biases, then beta) and

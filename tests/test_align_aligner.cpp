@@ -205,6 +205,7 @@ TEST(Aligner, UnconstrainedOptimumSolvesTheRidgeSystem) {
 
 TEST(Aligner, Algorithm5DeduplicatesAndExtendsInPlace) {
   AlignConfig config;
+  config.lengthscale = 1.0;  // the kernel values below are for l = 1
   config.ring_capacity = 50;
   config.ood_capacity = 2;
   config.gamma_dup = 0.05;

@@ -141,6 +141,11 @@ double worst_spectral_ratio(int32_t power_iterations, double tolerance) {
   cfg.residual_layers = 2;
   cfg.features = 128;
   cfg.power_iterations = power_iterations;
+  // Every backbone weight trains, the input layer's too, at unit input scale
+  // (the configuration the measured 3.4% below was taken in).
+  cfg.train_input_layer = true;
+  cfg.input_scale = 1.0f;
+  cfg.refit_beta = false;
   const int rows = 64;
   cfg.batch_size = rows;  // one optimiser step per epoch, so we can check after each step
   std::vector<float> inputs, targets;
@@ -189,6 +194,7 @@ TEST(SngpGradient, MatchesCentralFiniteDifferencesForEveryParameter) {
   cfg.residual_layers = 2;
   cfg.batch_size = 5;
   cfg.input_scale = 0.7f;
+  cfg.train_input_layer = true;  // every parameter, the input layer's too
   Model model(cfg, cfg.batch_size);
   Rng init_rng = Rng::from_seed(41);
   sngp_init(cfg, model.state, init_rng);
@@ -487,6 +493,11 @@ TEST(SngpGridWorldV0, LearnsTheDynamicsAndGivesLavaMovesHigherVariance) {
   const int64_t rows = (int64_t)inputs.size() / 4;
   SngpConfig cfg;
   cfg.epochs = 40;  // reduced from 300 to keep the test fast
+  // The trained input layer at unit input scale, the configuration this
+  // test was written for (the run's default is the fixed layer, D72).
+  cfg.train_input_layer = true;
+  cfg.input_scale = 1.0f;
+  cfg.refit_beta = false;
   Model model(cfg, rows);
   const Status s = sngp_fit(cfg, model.state, model.ws, inputs.data(), targets.data(), rows, 0);
   ASSERT_TRUE(s.is_ok()) << s.message();

@@ -66,7 +66,7 @@ static void fill_dataset_rows(const Dataset& d, float* rows) {
   for (int64_t i = 0; i < d.count; ++i) transition_row(d.state + 3 * i, d.action[i], d.next_state + 3 * i, rows + 7 * i);
 }
 
-static AlignConfig align_config_from(const RunConfig& c, int64_t dataset_rows) {
+AlignConfig align_config_from(const RunConfig& c, int64_t dataset_rows) {
   AlignConfig a;
   a.dataset_rows = dataset_rows;
   a.ood_capacity = c.align.ood_capacity;
@@ -85,7 +85,7 @@ static AlignConfig align_config_from(const RunConfig& c, int64_t dataset_rows) {
   return a;
 }
 
-static NsaConfig nsa_config_from(const RunConfig& c, int64_t dataset_rows) {
+NsaConfig nsa_config_from(const RunConfig& c, int64_t dataset_rows) {
   NsaConfig n;
   n.dataset_rows = dataset_rows;
   n.queue_capacity = c.nsa.queue_capacity;

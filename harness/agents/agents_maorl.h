@@ -3,12 +3,19 @@
 // alignment (Algorithm 2 + 4 + 5) and NSA queue alignment (Algorithm 3).
 #pragma once
 
+#include "align/aligner.h"
+#include "align/nsa.h"
 #include "harness/agents/agents.h"
 
 namespace maorl {
 
 void copy_dataset_row(const Engine& e, int64_t row, MinibatchBuffers& b, int32_t i);
 
+// The aligner's and NSA's settings from the run's (the run's binding table
+// holds the defaults; tests/test_harness_defaults.cpp keeps the component
+// structs' own defaults equal to them, docs/decisions.md D72).
+AlignConfig align_config_from(const RunConfig& c, int64_t dataset_rows);
+NsaConfig nsa_config_from(const RunConfig& c, int64_t dataset_rows);
 Status maorl_agents_plan(const Engine& e, MemoryPlan* plan);
 Status maorl_agents_init(Engine& e, bool fresh);
 void maorl_agents_tables(const Engine& e, StateTableList* list);

@@ -39,6 +39,14 @@ SngpConfig dynamics_config_from(const RunConfig& config) {
   return c;
 }
 
+LearnedMdpConfig learned_mdp_config_from(const RunConfig& config) {
+  LearnedMdpConfig c;
+  c.halt_threshold = config.sngp.halt_threshold;
+  c.snap_to_lattice = config.sngp.snap_to_lattice;
+  c.halt_penalty = config.sngp.halt_penalty;
+  return c;
+}
+
 static SngpConfig reward_config_from(const RunConfig& config) {
   SngpConfig c = dynamics_config_from(config);
   c.output_dim = 1;
@@ -126,9 +134,7 @@ void count_epoch(void* context, int32_t epochs_done, int32_t /*epochs*/) {
 Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, bool train,
                           Arena& arena, LearnedModel* m, const SngpEpochHook* progress) {
   m->dynamics_cfg = dynamics_config_from(config);
-  m->mdp_cfg.halt_threshold = config.sngp.halt_threshold;
-  m->mdp_cfg.snap_to_lattice = config.sngp.snap_to_lattice;
-  m->mdp_cfg.halt_penalty = config.sngp.halt_penalty;
+  m->mdp_cfg = learned_mdp_config_from(config);
   m->halt_unknown_states = config.sngp.halt_unknown_states;
   m->has_reward_model = with_reward_model;
   MAORL_TRY(sngp_validate_config(m->dynamics_cfg));

@@ -83,6 +83,7 @@ struct LearnedModel {
 int32_t lattice_index(const float state[3]);  // -1 when off the grid
 
 SngpConfig dynamics_config_from(const RunConfig& config);
+LearnedMdpConfig learned_mdp_config_from(const RunConfig& config);
 int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model);
 // Builds the model's memory and tables; trains when `train` (else the caller
 // restores or loads the SNGP state). `progress`, when given, is told after
