@@ -10,9 +10,9 @@
 //
 // Amortisation (§4.3.6): K_YY is built once (sparse, via a grid over the
 // start position (s0, s1)) and extended in place when an OOD row is added;
-// each rollout row computes its sparse row K(x, Y) once, stored in its ring
-// ring; b (and p_pi^T K_XX p_pi) are updated when a row enters or leaves the
-// ring. K_YY p is computed from p's support only.
+// b (and p_pi^T K_XX p_pi) are updated from a rollout row's sparse row
+// K(x, Y) when the row enters the ring and again when it leaves (see Speed
+// for how that row is found again). K_YY p is computed from p's support only.
 //
 // Speed (docs/alignment.md, "Speed"): the product streams a compact copy of
 // the dataset block of K_YY (columns sorted, 16-bit offsets from a per-segment
