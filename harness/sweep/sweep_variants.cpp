@@ -5,15 +5,7 @@
 #include <cstdlib>
 #include <string_view>
 
-#define TOML_EXCEPTIONS 0
-#define TOML_HEADER_ONLY 1
-#define TOML_ENABLE_FORMATTERS 0
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wshadow"
-#pragma GCC diagnostic ignored "-Wnull-dereference"
-#pragma GCC diagnostic ignored "-Wdouble-promotion"
-#include <toml++/toml.h>
-#pragma GCC diagnostic pop
+#include "core/toml.h"
 
 #include "harness/io/files.h"
 
