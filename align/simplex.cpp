@@ -121,7 +121,7 @@ double simplex_project_michelot(const double* y, int64_t n, double total, double
 
 double simplex_project_sort(const double* y, int64_t n, double total, double* scratch, double* out) {
   MAORL_ASSERT(n > 0 && total > 0.0);
-  // Algorithm 1, line 2: sort descending.
+  // The report's Algorithm 1, line 2: sort descending.
   double* sorted = scratch;
   for (int64_t i = 0; i < n; ++i) sorted[i] = y[i];
   std::sort(sorted, sorted + n, std::greater<double>());

@@ -1,11 +1,12 @@
 // Euclidean projection onto the scaled simplex {p >= 0, 1^T p = C} (Eq. 4.5).
 //
 // Three algorithms that must agree (a test holds them to 1e-12 relative):
-//   - simplex_project_sort: Algorithm 1 (Held et al. 1974; Duchi et al. 2008),
+//   - simplex_project_sort: the report's Algorithm 1 (Held et al. 1974; Duchi et al. 2008),
 //     sort descending and take the largest prefix whose threshold keeps it
 //     positive. O(M log M).
 //   - simplex_project_condat: Condat (2016), "Fast projection onto the simplex
-//     and the l1 ball", Algorithm 2: one online pass that keeps a candidate
+//     and the l1 ball", Condat's own Algorithm 2 (not the report's Algorithm 2,
+//     the MAORL loop): one online pass that keeps a candidate
 //     set, a pass over the discarded elements, then pruning. Observed O(M)
 //     (the report's §4.3.2 cites the heap method of van den Berg and Friedlander with O(M + K log M); Condat's
 //     method serves the same purpose with a smaller constant).

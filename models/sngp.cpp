@@ -555,8 +555,11 @@ void sngp_init(const SngpConfig& cfg, SngpState& state, Rng& init_rng) {
   // Converge the persistent vectors on the initial weights and apply the
   // bound, so it holds before the first step (one iteration per step then
   // tracks the slowly changing weights). A scratch vector on the stack
-  // avoids needing a workspace at init.
-  float scratch_stack[kMaxHidden];
+  // avoids needing a workspace at init; it is 64-byte aligned like every
+  // arena buffer, because Eigen's vectorised reductions peel a number of
+  // leading elements that depends on the address's alignment
+  // (docs/architecture.md, "Determinism").
+  alignas(64) float scratch_stack[kMaxHidden];
   MAORL_ASSERT(h <= kMaxHidden);
   for (int32_t k = 0; k < normalised_weight_count(cfg); ++k) {
     const NormalisedWeight nw = normalised_weight(cfg, k);
