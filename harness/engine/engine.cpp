@@ -393,8 +393,8 @@ Status snapshot_load_policy(const char* path, SnapshotPolicy* out) {
   out->dqn_cfg = derived->dqn_cfg;
   SnapshotReader reader;
   MAORL_TRY(reader.open(path));
-  MAORL_TRY(out->arena.init("policy", DqnState::plan_bytes(out->dqn_cfg) + dqn_workspace_bytes(out->dqn_cfg) +
-                                          64 * kArenaAlignment));
+  // Exactly what the run's "dqn" arena planned (engine_plan), no slack.
+  MAORL_TRY(out->arena.init("policy", DqnState::plan_bytes(out->dqn_cfg) + dqn_workspace_bytes(out->dqn_cfg)));
   MAORL_TRY(out->dqn.allocate(out->arena, out->dqn_cfg));
   MAORL_TRY(dqn_workspace_init(out->dqn_cfg, out->arena, &out->workspace));
   Status status = read_state_section(reader, out->dqn);
