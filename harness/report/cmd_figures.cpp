@@ -653,13 +653,36 @@ SeedCurve seed_curve(const std::vector<std::vector<double>>& runs, int window, b
   return curve;
 }
 
-int cmd_figures(int argc, char** argv) {
+namespace {
+
+struct FiguresOptions {
   std::vector<std::string> roots;
   std::string out_dir;
   FigureFormats formats;
   int window = 10;
   BandKind band = BandKind::kBootstrap;
   std::vector<int64_t> heatmap_episodes;
+};
+
+// --heatmap-episodes E1,E2,...
+bool parse_episode_list(const char* value, std::vector<int64_t>* out) {
+  std::string item;
+  for (const char* p = value;; ++p) {
+    if (*p != ',' && *p != '\0') {
+      item.push_back(*p);
+      continue;
+    }
+    long long e = 0;
+    if (!parse_int(item.c_str(), 1, (long long)1 << 40, &e)) return false;
+    out->push_back(e);
+    item.clear();
+    if (*p == '\0') return true;
+  }
+}
+
+// The command line; returns -1 to go on, otherwise the exit code (0 after
+// --help, 2 after a usage error, which it has printed).
+int parse_figures_options(int argc, char** argv, FiguresOptions* o) {
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     // --name VALUE or --name=VALUE
@@ -680,65 +703,58 @@ int cmd_figures(int argc, char** argv) {
       std::puts(kFiguresUsage);
       return 0;
     } else if (option("--format", &value)) {
-      if (!parse_formats(value, &formats)) {
+      if (!parse_formats(value, &o->formats)) {
         std::fprintf(stderr, "maorl: error: --format takes svg, png or svg,png (got '%s')\n", value);
         return 2;
       }
     } else if (option("--out", &value)) {
-      out_dir = value;
+      o->out_dir = value;
     } else if (option("--smooth", &value)) {
       long long n = 0;
       if (!parse_int(value, 1, 100000, &n)) {
         std::fprintf(stderr, "maorl: error: --smooth takes a window of 1 or more episodes (1 = raw; got '%s')\n", value);
         return 2;
       }
-      window = (int)n;
+      o->window = (int)n;
     } else if (option("--band", &value)) {
       if (std::strcmp(value, "ci") == 0) {
-        band = BandKind::kBootstrap;
+        o->band = BandKind::kBootstrap;
       } else if (std::strcmp(value, "iqr") == 0) {
-        band = BandKind::kInterquartile;
+        o->band = BandKind::kInterquartile;
       } else {
         std::fprintf(stderr, "maorl: error: --band takes ci (95%% bootstrap interval of the IQM) or iqr (got '%s')\n", value);
         return 2;
       }
     } else if (option("--heatmap-episodes", &value)) {
-      std::string item;
-      for (const char* p = value;; ++p) {
-        if (*p != ',' && *p != '\0') {
-          item.push_back(*p);
-          continue;
-        }
-        long long e = 0;
-        if (!parse_int(item.c_str(), 1, (long long)1 << 40, &e)) {
-          std::fprintf(stderr, "maorl: error: --heatmap-episodes takes episode numbers separated by commas (got '%s')\n", value);
-          return 2;
-        }
-        heatmap_episodes.push_back(e);
-        item.clear();
-        if (*p == '\0') break;
+      if (!parse_episode_list(value, &o->heatmap_episodes)) {
+        std::fprintf(stderr, "maorl: error: --heatmap-episodes takes episode numbers separated by commas (got '%s')\n", value);
+        return 2;
       }
     } else if (!arg.empty() && arg[0] != '-') {
-      roots.push_back(arg);
+      o->roots.push_back(arg);
     } else {
       std::fprintf(stderr, "maorl: error: unexpected argument '%s'; %s\n", arg.c_str(), kFiguresUsage);
       return 2;
     }
   }
-  if (roots.empty()) {
+  if (o->roots.empty()) {
     std::fprintf(stderr, "maorl: error: %s\n", kFiguresUsage);
     return 2;
   }
-  if (out_dir.empty()) {
-    if (roots.size() > 1) {
+  if (o->out_dir.empty()) {
+    if (o->roots.size() > 1) {
       std::fprintf(stderr, "maorl: error: figures from several folders need --out OUT (where to write them)\n");
       return 2;
     }
-    out_dir = roots[0] + "/figures";
+    o->out_dir = o->roots[0] + "/figures";
   }
-  std::vector<RunData> runs;
+  return -1;
+}
+
+// Every run folder under the roots (a sweep's runs/ or a run folder itself).
+Status load_figure_runs(const std::vector<std::string>& roots, std::vector<RunData>* runs) {
   for (const std::string& root : roots) {
-    if (!is_dir(root)) return cli_error(1, Status::error("'%s' is not a folder", root.c_str()));
+    if (!is_dir(root)) return Status::error("'%s' is not a folder", root.c_str());
     std::vector<std::string> run_dirs;
     if (is_dir(root + "/runs")) {
       for (const std::string& name : list_dir(root + "/runs")) {
@@ -752,30 +768,30 @@ int cmd_figures(int argc, char** argv) {
       struct stat info;
       if (::stat((dir + "/metrics.csv").c_str(), &info) != 0) continue;
       RunData data;
-      const Status status = load_run(dir, &data);
-      if (!status.is_ok()) return cli_error(1, status);
+      MAORL_TRY(load_run(dir, &data));
       // Two folders with the same agent and seed would average one run twice.
-      for (const RunData& other : runs) {
+      for (const RunData& other : *runs) {
         if (other.env == data.env && other.agent == data.agent && other.seed == data.seed) {
-          return cli_error(1, Status::error("the run %s %s seed %lld is in both '%s' and '%s'; pass one of them", data.env.c_str(),
-                                       data.agent.c_str(), (long long)data.seed, other.dir.c_str(), data.dir.c_str()));
+          return Status::error("the run %s %s seed %lld is in both '%s' and '%s'; pass one of them", data.env.c_str(),
+                               data.agent.c_str(), (long long)data.seed, other.dir.c_str(), data.dir.c_str());
         }
       }
-      runs.push_back(std::move(data));
+      runs->push_back(std::move(data));
       ++found;
     }
     const bool has_warm_start = ::access((root + "/warm_start.csv").c_str(), R_OK) == 0;
     if (found == 0 && !has_warm_start) {
-      return cli_error(1, Status::error("'%s' holds no run folders with metrics.csv (and no warm_start.csv)", root.c_str()));
+      return Status::error("'%s' holds no run folders with metrics.csv (and no warm_start.csv)", root.c_str());
     }
   }
-  const std::string figures = out_dir;
-  ::mkdir(figures.c_str(), 0755);
-  if (!is_dir(figures)) return cli_error(1, Status::error("cannot create '%s'", figures.c_str()));
-  // env -> agent -> runs
-  std::map<std::string, std::map<std::string, std::vector<const RunData*>>> groups;
-  for (const RunData& r : runs) groups[r.env][r.agent].push_back(&r);
-  std::vector<std::string> written;  // the SVG files, in the order written
+  return Status::ok();
+}
+
+using AgentRuns = std::map<std::string, std::vector<const RunData*>>;
+
+// The learning curves of one env: one figure per column, one series per agent.
+Status write_curves_for(const std::string& env, const AgentRuns& agents, const FiguresOptions& o,
+                        const std::string& figures, std::vector<std::string>* written) {
   struct Figure {
     const char* stem;
     const char* column;
@@ -797,54 +813,57 @@ int cmd_figures(int argc, char** argv) {
        AxisKind::kProbability, true},
   };
   char smoothing[160];
-  if (window > 1) {
-    std::snprintf(smoothing, sizeof(smoothing), "each run: trailing mean of %d episodes", window);
+  if (o.window > 1) {
+    std::snprintf(smoothing, sizeof(smoothing), "each run: trailing mean of %d episodes", o.window);
   } else {
     std::snprintf(smoothing, sizeof(smoothing), "each run: raw episodes (no smoothing)");
   }
   const std::vector<std::string> notes = {
       smoothing, "line: IQM over seeds",
-      band == BandKind::kBootstrap ? "band: 95% bootstrap interval of the IQM" : "band: inter-quartile range over seeds"};
-  for (const auto& [env, agents] : groups) {
-    for (const Figure& f : kFigures) {
-      LineChart chart;
-      chart.title = env + ": " + f.title;
-      chart.x_label = "training episode";
-      chart.x_kind = AxisKind::kCount;
-      chart.y_label = f.y_label;
-      chart.y_kind = f.y_kind;
-      chart.notes = notes;
-      for (const auto& [agent, agent_runs] : agents) {
-        ChartSeries s = aggregate(agent, agent_runs, f.column, window, band);
-        bool any = false;
-        for (double v : s.y) any = any || (std::isfinite(v) && v != 0.0);
-        if (f.only_when_nonzero && !any) continue;
-        chart.series.push_back(std::move(s));
-      }
-      if (chart.series.empty()) continue;
-      // The legend in the same order in every figure: baselines, then the MAORL agents.
-      std::stable_sort(chart.series.begin(), chart.series.end(),
-                       [](const ChartSeries& a, const ChartSeries& b) { return agent_order(a.name) < agent_order(b.name); });
-      const std::string path = figures + "/" + f.stem + "_" + env + ".svg";
-      const Status status = write_line_chart_svg(path.c_str(), chart);
-      if (!status.is_ok()) return cli_error(1, status);
-      written.push_back(path);
-    }
-    Status rliable = profiles_for(env, agents, figures, &written);
-    if (rliable.is_ok()) rliable = interval_plot_for(env, agents, figures, &written);
-    if (!rliable.is_ok()) return cli_error(kExitRuntime, rliable);
+      o.band == BandKind::kBootstrap ? "band: 95% bootstrap interval of the IQM" : "band: inter-quartile range over seeds"};
+  for (const Figure& f : kFigures) {
+    LineChart chart;
+    chart.title = env + ": " + f.title;
+    chart.x_label = "training episode";
+    chart.x_kind = AxisKind::kCount;
+    chart.y_label = f.y_label;
+    chart.y_kind = f.y_kind;
+    chart.notes = notes;
     for (const auto& [agent, agent_runs] : agents) {
-      // Maps of the lowest seed only: one run's distribution is the figure.
-      const RunData* first = *std::min_element(agent_runs.begin(), agent_runs.end(),
-                                               [](const RunData* a, const RunData* b) { return a->seed < b->seed; });
-      Layout layout;
-      Status status = load_layout(first->env_source.c_str(), &layout).with_context("run '%s'", first->dir.c_str());
-      if (status.is_ok()) status = heatmaps_for(*first, layout, heatmap_episodes, figures, &written);
-      if (status.is_ok()) status = policy_map_for(*first, figures, &written);
-      if (!status.is_ok()) return cli_error(1, status);
+      ChartSeries s = aggregate(agent, agent_runs, f.column, o.window, o.band);
+      bool any = false;
+      for (double v : s.y) any = any || (std::isfinite(v) && v != 0.0);
+      if (f.only_when_nonzero && !any) continue;
+      chart.series.push_back(std::move(s));
     }
+    if (chart.series.empty()) continue;
+    // The legend in the same order in every figure: baselines, then the MAORL agents.
+    std::stable_sort(chart.series.begin(), chart.series.end(),
+                     [](const ChartSeries& a, const ChartSeries& b) { return agent_order(a.name) < agent_order(b.name); });
+    const std::string path = figures + "/" + f.stem + "_" + env + ".svg";
+    MAORL_TRY(write_line_chart_svg(path.c_str(), chart));
+    written->push_back(path);
   }
-  // Figure 6.8 from a profile's warm-start table (the first folder that has one).
+  return Status::ok();
+}
+
+// Maps of the lowest seed of every agent: one run's distribution is the figure.
+Status write_maps_for(const AgentRuns& agents, const FiguresOptions& o, const std::string& figures,
+                      std::vector<std::string>* written) {
+  for (const auto& [agent, agent_runs] : agents) {
+    const RunData* first = *std::min_element(agent_runs.begin(), agent_runs.end(),
+                                             [](const RunData* a, const RunData* b) { return a->seed < b->seed; });
+    Layout layout;
+    MAORL_TRY(load_layout(first->env_source.c_str(), &layout).with_context("run '%s'", first->dir.c_str()));
+    MAORL_TRY(heatmaps_for(*first, layout, o.heatmap_episodes, figures, written));
+    MAORL_TRY(policy_map_for(*first, figures, written));
+  }
+  return Status::ok();
+}
+
+// Figure 6.8 from a profile's warm-start table (the first folder that has one).
+Status write_warm_start_figure(const std::vector<std::string>& roots, const std::string& figures,
+                               std::vector<std::string>* written) {
   for (const std::string& root : roots) {
     const auto warm = read_csv(root + "/warm_start.csv");
     if (warm.size() <= 2) continue;
@@ -870,26 +889,55 @@ int cmd_figures(int argc, char** argv) {
     }
     chart.series = {warm_series, cold_series};
     const std::string path = figures + "/fig6_8_warm_start.svg";
-    const Status status = write_line_chart_svg(path.c_str(), chart);
-    if (!status.is_ok()) return cli_error(1, status);
-    written.push_back(path);
-    break;
+    MAORL_TRY(write_line_chart_svg(path.c_str(), chart));
+    written->push_back(path);
+    return Status::ok();
   }
+  return Status::ok();
+}
+
+}  // namespace
+
+int cmd_figures(int argc, char** argv) {
+  FiguresOptions o;
+  const int parsed = parse_figures_options(argc, argv, &o);
+  if (parsed >= 0) return parsed;
+  std::vector<RunData> runs;
+  Status loaded = load_figure_runs(o.roots, &runs);
+  if (!loaded.is_ok()) return cli_error(1, loaded);
+  const std::string figures = o.out_dir;
+  ::mkdir(figures.c_str(), 0755);
+  if (!is_dir(figures)) return cli_error(1, Status::error("cannot create '%s'", figures.c_str()));
+  // env -> agent -> runs
+  std::map<std::string, AgentRuns> groups;
+  for (const RunData& r : runs) groups[r.env][r.agent].push_back(&r);
+  std::vector<std::string> written;  // the SVG files, in the order written
+  for (const auto& [env, agents] : groups) {
+    Status status = write_curves_for(env, agents, o, figures, &written);
+    if (!status.is_ok()) return cli_error(1, status);
+    Status rliable = profiles_for(env, agents, figures, &written);
+    if (rliable.is_ok()) rliable = interval_plot_for(env, agents, figures, &written);
+    if (!rliable.is_ok()) return cli_error(kExitRuntime, rliable);
+    status = write_maps_for(agents, o, figures, &written);
+    if (!status.is_ok()) return cli_error(1, status);
+  }
+  const Status warm = write_warm_start_figure(o.roots, figures, &written);
+  if (!warm.is_ok()) return cli_error(1, warm);
   int pngs = 0;
   int exit_code = 0;
-  if (formats.png) {
+  if (o.formats.png) {
     const std::string converter = png_converter();
     if (converter.empty()) {
       std::fprintf(stderr, "maorl figures: %s: rsvg-convert not found on PATH (apt-get install librsvg2-bin); wrote the SVGs only\n",
-                   formats.explicit_png ? "error" : "note");
-      if (formats.explicit_png) exit_code = 1;
+                   o.formats.explicit_png ? "error" : "note");
+      if (o.formats.explicit_png) exit_code = 1;
     } else {
       for (const std::string& svg : written) {
         std::string png;
         const Status status = svg_to_png(converter, svg, &png);
         if (!status.is_ok()) return cli_error(1, status);
         ++pngs;
-        if (!formats.svg) ::unlink(svg.c_str());
+        if (!o.formats.svg) ::unlink(svg.c_str());
       }
     }
   }
