@@ -270,87 +270,110 @@ std::string last_snapshot(const std::string& run_dir) {
 // and is outlined when one of its poses lies on a cycle of the greedy
 // dynamics (gridworld_transition is deterministic, so the greedy policy maps
 // each pose to one next pose; a cycle is a loop the agent never leaves).
-Status policy_map_for(const RunData& run, const std::string& figures, std::vector<std::string>* written) {
-  const std::string snapshot = last_snapshot(run.dir);
-  if (snapshot.empty()) return Status::ok();
-  std::unique_ptr<SnapshotPolicy> policy(new SnapshotPolicy());
-  MAORL_TRY(snapshot_load_policy(snapshot.c_str(), policy.get()));
-  const GridWorldConfig& env = policy->env_cfg;
-  const Layout& layout = env.layout;
-  constexpr int kPoses = kGridCells * kNumDirections;
-  std::vector<int32_t> action(kPoses, -1), next(kPoses, -1);
-  std::vector<double> value(kGridCells, std::nan(""));
+// The greedy policy of a network as a graph over the floor poses (cell and
+// heading): the action, the pose it leads to (-1 when it ends the episode),
+// and per cell the greedy value max_a Q averaged over the headings.
+struct GreedyGraph {
+  static constexpr int kPoses = kGridCells * kNumDirections;
+  std::vector<int32_t> action = std::vector<int32_t>(kPoses, -1);
+  std::vector<int32_t> next = std::vector<int32_t>(kPoses, -1);
+  std::vector<double> value = std::vector<double>(kGridCells, std::nan(""));
+  std::vector<uint8_t> on_cycle = std::vector<uint8_t>(kPoses, 0);
+};
+
+void build_greedy_graph(SnapshotPolicy& policy, GreedyGraph* g) {
+  const GridWorldConfig& env = policy.env_cfg;
   for (int32_t y = 0; y < kGridSize; ++y) {
     for (int32_t x = 0; x < kGridSize; ++x) {
-      if (layout.at(x, y) != Cell::Floor) continue;
+      if (env.layout.at(x, y) != Cell::Floor) continue;
       double sum = 0.0;
       for (int32_t d = 0; d < kNumDirections; ++d) {
         float state[kStateDim];
         float q[kNumActions];
         state_vector(x, y, d, state);
-        dqn_q_values(policy->dqn_cfg, policy->dqn.online, policy->workspace, state, q);
+        dqn_q_values(policy.dqn_cfg, policy.dqn.online, policy.workspace, state, q);
         const int32_t a = argmax_action(q, kNumActions);
         const int pose = cell_index(x, y) * kNumDirections + d;
-        action[pose] = a;
+        g->action[pose] = a;
         sum += (double)q[a];
         const CellTransition t = gridworld_transition(env, x, y, d, a);
-        next[pose] = t.terminal ? -1 : cell_index(t.x, t.y) * kNumDirections + t.dir;
+        g->next[pose] = t.terminal ? -1 : cell_index(t.x, t.y) * kNumDirections + t.dir;
       }
-      value[cell_index(x, y)] = sum / kNumDirections;
+      g->value[cell_index(x, y)] = sum / kNumDirections;
     }
   }
-  // Poses on a cycle: walk from every pose, colouring the walk; meeting the
-  // current walk again closes a cycle.
-  std::vector<uint8_t> colour(kPoses, 0);  // 0 unseen, 1 on the current walk, 2 done
-  std::vector<uint8_t> on_cycle(kPoses, 0);
+}
+
+// Poses on a cycle: walk from every pose, colouring the walk; meeting the
+// current walk again closes a cycle.
+void mark_greedy_cycles(GreedyGraph* g) {
+  std::vector<uint8_t> colour(GreedyGraph::kPoses, 0);  // 0 unseen, 1 on the current walk, 2 done
   std::vector<int> walk;
-  for (int start = 0; start < kPoses; ++start) {
-    if (action[start] < 0 || colour[start] != 0) continue;
+  for (int start = 0; start < GreedyGraph::kPoses; ++start) {
+    if (g->action[start] < 0 || colour[start] != 0) continue;
     walk.clear();
     int p = start;
     while (p >= 0 && colour[p] == 0) {
       colour[p] = 1;
       walk.push_back(p);
-      p = next[p];
+      p = g->next[p];
     }
     if (p >= 0 && colour[p] == 1) {
       for (size_t k = walk.size(); k-- > 0;) {
-        on_cycle[walk[k]] = 1;
+        g->on_cycle[walk[k]] = 1;
         if (walk[k] == p) break;
       }
     }
     for (int w : walk) colour[w] = 2;
   }
-  // What each pose reaches: goal, lava, or a loop.
-  int goal_poses = 0, lava_poses = 0, loop_poses = 0, floor_poses = 0;
-  for (int pose = 0; pose < kPoses; ++pose) {
-    if (action[pose] < 0) continue;
-    ++floor_poses;
+}
+
+// What each floor pose reaches: goal, lava, or a loop.
+struct PoseOutcomes {
+  int goal = 0, lava = 0, loop = 0, floor = 0;
+};
+
+PoseOutcomes count_pose_outcomes(const GridWorldConfig& env, const GreedyGraph& g) {
+  PoseOutcomes o;
+  for (int pose = 0; pose < GreedyGraph::kPoses; ++pose) {
+    if (g.action[pose] < 0) continue;
+    ++o.floor;
     int p = pose;
-    for (int guard = 0; guard <= kPoses && p >= 0 && !on_cycle[p]; ++guard) {
+    for (int guard = 0; guard <= GreedyGraph::kPoses && p >= 0 && !g.on_cycle[p]; ++guard) {
       const int32_t c = p / kNumDirections;
-      const CellTransition t = gridworld_transition(env, c % kGridSize, c / kGridSize, p % kNumDirections, action[p]);
+      const CellTransition t = gridworld_transition(env, c % kGridSize, c / kGridSize, p % kNumDirections, g.action[p]);
       if (t.terminal) {
-        (t.reason == TerminalReason::Goal ? goal_poses : lava_poses) += 1;
+        (t.reason == TerminalReason::Goal ? o.goal : o.lava) += 1;
         p = -2;
         break;
       }
-      p = next[p];
+      p = g.next[p];
     }
-    if (p >= 0) ++loop_poses;
+    if (p >= 0) ++o.loop;
   }
-  static const char* const kArrows[kNumDirections] = {"\xe2\x86\x92", "\xe2\x86\x93", "\xe2\x86\x90", "\xe2\x86\x91"};
-  static const char* const kSpin = "\xe2\x86\xbb";
+  return o;
+}
+
+const char* const kPolicyArrows[kNumDirections] = {"\xe2\x86\x92", "\xe2\x86\x93", "\xe2\x86\x90", "\xe2\x86\x91"};
+const char* const kPolicySpin = "\xe2\x86\xbb";
+
+// Per cell: the arrows of the headings its greedy turns lead to (the spin
+// sign for a heading that only turns), whether a pose of it is on a loop,
+// and the range of the values.
+struct PolicyLabels {
   struct Label {
     char text[20];
   };
-  std::vector<Label> labels(kGridCells, Label{});
-  std::vector<const char*> label_ptrs(kGridCells, nullptr);
-  std::vector<uint8_t> marks(kGridCells, 0);
+  std::vector<Label> labels = std::vector<Label>(kGridCells, Label{});
+  std::vector<const char*> pointers = std::vector<const char*>(kGridCells, nullptr);
+  std::vector<uint8_t> marks = std::vector<uint8_t>(kGridCells, 0);
   double v_min = 0.0, v_max = 0.0;
+};
+
+void label_policy_cells(const Layout& layout, const GreedyGraph& g, PolicyLabels* out) {
   bool any_value = false;
   for (int32_t c = 0; c < kGridCells; ++c) {
-    label_ptrs[c] = labels[c].text;
+    out->pointers[c] = out->labels[c].text;
     if (layout.cells[c] != Cell::Floor) continue;
     bool moves[kNumDirections] = {false, false, false, false};
     bool spins = false;
@@ -358,8 +381,8 @@ Status policy_map_for(const RunData& run, const std::string& figures, std::vecto
       // Follow greedy turns (at most three) to the heading that moves.
       int32_t heading = d;
       int turns = 0;
-      while (action[c * kNumDirections + heading] != kActionForward && turns < kNumDirections) {
-        heading = action[c * kNumDirections + heading] == kActionRotateLeft ? (heading + 3) % 4 : (heading + 1) % 4;
+      while (g.action[c * kNumDirections + heading] != kActionForward && turns < kNumDirections) {
+        heading = g.action[c * kNumDirections + heading] == kActionRotateLeft ? (heading + 3) % 4 : (heading + 1) % 4;
         ++turns;
       }
       if (turns == kNumDirections) {
@@ -367,38 +390,54 @@ Status policy_map_for(const RunData& run, const std::string& figures, std::vecto
       } else {
         moves[heading] = true;
       }
-      marks[c] = marks[c] || on_cycle[c * kNumDirections + d];
+      out->marks[c] = out->marks[c] || g.on_cycle[c * kNumDirections + d];
     }
+    char* text = out->labels[c].text;
+    const size_t capacity = sizeof(PolicyLabels::Label::text);
     size_t used = 0;
     for (int32_t d = 0; d < kNumDirections; ++d) {
-      if (moves[d]) used += (size_t)std::snprintf(labels[c].text + used, sizeof(Label::text) - used, "%s", kArrows[d]);
+      if (moves[d]) used += (size_t)std::snprintf(text + used, capacity - used, "%s", kPolicyArrows[d]);
     }
-    if (spins) std::snprintf(labels[c].text + used, sizeof(Label::text) - used, "%s", kSpin);
-    if (std::isfinite(value[c])) {
-      v_min = any_value ? std::min(v_min, value[c]) : value[c];
-      v_max = any_value ? std::max(v_max, value[c]) : value[c];
+    if (spins) std::snprintf(text + used, capacity - used, "%s", kPolicySpin);
+    if (std::isfinite(g.value[c])) {
+      out->v_min = any_value ? std::min(out->v_min, g.value[c]) : g.value[c];
+      out->v_max = any_value ? std::max(out->v_max, g.value[c]) : g.value[c];
       any_value = true;
     }
   }
-  if (!(v_max > v_min)) v_max = v_min + 1.0;
+  if (!(out->v_max > out->v_min)) out->v_max = out->v_min + 1.0;
+}
+
+Status policy_map_for(const RunData& run, const std::string& figures, std::vector<std::string>* written) {
+  const std::string snapshot = last_snapshot(run.dir);
+  if (snapshot.empty()) return Status::ok();
+  std::unique_ptr<SnapshotPolicy> policy(new SnapshotPolicy());
+  MAORL_TRY(snapshot_load_policy(snapshot.c_str(), policy.get()));
+  const Layout& layout = policy->env_cfg.layout;
+  GreedyGraph graph;
+  build_greedy_graph(*policy, &graph);
+  mark_greedy_cycles(&graph);
+  const PoseOutcomes outcomes = count_pose_outcomes(policy->env_cfg, graph);
+  PolicyLabels labels;
+  label_policy_cells(layout, graph, &labels);
   char title[512], footnote[512];
   std::snprintf(title, sizeof(title), "%s, %s, seed %lld: greedy policy of the final network (%s)", run.env.c_str(),
                 run.agent.c_str(), (long long)run.seed, snapshot.substr(snapshot.find_last_of('/') + 1).c_str());
   std::snprintf(footnote, sizeof(footnote),
                 "arrows: where the 4 headings of a cell move after greedy turns (%s: a heading that only turns)\n"
                 "of %d floor poses (cell and heading), %d reach the goal, %d step into lava, %d end in a loop",
-                kSpin, floor_poses, goal_poses, lava_poses, loop_poses);
+                kPolicySpin, outcomes.floor, outcomes.goal, outcomes.lava, outcomes.loop);
   GridHeatmap map;
   map.title = title;
   map.width = kGridSize;
   map.height = kGridSize;
-  map.values = value.data();
-  map.value_min = v_min;
-  map.value_max = v_max;
+  map.values = graph.value.data();
+  map.value_min = labels.v_min;
+  map.value_max = labels.v_max;
   map.value_legend = "greedy value max_a Q(s, a), mean over the 4 headings";
   map.layout = &layout;
-  map.cell_labels = label_ptrs.data();
-  map.cell_marks = marks.data();
+  map.cell_labels = labels.pointers.data();
+  map.cell_marks = labels.marks.data();
   map.mark_legend = "a pose on a greedy loop";
   map.footnote = footnote;
   char name[512];
