@@ -186,7 +186,7 @@ Status read_layout_row(LayoutReader& r, const char* line, size_t line_length) {
                          r.line_number, column, line_length, kGridSize);
   }
   for (int32_t x = 0; x < kGridSize; ++x) {
-    Cell cell;
+    Cell cell = Cell::Wall;  // set by read_layout_cell on success
     MAORL_TRY(read_layout_cell(r, x, line[x], &cell));
     r.layout.cells[cell_index(x, r.row)] = cell;
     // The border is checked while the line number is known, so the
