@@ -325,46 +325,10 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
   return Status::ok();
 }
 
-Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
-                    Aligner* aligner) {
-  Aligner& a = *aligner;
-  a = Aligner{};
-  a.config = config;
-  a.plan = plan;
-  a.kernel = RbfKernel::make(config.lengthscale, config.truncation);
-  a.dataset_count = config.dataset_rows;
+// The dataset block of K_YY as CSR rows, from the grid (init, after the
+// constants are carved).
+static Status build_dataset_kernel(Aligner& a, const AlignPlan& plan) {
   const int64_t m = a.dataset_count;
-  const AlignSizes& sizes = plan.sizes;
-  if (arena.budget_bytes() - arena.used_bytes() < plan.total_bytes) {
-    return Status::error("align: arena '%s' has %lld bytes free but the aligner plan needs %lld", arena.name(),
-                         (long long)(arena.budget_bytes() - arena.used_bytes()), (long long)plan.total_bytes);
-  }
-  MAORL_TRY(a.state.allocate(arena, sizes));
-  // Constants.
-  MAORL_TRY(arena.allocate(m * kTransitionWidth, &a.dataset_rows));
-  std::memcpy(a.dataset_rows, dataset_rows, (size_t)(m * kTransitionWidth) * sizeof(float));
-  MAORL_TRY(arena.allocate(plan.grid.cell_count() + 1, &a.cell_start));
-  MAORL_TRY(arena.allocate(m, &a.cell_rows));
-  fill_cells(plan.grid, a.dataset_rows, m, a.cell_start, a.cell_rows);
-  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_start));
-  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_columns));
-  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_values));
-  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_segment));
-  MAORL_TRY(arena.allocate(plan.kyy_segment_count + 1, &a.kyy_segment_start));
-  MAORL_TRY(arena.allocate(plan.kyy_segment_count, &a.kyy_segment_base));
-  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_packed));
-  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_palette_size, 1), &a.kyy_palette));
-  // Workspace.
-  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.product));
-  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.gradient));
-  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.previous));
-  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.extrapolated));
-  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.extrapolated_rows));
-  MAORL_TRY(arena.allocate(simplex_condat_scratch_count(sizes.y_capacity), &a.projection_scratch));
-  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.candidates));
-  MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_columns));
-  MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_values));
-
   // The dataset block of K_YY, one CSR row per dataset row (§4.3.6: cached).
   // Columns ascending within a row; the order does not change any sum (each
   // product entry gets at most one term per row j, in support order).
@@ -391,6 +355,13 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
     return Status::error("align: the dataset passed to init differs from the planned one (%lld vs %lld K_YY entries)",
                          (long long)entry, (long long)plan.dataset_nnz);
   }
+  return Status::ok();
+}
+
+// The compact copy of the CSR rows that the product streams (docs/alignment.md, "Speed").
+static Status build_compact_kernel(Aligner& a, const AlignPlan& plan) {
+  const int64_t m = a.dataset_count;
+  const int64_t entry = a.kyy_row_start[m];
   // The compact copy: the palette (sorted distinct values), then per row its
   // segments and packed entries.
   int64_t palette_size = 0;
@@ -435,6 +406,52 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   }
   a.kyy_row_segment[m] = (int32_t)segment;
   a.kyy_segment_start[segment] = entry;
+
+  return Status::ok();
+}
+
+Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
+                    Aligner* aligner) {
+  Aligner& a = *aligner;
+  a = Aligner{};
+  a.config = config;
+  a.plan = plan;
+  a.kernel = RbfKernel::make(config.lengthscale, config.truncation);
+  a.dataset_count = config.dataset_rows;
+  const int64_t m = a.dataset_count;
+  const AlignSizes& sizes = plan.sizes;
+  if (arena.budget_bytes() - arena.used_bytes() < plan.total_bytes) {
+    return Status::error("align: arena '%s' has %lld bytes free but the aligner plan needs %lld", arena.name(),
+                         (long long)(arena.budget_bytes() - arena.used_bytes()), (long long)plan.total_bytes);
+  }
+  MAORL_TRY(a.state.allocate(arena, sizes));
+  // Constants.
+  MAORL_TRY(arena.allocate(m * kTransitionWidth, &a.dataset_rows));
+  std::memcpy(a.dataset_rows, dataset_rows, (size_t)(m * kTransitionWidth) * sizeof(float));
+  MAORL_TRY(arena.allocate(plan.grid.cell_count() + 1, &a.cell_start));
+  MAORL_TRY(arena.allocate(m, &a.cell_rows));
+  fill_cells(plan.grid, a.dataset_rows, m, a.cell_start, a.cell_rows);
+  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_start));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_columns));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_values));
+  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_segment));
+  MAORL_TRY(arena.allocate(plan.kyy_segment_count + 1, &a.kyy_segment_start));
+  MAORL_TRY(arena.allocate(plan.kyy_segment_count, &a.kyy_segment_base));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_packed));
+  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_palette_size, 1), &a.kyy_palette));
+  // Workspace.
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.product));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.gradient));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.previous));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.extrapolated));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.extrapolated_rows));
+  MAORL_TRY(arena.allocate(simplex_condat_scratch_count(sizes.y_capacity), &a.projection_scratch));
+  MAORL_TRY(arena.allocate(sizes.y_capacity, &a.candidates));
+  MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_columns));
+  MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_values));
+
+  MAORL_TRY(build_dataset_kernel(a, plan));
+  MAORL_TRY(build_compact_kernel(a, plan));
 
   AlignState& s = a.state;
   for (int64_t c = 0; c < sizes.grid_cell_count; ++c) {
