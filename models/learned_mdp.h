@@ -27,7 +27,7 @@ struct LearnedMdpConfig {
 
 struct LearnedStep {
   float next_state[3];  // s + delta (snapped if configured); equals s on HALT
-  bool halt;            // U(s, a) was true: terminal HALT transition
+  bool halt;            // U(s, a) was true (learned_mdp_uncertain): terminal HALT transition
   double reward;        // halt_penalty on HALT, otherwise 0 (the MDP is reward-free)
   double normalised_variance;
 };
@@ -43,7 +43,41 @@ void learned_mdp_input(const float state[3], int32_t action, float out[4]);
 // stored as dir - 1.
 void snap_state_to_lattice(float state[3]);
 
-// One step of M from `state` with `action`. No allocation.
+// U(s, a) of Eq. 5.3: the SNGP's normalised variance at (s, a) is above
+// epsilon (sngp.halt_threshold).
+bool learned_mdp_uncertain(const LearnedMdpConfig& cfg, double normalised_variance);
+
+// What a MAORL rollout step found out, for the HALT rule. The neutral values
+// are those of a step that knows nothing against going on.
+struct HaltEvidence {
+  // U(s, a) was true (learned_mdp_uncertain). Never in the true MDP.
+  bool uncertain = false;
+  // The true-MDP variants (§4.2.2, §6.1.5): the step entered lava, a
+  // transition the MAORL dataset never contains.
+  bool entered_lava = false;
+  // What the data says of the successor s' in the learned MDP (in the true
+  // MDP the environment decides termination and these keep their neutral
+  // values): s' is a lattice state some dataset transition starts from; s'
+  // is a lattice state some dataset transition ends in with done = 1.
+  bool successor_known_start = true;
+  bool successor_known_terminal = false;
+};
+
+enum class HaltVerdict : uint8_t {
+  NoHalt,         // the step stands as the MDP produced it
+  KnownTerminal,  // the data says s' is terminal: the episode ends there as in the data
+  Halt,           // a terminal HALT transition with reward k (Eq. 5.2)
+};
+
+// The HALT rule of every MAORL agent, whole, in one place (Eq. 5.2 and 5.3,
+// docs/decisions.md D33): U true -> HALT; a step into lava -> HALT; a known
+// terminal s' ends the episode; with halt_unknown_states
+// (sngp.halt_unknown_states) an s' the data never starts from -> HALT.
+HaltVerdict halt_verdict(const HaltEvidence& evidence, bool halt_unknown_states);
+
+// One step of M from `state` with `action`: T, and U alone (the data's part
+// of the rule needs the dataset, harness/agents/learned_model.cpp). No
+// allocation.
 LearnedStep learned_mdp_step(const SngpConfig& sngp_cfg, const LearnedMdpConfig& cfg, const SngpState& sngp,
                              SngpWorkspace& ws, const float state[3], int32_t action);
 

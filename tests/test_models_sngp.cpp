@@ -546,3 +546,39 @@ TEST(SngpGridWorldV0, LearnsTheDynamicsAndGivesLavaMovesHigherVariance) {
 
 }  // namespace
 }  // namespace maorl
+
+namespace maorl {
+namespace {
+
+// The HALT rule's order (docs/decisions.md D33): U and lava HALT before
+// anything the data says; a known terminal successor ends the episode even
+// when no dataset row starts from it; an unknown successor HALTs only under
+// halt_unknown_states; neutral evidence never HALTs.
+TEST(LearnedMdp, HaltVerdictFollowsTheRuleInOrder) {
+  for (int unknown_rule = 0; unknown_rule < 2; ++unknown_rule) {
+    for (int bits = 0; bits < 16; ++bits) {
+      HaltEvidence e;
+      e.uncertain = (bits & 1) != 0;
+      e.entered_lava = (bits & 2) != 0;
+      e.successor_known_start = (bits & 4) != 0;
+      e.successor_known_terminal = (bits & 8) != 0;
+      HaltVerdict expected = HaltVerdict::NoHalt;
+      if (e.uncertain || e.entered_lava) {
+        expected = HaltVerdict::Halt;
+      } else if (e.successor_known_terminal) {
+        expected = HaltVerdict::KnownTerminal;
+      } else if (unknown_rule == 1 && !e.successor_known_start) {
+        expected = HaltVerdict::Halt;
+      }
+      EXPECT_EQ(halt_verdict(e, unknown_rule == 1), expected) << "bits " << bits << " rule " << unknown_rule;
+    }
+  }
+  EXPECT_EQ(halt_verdict(HaltEvidence{}, true), HaltVerdict::NoHalt);
+  LearnedMdpConfig cfg;
+  cfg.halt_threshold = 1.0;
+  EXPECT_FALSE(learned_mdp_uncertain(cfg, 1.0));  // Eq. 5.3 is a strict inequality
+  EXPECT_TRUE(learned_mdp_uncertain(cfg, std::nextafter(1.0, 2.0)));
+}
+
+}  // namespace
+}  // namespace maorl

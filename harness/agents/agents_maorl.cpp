@@ -252,10 +252,14 @@ RolloutStep maorl_learned_step(Engine& e, const float obs[3], int32_t action) {
 }
 
 // In the true-MDP variants (§4.2.2, §6.1.5) a step into lava is the OOD
-// event: the MAORL dataset has no lava transitions, so it is incorporated
-// as a penalised HALT exactly like a learned-MDP OOD action.
+// event: the MAORL dataset has no lava transitions, so the HALT rule
+// (halt_verdict) makes it a penalised HALT exactly like a learned-MDP OOD
+// action. Only gradalign and nsa judge true steps by that rule.
 RolloutStep maorl_true_step_as_halt(Engine& e, RolloutStep step) {
-  if (step.reason == TerminalReason::Lava && (e.agent == AgentKind::GradAlign || e.agent == AgentKind::Nsa)) {
+  if (e.agent != AgentKind::GradAlign && e.agent != AgentKind::Nsa) return step;
+  HaltEvidence evidence;
+  evidence.entered_lava = step.reason == TerminalReason::Lava;
+  if (halt_verdict(evidence, e.config.sngp.halt_unknown_states) == HaltVerdict::Halt) {
     step.halt = true;
     step.reason = TerminalReason::Halt;
     step.reward = (float)e.config.sngp.halt_penalty;

@@ -246,22 +246,21 @@ ModelStep learned_model_step_live(LearnedModel& m, const float state[3], int32_t
   const LearnedStep step = learned_mdp_step(m.dynamics_cfg, m.mdp_cfg, m.dynamics, m.dynamics_ws, state, action);
   std::memcpy(out.next_state, step.next_state, sizeof(out.next_state));
   out.normalised_variance = step.normalised_variance;
-  if (!step.halt) {
-    // A predicted state the data never leaves from is outside the support:
-    // it HALTs like an OOD action (sngp.halt_unknown_states), unless the
-    // data says it is terminal. Off the lattice nothing is known either way.
-    const int32_t next = lattice_index(step.next_state);
-    if (next >= 0 && m.known_terminal[next] != 0) {
-      out.terminal = true;
-      out.reason = TerminalReason::Goal;
-      out.reward = m.terminal_reward[next];
-    } else if (m.halt_unknown_states && (next < 0 || m.known_start[next] == 0)) {
-      out.halt = true;
-    }
-  } else {
-    out.halt = true;
+  // The data's evidence on s' for the HALT rule (halt_verdict): off the
+  // lattice nothing is known, so s' is neither a known start nor terminal.
+  HaltEvidence evidence;
+  evidence.uncertain = step.halt;
+  const int32_t next = step.halt ? -1 : lattice_index(step.next_state);
+  evidence.successor_known_start = next >= 0 && m.known_start[next] != 0;
+  evidence.successor_known_terminal = next >= 0 && m.known_terminal[next] != 0;
+  const HaltVerdict verdict = halt_verdict(evidence, m.halt_unknown_states);
+  if (verdict == HaltVerdict::KnownTerminal) {
+    out.terminal = true;
+    out.reason = TerminalReason::Goal;
+    out.reward = m.terminal_reward[next];
   }
-  if (out.halt) {
+  if (verdict == HaltVerdict::Halt) {
+    out.halt = true;
     out.terminal = true;
     out.reason = TerminalReason::Halt;
     out.reward = (float)m.mdp_cfg.halt_penalty;
