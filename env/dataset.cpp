@@ -339,6 +339,86 @@ Status dataset_infer_steps_and_reasons(Dataset* dataset, const char* source) {
   return Status::ok();
 }
 
+// ---- a learned model's one-step data from a file ---------------------------
+
+namespace {
+
+// Keys of the de-duplication chains: one per (lattice pose, action).
+constexpr int64_t kPoseActionKeys = (int64_t)kGridSize * kGridSize * kNumDirections * kNumActions;
+
+void copy_row(Dataset& d, int64_t from, int64_t to) {
+  std::memcpy(d.state + kStateDim * to, d.state + kStateDim * from, sizeof(float) * kStateDim);
+  std::memcpy(d.next_state + kStateDim * to, d.next_state + kStateDim * from, sizeof(float) * kStateDim);
+  d.action[to] = d.action[from];
+  d.reward[to] = d.reward[from];
+  d.done[to] = d.done[from];
+  d.steps[to] = d.steps[from];
+  d.end_reason[to] = d.end_reason[from];
+}
+
+bool same_row(const Dataset& d, int64_t i, int64_t j) {
+  return float_bits(d.state[3 * i]) == float_bits(d.state[3 * j]) &&
+         float_bits(d.state[3 * i + 1]) == float_bits(d.state[3 * j + 1]) &&
+         float_bits(d.state[3 * i + 2]) == float_bits(d.state[3 * j + 2]) && same_outcome(d, i, j);
+}
+
+// The chain heads (one per key) and the links (one per row), planned and
+// carved by one list (docs/decisions.md D48).
+Status carve_dedupe_scratch(Arena* arena, int64_t rows, int64_t** head, int64_t** next, int64_t* bytes) {
+  MAORL_TRY(carve(arena, kPoseActionKeys, head, bytes));
+  return carve(arena, rows, next, bytes);
+}
+
+}  // namespace
+
+void dataset_drop_lava_rows(Dataset* dataset) {
+  Dataset& d = *dataset;
+  int64_t kept = 0;
+  for (int64_t i = 0; i < d.count; ++i) {
+    if (d.end_reason[i] == (uint8_t)TerminalReason::Lava) continue;
+    if (kept != i) copy_row(d, i, kept);
+    ++kept;
+  }
+  d.count = kept;
+}
+
+int64_t dataset_deduplicate_scratch_bytes(int64_t rows) {
+  int64_t bytes = 0;
+  int64_t* head = nullptr;
+  int64_t* next = nullptr;
+  (void)carve_dedupe_scratch(nullptr, rows, &head, &next, &bytes);
+  return bytes;
+}
+
+Status dataset_deduplicate(Dataset* dataset, Arena& arena) {
+  Dataset& d = *dataset;
+  ScratchFrame frame(arena);
+  int64_t* head = nullptr;  // per key: the last kept row with that (s, a), or -1
+  int64_t* next = nullptr;  // per kept row: the previous kept row with its key, or -1
+  int64_t bytes = 0;
+  MAORL_TRY(carve_dedupe_scratch(&arena, d.count, &head, &next, &bytes).with_context("de-duplicating the dataset"));
+  for (int64_t k = 0; k < kPoseActionKeys; ++k) head[k] = -1;
+  int64_t kept = 0;
+  for (int64_t i = 0; i < d.count; ++i) {
+    const float* s = d.state + kStateDim * i;
+    if (!is_integer_in(s[0], -10, 10) || !is_integer_in(s[1], -10, 10) || !is_integer_in(s[2], -1, 2) ||
+        d.action[i] < 0 || d.action[i] >= kNumActions) {
+      return Status::error("de-duplicating the dataset: row %lld is not a grid pose and action", (long long)i + 1);
+    }
+    const int64_t key = ((((int64_t)s[1] + 10) * kGridSize + ((int64_t)s[0] + 10)) * kNumDirections + ((int64_t)s[2] + 1)) *
+                            kNumActions + d.action[i];
+    bool seen = false;
+    for (int64_t j = head[key]; j >= 0 && !seen; j = next[j]) seen = same_row(d, j, i);
+    if (seen) continue;
+    if (kept != i) copy_row(d, i, kept);
+    next[kept] = head[key];
+    head[key] = kept;
+    ++kept;
+  }
+  d.count = kept;
+  return Status::ok();
+}
+
 // One row starting at step t of an episode ending before step `end`: false
 // when the window reaches `end` before rows_steps steps without terminating.
 static bool episode_row(const EpisodeView& v, int64_t first_observation, int64_t t, int64_t end, int32_t rows_steps,

@@ -119,6 +119,22 @@ Status dataset_allocate(Arena& arena, int64_t rows, Dataset* out);
 // and the row (1-based).
 Status dataset_infer_steps_and_reasons(Dataset* dataset, const char* source);
 
+// ---- a learned model's one-step data from a file (docs/decisions.md D73) ----
+//
+// The generated one-step data of the learned model has no lava rows and no
+// duplicates (§5.2.2, D34); a file's one-step transitions are made the same
+// way by these two, in place, keeping the remaining rows in file order.
+
+// Removes the rows that end on lava (end_reason Lava).
+void dataset_drop_lava_rows(Dataset* dataset);
+// Removes every row identical in (s, a, r, s', done), bit for bit, to an
+// earlier row, keeping the first. Every state s must be a grid pose (the
+// file readers refuse anything else). The scratch comes from `arena` and is
+// released before it returns.
+Status dataset_deduplicate(Dataset* dataset, Arena& arena);
+// The scratch bytes dataset_deduplicate needs for `rows` rows (the plan).
+int64_t dataset_deduplicate_scratch_bytes(int64_t rows);
+
 // ---- episodes (behaviour-policy data, Minari files) -----------------------
 //
 // Episodes as flat arrays: episode e has steps offset[e] .. offset[e+1]-1 and

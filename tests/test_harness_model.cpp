@@ -74,8 +74,10 @@ struct ModelHolder {
 
 std::unique_ptr<ModelHolder> make_model(const RunConfig& config, const GridWorldConfig& env, bool train) {
   std::unique_ptr<ModelHolder> holder(new ModelHolder());
-  Status status = holder->arena.init("model", learned_model_plan_bytes(config, env, false) + 16 * kArenaAlignment);
-  if (status.is_ok()) status = learned_model_init(config, env, false, train, holder->arena, &holder->model);
+  int64_t rows = 0;
+  Status status = learned_model_data_rows(config, env, &rows);
+  if (status.is_ok()) status = holder->arena.init("model", learned_model_plan_bytes(config, rows, false) + 16 * kArenaAlignment);
+  if (status.is_ok()) status = learned_model_init(config, env, rows, false, train, holder->arena, &holder->model);
   EXPECT_TRUE(status.is_ok()) << status.message();
   return holder;
 }

@@ -111,7 +111,7 @@ static bool has_aligner_family(AgentKind agent) { return agent == AgentKind::Gra
 // so planning generates it into a temporary arena.
 Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
   const bool reward_model = e.agent == AgentKind::Mborl;
-  plan->add("model", e.uses_learned_mdp ? learned_model_plan_bytes(e.config, e.env_cfg, reward_model) : 0);
+  plan->add("model", e.uses_learned_mdp ? learned_model_plan_bytes(e.config, e.model_data_rows, reward_model) : 0);
   int64_t align_bytes = 0;
   MaorlExtras layout;
   if (has_aligner_family(e.agent)) {
@@ -176,7 +176,7 @@ Status maorl_agents_init(Engine& e, bool fresh) {
     const bool load = e.config.sngp.model_path[0] != '\0';
     {
       RunPhaseScope phase(e.phase_hook, RunPhase::kSngpFit);
-      MAORL_TRY(learned_model_init(e.config, e.env_cfg, reward_model, fresh && !load, e.arenas.model, &x->model));
+      MAORL_TRY(learned_model_init(e.config, e.env_cfg, e.model_data_rows, reward_model, fresh && !load, e.arenas.model, &x->model));
       if (fresh && load) MAORL_TRY(learned_model_load(x->model, e.config, e.config.sngp.model_path));
     }
     if (fresh) {

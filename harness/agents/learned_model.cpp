@@ -9,6 +9,7 @@
 
 #include "core/hash.h"
 #include "core/snapshot.h"
+#include "harness/io/minari.h"
 
 namespace maorl {
 
@@ -103,15 +104,59 @@ static Status carve_model(const RunConfig& config, int64_t rows, bool with_rewar
   return carve_table(config, arena, &m->table, bytes);
 }
 
-int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model) {
-  const DatasetConfig d = one_step_dataset_config(config);
-  const int64_t rows = dataset_capacity_bound(env.layout, d);
-  // The dataset's scratch is released before the model's buffers follow it,
-  // so the peak holds the larger of the two (docs/decisions.md D48).
+static bool model_data_from_file(const RunConfig& config) { return config.dataset.path[0] != '\0'; }
+
+Status learned_model_data_rows(const RunConfig& config, const GridWorldConfig& env, int64_t* rows) {
+  if (!model_data_from_file(config)) {
+    *rows = dataset_capacity_bound(env.layout, one_step_dataset_config(config));
+    return Status::ok();
+  }
+  return dataset_file_count_one_step(config.dataset.path, rows).with_context("dataset.path");
+}
+
+int64_t learned_model_plan_bytes(const RunConfig& config, int64_t rows, bool with_reward_model) {
+  // The dataset's scratch (generation's or the file rows' de-duplication) is
+  // released before the model's buffers follow it, so the peak holds the
+  // larger of the two (docs/decisions.md D48).
+  const int64_t scratch = model_data_from_file(config) ? dataset_deduplicate_scratch_bytes(rows)
+                                                       : dataset_scratch_plan_bytes(one_step_dataset_config(config));
   LearnedModel model;
   int64_t model_bytes = 0;
   (void)carve_model(config, rows, with_reward_model, nullptr, &model, &model_bytes);
-  return dataset_plan_bytes_for_rows(rows) + std::max(dataset_scratch_plan_bytes(d), model_bytes);
+  return dataset_plan_bytes_for_rows(rows) + std::max(scratch, model_bytes);
+}
+
+// The one-step rows of dataset.path, made like the generated ones (D73): no
+// lava rows (§5.2.2, D34: lava is what the model must find out of
+// distribution) and no duplicates (the generated data is de-duplicated, so
+// the fit sees the support, not the behaviour policy's visit counts).
+static Status read_file_one_step(const RunConfig& config, int64_t rows, Arena& arena, Dataset* out) {
+  const char* path = config.dataset.path;
+  MAORL_TRY(dataset_file_read_one_step(path, arena, out).with_context("dataset.path"));
+  if (out->capacity != rows) {
+    return Status::error("dataset.path: '%s' changed while the run started (%lld one-step transitions, then %lld)", path,
+                         (long long)rows, (long long)out->capacity);
+  }
+  dataset_drop_lava_rows(out);
+  MAORL_TRY(dataset_deduplicate(out, arena).with_context("dataset.path"));
+  if (out->count == 0) {
+    return Status::error("dataset.path: '%s' holds no one-step transition that does not end on lava, so the learned "
+                         "model has nothing to fit",
+                         path);
+  }
+  return Status::ok();
+}
+
+static uint64_t one_step_hash(const Dataset& d) {
+  Hasher hasher;
+  const size_t n = (size_t)d.count;
+  hasher.update_value(d.count);
+  hasher.update(d.state, n * kStateDim * sizeof(float));
+  hasher.update(d.action, n * sizeof(int32_t));
+  hasher.update(d.reward, n * sizeof(float));
+  hasher.update(d.next_state, n * kStateDim * sizeof(float));
+  hasher.update(d.done, n);
+  return hasher.digest();
 }
 
 namespace {
@@ -131,15 +176,21 @@ void count_epoch(void* context, int32_t epochs_done, int32_t /*epochs*/) {
 
 }  // namespace
 
-Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, bool train,
-                          Arena& arena, LearnedModel* m, const SngpEpochHook* progress) {
+Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, int64_t planned_rows, bool with_reward_model,
+                          bool train, Arena& arena, LearnedModel* m, const SngpEpochHook* progress) {
   m->dynamics_cfg = dynamics_config_from(config);
   m->mdp_cfg = learned_mdp_config_from(config);
   m->halt_unknown_states = config.sngp.halt_unknown_states;
   m->has_reward_model = with_reward_model;
   MAORL_TRY(sngp_validate_config(m->dynamics_cfg));
 
-  MAORL_TRY(generate_dataset(env, one_step_dataset_config(config), arena, &m->one_step));
+  m->data_from_file = model_data_from_file(config);
+  if (m->data_from_file) {
+    MAORL_TRY(read_file_one_step(config, planned_rows, arena, &m->one_step));
+    m->data_hash = one_step_hash(m->one_step);
+  } else {
+    MAORL_TRY(generate_dataset(env, one_step_dataset_config(config), arena, &m->one_step));
+  }
   const int64_t rows = m->one_step.count;
   if (with_reward_model) m->reward_cfg = reward_config_from(config);
   int64_t bytes = 0;
@@ -282,8 +333,9 @@ ModelStep learned_model_step_live(LearnedModel& m, const float state[3], int32_t
 // What a model file must agree on with the run that loads it: everything
 // that shapes the network or how it is queried (input_scale is applied at
 // prediction time), but not the seed it was trained with.
-static int model_identity_text(const RunConfig& config, bool reward_model, char* text, size_t capacity) {
-  return std::snprintf(text, capacity,
+static int model_identity_text(const RunConfig& config, bool reward_model, const LearnedModel& m, char* text,
+                               size_t capacity) {
+  int length = std::snprintf(text, capacity,
                        "env = \"%s\"\nhidden = %d\nfeatures = %d\nepochs = %d\nlr = %.17g\nbatch_size = %d\n"
                        "ridge = %.17g\nreward_model = %s\ninput_scale = %.17g\nrefit_beta = %s\n"
                        "variance_quantile = %.17g\nnormalise_input_layer = %s\nexclude_lava_neighbours = %s\n"
@@ -294,11 +346,19 @@ static int model_identity_text(const RunConfig& config, bool reward_model, char*
                        config.sngp.normalise_input_layer ? "true" : "false",
                        config.dataset.exclude_lava_neighbours ? "true" : "false", config.sngp.spectral_c,
                        config.sngp.train_input_layer ? "true" : "false");
+  // A model fitted on a file's transitions is another model than one fitted
+  // on the generated data (D73); the line is absent for the generated data,
+  // so model files written before it still load.
+  if (m.data_from_file && length > 0 && (size_t)length < capacity) {
+    length += std::snprintf(text + length, capacity - (size_t)length, "one_step_data = file %016llx\n",
+                            (unsigned long long)m.data_hash);
+  }
+  return length;
 }
 
 Status learned_model_save(const LearnedModel& m, const RunConfig& config, const char* path) {
   char text[1 << 14];
-  int len = model_identity_text(config, m.has_reward_model, text, sizeof(text));
+  int len = model_identity_text(config, m.has_reward_model, m, text, sizeof(text));
   const uint64_t identity = hash_bytes(text, (size_t)len);
   len += std::snprintf(text + len, sizeof(text) - (size_t)len, "trained_with_seed = %lld\n", (long long)config.run.seed);
   SnapshotWriter writer;
@@ -361,7 +421,7 @@ Status learned_model_load(LearnedModel& m, const RunConfig& config, const char* 
   const SnapshotSectionView* view = nullptr;
   MAORL_TRY(reader.find_section("model_config", &view).with_context("'%s' is not a maorl model file", path));
   char text[1 << 14];
-  const int len = model_identity_text(config, m.has_reward_model, text, sizeof(text));
+  const int len = model_identity_text(config, m.has_reward_model, m, text, sizeof(text));
   if (hash_bytes(text, (size_t)len) != reader.config_hash()) {
     return model_mismatch_error(path, text, (size_t)len, (const char*)view->payload, view->payload_bytes);
   }

@@ -61,8 +61,13 @@ struct LearnedModel {
   uint8_t* known_terminal = nullptr;  // kLatticeStates
   float* terminal_reward = nullptr;   // kLatticeStates
 
-  // The one-step training data (no lava transitions, §5.2.2).
+  // The one-step training data (no lava transitions, §5.2.2, no duplicates):
+  // generated from the true GridWorld, or, with dataset.path, the file's
+  // one-step transitions (docs/decisions.md D73). The known_* tables above
+  // are built from it, so with a file they hold what the file shows.
   Dataset one_step;
+  bool data_from_file = false;
+  uint64_t data_hash = 0;  // XXH3 of the file's one-step rows; part of a model file's identity
   float* inputs = nullptr;          // rows x 4: (s, a)
   float* delta_targets = nullptr;   // rows x 3: s' - s
   float* reward_targets = nullptr;  // rows x 1
@@ -84,13 +89,21 @@ int32_t lattice_index(const float state[3]);  // -1 when off the grid
 
 SngpConfig dynamics_config_from(const RunConfig& config);
 LearnedMdpConfig learned_mdp_config_from(const RunConfig& config);
-int64_t learned_model_plan_bytes(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model);
+// The rows the model's one-step data is sized for: the generated dataset's
+// capacity bound, or, with dataset.path, the file's one-step transitions
+// before lava rows and duplicates are dropped (docs/decisions.md D73). A file
+// the model cannot use is refused here, so `maorl plan` refuses it too.
+Status learned_model_data_rows(const RunConfig& config, const GridWorldConfig& env, int64_t* rows);
+// The model arena's plan for `rows` from learned_model_data_rows.
+int64_t learned_model_plan_bytes(const RunConfig& config, int64_t rows, bool with_reward_model);
 // Builds the model's memory and tables; trains when `train` (else the caller
-// restores or loads the SNGP state). `progress`, when given, is told after
-// every epoch of the dynamics model's fit and then of the reward model's, as
-// one count over both (`maorl model train`'s progress line).
-Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, bool train,
-                          Arena& arena, LearnedModel* model, const SngpEpochHook* progress = nullptr);
+// restores or loads the SNGP state). `rows` is what the plan was made for; a
+// file that holds another count now changed since and is refused. `progress`,
+// when given, is told after every epoch of the dynamics model's fit and then
+// of the reward model's, as one count over both (`maorl model train`'s
+// progress line).
+Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, int64_t rows, bool with_reward_model,
+                          bool train, Arena& arena, LearnedModel* model, const SngpEpochHook* progress = nullptr);
 
 // One step of the learned MDP: a table read at a lattice state once the
 // table is built, else the live SNGP query (learned_model_step_live).

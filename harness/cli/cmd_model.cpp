@@ -288,8 +288,11 @@ int model_train(int argc, char** argv) {
   const bool with_reward_model = std::strcmp(config.run.agent, "mborl") == 0;
 
   pin_numeric_environment();
+  int64_t rows = 0;
+  status = learned_model_data_rows(config, env, &rows);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   Arena arena;
-  status = arena.init("model", learned_model_plan_bytes(config, env, with_reward_model) + 16 * kArenaAlignment);
+  status = arena.init("model", learned_model_plan_bytes(config, rows, with_reward_model) + 16 * kArenaAlignment);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);
   LearnedModel model;
   const auto started = std::chrono::steady_clock::now();
@@ -297,7 +300,7 @@ int model_train(int argc, char** argv) {
   SngpEpochHook hook;
   hook.on_epoch = report_fit_epoch;
   hook.context = &fit_progress;
-  status = learned_model_init(config, env, with_reward_model, true, arena, &model, &hook);
+  status = learned_model_init(config, env, rows, with_reward_model, true, arena, &model, &hook);
   fit_progress.reporter.finish();
   const double fit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   if (!status.is_ok()) return cli_error(kExitRuntime, status);

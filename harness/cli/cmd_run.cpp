@@ -723,6 +723,15 @@ int cmd_plan(int argc, char** argv) {
   }
   std::printf("%-12s %14" PRId64 "\n", "total", plan.total_bytes());
   std::printf("total_bytes=%" PRId64 "\n", plan.total_bytes());
+  int64_t model_rows = -1;
+  status = engine_model_data_rows(cl.config, &model_rows);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  if (model_rows >= 0) {
+    // What the model arena is sized for (docs/decisions.md D73).
+    std::printf("model_one_step_rows=%" PRId64 " (%s)\n", model_rows,
+                cl.config.dataset.path[0] != '\0' ? "the one-step transitions of dataset.path, before lava rows and duplicates are dropped"
+                                                   : "the generated one-step dataset's bound");
+  }
   MemoryLimit limit;
   status = memory_limit(&limit);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);

@@ -11,6 +11,7 @@
 #include "harness/agents/agents.h"
 #include "harness/agents/agents_baselines.h"
 #include "harness/agents/agents_maorl.h"
+#include "harness/agents/learned_model.h"
 #include "harness/engine/memory_budget.h"
 #include "harness/io/minari.h"
 
@@ -89,6 +90,8 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
     MAORL_TRY(dataset_file_count_rows(config.dataset.path, config.dataset.n_step, &e->dataset_file_rows)
                   .with_context("dataset.path"));
   }
+  e->model_data_rows = -1;
+  if (e->uses_learned_mdp) MAORL_TRY(learned_model_data_rows(config, e->env_cfg, &e->model_data_rows));
   return Status::ok();
 }
 
@@ -134,6 +137,14 @@ static Status carve_run_scratch(Engine* e, Arena* arena, int64_t* bytes) {
   MAORL_TRY(carve(arena, kNumActions, &mb.q, bytes));
   MAORL_TRY(carve(arena, ((int64_t)e->env_cfg.max_steps + 1) * 3, &e->greedy_states, bytes));
   return carve(arena, (int64_t)e->env_cfg.max_steps, &e->greedy_actions, bytes);
+}
+
+Status engine_model_data_rows(const RunConfig& config, int64_t* rows) {
+  std::unique_ptr<Engine> e(new (std::nothrow) Engine());
+  if (e == nullptr) return Status::error("out of memory planning the engine");
+  MAORL_TRY(derive_component_configs(config, e.get()));
+  *rows = e->model_data_rows;
+  return Status::ok();
 }
 
 Status engine_plan(const RunConfig& config, MemoryPlan* plan) {

@@ -143,6 +143,10 @@ struct Engine {
   // 0 and left out when the dataset is generated from the configuration.
   uint64_t dataset_hash = 0;
   bool uses_learned_mdp = false;
+  // Rows the learned model's one-step data is planned for (-1: no learned
+  // model): the generated bound, or the one-step transitions of
+  // config.dataset.path (learned_model_data_rows, docs/decisions.md D73).
+  int64_t model_data_rows = -1;
   AgentExtras extras;  // learned model and aligners (agent_state.h)
 
   // ---- mutable state: each a state table, all in the snapshot and hash ----
@@ -187,6 +191,10 @@ struct Engine {
 };
 
 // Computes what every component will allocate, from the configuration alone.
+// The rows the learned model's one-step data is planned for, -1 without a
+// learned model (Engine::model_data_rows): `maorl plan` prints it beside the
+// model arena, which it sizes.
+Status engine_model_data_rows(const RunConfig& config, int64_t* rows);
 Status engine_plan(const RunConfig& config, MemoryPlan* plan);
 
 // Builds the engine: arenas, layout, dataset, networks. When `fresh` is true

@@ -657,4 +657,71 @@ Status dataset_file_read(const char* path, int32_t n_step, double gamma, Arena& 
   return check_row_steps(path, *out, n_step);
 }
 
+namespace {
+
+// A learned model needs T(s, a) one action at a time; a row or stored step of
+// k > 1 actions records neither the states in between nor the later actions.
+Status refuse_multi_action(const char* path, bool minari, int64_t actions) {
+  if (minari) {
+    return Status::error("Minari file '%s': each stored step spans %lld actions (maorl_step_actions), but the learned model "
+                         "needs one-step transitions; give a file of episodes (maorl dataset collect --format minari)",
+                         path, (long long)actions);
+  }
+  return Status::error("dataset '%s' holds %lld-action rows, but the learned model needs one-step transitions, which "
+                       "n-step rows do not record; give the Minari file of the episodes, or a one-step CSV (maorl "
+                       "dataset collect --n-step 1) with dataset.n_step = 1",
+                       path, (long long)actions);
+}
+
+// Every row of a one-step CSV spans one action: the importer's inferred count
+// (docs/dataset_format.md "What the importer infers") is 1 for all of them.
+Status check_one_step_rows(const char* path, const Dataset& d) {
+  for (int64_t i = 0; i < d.count; ++i) {
+    if (d.steps[i] != 1) return refuse_multi_action(path, false, d.steps[i]);
+  }
+  return Status::ok();
+}
+
+Status read_one_step_minari(const char* path, EpisodeStore* store) {
+  MinariMetadata metadata;
+  MAORL_TRY(minari_read(path, store, &metadata));
+  if (metadata.step_actions != 1) return refuse_multi_action(path, true, metadata.step_actions);
+  return Status::ok();
+}
+
+}  // namespace
+
+Status dataset_file_count_one_step(const char* path, int64_t* rows) {
+  if (dataset_file_is_minari(path)) {
+    EpisodeStore store;
+    MAORL_TRY(read_one_step_minari(path, &store));
+    *rows = dataset_rows_from_episodes_count(store.view(), 1);
+    return Status::ok();
+  }
+  // The CSV is read in full so that a multi-action file is refused by the
+  // plan already (maorl plan), not only when the run starts.
+  int64_t count = 0;
+  MAORL_TRY(count_dataset_csv_rows(path, &count));
+  Arena temp;
+  MAORL_TRY(temp.init("one-step rows", dataset_plan_bytes_for_rows(count)));
+  Dataset d;
+  MAORL_TRY(read_dataset_csv(path, temp, &d));
+  MAORL_TRY(check_one_step_rows(path, d));
+  *rows = d.count;
+  return Status::ok();
+}
+
+Status dataset_file_read_one_step(const char* path, Arena& arena, Dataset* out) {
+  if (!dataset_file_is_minari(path)) {
+    MAORL_TRY(read_dataset_csv(path, arena, out));
+    return check_one_step_rows(path, *out);
+  }
+  EpisodeStore store;
+  MAORL_TRY(read_one_step_minari(path, &store));
+  char source[1100];
+  std::snprintf(source, sizeof(source), "Minari file '%s'", path);
+  // One stored step per row: the reward is the step's own, so gamma is unused.
+  return dataset_from_episodes(store.view(), 1, 1.0, source, arena, out);
+}
+
 }  // namespace maorl

@@ -75,4 +75,13 @@ bool dataset_file_is_minari(const char* path);
 Status dataset_file_count_rows(const char* path, int32_t n_step, int64_t* rows);
 Status dataset_file_read(const char* path, int32_t n_step, double gamma, Arena& arena, Dataset* out);
 
+// The one-step transitions a learned model is fitted on (docs/dataset_format.md
+// "The learned model on a dataset file", docs/decisions.md D73): every stored
+// step of a Minari file of single-action steps (maorl_step_actions = 1), the
+// truncated episodes' last steps included; or every row of a CSV whose rows
+// each span one action. Rows that span more actions are refused in one line
+// naming the file: they do not record the states in between.
+Status dataset_file_count_one_step(const char* path, int64_t* rows);
+Status dataset_file_read_one_step(const char* path, Arena& arena, Dataset* out);
+
 }  // namespace maorl
