@@ -14,10 +14,13 @@
 #include <string>
 #include <vector>
 
+#include "harness/agents/agents_maorl.h"
+#include "harness/agents/learned_model.h"
 #include "harness/cli/behaviour.h"
 #include "harness/engine/engine.h"
 #include "harness/io/minari.h"
 #include "models/dqn.h"
+#include "models/learned_mdp.h"
 #include "tests/harness_test_util.h"
 
 namespace maorl {
@@ -237,6 +240,226 @@ TEST(HarnessMinari, ResumeOnAFileDatasetAndAChangedFile) {
   Engine engine;
   ASSERT_TRUE(engine_init(restored_config, false, &engine).is_ok());
   EXPECT_FALSE(engine_restore_snapshot(engine, snapshot.c_str()).is_ok());
+}
+
+// ---- the learned model on a dataset file (docs/decisions.md D73) -----------
+
+struct OneStepRow {
+  float s[3];
+  int32_t a;
+  float r;
+  float ns[3];
+  uint8_t done;
+};
+
+bool same_bits(const OneStepRow& x, const OneStepRow& y) { return std::memcmp(&x, &y, sizeof(OneStepRow)) == 0; }
+
+// The file's one-step transitions, computed here from the episodes alone:
+// every stored step (o_t, a_t, r_t, o_t+1, terminated_t), minus the steps
+// that end on lava (terminated with a reward <= 0, the importer's rule),
+// minus exact repeats of an earlier one.
+std::vector<OneStepRow> expected_one_step(const std::string& path, int64_t* steps) {
+  EpisodeStore store;
+  MinariMetadata metadata;
+  const Status read = minari_read(path.c_str(), &store, &metadata);
+  EXPECT_TRUE(read.is_ok()) << read.message();
+  *steps = store.steps();
+  std::vector<OneStepRow> rows;
+  for (int64_t e = 0; e < store.episodes(); ++e) {
+    for (int64_t t = store.offset[e]; t < store.offset[e + 1]; ++t) {
+      OneStepRow row;
+      std::memset(&row, 0, sizeof(row));
+      std::memcpy(row.s, store.observations.data() + 3 * (t + e), sizeof(row.s));
+      std::memcpy(row.ns, store.observations.data() + 3 * (t + e + 1), sizeof(row.ns));
+      row.a = store.actions[t];
+      row.r = (float)store.rewards[t];
+      row.done = store.terminations[t];
+      if (row.done != 0 && row.r <= 0.0f) continue;
+      bool seen = false;
+      for (const OneStepRow& earlier : rows) seen = seen || same_bits(earlier, row);
+      if (!seen) rows.push_back(row);
+    }
+  }
+  return rows;
+}
+
+OneStepRow model_row(const Dataset& d, int64_t i) {
+  OneStepRow row;
+  std::memset(&row, 0, sizeof(row));
+  std::memcpy(row.s, d.state + 3 * i, sizeof(row.s));
+  std::memcpy(row.ns, d.next_state + 3 * i, sizeof(row.ns));
+  row.a = d.action[i];
+  row.r = d.reward[i];
+  row.done = d.done[i];
+  return row;
+}
+
+// With dataset.path the model is fitted on the file's one-step transitions:
+// its training rows, its inputs and targets, and its known-start and
+// known-terminal tables are those of the file, not of the whole map; the
+// plan sizes the model arena from the file's count.
+TEST(HarnessModelFile, TrainingInputsAreTheFilesOneStepTransitions) {
+  const std::string dir = temp_dir("modelfile_inputs");
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 3 --format minari --out " + dir + "/e").exit_code, 0);
+  int64_t steps = 0;
+  const std::vector<OneStepRow> expected = expected_one_step(dir + "/e", &steps);
+  ASSERT_GT(expected.size(), 10u);
+  ASSERT_LT((int64_t)expected.size(), steps) << "3 expert episodes repeat transitions; the model keeps each once";
+
+  for (const char* agent : {"gradalign", "mborl"}) {
+    SCOPED_TRACE(agent);
+    RunConfig config = file_run(agent, dir + "/e", 1);
+    config.sngp.epochs = 2;
+    int64_t planned = 0;
+    ASSERT_TRUE(engine_model_data_rows(config, &planned).is_ok());
+    EXPECT_EQ(planned, steps);
+    std::unique_ptr<Engine> engine = testing::make_engine(config);
+    const LearnedModel& m = *maorl_learned_model(*engine);
+    EXPECT_TRUE(m.data_from_file);
+    ASSERT_EQ(m.one_step.count, (int64_t)expected.size());
+    for (int64_t i = 0; i < m.one_step.count; ++i) {
+      ASSERT_TRUE(same_bits(model_row(m.one_step, i), expected[(size_t)i])) << "row " << i;
+      float input[4];
+      learned_mdp_input(expected[(size_t)i].s, expected[(size_t)i].a, input);
+      EXPECT_EQ(std::memcmp(m.inputs + 4 * i, input, sizeof(input)), 0) << "row " << i;
+      for (int d = 0; d < 3; ++d) EXPECT_EQ(m.delta_targets[3 * i + d], expected[(size_t)i].ns[d] - expected[(size_t)i].s[d]);
+      EXPECT_EQ(m.reward_targets[i], expected[(size_t)i].r);
+    }
+    // The tables: a lattice state is a known start exactly when some file
+    // transition starts there, terminal exactly when one ends there done.
+    std::vector<uint8_t> start((size_t)kLatticeStates, 0), terminal((size_t)kLatticeStates, 0);
+    for (const OneStepRow& row : expected) {
+      start[(size_t)lattice_index(row.s)] = 1;
+      if (row.done) terminal[(size_t)lattice_index(row.ns)] = 1;
+    }
+    int64_t starts = 0;
+    for (int32_t k = 0; k < kLatticeStates; ++k) {
+      EXPECT_EQ(m.known_start[k], start[(size_t)k]) << "lattice state " << k;
+      EXPECT_EQ(m.known_terminal[k], terminal[(size_t)k]) << "lattice state " << k;
+      starts += start[(size_t)k];
+    }
+    EXPECT_LT(starts, 100) << "3 expert episodes visit a few dozen poses, not the map's 1,332";
+  }
+  // The generated model knows every floor pose.
+  RunConfig generated = make_config("v0", "mborl", 3, 1);
+  generated.sngp.epochs = 2;
+  std::unique_ptr<Engine> whole_map = testing::make_engine(generated);
+  EXPECT_FALSE(maorl_learned_model(*whole_map)->data_from_file);
+  int64_t whole_map_starts = 0;
+  for (int32_t k = 0; k < kLatticeStates; ++k) whole_map_starts += maorl_learned_model(*whole_map)->known_start[k];
+  EXPECT_EQ(whole_map_starts, 333 * 4);
+  // maorl plan prints the count it sized the model arena for.
+  const testing::CommandResult plan = run_maorl("plan --agent gradalign --set dataset.path=" + dir + "/e");
+  ASSERT_EQ(plan.exit_code, 0) << plan.output;
+  EXPECT_NE(plan.output.find("model_one_step_rows=" + std::to_string(steps) + " "), std::string::npos) << plan.output;
+}
+
+// Under sngp.halt_unknown_states a predicted state that no file transition
+// starts from HALTs, although the true map has floor there; without the rule
+// the same steps go on.
+TEST(HarnessModelFile, StatesTheFileNeverStartsFromHalt) {
+  const std::string dir = temp_dir("modelfile_halt");
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 3 --format minari --out " + dir + "/e").exit_code, 0);
+  RunConfig config = file_run("gradalign", dir + "/e", 1);
+  config.sngp.epochs = 20;
+  config.sngp.halt_threshold = 1e30;  // the variance never HALTs: only the support rule is tested
+  std::unique_ptr<Engine> engine = testing::make_engine(config);
+  LearnedModel& m = *maorl_learned_model(*engine);
+  const Layout& layout = engine->env_cfg.layout;
+  int64_t unknown = 0, known = 0;
+  for (int32_t y = 0; y < kGridSize; ++y) {
+    for (int32_t x = 0; x < kGridSize; ++x) {
+      if (layout.at(x, y) != Cell::Floor) continue;
+      for (int32_t d = 0; d < kNumDirections; ++d) {
+        for (int32_t a = 0; a < kNumActions; ++a) {
+          const float state[3] = {(float)(x - 10), (float)(y - 10), (float)(d - 1)};
+          m.halt_unknown_states = true;
+          const ModelStep with_rule = learned_model_step_live(m, state, a);
+          m.halt_unknown_states = false;
+          const ModelStep without = learned_model_step_live(m, state, a);
+          const int32_t next = lattice_index(with_rule.next_state);
+          if (next < 0 || m.known_terminal[next] != 0) continue;
+          EXPECT_FALSE(without.halt);
+          if (m.known_start[next] == 0) {
+            ++unknown;
+            EXPECT_TRUE(with_rule.halt);
+            EXPECT_EQ(with_rule.reward, (float)config.sngp.halt_penalty);
+          } else {
+            ++known;
+            EXPECT_FALSE(with_rule.halt);
+          }
+        }
+      }
+    }
+  }
+  EXPECT_GT(unknown, 100) << "most predicted floor poses are outside 3 expert episodes";
+  EXPECT_GT(known, 0);
+  m.halt_unknown_states = true;
+}
+
+// A gradalign run on a dataset file resumes bit for bit: the snapshot holds
+// the fitted model, and the resumed engine rebuilds the file's tables.
+TEST(HarnessModelFile, GradalignOnAFileResumesBitForBit) {
+  const std::string dir = temp_dir("modelfile_resume");
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 3 --format minari --out " + dir + "/e").exit_code, 0);
+  RunConfig config = file_run("gradalign", dir + "/e", 4);
+  config.sngp.epochs = 5;
+  const uint64_t straight = run_to_end(config);
+  const std::string snapshot = dir + "/mid.snap";
+  {
+    std::unique_ptr<Engine> engine = testing::make_engine(config);
+    EpisodeMetrics metrics;
+    while (engine->run.episode[0] < 2) engine_step(*engine, &metrics);
+    ASSERT_TRUE(engine_write_snapshot(*engine, snapshot.c_str()).is_ok());
+  }
+  RunConfig restored_config;
+  ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
+  Engine engine;
+  ASSERT_TRUE(engine_init(restored_config, false, &engine).is_ok());
+  const Status restored = engine_restore_snapshot(engine, snapshot.c_str());
+  ASSERT_TRUE(restored.is_ok()) << restored.message();
+  EXPECT_TRUE(maorl_learned_model(engine)->data_from_file);
+  EpisodeMetrics metrics;
+  while (!engine_finished(engine)) engine_step(engine, &metrics);
+  EXPECT_EQ(engine_state_hash(engine), straight);
+}
+
+// A CSV of n-step rows cannot give the model one-step transitions: refused
+// in one line naming dataset.path, by plan and run; a one-step CSV of the
+// same episodes gives the model exactly the Minari file's rows.
+TEST(HarnessModelFile, MultiActionCsvIsRefusedOneStepCsvIsUsed) {
+  const std::string dir = temp_dir("modelfile_csv");
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 3 --out " + dir + "/e2.csv").exit_code, 0);
+  for (const char* command : {"plan", "run"}) {
+    const testing::CommandResult r = run_maorl(std::string(command) + " --agent gradalign --episodes 1 --out " + dir +
+                                               "/run --set dataset.path=" + dir + "/e2.csv");
+    EXPECT_NE(r.exit_code, 0) << command;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+    EXPECT_EQ(r.output.rfind("maorl: error: dataset.path: dataset '", 0), 0u) << r.output;
+    EXPECT_NE(r.output.find("2-action rows, but the learned model needs one-step transitions"), std::string::npos) << r.output;
+  }
+  // offline has no model: the same file is fine for it.
+  EXPECT_EQ(run_maorl("plan --agent offline --set dataset.path=" + dir + "/e2.csv").exit_code, 0);
+  // An exhaustive 2-step Minari export is refused the same way.
+  ASSERT_EQ(run_maorl("dataset export --format minari --out " + dir + "/x2").exit_code, 0);
+  const testing::CommandResult x2 = run_maorl("plan --agent mborl --set dataset.path=" + dir + "/x2");
+  EXPECT_NE(x2.exit_code, 0);
+  EXPECT_NE(x2.output.find("maorl_step_actions"), std::string::npos) << x2.output;
+
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 3 --n-step 1 --out " + dir + "/e1.csv").exit_code, 0);
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 3 --format minari --out " + dir + "/e").exit_code, 0);
+  RunConfig from_csv = file_run("gradalign", dir + "/e1.csv", 1);
+  from_csv.dataset.n_step = 1;
+  from_csv.sngp.epochs = 2;
+  RunConfig from_minari = from_csv;
+  std::snprintf(from_minari.dataset.path, sizeof(from_minari.dataset.path), "%s", (dir + "/e").c_str());
+  std::unique_ptr<Engine> a = testing::make_engine(from_csv);
+  std::unique_ptr<Engine> b = testing::make_engine(from_minari);
+  const Dataset& x = maorl_learned_model(*a)->one_step;
+  const Dataset& y = maorl_learned_model(*b)->one_step;
+  ASSERT_EQ(x.count, y.count);
+  for (int64_t i = 0; i < x.count; ++i) EXPECT_TRUE(same_bits(model_row(x, i), model_row(y, i))) << "row " << i;
+  EXPECT_EQ(engine_state_hash(*a), engine_state_hash(*b));
 }
 
 // ---- refusals --------------------------------------------------------------
