@@ -229,54 +229,45 @@ Status warm_start_table(const AlignConfig& base, const std::vector<float>& rows,
   return Status::ok();
 }
 
-}  // namespace
-
-int cmd_profile(int argc, char** argv) {
-  RunCommandLine cl;
-  // The profiled agent is gradalign unless --agent says otherwise.
-  std::vector<char*> args(argv, argv + argc);
+// The command line: gradalign unless --agent says otherwise, and no episode
+// limit (the profile stops after --steps). Returns -1 to go on, otherwise
+// the exit code (2 after a usage error, which it has printed).
+int parse_profile_options(int argc, char** argv, RunCommandLine* cl) {
   bool has_agent = false;
   for (int i = 1; i < argc; ++i) has_agent = has_agent || std::strcmp(argv[i], "--agent") == 0;
-  Status status = parse_run_command_line(argc, argv, "profile", &cl);
+  const Status status = parse_run_command_line(argc, argv, "profile", cl);
   if (!status.is_ok()) {
     std::fprintf(stderr, "maorl: error: %s\n", status.message());
     return 2;
   }
-  if (!has_agent) std::snprintf(cl.config.run.agent, sizeof(cl.config.run.agent), "gradalign");
-  if (std::strcmp(cl.config.run.agent, "gradalign") != 0) {
+  if (!has_agent) std::snprintf(cl->config.run.agent, sizeof(cl->config.run.agent), "gradalign");
+  if (std::strcmp(cl->config.run.agent, "gradalign") != 0) {
     std::fprintf(stderr, "maorl: error: 'maorl profile' measures gradient alignment: use --agent gradalign\n");
     return 2;
   }
-  cl.config.run.episodes = 1000000;  // the profile stops after --steps, never at the episode limit
-  std::unique_ptr<Engine> engine(new Engine());
-  RolloutRecorder rollout_recorder;
-  RunPhaseHook rollout_hook;
-  rollout_hook.mark = record_rollout;
-  rollout_hook.context = &rollout_recorder;
-  engine->phase_hook = &rollout_hook;
-  status = engine_init(cl.config, true, engine.get());
-  if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 1;
-  }
-  Aligner* aligner = maorl_aligner(*engine);
-  MAORL_ASSERT(aligner != nullptr);
-  PhaseRecorder recorder;
-  recorder.origin = Clock::now();
-  recorder.tracing = cl.trace_path[0] != '\0';
-  if (recorder.tracing) recorder.events.reserve((size_t)cl.profile_steps * 16);
-  AlignPhaseHook hook;
-  hook.mark = record_phase;
-  hook.context = &recorder;
-  aligner->phase_hook = &hook;
+  cl->config.run.episodes = 1000000;  // the profile stops after --steps, never at the episode limit
+  return -1;
+}
 
-  const int64_t steps = cl.profile_steps;
-  std::vector<std::vector<double>> phase_samples((int)AlignPhase::kCount);
-  std::vector<double> whole;
-  std::vector<double> engine_step_us;
-  std::vector<double> rollout_us;
-  std::fprintf(stderr, "maorl profile: %s, %" PRId64 " steps of gradalign (M = %" PRId64 " dataset rows, N = %" PRId64 ")\n",
-               cl.config.run.env, steps, engine->dataset.count, cl.config.align.ring_capacity);
+// The per-step samples of the profiled run, in microseconds.
+struct ProfileSamples {
+  std::vector<std::vector<double>> phase = std::vector<std::vector<double>>((int)AlignPhase::kCount);
+  std::vector<double> whole;  // the align step: its phases summed, on steps that optimised
+  std::vector<double> engine_step;
+  std::vector<double> rollout;
+};
+
+void report_profile_progress(ProgressReporter& reporter, int64_t t, int64_t steps, double elapsed) {
+  char text[160];
+  std::snprintf(text, sizeof(text), "maorl profile: step %" PRId64 "/%" PRId64 "  elapsed %s  %s", t, steps,
+                format_duration(elapsed).c_str(), eta_text(elapsed, (double)t, (double)(steps - t)).c_str());
+  reporter.status(text);
+}
+
+// `steps` engine steps with the phase hooks recording, one sample per phase
+// that ran in each step.
+void run_profiled_steps(Engine& engine, PhaseRecorder& recorder, const RolloutRecorder& rollout_recorder, int64_t steps,
+                        ProfileSamples* samples) {
   // Progress between steps, outside every timed region (the clock reads
   // below are the driver's own).
   ProgressReporter reporter(stderr, ProgressReporter::stream_is_terminal(stderr));
@@ -286,76 +277,73 @@ int cmd_profile(int argc, char** argv) {
   for (int64_t t = 0; t < steps; ++t) {
     const Clock::time_point now = Clock::now();
     if (t > 0 && std::chrono::duration<double>(now - last_progress).count() >= progress_every) {
-      const double elapsed = std::chrono::duration<double>(now - progress_started).count();
-      char text[160];
-      std::snprintf(text, sizeof(text), "maorl profile: step %" PRId64 "/%" PRId64 "  elapsed %s  %s", t, steps,
-                    format_duration(elapsed).c_str(), eta_text(elapsed, (double)t, (double)(steps - t)).c_str());
-      reporter.status(text);
+      report_profile_progress(reporter, t, steps, std::chrono::duration<double>(now - progress_started).count());
       last_progress = now;
     }
     std::memset(recorder.step_us, 0, sizeof(recorder.step_us));
     std::memset(recorder.step_ran, 0, sizeof(recorder.step_ran));
     const Clock::time_point t0 = Clock::now();
-    engine_step(*engine, nullptr);
-    engine_step_us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
-    rollout_us.push_back(rollout_recorder.step_us);
+    engine_step(engine, nullptr);
+    samples->engine_step.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+    samples->rollout.push_back(rollout_recorder.step_us);
     double total = 0.0;
     bool aligned = false;
     for (int p = 0; p < (int)AlignPhase::kCount; ++p) {
       if (!recorder.step_ran[p]) continue;
-      phase_samples[p].push_back(recorder.step_us[p]);
+      samples->phase[p].push_back(recorder.step_us[p]);
       total += recorder.step_us[p];
       aligned = aligned || p == (int)AlignPhase::kGradientAdam;
     }
-    if (aligned) whole.push_back(total);
+    if (aligned) samples->whole.push_back(total);
   }
-  {
-    const double elapsed = std::chrono::duration<double>(Clock::now() - progress_started).count();
-    char text[160];
-    std::snprintf(text, sizeof(text), "maorl profile: step %" PRId64 "/%" PRId64 "  elapsed %s  %s", steps, steps,
-                  format_duration(elapsed).c_str(), eta_text(elapsed, (double)steps, 0.0).c_str());
-    reporter.status(text);
-    reporter.finish();
-  }
-  aligner->phase_hook = nullptr;
-  engine->phase_hook = nullptr;
+  report_profile_progress(reporter, steps, steps, std::chrono::duration<double>(Clock::now() - progress_started).count());
+  reporter.finish();
+}
 
+void print_percentile_row(const char* name, const std::vector<double>& v) {
+  std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", name, v.size(), percentile(v, 0.5), percentile(v, 0.9), percentile(v, 0.99));
+}
+
+void print_phase_table(const ProfileSamples& samples, const Aligner& aligner) {
   std::printf("phase             steps     p50_us     p90_us     p99_us\n");
-  for (int p = 0; p < (int)AlignPhase::kCount; ++p) {
-    const std::vector<double>& v = phase_samples[p];
-    std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", kPhaseNames[p], v.size(), percentile(v, 0.5), percentile(v, 0.9),
-                percentile(v, 0.99));
-  }
-  std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", "align_step", whole.size(), percentile(whole, 0.5),
-              percentile(whole, 0.9), percentile(whole, 0.99));
-  std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", "rollout_model", rollout_us.size(), percentile(rollout_us, 0.5),
-              percentile(rollout_us, 0.9), percentile(rollout_us, 0.99));
-  std::printf("%-15s %7zu %10.2f %10.2f %10.2f\n", "engine_step", engine_step_us.size(), percentile(engine_step_us, 0.5),
-              percentile(engine_step_us, 0.9), percentile(engine_step_us, 0.99));
-  std::printf("support_size=%" PRId64 " ring_size=%" PRId64 " ood_rows=%" PRId64 "\n", aligner->state.support_size[0],
-              aligner->state.ring_size[0], aligner->state.ood_count[0]);
+  for (int p = 0; p < (int)AlignPhase::kCount; ++p) print_percentile_row(kPhaseNames[p], samples.phase[p]);
+  print_percentile_row("align_step", samples.whole);
+  print_percentile_row("rollout_model", samples.rollout);
+  print_percentile_row("engine_step", samples.engine_step);
+  std::printf("support_size=%" PRId64 " ring_size=%" PRId64 " ood_rows=%" PRId64 "\n", aligner.state.support_size[0],
+              aligner.state.ring_size[0], aligner.state.ood_count[0]);
+}
 
-  // The dense baseline on the same M and N, fed the same ring contents.
-  const AlignConfig base = aligner->config;
-  std::vector<float> rows(aligner->dataset_rows, aligner->dataset_rows + aligner->dataset_count * 7);
+// The ring's rollout rows, oldest first (one dataset row when the ring is
+// empty, so the standalone aligners have something to push).
+std::vector<float> ring_contents(const Aligner& aligner, const std::vector<float>& rows) {
   std::vector<float> rollout;
-  for (int64_t i = 0; i < aligner->state.ring_size[0]; ++i) {
-    const int64_t slot = (aligner->state.ring_head[0] + i) % aligner->plan.sizes.ring_capacity;
-    rollout.insert(rollout.end(), aligner->state.ring_rows + 7 * slot, aligner->state.ring_rows + 7 * slot + 7);
+  for (int64_t i = 0; i < aligner.state.ring_size[0]; ++i) {
+    const int64_t slot = (aligner.state.ring_head[0] + i) % aligner.plan.sizes.ring_capacity;
+    rollout.insert(rollout.end(), aligner.state.ring_rows + 7 * slot, aligner.state.ring_rows + 7 * slot + 7);
   }
   if (rollout.empty()) rollout.assign(rows.begin(), rows.begin() + 7);
+  return rollout;
+}
+
+// The dense baseline on the same M and N, fed the same ring contents.
+void print_dense_comparison(const AlignConfig& base, const std::vector<float>& rows, const std::vector<float>& rollout,
+                            const ProfileSamples& samples) {
   const int64_t n = base.ring_capacity;
   double arena_mb = 0.0;
   const double sparse_us = time_sparse(base, rows, n, rollout, 30, &arena_mb);
   const double dense_us = time_dense(base, rows, n, rollout, 5);
-  const double align_p50 = percentile(whole, 0.5);
+  const double align_p50 = percentile(samples.whole, 0.5);
   std::printf("align_step_us_p50=%.2f\n", align_p50);
   std::printf("dense_align_step_us_p50=%.2f\n", dense_us);
   std::printf("standalone_sparse_step_us_p50=%.2f\n", sparse_us);
   std::printf("speedup_vs_dense=%.1f\n", dense_us / align_p50);
+}
 
-  // Scaling: M and N halved and doubled (dense only where it fits in memory:
-  // its K_YY alone is 4 M^2 bytes).
+// Scaling: M and N halved and doubled (dense only where it fits in memory:
+// its K_YY alone is 4 M^2 bytes).
+void print_scaling(const AlignConfig& base, const std::vector<float>& rows, const std::vector<float>& rollout) {
+  const int64_t n = base.ring_capacity;
   std::printf("\nscaling (push + align step, median us; standalone aligners, same process)\n");
   std::printf("%-10s %10s %10s %12s %12s %10s\n", "case", "M", "N", "sparse_us", "dense_us", "arena_MB");
   struct Case {
@@ -374,46 +362,101 @@ int cmd_profile(int argc, char** argv) {
     const double d_us = dense_fits ? time_dense(base, scaled, n_case, rollout, 3) : std::nan("");
     std::printf("%-10s %10" PRId64 " %10" PRId64 " %12.1f %12.1f %10.1f\n", c.name, m, n_case, s_us, d_us, mb);
   }
+}
 
+// Figure 6.8's table into OUT/warm_start.csv, and its medians printed.
+Status write_warm_start(const char* out_dir, const AlignConfig& base, const std::vector<float>& rows,
+                        const std::vector<float>& rollout) {
+  double warm = 0, cold = 0, warm_it = 0, cold_it = 0;
+  ::mkdir(out_dir, 0755);
+  const std::string path = std::string(out_dir) + "/warm_start.csv";
+  MAORL_TRY(warm_start_table(base, rows, rollout, 40, path, &warm, &cold, &warm_it, &cold_it));
+  std::printf("\nwarm start (Figure 6.8, 40 optimisations to relative change 1e-3, medians after the first)\n");
+  std::printf("warm_start_us_p50=%.1f warm_start_iterations_p50=%.0f\n", warm, warm_it);
+  std::printf("uniform_start_us_p50=%.1f uniform_start_iterations_p50=%.0f\n", cold, cold_it);
+  std::printf("warm_start_table=%s\n", path.c_str());
+  return Status::ok();
+}
+
+// The recorded phases in Chrome Trace Event format: open in Perfetto or
+// chrome://tracing.
+Status write_trace(const char* trace_path, const PhaseRecorder& recorder) {
+  Json trace = Json::object();
+  Json& events = trace["traceEvents"];
+  events = Json::array();
+  for (const TraceEvent& ev : recorder.events) {
+    Json event = Json::object();
+    event["name"] = std::string(kPhaseNames[ev.phase]);
+    event["cat"] = "align";
+    event["ph"] = "X";
+    event["ts"] = json_fixed(ev.start_us, 3);
+    event["dur"] = json_fixed(ev.duration_us, 3);
+    event["pid"] = 1;
+    event["tid"] = 1;
+    events.push_back(std::move(event));
+  }
+  trace["displayTimeUnit"] = "ns";
+  const std::string text = json_line(trace) + "\n";
+  MAORL_TRY(write_file_atomic(trace_path, text));
+  std::printf("trace=%s events=%zu\n", trace_path, recorder.events.size());
+  return Status::ok();
+}
+
+}  // namespace
+
+int cmd_profile(int argc, char** argv) {
+  RunCommandLine cl;
+  const int parsed = parse_profile_options(argc, argv, &cl);
+  if (parsed >= 0) return parsed;
+  std::unique_ptr<Engine> engine(new Engine());
+  RolloutRecorder rollout_recorder;
+  RunPhaseHook rollout_hook;
+  rollout_hook.mark = record_rollout;
+  rollout_hook.context = &rollout_recorder;
+  engine->phase_hook = &rollout_hook;
+  Status status = engine_init(cl.config, true, engine.get());
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 1;
+  }
+  Aligner* aligner = maorl_aligner(*engine);
+  MAORL_ASSERT(aligner != nullptr);
+  PhaseRecorder recorder;
+  recorder.origin = Clock::now();
+  recorder.tracing = cl.trace_path[0] != '\0';
+  if (recorder.tracing) recorder.events.reserve((size_t)cl.profile_steps * 16);
+  AlignPhaseHook hook;
+  hook.mark = record_phase;
+  hook.context = &recorder;
+  aligner->phase_hook = &hook;
+
+  const int64_t steps = cl.profile_steps;
+  std::fprintf(stderr, "maorl profile: %s, %" PRId64 " steps of gradalign (M = %" PRId64 " dataset rows, N = %" PRId64 ")\n",
+               cl.config.run.env, steps, engine->dataset.count, cl.config.align.ring_capacity);
+  ProfileSamples samples;
+  run_profiled_steps(*engine, recorder, rollout_recorder, steps, &samples);
+  aligner->phase_hook = nullptr;
+  engine->phase_hook = nullptr;
+
+  print_phase_table(samples, *aligner);
+  const AlignConfig base = aligner->config;
+  const std::vector<float> rows(aligner->dataset_rows, aligner->dataset_rows + aligner->dataset_count * 7);
+  const std::vector<float> rollout = ring_contents(*aligner, rows);
+  print_dense_comparison(base, rows, rollout, samples);
+  print_scaling(base, rows, rollout);
   if (cl.out_dir[0] != '\0') {
-    double warm = 0, cold = 0, warm_it = 0, cold_it = 0;
-    ::mkdir(cl.out_dir, 0755);
-    const std::string path = std::string(cl.out_dir) + "/warm_start.csv";
-    status = warm_start_table(base, rows, rollout, 40, path, &warm, &cold, &warm_it, &cold_it);
+    status = write_warm_start(cl.out_dir, base, rows, rollout);
     if (!status.is_ok()) {
       std::fprintf(stderr, "maorl: error: %s\n", status.message());
       return 1;
     }
-    std::printf("\nwarm start (Figure 6.8, 40 optimisations to relative change 1e-3, medians after the first)\n");
-    std::printf("warm_start_us_p50=%.1f warm_start_iterations_p50=%.0f\n", warm, warm_it);
-    std::printf("uniform_start_us_p50=%.1f uniform_start_iterations_p50=%.0f\n", cold, cold_it);
-    std::printf("warm_start_table=%s\n", path.c_str());
   }
-
   if (recorder.tracing) {
-    // Chrome Trace Event format: open in Perfetto or chrome://tracing.
-    Json trace = Json::object();
-    Json& events = trace["traceEvents"];
-    events = Json::array();
-    for (const TraceEvent& ev : recorder.events) {
-      Json event = Json::object();
-      event["name"] = std::string(kPhaseNames[ev.phase]);
-      event["cat"] = "align";
-      event["ph"] = "X";
-      event["ts"] = json_fixed(ev.start_us, 3);
-      event["dur"] = json_fixed(ev.duration_us, 3);
-      event["pid"] = 1;
-      event["tid"] = 1;
-      events.push_back(std::move(event));
-    }
-    trace["displayTimeUnit"] = "ns";
-    const std::string text = json_line(trace) + "\n";
-    const Status written = write_file_atomic(cl.trace_path, text);
-    if (!written.is_ok()) {
-      std::fprintf(stderr, "maorl: error: %s\n", written.message());
+    status = write_trace(cl.trace_path, recorder);
+    if (!status.is_ok()) {
+      std::fprintf(stderr, "maorl: error: %s\n", status.message());
       return 1;
     }
-    std::printf("trace=%s events=%zu\n", cl.trace_path, recorder.events.size());
   }
   return 0;
 }
