@@ -53,9 +53,20 @@ Status load_rows(const char* path, bool require_grid_poses, Arena& arena, Datase
   return Status::ok();
 }
 
-}  // namespace
+// A row side that is not all finite numbers: NaN and infinity would poison
+// the kernel sums.
+Status check_finite_rows(const char* side, const float* rows, int64_t count) {
+  for (int64_t i = 0; i < 7 * count; ++i) {
+    if (!std::isfinite(rows[i])) {
+      return Status::error("%s row %lld, column %lld is not a finite number (NaN and infinity are refused)", side,
+                           (long long)(i / 7), (long long)(i % 7));
+    }
+  }
+  return Status::ok();
+}
 
-Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRowsResult* result) {
+// The counts, the parameter ranges and the rows, in that order.
+Status check_align_request(const AlignRowsRequest& request) {
   if (request.dataset_count <= 0 || request.rollout_count <= 0) {
     return Status::error("the dataset and the rollout must each hold at least one transition");
   }
@@ -76,38 +87,32 @@ Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRows
   if (request.capacity_sum != 0.0 && !(request.capacity_sum >= 1e-6 && request.capacity_sum <= 1e15)) {
     return Status::error("capacity_sum must be a number in [1e-06, 1e+15], got %g", request.capacity_sum);
   }
-  for (int64_t i = 0; i < 7 * request.dataset_count; ++i) {
-    if (!std::isfinite(request.dataset_rows[i])) {
-      return Status::error("dataset row %lld, column %lld is not a finite number (NaN and infinity are refused)",
-                           (long long)(i / 7), (long long)(i % 7));
-    }
-  }
-  for (int64_t i = 0; i < 7 * request.rollout_count; ++i) {
-    if (!std::isfinite(request.rollout_rows[i])) {
-      return Status::error("rollout row %lld, column %lld is not a finite number (NaN and infinity are refused)",
-                           (long long)(i / 7), (long long)(i % 7));
-    }
-  }
-  AlignConfig cfg;
-  cfg.dataset_rows = request.dataset_count;
-  cfg.ood_capacity = 0;
-  cfg.ring_capacity = request.rollout_count;
-  cfg.lengthscale = request.lengthscale;
-  cfg.truncation = request.truncation;
-  cfg.iterations = request.iterations;
-  cfg.capacity_sum = request.capacity_sum;
+  MAORL_TRY(check_finite_rows("dataset", request.dataset_rows, request.dataset_count));
+  return check_finite_rows("rollout", request.rollout_rows, request.rollout_count);
+}
+
+// The aligner's configuration for a checked request: sizes, kernel,
+// optimiser, and the reward-boost bound from the largest weight.
+Status align_config_for(const AlignRowsRequest& request, AlignConfig* cfg) {
+  cfg->dataset_rows = request.dataset_count;
+  cfg->ood_capacity = 0;
+  cfg->ring_capacity = request.rollout_count;
+  cfg->lengthscale = request.lengthscale;
+  cfg->truncation = request.truncation;
+  cfg->iterations = request.iterations;
+  cfg->capacity_sum = request.capacity_sum;
   if (!(request.tolerance >= 0.0 && request.tolerance < 1.0)) {
     return Status::error("tolerance must be in [0, 1), got %g", request.tolerance);
   }
-  cfg.tolerance = request.tolerance;
+  cfg->tolerance = request.tolerance;
   if (std::strcmp(request.optimizer, "adam") == 0) {
-    cfg.optimizer = AlignOptimizer::kAdam;
+    cfg->optimizer = AlignOptimizer::kAdam;
   } else if (std::strcmp(request.optimizer, "pgd") == 0) {
-    cfg.optimizer = AlignOptimizer::kPgd;
+    cfg->optimizer = AlignOptimizer::kPgd;
   } else if (std::strcmp(request.optimizer, "solve") == 0) {
     // One aligner_step of solve runs up to `iterations` FISTA iterations.
-    cfg.optimizer = AlignOptimizer::kSolve;
-    cfg.solve_iterations_max = request.iterations;
+    cfg->optimizer = AlignOptimizer::kSolve;
+    cfg->solve_iterations_max = request.iterations;
   } else {
     return Status::error("optimizer must be adam, pgd or solve, got '%.32s'", request.optimizer);
   }
@@ -122,8 +127,17 @@ Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRows
       }
       largest = std::max(largest, w);
     }
-    cfg.reward_boost = largest;
+    cfg->reward_boost = largest;
   }
+  return Status::ok();
+}
+
+}  // namespace
+
+Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRowsResult* result) {
+  MAORL_TRY(check_align_request(request));
+  AlignConfig cfg;
+  MAORL_TRY(align_config_for(request, &cfg));
   pin_numeric_environment();
   AlignPlan plan;
   Aligner aligner;
@@ -145,7 +159,20 @@ Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRows
   return Status::ok();
 }
 
-int cmd_align(int argc, char** argv) {
+namespace {
+
+struct AlignOptions {
+  const char* optimizer = "adam";
+  double tolerance = 0.0;
+  const char* dataset_path = nullptr;
+  const char* rollout_path = nullptr;
+  const char* out_path = nullptr;
+  double lengthscale = 1.0, truncation = 1e-3, capacity_sum = 0.0, boost = 1.0, iterations = 100;
+};
+
+// The command line; returns -1 to go on, otherwise the exit code (2 after a
+// usage error, which it has printed).
+int parse_align_options(int argc, char** argv, AlignOptions* o) {
   enum { kDataset = 1000, kRollout, kLengthscale, kTruncate, kIterations, kCapacity, kBoost, kOut, kOptimizer, kTolerance };
   static const option kOptions[] = {{"dataset", required_argument, nullptr, kDataset},
                                     {"rollout", required_argument, nullptr, kRollout},
@@ -158,12 +185,6 @@ int cmd_align(int argc, char** argv) {
                                     {"optimizer", required_argument, nullptr, kOptimizer},
                                     {"tolerance", required_argument, nullptr, kTolerance},
                                     {nullptr, 0, nullptr, 0}};
-  const char* optimizer = "adam";
-  double tolerance = 0.0;
-  const char* dataset_path = nullptr;
-  const char* rollout_path = nullptr;
-  const char* out_path = nullptr;
-  double lengthscale = 1.0, truncation = 1e-3, capacity_sum = 0.0, boost = 1.0, iterations = 100;
   opterr = 0;
   optind = 1;
   while (true) {
@@ -171,88 +192,94 @@ int cmd_align(int argc, char** argv) {
     if (c == -1) break;
     double value = 0;
     switch (c) {
-      case kDataset: dataset_path = optarg; break;
-      case kRollout: rollout_path = optarg; break;
-      case kOut: out_path = optarg; break;
+      case kDataset: o->dataset_path = optarg; break;
+      case kRollout: o->rollout_path = optarg; break;
+      case kOut: o->out_path = optarg; break;
       case kLengthscale:
         if (!parse_double(optarg, &value) || !(value > 0)) return cli_errorf(kExitUsage, "--lengthscale expects a positive number, got '%s'", optarg);
-        lengthscale = value;
+        o->lengthscale = value;
         break;
       case kTruncate:
         if (!parse_double(optarg, &value) || value < 0 || value >= 1) return cli_errorf(kExitUsage, "--truncate expects a number in [0, 1), got '%s'", optarg);
-        truncation = value;
+        o->truncation = value;
         break;
       case kIterations:
         if (!parse_double(optarg, &value) || value < 1 || value > 1e6 || value != (double)(int64_t)value) {
           return cli_errorf(kExitUsage, "--iterations expects an integer in [1, 1000000], got '%s'", optarg);
         }
-        iterations = value;
+        o->iterations = value;
         break;
       case kCapacity:
         if (!parse_double(optarg, &value) || !(value > 0)) return cli_errorf(kExitUsage, "--capacity-sum expects a positive number, got '%s'", optarg);
-        capacity_sum = value;
+        o->capacity_sum = value;
         break;
-      case kOptimizer: optimizer = optarg; break;
+      case kOptimizer: o->optimizer = optarg; break;
       case kTolerance:
         if (!parse_double(optarg, &value) || value < 0 || value >= 1) return cli_errorf(kExitUsage, "--tolerance expects a number in [0, 1), got '%s'", optarg);
-        tolerance = value;
+        o->tolerance = value;
         break;
       case kBoost:
         if (!parse_double(optarg, &value) || value < 0) return cli_errorf(kExitUsage, "--reward-boost expects a number >= 0, got '%s'", optarg);
-        boost = value;
+        o->boost = value;
         break;
       default: return cli_errorf(kExitUsage, "'maorl align' does not know the option '%s'", argv[optind - 1]);
     }
   }
   if (optind < argc) return cli_errorf(kExitUsage, "'maorl align' takes no positional argument '%s'", argv[optind]);
-  if (dataset_path == nullptr || rollout_path == nullptr || out_path == nullptr) {
+  if (o->dataset_path == nullptr || o->rollout_path == nullptr || o->out_path == nullptr) {
     return cli_errorf(kExitUsage, "%s", "usage: maorl align --dataset FILE --rollout FILE [--lengthscale L] [--truncate T] "
                              "[--iterations K] [--capacity-sum C] [--reward-boost B] [--optimizer adam|pgd|solve] "
                              "[--tolerance T] --out PRIORITIES.csv");
   }
-  struct stat info;
-  if (::stat(out_path, &info) == 0) {
-    std::fprintf(stderr, "maorl: error: '%s' already exists; choose another --out\n", out_path);
-    return 1;
-  }
+  return -1;
+}
+
+// What the command prints besides the alignment: the two files' row counts.
+struct FileAlignment {
+  int64_t dataset_rows = 0;
+  int64_t rollout_rows = 0;
+  AlignRowsResult rows;
+};
+
+// Loads both files and aligns: p_pi is weight 1 per rollout row, boosted
+// when rewarding (§4.3.7).
+Status align_files(const AlignOptions& o, std::vector<double>* priorities, FileAlignment* result) {
   Arena dataset_arena, rollout_arena;
   Dataset dataset, rollout;
   float* y = nullptr;
   float* x = nullptr;
-  Status status = load_rows(dataset_path, true, dataset_arena, &dataset, &y);
-  if (status.is_ok()) status = load_rows(rollout_path, false, rollout_arena, &rollout, &x);
-  if (status.is_ok() && !(boost > 0.0)) status = Status::error("align: reward_boost must be positive, got %g", boost);
-  // p_pi: weight 1 per rollout row, boosted when rewarding (§4.3.7).
+  MAORL_TRY(load_rows(o.dataset_path, true, dataset_arena, &dataset, &y));
+  MAORL_TRY(load_rows(o.rollout_path, false, rollout_arena, &rollout, &x));
+  if (!(o.boost > 0.0)) return Status::error("align: reward_boost must be positive, got %g", o.boost);
   AlignConfig weight_cfg;
-  weight_cfg.reward_boost = boost;
-  std::vector<double> weights(status.is_ok() ? (size_t)rollout.count : 0);
+  weight_cfg.reward_boost = o.boost;
+  std::vector<double> weights((size_t)rollout.count);
   for (size_t i = 0; i < weights.size(); ++i) weights[i] = aligner_rollout_weight(weight_cfg, (double)rollout.reward[i]);
-  std::vector<double> priorities(status.is_ok() ? (size_t)dataset.count : 0);
+  priorities->assign((size_t)dataset.count, 0.0);
   AlignRowsRequest request;
   request.dataset_rows = y;
   request.dataset_count = dataset.count;
   request.rollout_rows = x;
   request.rollout_count = rollout.count;
   request.rollout_weights = weights.data();
-  request.lengthscale = lengthscale;
-  request.truncation = truncation;
-  request.iterations = (int32_t)iterations;
-  request.capacity_sum = capacity_sum;
-  request.optimizer = optimizer;
-  request.tolerance = tolerance;
-  AlignRowsResult result;
-  if (status.is_ok()) status = align_rows(request, priorities.data(), &result);
-  if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 1;
-  }
-  const double mmd_before = result.mmd_before;
-  const double mmd_after = result.mmd_after;
+  request.lengthscale = o.lengthscale;
+  request.truncation = o.truncation;
+  request.iterations = (int32_t)o.iterations;
+  request.capacity_sum = o.capacity_sum;
+  request.optimizer = o.optimizer;
+  request.tolerance = o.tolerance;
+  result->dataset_rows = dataset.count;
+  result->rollout_rows = rollout.count;
+  return align_rows(request, priorities->data(), &result->rows);
+}
 
+// PRIORITIES.csv through a temporary file and a rename, so a failed write
+// leaves nothing half-written under the asked name.
+bool write_priorities(const char* out_path, const std::vector<double>& priorities) {
   std::string text = "priority\n";
   char line[64];
-  for (int64_t i = 0; i < dataset.count; ++i) {
-    std::snprintf(line, sizeof(line), "%.17g\n", priorities[(size_t)i]);
+  for (double p : priorities) {
+    std::snprintf(line, sizeof(line), "%.17g\n", p);
     text += line;
   }
   const std::string temp = std::string(out_path) + ".tmp";
@@ -261,12 +288,36 @@ int cmd_align(int argc, char** argv) {
   if (f != nullptr) ok = (std::fflush(f) == 0) && ok && ::fsync(fileno(f)) == 0, std::fclose(f);
   if (!ok || std::rename(temp.c_str(), out_path) != 0) {
     ::unlink(temp.c_str());
-    std::fprintf(stderr, "maorl: error: cannot write '%s': %s\n", out_path, std::strerror(errno));
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+int cmd_align(int argc, char** argv) {
+  AlignOptions o;
+  const int parsed = parse_align_options(argc, argv, &o);
+  if (parsed >= 0) return parsed;
+  struct stat info;
+  if (::stat(o.out_path, &info) == 0) {
+    std::fprintf(stderr, "maorl: error: '%s' already exists; choose another --out\n", o.out_path);
+    return 1;
+  }
+  std::vector<double> priorities;
+  FileAlignment result;
+  const Status status = align_files(o, &priorities, &result);
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "maorl: error: %s\n", status.message());
+    return 1;
+  }
+  if (!write_priorities(o.out_path, priorities)) {
+    std::fprintf(stderr, "maorl: error: cannot write '%s': %s\n", o.out_path, std::strerror(errno));
     return 1;
   }
   std::printf("dataset_rows=%lld\nrollout_rows=%lld\niterations=%d\nnonzero_priorities=%lld\nmmd_before=%.10g\nmmd_after=%.10g\n",
-              (long long)dataset.count, (long long)rollout.count, result.iterations_run, (long long)result.nonzero_priorities,
-              mmd_before, mmd_after);
+              (long long)result.dataset_rows, (long long)result.rollout_rows, result.rows.iterations_run,
+              (long long)result.rows.nonzero_priorities, result.rows.mmd_before, result.rows.mmd_after);
   return 0;
 }
 
