@@ -109,6 +109,135 @@ Status parse_int(const char* option, const char* text, int32_t* out) {
   return Status::ok();
 }
 
+// --env and the reward settings (the environment every subcommand describes).
+Status apply_environment_option(int id, const char* value, Options* options) {
+  switch (id) {
+    case kOptEnv:
+      options->env = value;
+      options->env_set = true;
+      break;
+    case kOptRewardMode:
+      if (std::strcmp(value, "small") != 0 && std::strcmp(value, "large") != 0) {
+        return Status::error("option --reward-mode expects 'small' or 'large', got '%s'", value);
+      }
+      options->reward_mode = value;
+      break;
+    case kOptStepPenalty:
+      MAORL_TRY(parse_double("step-penalty", value, &options->step_penalty));
+      options->step_penalty_set = true;
+      break;
+    case kOptWallPenalty:
+      MAORL_TRY(parse_double("wall-penalty", value, &options->wall_penalty));
+      options->wall_penalty_set = true;
+      break;
+    default: break;
+  }
+  return Status::ok();
+}
+
+// How a dataset is built and written: n-step rows, the lava rules, the format, the file.
+Status apply_dataset_option(int id, const char* value, Options* options) {
+  switch (id) {
+    case kOptNStep:
+      MAORL_TRY(parse_int("n-step", value, &options->dataset.n_step));
+      if (options->dataset.n_step < 1 || options->dataset.n_step > kDatasetStepsMax) {
+        return Status::error("option --n-step is %d, but it must be between 1 and %d", options->dataset.n_step,
+                             kDatasetStepsMax);
+      }
+      break;
+    case kOptIncludeLava: options->dataset.include_lava_actions = true; break;
+    case kOptExcludeNeighbours: options->dataset.exclude_lava_neighbours = true; break;
+    case kOptNoDedupe: options->dataset.deduplicate = false; break;
+    case kOptGamma:
+      MAORL_TRY(parse_double("gamma", value, &options->dataset.gamma));
+      if (!(options->dataset.gamma > 0.0 && options->dataset.gamma <= 1.0)) {
+        return Status::error("option --gamma is %s, but it must be in (0, 1]", value);
+      }
+      break;
+    case kOptFormat:
+      if (std::strcmp(value, "csv") != 0 && std::strcmp(value, "minari") != 0) {
+        return Status::error("option --format: unknown format '%s' (supported: csv, minari)", value);
+      }
+      options->format = value;
+      break;
+    case kOptOut: options->out = value; break;
+    default: break;
+  }
+  return Status::ok();
+}
+
+// How `dataset collect` acts: the behaviour policy, its epsilon, the episodes, the seed.
+Status apply_collect_option(int id, const char* value, Options* options) {
+  switch (id) {
+    case kOptPolicy: {
+      BehaviourPolicy policy;
+      if (std::strncmp(value, "run:", 4) == 0) {
+        if (value[4] == '\0') return Status::error("option --policy run: needs a run folder (--policy run:RUN_DIR)");
+      } else if (!parse_behaviour_policy(value, &policy)) {
+        return Status::error("option --policy: unknown policy '%s' (supported: random, medium, expert, run:RUN_DIR)", value);
+      }
+      options->policy = value;
+      break;
+    }
+    case kOptEpsilon:
+      MAORL_TRY(parse_double("epsilon", value, &options->epsilon));
+      if (!(options->epsilon >= 0.0 && options->epsilon <= 1.0)) {
+        return Status::error("option --epsilon is %s, but it must be in [0, 1]", value);
+      }
+      options->epsilon_set = true;
+      break;
+    case kOptEpisodes:
+      MAORL_TRY(parse_int("episodes", value, &options->episodes));
+      if (options->episodes < 1 || options->episodes > 1000000) {
+        return Status::error("option --episodes is %s, but it must be between 1 and 1000000", value);
+      }
+      options->episodes_set = true;
+      break;
+    case kOptSeed: {
+      char* end = nullptr;
+      errno = 0;
+      const long long seed = std::strtoll(value, &end, 10);
+      if (end == value || *end != '\0' || errno == ERANGE || seed < 0) {
+        return Status::error("option --seed expects a non-negative integer, got '%s'", value);
+      }
+      options->seed = seed;
+      break;
+    }
+    case kOptMaxSteps:
+      MAORL_TRY(parse_int("max-steps", value, &options->max_steps));
+      if (options->max_steps < 1 || options->max_steps > 1000000) {
+        return Status::error("option --max-steps is %s, but it must be between 1 and 1000000", value);
+      }
+      break;
+    default: break;
+  }
+  return Status::ok();
+}
+
+// One option's value into `options`, by topic; each value is checked by its option.
+Status apply_option(int id, const char* command, const char* value, Options* options) {
+  switch (id) {
+    case kOptEnv:
+    case kOptRewardMode:
+    case kOptStepPenalty:
+    case kOptWallPenalty: return apply_environment_option(id, value, options);
+    case kOptNStep:
+    case kOptIncludeLava:
+    case kOptExcludeNeighbours:
+    case kOptNoDedupe:
+    case kOptGamma:
+    case kOptFormat:
+    case kOptOut: return apply_dataset_option(id, value, options);
+    case kOptPolicy:
+    case kOptEpsilon:
+    case kOptEpisodes:
+    case kOptSeed:
+    case kOptMaxSteps: return apply_collect_option(id, value, options);
+    case kOptHelp: options->help = true; return Status::ok();
+    default: return Status::error("'maorl %s': internal option parsing error", command);
+  }
+}
+
 // Parses argv[1..] (argv[0] is the subcommand word). `allowed` lists the
 // option ids this subcommand accepts, so an option of another subcommand
 // is refused by name instead of ignored.
@@ -151,91 +280,7 @@ Status parse_options(int argc, char** argv, const char* command, const int* allo
       return Status::error("'maorl %s' does not take the option '--%s' (see --help)", command,
                            long_index >= 0 ? kLongOptions[long_index].name : "help");
     }
-    switch (id) {
-      case kOptEnv:
-        options->env = optarg;
-        options->env_set = true;
-        break;
-      case kOptRewardMode:
-        if (std::strcmp(optarg, "small") != 0 && std::strcmp(optarg, "large") != 0) {
-          return Status::error("option --reward-mode expects 'small' or 'large', got '%s'", optarg);
-        }
-        options->reward_mode = optarg;
-        break;
-      case kOptStepPenalty:
-        MAORL_TRY(parse_double("step-penalty", optarg, &options->step_penalty));
-        options->step_penalty_set = true;
-        break;
-      case kOptWallPenalty:
-        MAORL_TRY(parse_double("wall-penalty", optarg, &options->wall_penalty));
-        options->wall_penalty_set = true;
-        break;
-      case kOptNStep:
-        MAORL_TRY(parse_int("n-step", optarg, &options->dataset.n_step));
-        if (options->dataset.n_step < 1 || options->dataset.n_step > kDatasetStepsMax) {
-          return Status::error("option --n-step is %d, but it must be between 1 and %d", options->dataset.n_step,
-                               kDatasetStepsMax);
-        }
-        break;
-      case kOptIncludeLava: options->dataset.include_lava_actions = true; break;
-      case kOptExcludeNeighbours: options->dataset.exclude_lava_neighbours = true; break;
-      case kOptNoDedupe: options->dataset.deduplicate = false; break;
-      case kOptGamma:
-        MAORL_TRY(parse_double("gamma", optarg, &options->dataset.gamma));
-        if (!(options->dataset.gamma > 0.0 && options->dataset.gamma <= 1.0)) {
-          return Status::error("option --gamma is %s, but it must be in (0, 1]", optarg);
-        }
-        break;
-      case kOptFormat:
-        if (std::strcmp(optarg, "csv") != 0 && std::strcmp(optarg, "minari") != 0) {
-          return Status::error("option --format: unknown format '%s' (supported: csv, minari)", optarg);
-        }
-        options->format = optarg;
-        break;
-      case kOptOut: options->out = optarg; break;
-      case kOptPolicy: {
-        BehaviourPolicy policy;
-        if (std::strncmp(optarg, "run:", 4) == 0) {
-          if (optarg[4] == '\0') return Status::error("option --policy run: needs a run folder (--policy run:RUN_DIR)");
-        } else if (!parse_behaviour_policy(optarg, &policy)) {
-          return Status::error("option --policy: unknown policy '%s' (supported: random, medium, expert, run:RUN_DIR)", optarg);
-        }
-        options->policy = optarg;
-        break;
-      }
-      case kOptEpsilon:
-        MAORL_TRY(parse_double("epsilon", optarg, &options->epsilon));
-        if (!(options->epsilon >= 0.0 && options->epsilon <= 1.0)) {
-          return Status::error("option --epsilon is %s, but it must be in [0, 1]", optarg);
-        }
-        options->epsilon_set = true;
-        break;
-      case kOptEpisodes:
-        MAORL_TRY(parse_int("episodes", optarg, &options->episodes));
-        if (options->episodes < 1 || options->episodes > 1000000) {
-          return Status::error("option --episodes is %s, but it must be between 1 and 1000000", optarg);
-        }
-        options->episodes_set = true;
-        break;
-      case kOptSeed: {
-        char* end = nullptr;
-        errno = 0;
-        const long long value = std::strtoll(optarg, &end, 10);
-        if (end == optarg || *end != '\0' || errno == ERANGE || value < 0) {
-          return Status::error("option --seed expects a non-negative integer, got '%s'", optarg);
-        }
-        options->seed = value;
-        break;
-      }
-      case kOptMaxSteps:
-        MAORL_TRY(parse_int("max-steps", optarg, &options->max_steps));
-        if (options->max_steps < 1 || options->max_steps > 1000000) {
-          return Status::error("option --max-steps is %s, but it must be between 1 and 1000000", optarg);
-        }
-        break;
-      case kOptHelp: options->help = true; break;
-      default: return Status::error("'maorl %s': internal option parsing error", command);
-    }
+    MAORL_TRY(apply_option(id, command, optarg, options));
   }
   for (int i = optind; i < argc; ++i) {
     if (options->positional_count == 4) return Status::error("'maorl %s': too many arguments", command);
@@ -389,6 +434,82 @@ int dataset_import(const Options& options) {
   return 0;
 }
 
+// The behaviour policy and the environment it acts in: a run's network in
+// the run's own environment, or a scripted policy in the asked one. Returns
+// -1 to go on, otherwise the exit code (after printing the error).
+int choose_collect_policy(const Options& options, const char* run_dir, CollectConfig* config,
+                          std::unique_ptr<SnapshotPolicy>* network, std::string* snapshot, GridWorldConfig* env) {
+  Status status;
+  if (run_dir != nullptr) {
+    // The network acts in the environment it was trained in: another layout
+    // or reward would be a different experiment, asked for by training there.
+    if (options.env_set || options.reward_mode != nullptr || options.step_penalty_set || options.wall_penalty_set) {
+      return cli_error(kExitUsage, Status::error("--policy run:%s acts in the run's own environment; drop --env, --reward-mode, "
+                                            "--step-penalty and --wall-penalty", run_dir));
+    }
+    config->policy = BehaviourPolicy::Network;
+    network->reset(new SnapshotPolicy());
+    status = load_run_policy(run_dir, network->get(), snapshot);
+    if (!status.is_ok()) return cli_error(kExitRuntime, status);
+    config->network = network->get();
+    *env = (*network)->env_cfg;
+  } else {
+    parse_behaviour_policy(options.policy, &config->policy);
+    status = make_env_config(options, env);
+    if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  }
+  return -1;
+}
+
+// Episodes whose last step is a rewarded termination.
+int64_t goals_reached(const EpisodeStore& episodes) {
+  int64_t goals = 0;
+  for (int64_t e = 0; e < episodes.episodes(); ++e) {
+    const int64_t last = episodes.offset[e + 1] - 1;
+    goals += episodes.terminations[last] != 0 && episodes.rewards[last] > 0.0;
+  }
+  return goals;
+}
+
+// The episodes as a Minari dataset, its algorithm_name naming the policy.
+int write_collected_minari(const Options& options, const GridWorldConfig& env, const CollectConfig& config,
+                           const char* run_dir, const std::string& snapshot, const EpisodeStore& episodes, int64_t goals) {
+  MinariMetadata metadata = minari_metadata(options, env);
+  metadata.dataset_id = dataset_id(env, behaviour_policy_name(config.policy));
+  char algorithm[1200];
+  if (run_dir != nullptr) {
+    std::snprintf(algorithm, sizeof(algorithm), "run network %s (epsilon %g, seed %lld)", snapshot.c_str(),
+                  config.epsilon < 0.0 ? behaviour_default_epsilon(config.policy) : config.epsilon, (long long)options.seed);
+  } else {
+    std::snprintf(algorithm, sizeof(algorithm), "%s (epsilon %g, seed %lld)", behaviour_policy_name(config.policy),
+                  config.epsilon < 0.0 ? behaviour_default_epsilon(config.policy) : config.epsilon, (long long)options.seed);
+  }
+  metadata.algorithm_name = algorithm;
+  metadata.step_actions = 1;
+  const Status status = minari_write(options.out, episodes, metadata);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  std::fprintf(stderr, "maorl: wrote %" PRId64 " episodes, %" PRId64 " steps (%" PRId64 " reached the goal) to %s/data/main_data.hdf5\n",
+               episodes.episodes(), episodes.steps(), goals, options.out);
+  return 0;
+}
+
+// The episodes cut into n-step transitions, as a dataset CSV.
+int write_collected_csv(const Options& options, const EpisodeStore& episodes, int64_t goals) {
+  Arena arena;
+  Status status = arena.init("collected dataset",
+                             dataset_plan_bytes_for_rows(dataset_rows_from_episodes_count(episodes.view(), options.dataset.n_step)));
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  Dataset dataset;
+  status = dataset_from_episodes(episodes.view(), options.dataset.n_step, options.dataset.gamma, "collected episodes",
+                                 arena, &dataset);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  status = write_dataset_csv(dataset, options.out);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions from %" PRId64 " episodes (%" PRId64 " reached the goal) to %s\n",
+               dataset.count, episodes.episodes(), goals, options.out);
+  return 0;
+}
+
 int dataset_collect(const Options& options) {
   if (options.out == nullptr) return cli_error(kExitUsage, Status::error("'maorl dataset collect' needs --out FILE|DIR"));
   if (options.policy == nullptr) {
@@ -400,25 +521,8 @@ int dataset_collect(const Options& options) {
   std::unique_ptr<SnapshotPolicy> network;
   std::string snapshot;
   GridWorldConfig env;
-  Status status;
-  if (run_dir != nullptr) {
-    // The network acts in the environment it was trained in: another layout
-    // or reward would be a different experiment, asked for by training there.
-    if (options.env_set || options.reward_mode != nullptr || options.step_penalty_set || options.wall_penalty_set) {
-      return cli_error(kExitUsage, Status::error("--policy run:%s acts in the run's own environment; drop --env, --reward-mode, "
-                                            "--step-penalty and --wall-penalty", run_dir));
-    }
-    config.policy = BehaviourPolicy::Network;
-    network.reset(new SnapshotPolicy());
-    status = load_run_policy(run_dir, network.get(), &snapshot);
-    if (!status.is_ok()) return cli_error(kExitRuntime, status);
-    config.network = network.get();
-    env = network->env_cfg;
-  } else {
-    parse_behaviour_policy(options.policy, &config.policy);
-    status = make_env_config(options, &env);
-    if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  }
+  const int chosen = choose_collect_policy(options, run_dir, &config, &network, &snapshot, &env);
+  if (chosen >= 0) return chosen;
   if (config.policy == BehaviourPolicy::Random && options.epsilon_set) {
     return cli_error(kExitUsage, Status::error("option --epsilon does not apply to the random policy (it is always random)"));
   }
@@ -427,45 +531,11 @@ int dataset_collect(const Options& options) {
   config.seed = (uint64_t)options.seed;
   env.max_steps = options.max_steps;
   EpisodeStore episodes;
-  status = collect_episodes(env, config, &episodes);
+  const Status status = collect_episodes(env, config, &episodes);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  int64_t goals = 0;
-  for (int64_t e = 0; e < episodes.episodes(); ++e) {
-    const int64_t last = episodes.offset[e + 1] - 1;
-    goals += episodes.terminations[last] != 0 && episodes.rewards[last] > 0.0;
-  }
-  if (wants_minari(options)) {
-    MinariMetadata metadata = minari_metadata(options, env);
-    metadata.dataset_id = dataset_id(env, behaviour_policy_name(config.policy));
-    char algorithm[1200];
-    if (run_dir != nullptr) {
-      std::snprintf(algorithm, sizeof(algorithm), "run network %s (epsilon %g, seed %lld)", snapshot.c_str(),
-                    config.epsilon < 0.0 ? behaviour_default_epsilon(config.policy) : config.epsilon, (long long)options.seed);
-    } else {
-      std::snprintf(algorithm, sizeof(algorithm), "%s (epsilon %g, seed %lld)", behaviour_policy_name(config.policy),
-                    config.epsilon < 0.0 ? behaviour_default_epsilon(config.policy) : config.epsilon, (long long)options.seed);
-    }
-    metadata.algorithm_name = algorithm;
-    metadata.step_actions = 1;
-    status = minari_write(options.out, episodes, metadata);
-    if (!status.is_ok()) return cli_error(kExitRuntime, status);
-    std::fprintf(stderr, "maorl: wrote %" PRId64 " episodes, %" PRId64 " steps (%" PRId64 " reached the goal) to %s/data/main_data.hdf5\n",
-                 episodes.episodes(), episodes.steps(), goals, options.out);
-    return 0;
-  }
-  Arena arena;
-  status = arena.init("collected dataset",
-                      dataset_plan_bytes_for_rows(dataset_rows_from_episodes_count(episodes.view(), options.dataset.n_step)));
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  Dataset dataset;
-  status = dataset_from_episodes(episodes.view(), options.dataset.n_step, options.dataset.gamma, "collected episodes",
-                                 arena, &dataset);
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  status = write_dataset_csv(dataset, options.out);
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  std::fprintf(stderr, "maorl: wrote %" PRId64 " transitions from %" PRId64 " episodes (%" PRId64 " reached the goal) to %s\n",
-               dataset.count, episodes.episodes(), goals, options.out);
-  return 0;
+  const int64_t goals = goals_reached(episodes);
+  if (wants_minari(options)) return write_collected_minari(options, env, config, run_dir, snapshot, episodes, goals);
+  return write_collected_csv(options, episodes, goals);
 }
 
 int dataset_info(const Options& options) {
