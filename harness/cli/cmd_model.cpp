@@ -175,45 +175,63 @@ std::string metrics_json(const RunConfig& config, const SngpConfig& sngp, const 
   return json_text(out);
 }
 
-// Figure 5.4 / 5.5: per floor cell, the forward moves U HALTs (arrows) and
-// the largest normalised variance over the four forward moves.
-Status write_maps(const std::string& dir, const GridWorldConfig& env, const MoveEvaluation* moves, int64_t count,
-                  const HaltMetrics& m) {
+// Four 3-byte arrows and a terminating zero per cell.
+struct CellLabel {
+  char text[16];
+};
+
+// What the HALT and variance maps show per grid cell, from the forward moves.
+struct HaltMapCells {
+  std::vector<double> halted_directions;
+  std::vector<double> variance_max;
+  std::vector<CellLabel> halt_labels;
+  std::vector<CellLabel> variance_labels;
+  std::vector<const char*> halt_label_ptrs;
+  std::vector<const char*> variance_label_ptrs;
+  double variance_top = 0.0;  // the colour scale's top: the threshold or the largest variance
+};
+
+// Per floor cell: the headings whose forward move HALTs (count and arrows)
+// and the largest normalised variance over them ("H" above the threshold).
+void halt_map_cells(const MoveEvaluation* moves, int64_t count, double threshold, HaltMapCells* cells) {
   static const char* const kArrows[kNumDirections] = {"\xe2\x86\x92", "\xe2\x86\x93", "\xe2\x86\x90", "\xe2\x86\x91"};
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  std::vector<double> halted_directions(kGridCells, nan);
-  std::vector<double> variance_max(kGridCells, nan);
-  // Four 3-byte arrows and a terminating zero per cell.
-  struct Label {
-    char text[16];
-  };
-  std::vector<Label> halt_labels(kGridCells, Label{});
-  std::vector<Label> variance_labels(kGridCells, Label{});
-  double variance_top = m.threshold;
+  cells->halted_directions.assign(kGridCells, nan);
+  cells->variance_max.assign(kGridCells, nan);
+  cells->halt_labels.assign(kGridCells, CellLabel{});
+  cells->variance_labels.assign(kGridCells, CellLabel{});
+  cells->variance_top = threshold;
   for (int64_t i = 0; i < count; ++i) {
     const MoveEvaluation& move = moves[i];
     if (move.action != kActionForward) continue;
     const int32_t c = cell_index(move.x, move.y);
-    if (std::isnan(halted_directions[c])) halted_directions[c] = 0.0;
-    if (move.normalised_variance > m.threshold) {
-      halted_directions[c] += 1.0;
-      const size_t used = std::strlen(halt_labels[c].text);
-      std::snprintf(halt_labels[c].text + used, sizeof(Label::text) - used, "%s", kArrows[move.dir]);
+    if (std::isnan(cells->halted_directions[c])) cells->halted_directions[c] = 0.0;
+    if (move.normalised_variance > threshold) {
+      cells->halted_directions[c] += 1.0;
+      const size_t used = std::strlen(cells->halt_labels[c].text);
+      std::snprintf(cells->halt_labels[c].text + used, sizeof(CellLabel::text) - used, "%s", kArrows[move.dir]);
     }
-    variance_max[c] = std::isnan(variance_max[c]) ? move.normalised_variance
-                                                  : std::max(variance_max[c], move.normalised_variance);
-    variance_top = std::max(variance_top, move.normalised_variance);
+    cells->variance_max[c] = std::isnan(cells->variance_max[c]) ? move.normalised_variance
+                                                                : std::max(cells->variance_max[c], move.normalised_variance);
+    cells->variance_top = std::max(cells->variance_top, move.normalised_variance);
   }
-  std::vector<const char*> halt_label_ptrs(kGridCells);
-  std::vector<const char*> variance_label_ptrs(kGridCells);
+  cells->halt_label_ptrs.assign(kGridCells, nullptr);
+  cells->variance_label_ptrs.assign(kGridCells, nullptr);
   for (int32_t c = 0; c < kGridCells; ++c) {
-    if (!std::isnan(variance_max[c]) && variance_max[c] > m.threshold) {
-      std::snprintf(variance_labels[c].text, sizeof(Label::text), "H");
+    if (!std::isnan(cells->variance_max[c]) && cells->variance_max[c] > threshold) {
+      std::snprintf(cells->variance_labels[c].text, sizeof(CellLabel::text), "H");
     }
-    halt_label_ptrs[c] = halt_labels[c].text;
-    variance_label_ptrs[c] = variance_labels[c].text;
+    cells->halt_label_ptrs[c] = cells->halt_labels[c].text;
+    cells->variance_label_ptrs[c] = cells->variance_labels[c].text;
   }
+}
 
+// Figure 5.4 / 5.5: per floor cell, the forward moves U HALTs (arrows) and
+// the largest normalised variance over the four forward moves.
+Status write_maps(const std::string& dir, const GridWorldConfig& env, const MoveEvaluation* moves, int64_t count,
+                  const HaltMetrics& m) {
+  HaltMapCells cells;
+  halt_map_cells(moves, count, m.threshold, &cells);
   char title[256];
   char footnote[256];
   GridHeatmap map;
@@ -227,11 +245,11 @@ Status write_maps(const std::string& dir, const GridWorldConfig& env, const Move
   std::snprintf(footnote, sizeof(footnote), "arrows: headings whose forward move HALTs; %" PRId64
                 "/%" PRId64 " lava moves HALTed", m.true_halts, m.lava_moves);
   map.title = title;
-  map.values = halted_directions.data();
+  map.values = cells.halted_directions.data();
   map.value_min = 0.0;
   map.value_max = 4.0;
   map.value_legend = "headings whose forward move HALTs (of 4)";
-  map.cell_labels = halt_label_ptrs.data();
+  map.cell_labels = cells.halt_label_ptrs.data();
   map.footnote = footnote;
   MAORL_TRY(write_grid_heatmap_svg((dir + "/halt_map.svg").c_str(), map));
   GridHeatmap pair[2];
@@ -241,10 +259,10 @@ Status write_maps(const std::string& dir, const GridWorldConfig& env, const Move
   std::snprintf(title, sizeof(title), "Variance map, %s: max normalised variance over forward moves", env.layout.name);
   std::snprintf(footnote, sizeof(footnote), "H: some forward move above the threshold %.3g", m.threshold);
   map.title = title;
-  map.values = variance_max.data();
-  map.value_max = variance_top;
+  map.values = cells.variance_max.data();
+  map.value_max = cells.variance_top;
   map.value_legend = "largest normalised predictive variance of a forward move";
-  map.cell_labels = variance_label_ptrs.data();
+  map.cell_labels = cells.variance_label_ptrs.data();
   map.footnote = footnote;
   MAORL_TRY(write_grid_heatmap_svg((dir + "/variance_map.svg").c_str(), map));
   // Report Figures 5.4 (v1) and 5.5 (v0): the predictive uncertainty beside
@@ -261,80 +279,74 @@ Status write_maps(const std::string& dir, const GridWorldConfig& env, const Move
   return write_grid_heatmaps_svg((dir + "/halt_figure.svg").c_str(), title, pair, 2);
 }
 
-int model_train(int argc, char** argv) {
+// The command line; returns -1 to go on, otherwise the exit code (0 after
+// --help, 2 after a usage error, 1 when OUT/model.snap exists; all printed).
+int parse_model_train_options(int argc, char** argv, RunCommandLine* command_line) {
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0) {
       std::puts(kUsage);
       return 0;
     }
   }
-  RunCommandLine command_line;
-  Status status = parse_run_command_line(argc, argv, "model train", &command_line);
+  const Status status = parse_run_command_line(argc, argv, "model train", command_line);
   if (!status.is_ok()) return cli_error(kExitUsage, status);
-  const RunConfig& config = command_line.config;
-  if (command_line.out_dir[0] == '\0') {
+  if (command_line->out_dir[0] == '\0') {
     return cli_error(kExitUsage, Status::error("'maorl model train' needs --out DIR (%s)", kUsage));
   }
-  const std::string dir = command_line.out_dir;
-  const std::string model_path = dir + "/model.snap";
+  const std::string model_path = std::string(command_line->out_dir) + "/model.snap";
   // A model file is an experiment's input; never replace one silently.
   if (path_exists(model_path)) {
     return cli_error(kExitRuntime, Status::error("'%s' already exists; choose another --out folder or remove it first",
                                             model_path.c_str()));
   }
-  GridWorldConfig env;
-  status = env_config_from(config, &env);
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  const bool with_reward_model = std::strcmp(config.run.agent, "mborl") == 0;
+  return -1;
+}
 
+// Trains the model (the fit's progress on stderr); `fit_seconds` is its wall time.
+Status fit_model(const RunConfig& config, const GridWorldConfig& env, bool with_reward_model, Arena& arena,
+                 LearnedModel* model, double* fit_seconds) {
   pin_numeric_environment();
-  Arena arena;
-  status = arena.init("model", learned_model_plan_bytes(config, env, with_reward_model) + 16 * kArenaAlignment);
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  LearnedModel model;
+  MAORL_TRY(arena.init("model", learned_model_plan_bytes(config, env, with_reward_model) + 16 * kArenaAlignment));
   const auto started = std::chrono::steady_clock::now();
   FitProgress fit_progress{ProgressReporter(stderr, ProgressReporter::stream_is_terminal(stderr)), started, started};
   SngpEpochHook hook;
   hook.on_epoch = report_fit_epoch;
   hook.context = &fit_progress;
-  status = learned_model_init(config, env, with_reward_model, true, arena, &model, &hook);
+  const Status status = learned_model_init(config, env, with_reward_model, true, arena, model, &hook);
   fit_progress.reporter.finish();
-  const double fit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  *fit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return status;
+}
 
-  status = make_dirs(dir);
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+// The model file, never over one that appeared while training.
+Status save_model(const LearnedModel& model, const RunConfig& config, const std::string& dir, const std::string& model_path) {
+  MAORL_TRY(make_dirs(dir));
   if (path_exists(model_path)) {
-    return cli_error(kExitRuntime, Status::error("'%s' appeared while training; not overwriting it", model_path.c_str()));
+    return Status::error("'%s' appeared while training; not overwriting it", model_path.c_str());
   }
-  status = learned_model_save(model, config, model_path.c_str());
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  return learned_model_save(model, config, model_path.c_str());
+}
 
-  std::vector<MoveEvaluation> moves((size_t)floor_cell_count(env.layout) * kNumDirections * kNumActions);
-  const int64_t count = evaluate_model_moves(model, env, moves.data());
-  mark_shortest_path_moves(env, moves.data(), count);
-  const HaltMetrics m = halt_metrics_at(moves.data(), count, model.mdp_cfg.halt_threshold);
-  const RunHaltMetrics run = run_halt_metrics(moves.data(), count, m.threshold);
-  status = write_file_atomic(dir + "/halt_metrics.json",
-                             metrics_json(config, model.dynamics_cfg, m, moves.data(), count, model.one_step.count));
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  status = write_maps(dir, env, moves.data(), count, m);
-  if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  // PNG copies of the two maps (harness/report/png.h); without the converter, the
-  // SVGs alone and a note.
+// PNG copies of the two maps (harness/report/png.h); without the converter,
+// the SVGs alone and a note. `png_note` names the PNGs written, if any.
+Status write_png_maps(const std::string& dir, const char** png_note) {
   const std::string converter = png_converter();
-  const char* png_note = ", halt_map.png, variance_map.png, halt_figure.png";
+  *png_note = ", halt_map.png, variance_map.png, halt_figure.png";
   if (converter.empty()) {
     std::fprintf(stderr, "maorl model train: note: rsvg-convert not found on PATH (apt-get install librsvg2-bin); wrote the SVG maps only\n");
-    png_note = "";
-  } else {
-    for (const char* map : {"/halt_map.svg", "/variance_map.svg", "/halt_figure.svg"}) {
-      std::string png;
-      status = svg_to_png(converter, dir + map, &png);
-      if (!status.is_ok()) return cli_error(kExitRuntime, status);
-    }
+    *png_note = "";
+    return Status::ok();
   }
+  for (const char* map : {"/halt_map.svg", "/variance_map.svg", "/halt_figure.svg"}) {
+    std::string png;
+    MAORL_TRY(svg_to_png(converter, dir + map, &png));
+  }
+  return Status::ok();
+}
 
+void print_train_summary(const RunConfig& config, const LearnedModel& model, bool with_reward_model, double fit_seconds,
+                         const std::string& model_path, const char* png_note, const HaltMetrics& m,
+                         const RunHaltMetrics& run) {
   std::printf("model train: env %s, seed %" PRId64 ", %" PRId64 " training rows%s, %d epochs, fit %.1f s\n",
               config.run.env, config.run.seed, model.one_step.count, with_reward_model ? " (with reward model)" : "",
               model.dynamics_cfg.epochs, fit_seconds);
@@ -351,6 +363,38 @@ int model_train(int argc, char** argv) {
               run.path_moves);
   std::printf("halt_recall=%.4f false_halt_rate=%.4f next_state_accuracy=%.4f\n", m.halt_recall, m.false_halt_rate,
               m.next_state_accuracy);
+}
+
+int model_train(int argc, char** argv) {
+  RunCommandLine command_line;
+  const int parsed = parse_model_train_options(argc, argv, &command_line);
+  if (parsed >= 0) return parsed;
+  const RunConfig& config = command_line.config;
+  const std::string dir = command_line.out_dir;
+  const std::string model_path = dir + "/model.snap";
+  GridWorldConfig env;
+  Status status = env_config_from(config, &env);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  const bool with_reward_model = std::strcmp(config.run.agent, "mborl") == 0;
+  Arena arena;
+  LearnedModel model;
+  double fit_seconds = 0.0;
+  status = fit_model(config, env, with_reward_model, arena, &model, &fit_seconds);
+  if (status.is_ok()) status = save_model(model, config, dir, model_path);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+
+  std::vector<MoveEvaluation> moves((size_t)floor_cell_count(env.layout) * kNumDirections * kNumActions);
+  const int64_t count = evaluate_model_moves(model, env, moves.data());
+  mark_shortest_path_moves(env, moves.data(), count);
+  const HaltMetrics m = halt_metrics_at(moves.data(), count, model.mdp_cfg.halt_threshold);
+  const RunHaltMetrics run = run_halt_metrics(moves.data(), count, m.threshold);
+  status = write_file_atomic(dir + "/halt_metrics.json",
+                             metrics_json(config, model.dynamics_cfg, m, moves.data(), count, model.one_step.count));
+  if (status.is_ok()) status = write_maps(dir, env, moves.data(), count, m);
+  const char* png_note = "";
+  if (status.is_ok()) status = write_png_maps(dir, &png_note);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  print_train_summary(config, model, with_reward_model, fit_seconds, model_path, png_note, m, run);
   return 0;
 }
 
