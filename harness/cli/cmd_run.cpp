@@ -592,23 +592,24 @@ int cmd_resume(int argc, char** argv) {
   return 0;
 }
 
-Status verify_run_folder(const std::string& dir, FILE* echo, std::vector<std::string>* lines, int* verified, int* mismatches_out) {
-  *verified = 0;
-  *mismatches_out = 0;
+namespace {
+
+// The run's snapshot files, by step (zero-padded step numbers sort by step).
+Status list_snapshot_names(const std::string& dir, std::vector<std::string>* names) {
   DIR* listing = ::opendir((dir + "/snapshots").c_str());
   if (listing == nullptr) return Status::error("'%s' has no snapshots folder: is it a run folder?", dir.c_str());
-  std::vector<std::string> names;
   while (dirent* entry = ::readdir(listing)) {
     const std::string name = entry->d_name;
-    if (name.size() > 5 && name.compare(name.size() - 5, 5, ".snap") == 0) names.push_back(name);
+    if (name.size() > 5 && name.compare(name.size() - 5, 5, ".snap") == 0) names->push_back(name);
   }
   ::closedir(listing);
-  std::sort(names.begin(), names.end());  // zero-padded step numbers sort by step
-  if (names.empty()) return Status::error("'%s/snapshots' holds no snapshots", dir.c_str());
+  std::sort(names->begin(), names->end());
+  if (names->empty()) return Status::error("'%s/snapshots' holds no snapshots", dir.c_str());
+  return Status::ok();
+}
 
-  // Segment 0 replays from the seed (config.toml) to the first snapshot;
-  // each later segment from one snapshot to the next.
-  RunConfig config;
+// The configuration the run started from, DIR/config.toml.
+Status read_run_folder_config(const std::string& dir, RunConfig* config) {
   FILE* f = std::fopen((dir + "/config.toml").c_str(), "rb");
   if (f == nullptr) return Status::error("cannot read '%s/config.toml'", dir.c_str());
   std::string text;
@@ -616,8 +617,63 @@ Status verify_run_folder(const std::string& dir, FILE* echo, std::vector<std::st
   size_t n;
   while ((n = std::fread(chunk, 1, sizeof(chunk), f)) > 0) text.append(chunk, n);
   std::fclose(f);
-  MAORL_TRY(parse_run_config_toml(text.data(), text.size(), (dir + "/config.toml").c_str(), &config));
+  return parse_run_config_toml(text.data(), text.size(), (dir + "/config.toml").c_str(), config);
+}
 
+// The engine at the start of segment i: from the seed (i = 0) or restored
+// from snapshot i - 1, which `from` names; it must have the target's
+// configuration.
+Status start_segment(const RunConfig& config, const std::string& dir, const std::vector<std::string>& names, size_t i,
+                     const SnapshotReader& target_reader, Engine* engine, std::string* from) {
+  *from = "seed";
+  Status status;
+  if (i == 0) {
+    status = engine_init(config, true, engine);
+  } else {
+    *from = dir + "/snapshots/" + names[i - 1];
+    RunConfig snapshot_config;
+    status = snapshot_read_config(from->c_str(), &snapshot_config);
+    if (status.is_ok()) status = engine_init(snapshot_config, false, engine);
+    if (status.is_ok()) status = engine_restore_snapshot(*engine, from->c_str());
+  }
+  if (status.is_ok() && engine->config_hash != target_reader.config_hash()) {
+    status = Status::error("snapshot '%s' belongs to a different configuration than '%s/config.toml'",
+                           (dir + "/snapshots/" + names[i]).c_str(), dir.c_str());
+  }
+  return status;
+}
+
+// Steps the engine to the target snapshot's step and compares: the step
+// reached, the step in the file name and the state hash. Returns whether
+// all three agree; `line` says so.
+bool replay_segment(Engine& engine, const std::vector<std::string>& names, size_t i, const SnapshotReader& target_reader,
+                    char* line, size_t line_size) {
+  while (!engine_finished(engine) && (uint64_t)engine.run.global_step[0] < target_reader.step()) {
+    engine_step(engine, nullptr);
+  }
+  const uint64_t replayed = engine_state_hash(engine);
+  // The file name records the step too; a snapshot under another step's
+  // name is as wrong as one with the wrong hash.
+  const uint64_t named_step = std::strtoull(names[i].c_str() + 5, nullptr, 10);
+  const bool ok = (uint64_t)engine.run.global_step[0] == target_reader.step() && named_step == target_reader.step() &&
+                  replayed == target_reader.state_hash();
+  std::snprintf(line, line_size, "%s %s -> %s (step %" PRIu64 "): replayed 0x%016" PRIx64 ", recorded 0x%016" PRIx64,
+                ok ? "ok" : "MISMATCH", i == 0 ? "seed" : names[i - 1].c_str(), names[i].c_str(), target_reader.step(),
+                replayed, target_reader.state_hash());
+  return ok;
+}
+
+}  // namespace
+
+Status verify_run_folder(const std::string& dir, FILE* echo, std::vector<std::string>* lines, int* verified, int* mismatches_out) {
+  *verified = 0;
+  *mismatches_out = 0;
+  std::vector<std::string> names;
+  MAORL_TRY(list_snapshot_names(dir, &names));
+  // Segment 0 replays from the seed (config.toml) to the first snapshot;
+  // each later segment from one snapshot to the next.
+  RunConfig config;
+  MAORL_TRY(read_run_folder_config(dir, &config));
   char line[1024];
   int mismatches = 0;
   for (size_t i = 0; i < names.size(); ++i) {
@@ -626,22 +682,11 @@ Status verify_run_folder(const std::string& dir, FILE* echo, std::vector<std::st
     MAORL_TRY(target_reader.open(target.c_str()));
     Engine* engine = new (std::nothrow) Engine();
     if (engine == nullptr) return Status::error("out of memory");
-    std::string from = "seed";
-    Status status;
-    if (i == 0) {
-      status = engine_init(config, true, engine);
-    } else {
-      from = dir + "/snapshots/" + names[i - 1];
-      RunConfig snapshot_config;
-      status = snapshot_read_config(from.c_str(), &snapshot_config);
-      if (status.is_ok()) status = engine_init(snapshot_config, false, engine);
-      if (status.is_ok()) status = engine_restore_snapshot(*engine, from.c_str());
-    }
-    if (status.is_ok() && engine->config_hash != target_reader.config_hash()) {
-      status = Status::error("snapshot '%s' belongs to a different configuration than '%s/config.toml'", target.c_str(), dir.c_str());
-    }
+    std::string from;
+    const Status status = start_segment(config, dir, names, i, target_reader, engine, &from);
     if (!status.is_ok()) {
       delete engine;
+      // A restore that fails its hash check is a mismatch of this segment.
       if (std::strstr(status.message(), "hash differs") != nullptr) {
         std::snprintf(line, sizeof(line), "MISMATCH %s: %s", from.c_str(), status.message());
         lines->push_back(line);
@@ -652,18 +697,7 @@ Status verify_run_folder(const std::string& dir, FILE* echo, std::vector<std::st
       *mismatches_out = mismatches;
       return status;
     }
-    while (!engine_finished(*engine) && (uint64_t)engine->run.global_step[0] < target_reader.step()) {
-      engine_step(*engine, nullptr);
-    }
-    const uint64_t replayed = engine_state_hash(*engine);
-    // The file name records the step too; a snapshot under another step's
-    // name is as wrong as one with the wrong hash.
-    const uint64_t named_step = std::strtoull(names[i].c_str() + 5, nullptr, 10);
-    const bool ok = (uint64_t)engine->run.global_step[0] == target_reader.step() && named_step == target_reader.step() &&
-                    replayed == target_reader.state_hash();
-    std::snprintf(line, sizeof(line), "%s %s -> %s (step %" PRIu64 "): replayed 0x%016" PRIx64 ", recorded 0x%016" PRIx64,
-                  ok ? "ok" : "MISMATCH", i == 0 ? "seed" : names[i - 1].c_str(), names[i].c_str(), target_reader.step(),
-                  replayed, target_reader.state_hash());
+    const bool ok = replay_segment(*engine, names, i, target_reader, line, sizeof(line));
     lines->push_back(line);
     if (echo != nullptr) std::fprintf(echo, "%s\n", line);
     mismatches += ok ? 0 : 1;
