@@ -106,59 +106,67 @@ int below_grid_pixels(const GridHeatmap& map) {
   return 12 + kColourBarPixels + 16 + 18 + 15 * footnote_lines + 6;
 }
 
-// One map with its colour bar, its grid's top-left corner at (gx, gy).
-void render_panel(std::string& out, const GridHeatmap& map, int gx, int gy) {
-  const Axis scale = nice_axis(map.value_min, map.value_max, 5, map.value_kind);
+// A cell's fill: the layout's colour for walls, lava and the goal, grey
+// for a floor cell without a value, else viridis on the scale. `colour` is
+// what a label on the cell must read against.
+void cell_fill(Cell cell, double value, const Axis& scale, char fill[8], Rgb* colour) {
   const double span = scale.high - scale.low;
-  for (int32_t y = 0; y < map.height; ++y) {
-    for (int32_t x = 0; x < map.width; ++x) {
-      const int64_t i = (int64_t)y * map.width + x;
-      const double value = map.values[i];
-      const Cell cell = map.layout != nullptr ? map.layout->at(x, y) : Cell::Floor;
-      char fill[8];
-      Rgb colour{212, 212, 212};
-      if (cell == Cell::Wall) {
-        std::snprintf(fill, sizeof(fill), "%s", kWallColour);
-        colour = {58, 58, 58};
-      } else if (cell == Cell::Lava) {
-        std::snprintf(fill, sizeof(fill), "%s", kLavaColour);
-        colour = {228, 87, 46};
-      } else if (cell == Cell::Goal) {
-        std::snprintf(fill, sizeof(fill), "%s", kGoalColour);
-        colour = {255, 255, 255};
-      } else if (std::isnan(value)) {
-        std::snprintf(fill, sizeof(fill), "%s", kNoValueColour);
-      } else {
-        colour = viridis((value - scale.low) / span);
-        colour_hex(colour, fill);
-      }
-      const int px = gx + x * kCellPixels;
-      const int py = gy + y * kCellPixels;
-      append(out, "<rect x=\"%d\" y=\"%d\" width=\"%d\" height=\"%d\" fill=\"%s\" stroke=\"#ffffff\" stroke-width=\"0.5\">",
-             px, py, kCellPixels, kCellPixels, fill);
-      // A tooltip with the exact value, for reading figures in a browser.
-      if (std::isnan(value)) {
-        append(out, "<title>(%d, %d)</title></rect>\n", x, y);
-      } else {
-        append(out, "<title>(%d, %d) %.6g</title></rect>\n", x, y, value);
-      }
-      if (cell == Cell::Goal) {
-        append(out,
-               "<rect class=\"goal\" x=\"%d\" y=\"%d\" width=\"%d\" height=\"%d\" fill=\"none\" stroke=\"#000000\" "
-               "stroke-width=\"2\"/>\n<text x=\"%d\" y=\"%d\" font-size=\"15\" font-weight=\"bold\" text-anchor=\"middle\">G</text>\n",
-               px + 2, py + 2, kCellPixels - 4, kCellPixels - 4, px + kCellPixels / 2, py + kCellPixels / 2 + 5);
-      }
-      const char* label = map.cell_labels != nullptr ? map.cell_labels[i] : nullptr;
-      if (label != nullptr && label[0] != '\0') {
-        const size_t n = utf8_length(label);
-        append(out, "<text x=\"%d\" y=\"%d\" font-size=\"%d\" text-anchor=\"middle\" fill=\"%s\">", px + kCellPixels / 2,
-               py + kCellPixels / 2 + 4, n > 2 ? 8 : 11, text_colour_on(colour));
-        svg_append_escaped(out, label);
-        out += "</text>\n";
-      }
-    }
+  *colour = Rgb{212, 212, 212};
+  if (cell == Cell::Wall) {
+    std::snprintf(fill, 8, "%s", kWallColour);
+    *colour = {58, 58, 58};
+  } else if (cell == Cell::Lava) {
+    std::snprintf(fill, 8, "%s", kLavaColour);
+    *colour = {228, 87, 46};
+  } else if (cell == Cell::Goal) {
+    std::snprintf(fill, 8, "%s", kGoalColour);
+    *colour = {255, 255, 255};
+  } else if (std::isnan(value)) {
+    std::snprintf(fill, 8, "%s", kNoValueColour);
+  } else {
+    *colour = viridis((value - scale.low) / span);
+    colour_hex(*colour, fill);
   }
-  // Outlines over the cells, so that a neighbour's square does not cover them.
+}
+
+// Cell (x, y): its square with a tooltip, the goal's outline and "G", and
+// its label.
+void render_cell(std::string& out, const GridHeatmap& map, int32_t x, int32_t y, int gx, int gy, const Axis& scale) {
+  const int64_t i = (int64_t)y * map.width + x;
+  const double value = map.values[i];
+  const Cell cell = map.layout != nullptr ? map.layout->at(x, y) : Cell::Floor;
+  char fill[8];
+  Rgb colour;
+  cell_fill(cell, value, scale, fill, &colour);
+  const int px = gx + x * kCellPixels;
+  const int py = gy + y * kCellPixels;
+  append(out, "<rect x=\"%d\" y=\"%d\" width=\"%d\" height=\"%d\" fill=\"%s\" stroke=\"#ffffff\" stroke-width=\"0.5\">",
+         px, py, kCellPixels, kCellPixels, fill);
+  // A tooltip with the exact value, for reading figures in a browser.
+  if (std::isnan(value)) {
+    append(out, "<title>(%d, %d)</title></rect>\n", x, y);
+  } else {
+    append(out, "<title>(%d, %d) %.6g</title></rect>\n", x, y, value);
+  }
+  if (cell == Cell::Goal) {
+    append(out,
+           "<rect class=\"goal\" x=\"%d\" y=\"%d\" width=\"%d\" height=\"%d\" fill=\"none\" stroke=\"#000000\" "
+           "stroke-width=\"2\"/>\n<text x=\"%d\" y=\"%d\" font-size=\"15\" font-weight=\"bold\" text-anchor=\"middle\">G</text>\n",
+           px + 2, py + 2, kCellPixels - 4, kCellPixels - 4, px + kCellPixels / 2, py + kCellPixels / 2 + 5);
+  }
+  const char* label = map.cell_labels != nullptr ? map.cell_labels[i] : nullptr;
+  if (label != nullptr && label[0] != '\0') {
+    const size_t n = utf8_length(label);
+    append(out, "<text x=\"%d\" y=\"%d\" font-size=\"%d\" text-anchor=\"middle\" fill=\"%s\">", px + kCellPixels / 2,
+           py + kCellPixels / 2 + 4, n > 2 ? 8 : 11, text_colour_on(colour));
+    svg_append_escaped(out, label);
+    out += "</text>\n";
+  }
+}
+
+// Outlines over the cells, so that a neighbour's square does not cover
+// them: the marked cells, and the start.
+void render_outlines(std::string& out, const GridHeatmap& map, int gx, int gy) {
   if (map.cell_marks != nullptr) {
     for (int32_t i = 0; i < map.width * map.height; ++i) {
       if (map.cell_marks[i] == 0) continue;
@@ -181,8 +189,13 @@ void render_panel(std::string& out, const GridHeatmap& map, int gx, int gy) {
            px + 1, py + 1, kCellPixels - 2, kCellPixels - 2, px + 1, py + 1, kCellPixels - 2, kCellPixels - 2, px + 4,
            py + 11);
   }
+}
 
-  // The colour bar: its ends are the first and last tick, its label the quantity.
+// The colour bar under the grid: its ends are the first and last tick, its
+// label the quantity; then the footnote, one <text> per line ('\n'
+// separates them), since SVG text does not wrap.
+void render_colour_bar(std::string& out, const GridHeatmap& map, int gx, int gy, const Axis& scale) {
+  const double span = scale.high - scale.low;
   const int bar_w = std::min(map.width * kCellPixels, 360);
   const int bar_y = gy + map.height * kCellPixels + 12;
   append(out, "<rect x=\"%d\" y=\"%d\" width=\"%d\" height=\"%d\" fill=\"url(#viridis)\" stroke=\"#000000\" stroke-width=\"0.5\"/>\n",
@@ -198,51 +211,63 @@ void render_panel(std::string& out, const GridHeatmap& map, int gx, int gy) {
          bar_y + kColourBarPixels + 32);
   svg_append_escaped(out, map.value_legend);
   out += "</text>\n";
-  if (map.footnote != nullptr && map.footnote[0] != '\0') {
-    // One <text> per line ('\n' separates them): SVG text does not wrap.
-    int line_y = bar_y + kColourBarPixels + 48;
-    std::string line;
-    for (const char* p = map.footnote;; ++p) {
-      if (*p != '\n' && *p != '\0') {
-        line.push_back(*p);
-        continue;
-      }
-      append(out, "<text x=\"%d\" y=\"%d\" font-size=\"11\" fill=\"#333333\">", gx, line_y);
-      svg_append_escaped(out, line.c_str());
-      out += "</text>\n";
-      line.clear();
-      line_y += 15;
-      if (*p == '\0') break;
+  if (map.footnote == nullptr || map.footnote[0] == '\0') return;
+  int line_y = bar_y + kColourBarPixels + 48;
+  std::string line;
+  for (const char* p = map.footnote;; ++p) {
+    if (*p != '\n' && *p != '\0') {
+      line.push_back(*p);
+      continue;
     }
+    append(out, "<text x=\"%d\" y=\"%d\" font-size=\"11\" fill=\"#333333\">", gx, line_y);
+    svg_append_escaped(out, line.c_str());
+    out += "</text>\n";
+    line.clear();
+    line_y += 15;
+    if (*p == '\0') break;
   }
 }
 
-Status write_maps(const char* path, const char* title, const GridHeatmap* maps, int count, bool panel_titles) {
-  if (count < 1 || count > 4) return Status::error("figure '%s': 1 to 4 maps side by side (got %d)", path, count);
+// One map with its colour bar, its grid's top-left corner at (gx, gy).
+void render_panel(std::string& out, const GridHeatmap& map, int gx, int gy) {
+  const Axis scale = nice_axis(map.value_min, map.value_max, 5, map.value_kind);
+  for (int32_t y = 0; y < map.height; ++y) {
+    for (int32_t x = 0; x < map.width; ++x) render_cell(out, map, x, y, gx, gy, scale);
+  }
+  render_outlines(out, map, gx, gy);
+  render_colour_bar(out, map, gx, gy, scale);
+}
+
+// The figure's size and which symbols its legend needs, over all its maps.
+struct FigureExtent {
   int grid_h = 0, below = 0, total_w = kMarginPixels;
   bool any_layout = false, any_marks = false, any_no_value = false;
   const char* mark_legend = "marked";
+};
+
+Status measure_maps(const char* path, const GridHeatmap* maps, int count, FigureExtent* e) {
   for (int k = 0; k < count; ++k) {
     MAORL_TRY(check_map(path, maps[k]));
-    grid_h = std::max(grid_h, maps[k].height * kCellPixels);
-    below = std::max(below, below_grid_pixels(maps[k]));
-    total_w += panel_width(maps[k]) + (k + 1 < count ? kPanelGapPixels : 0);
-    any_layout = any_layout || maps[k].layout != nullptr;
+    e->grid_h = std::max(e->grid_h, maps[k].height * kCellPixels);
+    e->below = std::max(e->below, below_grid_pixels(maps[k]));
+    e->total_w += panel_width(maps[k]) + (k + 1 < count ? kPanelGapPixels : 0);
+    e->any_layout = e->any_layout || maps[k].layout != nullptr;
     if (maps[k].cell_marks != nullptr) {
-      any_marks = true;
-      mark_legend = maps[k].mark_legend;
+      e->any_marks = true;
+      e->mark_legend = maps[k].mark_legend;
     }
     for (int32_t i = 0; i < maps[k].width * maps[k].height; ++i) {
       const bool blocked = maps[k].layout != nullptr && maps[k].layout->cells[i] != Cell::Floor;
-      any_no_value = any_no_value || (!blocked && std::isnan(maps[k].values[i]));
+      e->any_no_value = e->any_no_value || (!blocked && std::isnan(maps[k].values[i]));
     }
   }
-  total_w += kMarginPixels;
-  const int legend_pixels = 26;
-  const int top = kMarginPixels + kTitlePixels + (panel_titles ? kPanelTitlePixels : 0);
-  const int total_h = top + grid_h + below + legend_pixels + kMarginPixels;
-  std::string out;
-  out.reserve((size_t)count * 441 * 170 + 8192);
+  e->total_w += kMarginPixels;
+  return Status::ok();
+}
+
+// The <svg> element, the white background, the viridis gradient the colour
+// bars use, and the title.
+void append_figure_header(std::string& out, int total_w, int total_h, const char* title) {
   append(out,
          "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%d\" height=\"%d\" viewBox=\"0 0 %d %d\" "
          "font-family=\"sans-serif\">\n",
@@ -258,18 +283,10 @@ Status write_maps(const char* path, const char* title, const GridHeatmap* maps, 
   append(out, "<text x=\"%d\" y=\"%d\" font-size=\"14\">", kMarginPixels, kMarginPixels + 16);
   svg_append_escaped(out, title);
   out += "</text>\n";
-  int gx = kMarginPixels;
-  for (int k = 0; k < count; ++k) {
-    if (panel_titles) {
-      append(out, "<text x=\"%d\" y=\"%d\" font-size=\"12\">", gx, top - 6);
-      svg_append_escaped(out, maps[k].title);
-      out += "</text>\n";
-    }
-    render_panel(out, maps[k], gx, top);
-    gx += panel_width(maps[k]) + kPanelGapPixels;
-  }
-  // One legend of the symbols the maps use.
-  const int ly = top + grid_h + below + 4;
+}
+
+// One legend of the symbols the maps use, in a row at height ly.
+void append_symbol_legend(std::string& out, const FigureExtent& e, int ly) {
   int lx = kMarginPixels;
   auto swatch = [&](const char* fill, const char* stroke, double stroke_width, const char* text, const char* glyph) {
     append(out, "<rect x=\"%d\" y=\"%d\" width=\"14\" height=\"14\" fill=\"%s\" stroke=\"%s\" stroke-width=\"%.1f\"/>\n", lx,
@@ -283,14 +300,37 @@ Status write_maps(const char* path, const char* title, const GridHeatmap* maps, 
     out += "</text>\n";
     lx += 19 + 7 * (int)std::strlen(text) + 18;
   };
-  if (any_layout) {
+  if (e.any_layout) {
     swatch(kWallColour, kWallColour, 0.5, "wall", nullptr);
     swatch(kLavaColour, kLavaColour, 0.5, "lava", nullptr);
     swatch(kGoalColour, "#000000", 1.5, "goal", "G");
     swatch("#ffffff", "#000000", 1.5, "start", "S");
   }
-  if (any_no_value) swatch(kNoValueColour, kNoValueColour, 0.5, "floor, no value", nullptr);
-  if (any_marks) swatch("none", kMarkColour, 2.5, mark_legend, nullptr);
+  if (e.any_no_value) swatch(kNoValueColour, kNoValueColour, 0.5, "floor, no value", nullptr);
+  if (e.any_marks) swatch("none", kMarkColour, 2.5, e.mark_legend, nullptr);
+}
+
+Status write_maps(const char* path, const char* title, const GridHeatmap* maps, int count, bool panel_titles) {
+  if (count < 1 || count > 4) return Status::error("figure '%s': 1 to 4 maps side by side (got %d)", path, count);
+  FigureExtent e;
+  MAORL_TRY(measure_maps(path, maps, count, &e));
+  const int legend_pixels = 26;
+  const int top = kMarginPixels + kTitlePixels + (panel_titles ? kPanelTitlePixels : 0);
+  const int total_h = top + e.grid_h + e.below + legend_pixels + kMarginPixels;
+  std::string out;
+  out.reserve((size_t)count * 441 * 170 + 8192);
+  append_figure_header(out, e.total_w, total_h, title);
+  int gx = kMarginPixels;
+  for (int k = 0; k < count; ++k) {
+    if (panel_titles) {
+      append(out, "<text x=\"%d\" y=\"%d\" font-size=\"12\">", gx, top - 6);
+      svg_append_escaped(out, maps[k].title);
+      out += "</text>\n";
+    }
+    render_panel(out, maps[k], gx, top);
+    gx += panel_width(maps[k]) + kPanelGapPixels;
+  }
+  append_symbol_legend(out, e, top + e.grid_h + e.below + 4);
   out += "</svg>\n";
   return write_file_atomic(path, out);
 }
