@@ -365,6 +365,91 @@ Status read_flags(hid_t dataset, const FieldShape& shape, uint8_t* out, const ch
   return Status::ok();
 }
 
+// The five fields of one episode group, opened and their shapes checked
+// against the episode's length (its actions).
+struct EpisodeFields {
+  Hid actions_set, observations_set, rewards_set, terminations_set, truncations_set;
+  FieldShape actions, observations, rewards, terminations, truncations;
+  int64_t steps = 0;
+};
+
+Status open_episode_fields(hid_t group, const char* name, const char* file, const EpisodeStore& store, EpisodeFields* f) {
+  MAORL_TRY(open_field(group, name, "actions", file, &f->actions_set, &f->actions));
+  const int64_t steps = f->actions.rows;
+  if (steps < 1) return Status::error("Minari file '%s': %s/actions is empty (an episode has at least one step)", file, name);
+  if (store.steps() + steps > kMinariStepsMax) {
+    return Status::error("Minari file '%s': more than %lld steps in all (at %s)", file, (long long)kMinariStepsMax, name);
+  }
+  f->steps = steps;
+  MAORL_TRY(expect_rows(f->actions, steps, true, name, "actions", file));
+  if (f->actions.type_class != H5T_INTEGER) return Status::error("Minari file '%s': %s/actions must be integers (Discrete(3))", file, name);
+  MAORL_TRY(open_field(group, name, "observations", file, &f->observations_set, &f->observations));
+  MAORL_TRY(expect_rows(f->observations, steps + 1, false, name, "observations", file));
+  if (f->observations.type_class != H5T_FLOAT && f->observations.type_class != H5T_INTEGER) {
+    return Status::error("Minari file '%s': %s/observations must be numbers", file, name);
+  }
+  MAORL_TRY(open_field(group, name, "rewards", file, &f->rewards_set, &f->rewards));
+  MAORL_TRY(expect_rows(f->rewards, steps, true, name, "rewards", file));
+  if (f->rewards.type_class != H5T_FLOAT && f->rewards.type_class != H5T_INTEGER) {
+    return Status::error("Minari file '%s': %s/rewards must be numbers", file, name);
+  }
+  MAORL_TRY(open_field(group, name, "terminations", file, &f->terminations_set, &f->terminations));
+  MAORL_TRY(expect_rows(f->terminations, steps, true, name, "terminations", file));
+  MAORL_TRY(open_field(group, name, "truncations", file, &f->truncations_set, &f->truncations));
+  return expect_rows(f->truncations, steps, true, name, "truncations", file);
+}
+
+// steps + 1 observations, each a grid pose.
+Status read_episode_observations(const EpisodeFields& f, const char* name, const char* file, float* obs) {
+  MAORL_TRY(read_values(f.observations_set.get(), H5T_NATIVE_FLOAT, obs, name, "observations", file));
+  for (int64_t i = 0; i <= f.steps; ++i) {
+    if (!is_grid_pose(obs + kStateDim * i)) {
+      return Status::error("Minari file '%s': %s/observations, row %lld: (%g, %g, %g) is not a grid pose (x - 10 and y - 10 integers in -10..10, dir - 1 in -1..2)",
+                           file, name, (long long)i, (double)obs[kStateDim * i], (double)obs[kStateDim * i + 1],
+                           (double)obs[kStateDim * i + 2]);
+    }
+  }
+  return Status::ok();
+}
+
+// steps actions, each 0, 1 or 2 (Discrete(3)).
+Status read_episode_actions(const EpisodeFields& f, const char* name, const char* file, int32_t* actions) {
+  std::vector<int64_t> action_values((size_t)f.steps);
+  MAORL_TRY(read_values(f.actions_set.get(), H5T_NATIVE_INT64, action_values.data(), name, "actions", file));
+  for (int64_t i = 0; i < f.steps; ++i) {
+    if (action_values[i] < 0 || action_values[i] >= kNumActions) {
+      return Status::error("Minari file '%s': %s/actions, step %lld: %lld is not 0, 1 or 2", file, name, (long long)i,
+                           (long long)action_values[i]);
+    }
+    actions[i] = (int32_t)action_values[i];
+  }
+  return Status::ok();
+}
+
+// steps rewards, each a finite float.
+Status read_episode_rewards(const EpisodeFields& f, const char* name, const char* file, double* reward) {
+  MAORL_TRY(read_values(f.rewards_set.get(), H5T_NATIVE_DOUBLE, reward, name, "rewards", file));
+  for (int64_t i = 0; i < f.steps; ++i) {
+    if (!std::isfinite(reward[i]) || std::fabs(reward[i]) > 1e30) {
+      return Status::error("Minari file '%s': %s/rewards, step %lld: %g is not a finite float", file, name, (long long)i, reward[i]);
+    }
+  }
+  return Status::ok();
+}
+
+// The termination and truncation flags: an episode may end only at its last step.
+Status read_episode_ends(const EpisodeFields& f, const char* name, const char* file, uint8_t* terminated, uint8_t* truncated) {
+  MAORL_TRY(read_flags(f.terminations_set.get(), f.terminations, terminated, name, "terminations", file));
+  MAORL_TRY(read_flags(f.truncations_set.get(), f.truncations, truncated, name, "truncations", file));
+  for (int64_t i = 0; i + 1 < f.steps; ++i) {
+    if (terminated[i] != 0 || truncated[i] != 0) {
+      return Status::error("Minari file '%s': %s/%s, step %lld of %lld: the episode ends there but goes on", file, name,
+                           terminated[i] != 0 ? "terminations" : "truncations", (long long)i, (long long)f.steps);
+    }
+  }
+  return Status::ok();
+}
+
 Status read_episode(hid_t root, int64_t e, const char* file, EpisodeStore* store) {
   char name[48];
   std::snprintf(name, sizeof(name), "episode_%lld", (long long)e);
@@ -373,32 +458,9 @@ Status read_episode(hid_t root, int64_t e, const char* file, EpisodeStore* store
   }
   Hid group(H5Gopen2(root, name, H5P_DEFAULT), H5Gclose);
   if (!group.ok()) return Status::error("Minari file '%s': %s is not a group", file, name);
-
-  Hid actions_set, observations_set, rewards_set, terminations_set, truncations_set;
-  FieldShape actions, observations, rewards, terminations, truncations;
-  MAORL_TRY(open_field(group.get(), name, "actions", file, &actions_set, &actions));
-  const int64_t steps = actions.rows;
-  if (steps < 1) return Status::error("Minari file '%s': %s/actions is empty (an episode has at least one step)", file, name);
-  if (store->steps() + steps > kMinariStepsMax) {
-    return Status::error("Minari file '%s': more than %lld steps in all (at %s)", file, (long long)kMinariStepsMax, name);
-  }
-  MAORL_TRY(expect_rows(actions, steps, true, name, "actions", file));
-  if (actions.type_class != H5T_INTEGER) return Status::error("Minari file '%s': %s/actions must be integers (Discrete(3))", file, name);
-  MAORL_TRY(open_field(group.get(), name, "observations", file, &observations_set, &observations));
-  MAORL_TRY(expect_rows(observations, steps + 1, false, name, "observations", file));
-  if (observations.type_class != H5T_FLOAT && observations.type_class != H5T_INTEGER) {
-    return Status::error("Minari file '%s': %s/observations must be numbers", file, name);
-  }
-  MAORL_TRY(open_field(group.get(), name, "rewards", file, &rewards_set, &rewards));
-  MAORL_TRY(expect_rows(rewards, steps, true, name, "rewards", file));
-  if (rewards.type_class != H5T_FLOAT && rewards.type_class != H5T_INTEGER) {
-    return Status::error("Minari file '%s': %s/rewards must be numbers", file, name);
-  }
-  MAORL_TRY(open_field(group.get(), name, "terminations", file, &terminations_set, &terminations));
-  MAORL_TRY(expect_rows(terminations, steps, true, name, "terminations", file));
-  MAORL_TRY(open_field(group.get(), name, "truncations", file, &truncations_set, &truncations));
-  MAORL_TRY(expect_rows(truncations, steps, true, name, "truncations", file));
-
+  EpisodeFields fields;
+  MAORL_TRY(open_episode_fields(group.get(), name, file, *store, &fields));
+  const int64_t steps = fields.steps;
   const size_t first_step = (size_t)store->steps();
   const size_t first_observation = store->observations.size();
   store->observations.resize(first_observation + (size_t)(steps + 1) * kStateDim);
@@ -406,41 +468,11 @@ Status read_episode(hid_t root, int64_t e, const char* file, EpisodeStore* store
   store->rewards.resize(first_step + (size_t)steps);
   store->terminations.resize(first_step + (size_t)steps);
   store->truncations.resize(first_step + (size_t)steps);
-  float* obs = store->observations.data() + first_observation;
-  MAORL_TRY(read_values(observations_set.get(), H5T_NATIVE_FLOAT, obs, name, "observations", file));
-  for (int64_t i = 0; i <= steps; ++i) {
-    if (!is_grid_pose(obs + kStateDim * i)) {
-      return Status::error("Minari file '%s': %s/observations, row %lld: (%g, %g, %g) is not a grid pose (x - 10 and y - 10 integers in -10..10, dir - 1 in -1..2)",
-                           file, name, (long long)i, (double)obs[kStateDim * i], (double)obs[kStateDim * i + 1],
-                           (double)obs[kStateDim * i + 2]);
-    }
-  }
-  std::vector<int64_t> action_values((size_t)steps);
-  MAORL_TRY(read_values(actions_set.get(), H5T_NATIVE_INT64, action_values.data(), name, "actions", file));
-  for (int64_t i = 0; i < steps; ++i) {
-    if (action_values[i] < 0 || action_values[i] >= kNumActions) {
-      return Status::error("Minari file '%s': %s/actions, step %lld: %lld is not 0, 1 or 2", file, name, (long long)i,
-                           (long long)action_values[i]);
-    }
-    store->actions[first_step + i] = (int32_t)action_values[i];
-  }
-  double* reward = store->rewards.data() + first_step;
-  MAORL_TRY(read_values(rewards_set.get(), H5T_NATIVE_DOUBLE, reward, name, "rewards", file));
-  for (int64_t i = 0; i < steps; ++i) {
-    if (!std::isfinite(reward[i]) || std::fabs(reward[i]) > 1e30) {
-      return Status::error("Minari file '%s': %s/rewards, step %lld: %g is not a finite float", file, name, (long long)i, reward[i]);
-    }
-  }
-  uint8_t* terminated = store->terminations.data() + first_step;
-  uint8_t* truncated = store->truncations.data() + first_step;
-  MAORL_TRY(read_flags(terminations_set.get(), terminations, terminated, name, "terminations", file));
-  MAORL_TRY(read_flags(truncations_set.get(), truncations, truncated, name, "truncations", file));
-  for (int64_t i = 0; i + 1 < steps; ++i) {
-    if (terminated[i] != 0 || truncated[i] != 0) {
-      return Status::error("Minari file '%s': %s/%s, step %lld of %lld: the episode ends there but goes on", file, name,
-                           terminated[i] != 0 ? "terminations" : "truncations", (long long)i, (long long)steps);
-    }
-  }
+  MAORL_TRY(read_episode_observations(fields, name, file, store->observations.data() + first_observation));
+  MAORL_TRY(read_episode_actions(fields, name, file, store->actions.data() + first_step));
+  MAORL_TRY(read_episode_rewards(fields, name, file, store->rewards.data() + first_step));
+  MAORL_TRY(read_episode_ends(fields, name, file, store->terminations.data() + first_step,
+                              store->truncations.data() + first_step));
   store->offset.push_back(store->steps() + steps);
   return Status::ok();
 }
