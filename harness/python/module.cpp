@@ -746,16 +746,9 @@ py::dict read_snapshot_py(const py::object& path_object) {
   return out;
 }
 
-}  // namespace
-
-PYBIND11_MODULE(maorl, m) {
-  m.doc() = R"doc(MAORL engine from Python: GridWorld, the offline dataset, alignment, runs and snapshots.
-
-The functions call the C++ engine (the same code as the `maorl` binary), so
-results equal the command line's bit for bit. Engine errors are raised as
-ValueError (bad arguments or data) or OSError (files), with the engine's
-one-line message. See docs/python.md.)doc";
-
+// The Python half of the module (kHelpers: Discrete, Box, the docs, the
+// Gymnasium wrapper), and the interned dict keys the step loop reuses.
+py::dict init_helpers() {
   py::dict helpers;
   helpers["__builtins__"] = py::module_::import("builtins");
   helpers["__name__"] = "maorl";
@@ -764,13 +757,11 @@ one-line message. See docs/python.md.)doc";
   g_key_pose = PyUnicode_InternFromString("pose");
   g_key_reason = PyUnicode_InternFromString("reason");
   for (int i = 0; i < 5; ++i) g_reason_names[i] = PyUnicode_InternFromString(reason_text((TerminalReason)i));
+  return helpers;
+}
 
-  m.attr("Discrete") = helpers["Discrete"];
-  m.attr("LayoutError") = helpers["LayoutError"];
-  m.attr("Box") = helpers["Box"];
-  m.attr("__version__") = "0.1.0";
-  m.attr("isa") = build_isa_name();
-
+// maorl.GridWorld: the Gymnasium-style environment over the engine's GridWorld.
+void def_gridworld(py::module_& m, const py::dict& helpers) {
   py::class_<PyGridWorld>(m, "GridWorld", helpers["GRIDWORLD_DOC"].cast<std::string>().c_str())
       .def(py::init(&make_gridworld), py::arg("layout") = "v0", py::kw_only(), py::arg("reward_mode") = "small",
            py::arg("step_penalty") = py::none(), py::arg("wall_penalty") = 0.0, py::arg("max_steps") = (int64_t)kEpisodeStepsMax,
@@ -817,7 +808,10 @@ one-line message. See docs/python.md.)doc";
           })
       .def_property_readonly("unwrapped", [](py::object self) { return self; })
       .def("__repr__", [](const PyGridWorld& env) { return "<maorl.GridWorld layout='" + std::string(env.cfg.layout.name) + "'>"; });
+}
 
+// maorl.dataset and maorl.align: the offline dataset and alignment on rows in memory.
+void def_dataset_and_align(py::module_& m) {
   m.def("dataset", &dataset_py, py::arg("layout") = "v0", py::arg("n_step") = 2, py::arg("include_lava_actions") = false,
         py::arg("exclude_lava_neighbours") = false, py::arg("deduplicate") = true, py::arg("gamma") = 0.98,
         py::arg("reward_mode") = "small", py::arg("step_penalty") = py::none(), py::arg("wall_penalty") = 0.0,
@@ -846,7 +840,10 @@ constrained optimum); docs/alignment.md "Optimisers".
 Returns priorities (M,) float64 and info {'mmd_before', 'mmd_after' (normalised MMD, Eq. 3.7),
 'iterations', 'nonzero_priorities', 'capacity_sum'}.
 NaN or infinite values, a wrong shape or a non-float dtype raise ValueError.)doc");
+}
 
+// maorl.run, resume, verify and config_reference: the run commands.
+void def_runs(py::module_& m) {
   m.def("run", &run_py, py::arg("config") = py::none(), py::kw_only(), py::arg("out") = py::none(), py::arg("progress") = false,
         R"doc(run(config=None, *, out=None, progress=False, **overrides) -> dict
 
@@ -875,7 +872,10 @@ every snapshot matched; verbose prints the binary's per-snapshot lines.)doc");
   m.def("config_reference", &config_reference_py,
         "config_reference() -> str: the Markdown table of every configuration key (type, range, default, meaning),\n"
         "as `maorl config --reference` prints it for v0 defaults.");
+}
 
+// maorl.read_snapshot: a snapshot's sections as zero-copy arrays.
+void def_snapshots(py::module_& m) {
   m.def("read_snapshot", &read_snapshot_py, py::arg("path"),
         R"doc(read_snapshot(path) -> dict
 
@@ -889,6 +889,29 @@ array per state field as '<Section>.<field>' (e.g. 'DqnState.online', 'AlignStat
 of the file's bytes (no copy, read-only); they are not always aligned to their element size
 (numpy handles that; np.array(x) gives an aligned copy). The one copy: 'sngp_covariance', the
 (D, D) symmetric matrix unpacked from the packed triangle.)doc");
+}
+
+}  // namespace
+
+PYBIND11_MODULE(maorl, m) {
+  m.doc() = R"doc(MAORL engine from Python: GridWorld, the offline dataset, alignment, runs and snapshots.
+
+The functions call the C++ engine (the same code as the `maorl` binary), so
+results equal the command line's bit for bit. Engine errors are raised as
+ValueError (bad arguments or data) or OSError (files), with the engine's
+one-line message. See docs/python.md.)doc";
+
+  const py::dict helpers = init_helpers();
+  m.attr("Discrete") = helpers["Discrete"];
+  m.attr("LayoutError") = helpers["LayoutError"];
+  m.attr("Box") = helpers["Box"];
+  m.attr("__version__") = "0.1.0";
+  m.attr("isa") = build_isa_name();
+
+  def_gridworld(m, helpers);
+  def_dataset_and_align(m);
+  def_runs(m);
+  def_snapshots(m);
 
   m.attr("read_metrics") = helpers["read_metrics"];
   m.attr("transition_rows") = helpers["transition_rows"];
