@@ -90,6 +90,12 @@ if(MAORL_TEST_PYTHON)
   add_test(NAME HarnessMinari.H5pyLayout
            COMMAND ${MAORL_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_harness_minari_h5py.py $<TARGET_FILE:maorl>)
   set_tests_properties(HarnessMinari.H5pyLayout PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+  # No function over 70 lines in core/, alloc/, env/, models/, align/ and
+  # harness/ (issue 14, item 6); the self-test runs the checker on made-up
+  # files (a multi-line signature, braces in literals, a table, lambdas, the
+  # CLI's reason comment) so that a broken checker cannot pass silently.
+  add_test(NAME FunctionLength.SelfTest COMMAND ${MAORL_TEST_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/function-length.py --self-test)
+  add_test(NAME FunctionLength.AtMost70Lines COMMAND ${MAORL_TEST_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/function-length.py ${PROJECT_SOURCE_DIR})
 else()
   message(STATUS "python3 not found: the numpy cross-check of the sweep statistics (HarnessStats.NumpyCrossCheck) is not registered")
 endif()
