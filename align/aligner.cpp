@@ -132,6 +132,14 @@ int64_t workspace_bytes(const AlignSizes& sizes, int64_t max_row_nnz) {
   return bytes;
 }
 
+// Float values the sliced copy keeps: none with a palette (codes instead).
+int64_t sliced_value_count(const AlignPlan& plan) {
+  return plan.kyy_palette_size > 0 ? 1 : std::max<int64_t>(plan.kyy_chunk_entries, 1);
+}
+
+// A chunk of the sliced copy reads 16-bit offsets from its smallest column.
+bool chunk_fits(int32_t column_lo, int32_t column_hi) { return (int64_t)column_hi - column_lo < kSegmentSpan; }
+
 int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   int64_t bytes = 0;
   bytes += align_up(dataset_count * kTransitionWidth * (int64_t)sizeof(float), kArenaAlignment);
@@ -145,7 +153,13 @@ int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   bytes += align_up((plan.kyy_segment_count + 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
   bytes += align_up(plan.kyy_segment_count * (int64_t)sizeof(int32_t), kArenaAlignment);
   bytes += align_up(plan.dataset_nnz * (int64_t)sizeof(uint32_t), kArenaAlignment);
-  bytes += align_up(std::max<int64_t>(plan.kyy_palette_size, 1) * (int64_t)sizeof(double), kArenaAlignment);
+  bytes += align_up((plan.kyy_palette_size + 1) * (int64_t)sizeof(double), kArenaAlignment);
+  // The sliced copy.
+  const int64_t chunks = (dataset_count + kAlignSliceLanes - 1) / kAlignSliceLanes;
+  bytes += align_up((chunks + 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
+  bytes += align_up(chunks * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up(std::max<int64_t>(plan.kyy_chunk_entries, 1) * (int64_t)sizeof(uint32_t), kArenaAlignment);
+  bytes += align_up(sliced_value_count(plan) * (int64_t)sizeof(float), kArenaAlignment);
   return bytes;
 }
 
@@ -270,6 +284,11 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
   std::set<float> palette;  // distinct values, until there are too many
   bool palette_fits = true;
   std::vector<int32_t> row_columns;
+  // The current chunk of the sliced copy: longest row, column range.
+  int64_t chunk_entries = 0;
+  int32_t chunk_len = 0;
+  int32_t chunk_lo = INT32_MAX;
+  int32_t chunk_hi = 0;
   for (int64_t i = 0; i < m; ++i) {
     row_columns.clear();
     for_each_dataset_neighbour(plan->grid, kernel, cell_start.data(), cell_rows.data(), dataset_rows,
@@ -285,7 +304,19 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
     segments += for_each_segment(row_columns.data(), nnz, [](int64_t, int64_t, int32_t) {});
     nnz_total += nnz;
     nnz_max = std::max(nnz_max, nnz);
+    chunk_len = std::max(chunk_len, nnz);
+    if (nnz > 0) {
+      chunk_lo = std::min(chunk_lo, row_columns.front());
+      chunk_hi = std::max(chunk_hi, row_columns.back());
+    }
+    if (i % kAlignSliceLanes == kAlignSliceLanes - 1 || i == m - 1) {
+      if (chunk_fits(chunk_lo, chunk_hi)) chunk_entries += kAlignSliceLanes * chunk_len;
+      chunk_len = 0;
+      chunk_lo = INT32_MAX;
+      chunk_hi = 0;
+    }
   }
+  plan->kyy_chunk_entries = chunk_entries;
   plan->dataset_nnz = nnz_total;
   plan->kyy_segment_count = segments;
   plan->kyy_palette_size = palette_fits ? (int64_t)palette.size() : 0;
@@ -410,6 +441,74 @@ static Status build_compact_kernel(Aligner& a, const AlignPlan& plan) {
   return Status::ok();
 }
 
+// The sliced copy of the CSR rows (after the compact copy: it reuses its
+// palette codes), for the gather-form product. The padding's code names the
+// 0.0 after the palette.
+static Status build_sliced_kernel(Aligner& a, const AlignPlan& plan) {
+  const int64_t m = a.dataset_count;
+  const int64_t palette_size = plan.kyy_palette_size;
+  a.kyy_palette[palette_size] = 0.0;
+  const uint32_t zero_code = (uint32_t)palette_size << 16;
+  const int64_t chunks = (m + kAlignSliceLanes - 1) / kAlignSliceLanes;
+  int64_t entry = 0;
+  for (int64_t c = 0; c < chunks; ++c) {
+    a.kyy_chunk_start[c] = entry;
+    const int64_t row_lo = c * kAlignSliceLanes;
+    const int64_t row_hi = std::min(m, row_lo + kAlignSliceLanes);
+    int64_t len = 0;
+    int32_t lo = INT32_MAX;
+    int32_t hi = 0;
+    for (int64_t i = row_lo; i < row_hi; ++i) {
+      const int64_t begin = a.kyy_row_start[i];
+      const int64_t end = a.kyy_row_start[i + 1];
+      len = std::max(len, end - begin);
+      if (end > begin) {
+        lo = std::min(lo, a.kyy_columns[begin]);
+        hi = std::max(hi, a.kyy_columns[end - 1]);
+      }
+    }
+    if (!chunk_fits(lo, hi)) {
+      a.kyy_chunk_base[c] = -1;
+      continue;
+    }
+    if (entry + kAlignSliceLanes * len > plan.kyy_chunk_entries) {
+      return Status::error("align: the dataset passed to init differs from the planned one (sliced K_YY)");
+    }
+    const int32_t base = lo == INT32_MAX ? 0 : lo;
+    a.kyy_chunk_base[c] = base;
+    for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+      const int64_t i = row_lo + lane;
+      const int64_t begin = i < row_hi ? a.kyy_row_start[i] : 0;
+      const int64_t count = i < row_hi ? a.kyy_row_start[i + 1] - begin : 0;
+      for (int64_t k = 0; k < len; ++k) {
+        const int64_t at = entry + k * kAlignSliceLanes + lane;
+        if (k < count) {
+          const int64_t e = begin + k;
+          const uint32_t offset = (uint32_t)(a.kyy_columns[e] - base);
+          if (palette_size > 0) {
+            a.kyy_chunk_packed[at] = offset | (a.kyy_packed[e] & 0xffff0000u);
+          } else {
+            a.kyy_chunk_packed[at] = offset;
+            a.kyy_chunk_values[at] = a.kyy_values[e];
+          }
+        } else if (palette_size > 0) {
+          a.kyy_chunk_packed[at] = zero_code;  // column base, value 0.0
+        } else {
+          a.kyy_chunk_packed[at] = 0;
+          a.kyy_chunk_values[at] = 0.0f;
+        }
+      }
+    }
+    entry += kAlignSliceLanes * len;
+  }
+  a.kyy_chunk_start[chunks] = entry;
+  if (entry != plan.kyy_chunk_entries) {
+    return Status::error("align: the dataset passed to init differs from the planned one (%lld vs %lld sliced K_YY entries)",
+                         (long long)entry, (long long)plan.kyy_chunk_entries);
+  }
+  return Status::ok();
+}
+
 Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
                     Aligner* aligner) {
   Aligner& a = *aligner;
@@ -438,7 +537,12 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   MAORL_TRY(arena.allocate(plan.kyy_segment_count + 1, &a.kyy_segment_start));
   MAORL_TRY(arena.allocate(plan.kyy_segment_count, &a.kyy_segment_base));
   MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_packed));
-  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_palette_size, 1), &a.kyy_palette));
+  MAORL_TRY(arena.allocate(plan.kyy_palette_size + 1, &a.kyy_palette));
+  const int64_t chunks = (m + kAlignSliceLanes - 1) / kAlignSliceLanes;
+  MAORL_TRY(arena.allocate(chunks + 1, &a.kyy_chunk_start));
+  MAORL_TRY(arena.allocate(chunks, &a.kyy_chunk_base));
+  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_chunk_entries, 1), &a.kyy_chunk_packed));
+  MAORL_TRY(arena.allocate(sliced_value_count(plan), &a.kyy_chunk_values));
   // Workspace.
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.product));
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.gradient));
@@ -452,6 +556,7 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
 
   MAORL_TRY(build_dataset_kernel(a, plan));
   MAORL_TRY(build_compact_kernel(a, plan));
+  MAORL_TRY(build_sliced_kernel(a, plan));
 
   AlignState& s = a.state;
   for (int64_t c = 0; c < sizes.grid_cell_count; ++c) {
@@ -722,37 +827,109 @@ double aligner_learning_rate(const Aligner& a) {
   return std::max(0.001, 0.1 * (1.0 - seen / aligner_capacity_sum(a)));
 }
 
+namespace {
+
+// (K_YY v)_i for the dataset rows i over the dataset block, in gather form:
+// row i of the symmetric block is also its column i, so each output is one
+// dot product over row i's entries in ascending column order, with no
+// stores into other rows' outputs. The scatter form (below, and the float
+// CSR path) adds to out_i the terms v_j K_ji for the support rows j in
+// ascending order; this adds v_j K_ij for every j of row i in ascending
+// order. The two differ only by the terms with v_j = 0 (j not in the
+// support), each of which adds a zero (+0 or -0) to a sum that started at
+// +0, and such an addition never changes a sum; -ffp-contract=off keeps
+// every product and sum a separate rounding in both forms, and v_j K_ij ==
+// K_ji v_j. So the result is the scatter form's bit for bit (for finite v;
+// AlignerSpeed.CompactProductEqualsFloatCsr checks it against the CSR
+// scatter), and the golden state hashes do not move (issue 15, D74).
+// One dataset row from its segments (a chunk whose columns span 2^16 or more).
+double gather_row_segments(const Aligner& a, const double* __restrict v, int64_t i) {
+  const bool use_palette = a.plan.kyy_palette_size > 0;
+  double sum = 0.0;
+  for (int32_t segment = a.kyy_row_segment[i]; segment < a.kyy_row_segment[i + 1]; ++segment) {
+    const double* __restrict vb = v + a.kyy_segment_base[segment];
+    const int64_t end = a.kyy_segment_start[segment + 1];
+    for (int64_t e = a.kyy_segment_start[segment]; e < end; ++e) {
+      const uint32_t word = a.kyy_packed[e];
+      const double value = use_palette ? a.kyy_palette[word >> 16] : (double)a.kyy_values[e];
+      sum += vb[word & 0xffffu] * value;
+    }
+  }
+  return sum;
+}
+
+// The sliced copy: the kAlignSliceLanes rows of a chunk are summed side by
+// side, one lane each, so the adds of a row form one chain while the lanes
+// and the chunks overlap (a row-at-a-time loop waits on each add and
+// mispredicts each row's end); the padding adds v_base * 0.0, a zero.
+void gather_dataset_block(const Aligner& a, const double* __restrict v, double* __restrict out) {
+  const int64_t m = a.dataset_count;
+  const int64_t chunks = (m + kAlignSliceLanes - 1) / kAlignSliceLanes;
+  const uint32_t* __restrict packed = a.kyy_chunk_packed;
+  const float* __restrict values = a.kyy_chunk_values;
+  const double* __restrict palette = a.kyy_palette;
+  const bool use_palette = a.plan.kyy_palette_size > 0;
+  for (int64_t c = 0; c < chunks; ++c) {
+    const int64_t row0 = c * kAlignSliceLanes;
+    const int64_t lanes = std::min(kAlignSliceLanes, m - row0);
+    const int32_t base = a.kyy_chunk_base[c];
+    if (base < 0) {
+      for (int64_t lane = 0; lane < lanes; ++lane) out[row0 + lane] = gather_row_segments(a, v, row0 + lane);
+      continue;
+    }
+    const double* __restrict vb = v + base;
+    double sum[kAlignSliceLanes] = {};
+    const int64_t end = a.kyy_chunk_start[c + 1];
+    if (use_palette) {
+      for (int64_t e = a.kyy_chunk_start[c]; e < end; e += kAlignSliceLanes) {
+        for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+          const uint32_t word = packed[e + lane];
+          sum[lane] += vb[word & 0xffffu] * palette[word >> 16];
+        }
+      }
+    } else {
+      for (int64_t e = a.kyy_chunk_start[c]; e < end; e += kAlignSliceLanes) {
+        for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+          sum[lane] += vb[packed[e + lane] & 0xffffu] * (double)values[e + lane];
+        }
+      }
+    }
+    for (int64_t lane = 0; lane < lanes; ++lane) out[row0 + lane] = sum[lane];
+  }
+}
+
+}  // namespace
+
 void aligner_compute_product_of(Aligner& a, const double* v, const int32_t* rows, int64_t count) {
   const AlignState& s = a.state;
   const int64_t active = aligner_active_rows(a);
   double* product = a.product;
+  if (a.config.compact_product) {
+    // Terms of out_i in the scatter form's order: first those of the dataset
+    // rows j (ascending; the gather), then those of the OOD rows j
+    // (ascending, scattered from their extension lists). A dataset row's
+    // extension list holds only OOD columns, so scattering it in support
+    // order after the gather keeps the order of every OOD output too.
+    gather_dataset_block(a, v, product);
+    for (int64_t i = a.dataset_count; i < active; ++i) product[i] = 0.0;
+    if (s.extension_count[0] == 0) return;
+    for (int64_t si = 0; si < count; ++si) {
+      const int32_t j = rows[si];
+      const double pj = v[j];
+      for (int32_t e = s.extension_head[j]; e >= 0; e = s.extension_next[e]) {
+        product[s.extension_columns[e]] += pj * (double)s.extension_values[e];
+      }
+    }
+    return;
+  }
   for (int64_t i = 0; i < active; ++i) product[i] = 0.0;
-  const bool compact = a.config.compact_product;
-  const double* __restrict palette = a.plan.kyy_palette_size > 0 ? a.kyy_palette : nullptr;
+  // The float CSR in scatter form (the reference of the gather above):
   // K_YY v = sum over v's nonzero entries of v_j K_YY[:, j]; K_YY is
   // symmetric, so column j is the stored row j.
   for (int64_t si = 0; si < count; ++si) {
     const int32_t j = rows[si];
     const double pj = v[j];
-    if (j < a.dataset_count && compact) {
-      // Columns within a row are distinct, so the stores of one row never
-      // alias and the same terms are added in the same order as below.
-      for (int32_t segment = a.kyy_row_segment[j]; segment < a.kyy_row_segment[j + 1]; ++segment) {
-        double* __restrict out = product + a.kyy_segment_base[segment];
-        const uint32_t* __restrict packed = a.kyy_packed;
-        const int64_t end = a.kyy_segment_start[segment + 1];
-        if (palette != nullptr) {
-          for (int64_t e = a.kyy_segment_start[segment]; e < end; ++e) {
-            const uint32_t word = packed[e];
-            out[word & 0xffffu] += pj * palette[word >> 16];
-          }
-        } else {
-          for (int64_t e = a.kyy_segment_start[segment]; e < end; ++e) {
-            out[packed[e] & 0xffffu] += pj * (double)a.kyy_values[e];
-          }
-        }
-      }
-    } else if (j < a.dataset_count) {
+    if (j < a.dataset_count) {
       for (int64_t e = a.kyy_row_start[j]; e < a.kyy_row_start[j + 1]; ++e) {
         product[a.kyy_columns[e]] += pj * (double)a.kyy_values[e];
       }

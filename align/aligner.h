@@ -140,6 +140,9 @@ MAORL_DECLARE_STATE(AlignState, AlignSizes, MAORL_ALIGN_STATE)
 // cutoff radius, so every row within the radius of x lies in the 3 x 3 cells
 // around x's cell. Coordinates outside the grid are clamped to its border
 // cells, which keeps that property (clamping never increases a cell distance).
+// Rows per chunk of the sliced K_YY (one 512-bit vector of doubles).
+constexpr int64_t kAlignSliceLanes = 8;
+
 struct AlignGrid {
   double origin[2] = {0.0, 0.0};
   double cell_size = 1.0;
@@ -158,6 +161,7 @@ struct AlignPlan {
   int64_t dataset_nnz = 0;           // entries of the dataset block of K_YY
   int64_t kyy_segment_count = 0;     // compact K_YY: runs of one row whose columns span < 2^16
   int64_t kyy_palette_size = 0;      // distinct float values of the dataset block (0: too many, floats kept)
+  int64_t kyy_chunk_entries = 0;     // sliced K_YY: entries of the chunks that fit 16-bit offsets, padding included
   int64_t state_bytes = 0;
   int64_t constant_bytes = 0;        // dataset copy, grid, K_YY dataset block
   int64_t workspace_bytes = 0;
@@ -219,7 +223,20 @@ struct Aligner {
   int64_t* kyy_segment_start = nullptr;
   int32_t* kyy_segment_base = nullptr;
   uint32_t* kyy_packed = nullptr;     // offset | code << 16
-  double* kyy_palette = nullptr;      // (double) of each distinct float value
+  double* kyy_palette = nullptr;      // (double) of each distinct float value, then 0.0 (the sliced copy's padding)
+  // Sliced copy of the same block for the gather-form product (issue 15,
+  // D74): rows in chunks of kAlignSliceLanes consecutive rows; chunk c holds
+  // kAlignSliceLanes-wide steps kyy_chunk_start[c] .. kyy_chunk_start[c+1]
+  // (in entries), entry kyy_chunk_start[c] + k * lanes + lane being the k-th
+  // entry of row c * lanes + lane (ascending column order), padded with zero
+  // values to the chunk's longest row. Column = kyy_chunk_base[c] + (entry &
+  // 0xffff); value kyy_palette[entry >> 16] with the palette, else
+  // kyy_chunk_values. kyy_chunk_base[c] < 0: the chunk's columns span 2^16
+  // or more, and its rows are read from the segments above instead.
+  int64_t* kyy_chunk_start = nullptr;
+  int32_t* kyy_chunk_base = nullptr;
+  uint32_t* kyy_chunk_packed = nullptr;
+  float* kyy_chunk_values = nullptr;  // only without a palette
   // Workspace, rewritten before every read.
   double* product = nullptr;          // K_YY p
   double* gradient = nullptr;
@@ -278,7 +295,9 @@ AlignStepStats aligner_step(Aligner& aligner);
 // Phases of one step.
 double aligner_learning_rate(const Aligner& aligner);  // §4.3.7
 void aligner_compute_product(Aligner& aligner);        // product = K_YY p over p's support
-// product = K_YY v for any v whose nonzero entries are rows[0 .. count).
+// product = K_YY v for any finite v whose nonzero entries are rows[0 .. count),
+// ascending (the order of the terms of each output; the gather form reads
+// every v_j of the dataset block, so the other entries must be zero).
 void aligner_compute_product_of(Aligner& aligner, const double* v, const int32_t* rows, int64_t count);
 // gradient = 2 (K_YY p - s b), Eq. 4.3. No step calls it: aligner_step fuses
 // it with the Adam update; the tests hold the fused step to this reference.

@@ -529,6 +529,82 @@ TEST(AlignerSpeed, WideRowsAreSplitIntoSegments) {
   Rng rng = Rng::from_seed(32);
   expect_compact_product_equals_csr(f->aligner, rng);
   for (int64_t k = 0; k < kDuplicates; ++k) EXPECT_EQ(f->aligner.product[k], f->aligner.product[k + kPeriod]);
+  // The sliced copy reads the chunks of those rows from their segments (a
+  // 16-bit offset cannot span them) and every other chunk from its slices.
+  const int64_t chunks = (f->config.dataset_rows + kAlignSliceLanes - 1) / kAlignSliceLanes;
+  int64_t unsliced = 0;
+  for (int64_t c = 0; c < chunks; ++c) unsliced += f->aligner.kyy_chunk_base[c] < 0 ? 1 : 0;
+  EXPECT_EQ(unsliced, 2 * ((kDuplicates + kAlignSliceLanes - 1) / kAlignSliceLanes));
+}
+
+// The gather-form product over the sliced copy, for every length of the last
+// chunk (M mod 8 = 0 .. 7, its missing lanes padded) and for single rows:
+// bit for bit the float CSR's scatter.
+TEST(AlignerSpeed, SlicedProductEqualsFloatCsrForEveryChunkFill) {
+  const std::vector<float> all = align_test::gridworld_rows(1, 2);
+  Rng rng = Rng::from_seed(34);
+  for (int64_t m : {1, 2, 7, 8, 9, 15, 16, 17, 61, 300}) {
+    std::vector<float> rows(all.begin(), all.begin() + m * kTransitionWidth);
+    AlignConfig config;
+    config.ood_capacity = 2;
+    config.ring_capacity = 8;
+    auto f = make(config, rows);
+    Aligner& a = f->aligner;
+    EXPECT_GT(a.plan.kyy_chunk_entries, 0) << m;
+    EXPECT_EQ(a.plan.kyy_chunk_entries % kAlignSliceLanes, 0) << m;
+    expect_compact_product_equals_csr(a, rng);
+    bool inserted = false;
+    float ood[kTransitionWidth];
+    std::copy(rows.begin(), rows.begin() + kTransitionWidth, ood);
+    ood[4] += 0.3f;
+    ASSERT_TRUE(aligner_add_ood(a, ood, &inserted).is_ok());
+    ASSERT_TRUE(inserted);
+    expect_compact_product_equals_csr(a, rng);
+  }
+}
+
+// aligner_step fuses the gradient with Adam; the public two-pass functions
+// (aligner_compute_gradient, aligner_adam_update, aligner_project) are its
+// reference: after every step, p, the moments and the support are the same
+// bits, with OOD rows in Y (their extension terms follow the gather).
+TEST(AlignerSpeed, StepEqualsTheTwoPassReference) {
+  AlignConfig config;
+  config.ood_capacity = 8;
+  config.ring_capacity = 200;
+  const std::vector<float> rows = align_test::gridworld_rows(2, 3);
+  auto fused = make(config, rows);
+  auto reference = make(config, rows);
+  Rng rng = Rng::from_seed(35);
+  for (int step = 0; step < 40; ++step) {
+    float row[kTransitionWidth];
+    rollout_row(rows, rng, step % 3 == 0, row);
+    for (auto* f : {fused.get(), reference.get()}) {
+      aligner_push_rollout(f->aligner, row, 1.0);
+      if (step % 10 == 5) {
+        bool inserted = false;
+        ASSERT_TRUE(aligner_add_ood(f->aligner, row, &inserted).is_ok());
+      }
+    }
+    aligner_step(fused->aligner);
+    Aligner& r = reference->aligner;
+    const double rate = aligner_learning_rate(r);
+    for (int32_t it = 0; it < config.iterations; ++it) {
+      aligner_compute_gradient(r);
+      aligner_adam_update(r, rate);
+      aligner_project(r);
+    }
+    const Aligner& a = fused->aligner;
+    const int64_t n = aligner_active_rows(a);
+    ASSERT_EQ(n, aligner_active_rows(r));
+    for (int64_t i = 0; i < n; ++i) {
+      ASSERT_EQ(a.state.priorities[i], r.state.priorities[i]) << "step " << step << " row " << i;
+      ASSERT_EQ(a.state.adam_first_moment[i], r.state.adam_first_moment[i]) << "step " << step << " row " << i;
+      ASSERT_EQ(a.state.adam_second_moment[i], r.state.adam_second_moment[i]) << "step " << step << " row " << i;
+    }
+    ASSERT_EQ(a.state.support_size[0], r.state.support_size[0]);
+    for (int64_t k = 0; k < a.state.support_size[0]; ++k) ASSERT_EQ(a.state.support_rows[k], r.state.support_rows[k]);
+  }
+  EXPECT_GT(fused->aligner.state.ood_count[0], 0);
 }
 
 // The vectorised Adam update equals the scalar formula of Eq. 4.4 bit for bit.
