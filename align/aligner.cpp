@@ -140,6 +140,47 @@ int64_t sliced_value_count(const AlignPlan& plan) {
 // A chunk of the sliced copy reads 16-bit offsets from its smallest column.
 bool chunk_fits(int32_t column_lo, int32_t column_hi) { return (int64_t)column_hi - column_lo < kSegmentSpan; }
 
+// Rows per window of the sliced copy's row order (a few hundred: the rows of
+// a window are near each other in the data, so a chunk's columns stay close).
+constexpr int64_t kSliceWindow = 256;
+
+int64_t slice_chunk_count(int64_t m) { return (m + kAlignSliceLanes - 1) / kAlignSliceLanes; }
+
+// The sliced copy's layout, computed the same way by the plan and by init:
+// within each window of kSliceWindow consecutive rows, rows longest first
+// (ties: the lower row first, a total order, so the layout is the same on
+// every machine), cut into chunks of kAlignSliceLanes rows, so the rows of a
+// chunk have nearly the same length and the padding is small (consecutive
+// rows padded to their chunk's longest row nearly doubled the entries on
+// v0). order gets slice_chunk_count(m) * kAlignSliceLanes rows, -1 for the
+// missing lanes of the last chunk; visit(chunk, longest row, fits) per chunk.
+// The order of the rows does not change any output: each is its own row's
+// sum.
+template <typename Nnz, typename Lo, typename Hi, typename Visit>
+void slice_layout(int64_t m, Nnz&& nnz, Lo&& lo, Hi&& hi, int32_t* order, Visit&& visit) {
+  for (int64_t i = 0; i < m; ++i) order[i] = (int32_t)i;
+  const int64_t padded = slice_chunk_count(m) * kAlignSliceLanes;
+  for (int64_t i = m; i < padded; ++i) order[i] = -1;
+  for (int64_t w = 0; w < m; w += kSliceWindow) {
+    std::sort(order + w, order + std::min(m, w + kSliceWindow), [&](int32_t l, int32_t r) {
+      return nnz(l) != nnz(r) ? nnz(l) > nnz(r) : l < r;
+    });
+  }
+  for (int64_t c = 0; c < padded / kAlignSliceLanes; ++c) {
+    int64_t len = 0;
+    int32_t column_lo = INT32_MAX;
+    int32_t column_hi = 0;
+    for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+      const int32_t row = order[c * kAlignSliceLanes + lane];
+      if (row < 0 || nnz(row) == 0) continue;
+      len = std::max<int64_t>(len, nnz(row));
+      column_lo = std::min(column_lo, lo(row));
+      column_hi = std::max(column_hi, hi(row));
+    }
+    visit(c, len, chunk_fits(column_lo, column_hi), column_lo == INT32_MAX ? 0 : column_lo);
+  }
+}
+
 int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   int64_t bytes = 0;
   bytes += align_up(dataset_count * kTransitionWidth * (int64_t)sizeof(float), kArenaAlignment);
@@ -158,6 +199,7 @@ int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   const int64_t chunks = (dataset_count + kAlignSliceLanes - 1) / kAlignSliceLanes;
   bytes += align_up((chunks + 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
   bytes += align_up(chunks * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up(chunks * kAlignSliceLanes * (int64_t)sizeof(int32_t), kArenaAlignment);
   bytes += align_up(std::max<int64_t>(plan.kyy_chunk_entries, 1) * (int64_t)sizeof(uint32_t), kArenaAlignment);
   bytes += align_up(sliced_value_count(plan) * (int64_t)sizeof(float), kArenaAlignment);
   return bytes;
@@ -284,11 +326,8 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
   std::set<float> palette;  // distinct values, until there are too many
   bool palette_fits = true;
   std::vector<int32_t> row_columns;
-  // The current chunk of the sliced copy: longest row, column range.
-  int64_t chunk_entries = 0;
-  int32_t chunk_len = 0;
-  int32_t chunk_lo = INT32_MAX;
-  int32_t chunk_hi = 0;
+  // Per row for the sliced copy's layout: entries, smallest and largest column.
+  std::vector<int32_t> row_nnz((size_t)m), row_lo((size_t)m), row_hi((size_t)m);
   for (int64_t i = 0; i < m; ++i) {
     row_columns.clear();
     for_each_dataset_neighbour(plan->grid, kernel, cell_start.data(), cell_rows.data(), dataset_rows,
@@ -304,18 +343,17 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
     segments += for_each_segment(row_columns.data(), nnz, [](int64_t, int64_t, int32_t) {});
     nnz_total += nnz;
     nnz_max = std::max(nnz_max, nnz);
-    chunk_len = std::max(chunk_len, nnz);
-    if (nnz > 0) {
-      chunk_lo = std::min(chunk_lo, row_columns.front());
-      chunk_hi = std::max(chunk_hi, row_columns.back());
-    }
-    if (i % kAlignSliceLanes == kAlignSliceLanes - 1 || i == m - 1) {
-      if (chunk_fits(chunk_lo, chunk_hi)) chunk_entries += kAlignSliceLanes * chunk_len;
-      chunk_len = 0;
-      chunk_lo = INT32_MAX;
-      chunk_hi = 0;
-    }
+    row_nnz[(size_t)i] = nnz;
+    row_lo[(size_t)i] = nnz > 0 ? row_columns.front() : 0;
+    row_hi[(size_t)i] = nnz > 0 ? row_columns.back() : 0;
   }
+  std::vector<int32_t> order((size_t)(slice_chunk_count(m) * kAlignSliceLanes));
+  int64_t chunk_entries = 0;
+  slice_layout(
+      m, [&](int32_t i) { return row_nnz[(size_t)i]; }, [&](int32_t i) { return row_lo[(size_t)i]; },
+      [&](int32_t i) { return row_hi[(size_t)i]; }, order.data(), [&](int64_t, int64_t len, bool fits, int32_t) {
+        if (fits) chunk_entries += kAlignSliceLanes * len;
+      });
   plan->kyy_chunk_entries = chunk_entries;
   plan->dataset_nnz = nnz_total;
   plan->kyy_segment_count = segments;
@@ -449,58 +487,48 @@ static Status build_sliced_kernel(Aligner& a, const AlignPlan& plan) {
   const int64_t palette_size = plan.kyy_palette_size;
   a.kyy_palette[palette_size] = 0.0;
   const uint32_t zero_code = (uint32_t)palette_size << 16;
-  const int64_t chunks = (m + kAlignSliceLanes - 1) / kAlignSliceLanes;
+  const int64_t chunks = slice_chunk_count(m);
   int64_t entry = 0;
-  for (int64_t c = 0; c < chunks; ++c) {
-    a.kyy_chunk_start[c] = entry;
-    const int64_t row_lo = c * kAlignSliceLanes;
-    const int64_t row_hi = std::min(m, row_lo + kAlignSliceLanes);
-    int64_t len = 0;
-    int32_t lo = INT32_MAX;
-    int32_t hi = 0;
-    for (int64_t i = row_lo; i < row_hi; ++i) {
-      const int64_t begin = a.kyy_row_start[i];
-      const int64_t end = a.kyy_row_start[i + 1];
-      len = std::max(len, end - begin);
-      if (end > begin) {
-        lo = std::min(lo, a.kyy_columns[begin]);
-        hi = std::max(hi, a.kyy_columns[end - 1]);
-      }
-    }
-    if (!chunk_fits(lo, hi)) {
-      a.kyy_chunk_base[c] = -1;
-      continue;
-    }
-    if (entry + kAlignSliceLanes * len > plan.kyy_chunk_entries) {
-      return Status::error("align: the dataset passed to init differs from the planned one (sliced K_YY)");
-    }
-    const int32_t base = lo == INT32_MAX ? 0 : lo;
-    a.kyy_chunk_base[c] = base;
-    for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
-      const int64_t i = row_lo + lane;
-      const int64_t begin = i < row_hi ? a.kyy_row_start[i] : 0;
-      const int64_t count = i < row_hi ? a.kyy_row_start[i + 1] - begin : 0;
-      for (int64_t k = 0; k < len; ++k) {
-        const int64_t at = entry + k * kAlignSliceLanes + lane;
-        if (k < count) {
-          const int64_t e = begin + k;
-          const uint32_t offset = (uint32_t)(a.kyy_columns[e] - base);
-          if (palette_size > 0) {
-            a.kyy_chunk_packed[at] = offset | (a.kyy_packed[e] & 0xffff0000u);
-          } else {
-            a.kyy_chunk_packed[at] = offset;
-            a.kyy_chunk_values[at] = a.kyy_values[e];
-          }
-        } else if (palette_size > 0) {
-          a.kyy_chunk_packed[at] = zero_code;  // column base, value 0.0
-        } else {
-          a.kyy_chunk_packed[at] = 0;
-          a.kyy_chunk_values[at] = 0.0f;
+  bool overflow = false;
+  const int64_t* row_start = a.kyy_row_start;
+  const int32_t* columns = a.kyy_columns;
+  slice_layout(
+      m, [&](int32_t i) { return (int32_t)(row_start[i + 1] - row_start[i]); },
+      [&](int32_t i) { return columns[row_start[i]]; }, [&](int32_t i) { return columns[row_start[i + 1] - 1]; },
+      a.kyy_chunk_rows, [&](int64_t c, int64_t len, bool fits, int32_t base) {
+        a.kyy_chunk_start[c] = entry;
+        a.kyy_chunk_base[c] = fits ? base : -1;
+        if (!fits) return;
+        if (entry + kAlignSliceLanes * len > plan.kyy_chunk_entries) {
+          overflow = true;
+          return;
         }
-      }
-    }
-    entry += kAlignSliceLanes * len;
-  }
+        for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+          const int32_t i = a.kyy_chunk_rows[c * kAlignSliceLanes + lane];
+          const int64_t begin = i >= 0 ? row_start[i] : 0;
+          const int64_t count = i >= 0 ? row_start[i + 1] - begin : 0;
+          for (int64_t k = 0; k < len; ++k) {
+            const int64_t at = entry + k * kAlignSliceLanes + lane;
+            if (k < count) {
+              const int64_t e = begin + k;
+              const uint32_t offset = (uint32_t)(columns[e] - base);
+              if (palette_size > 0) {
+                a.kyy_chunk_packed[at] = offset | (a.kyy_packed[e] & 0xffff0000u);
+              } else {
+                a.kyy_chunk_packed[at] = offset;
+                a.kyy_chunk_values[at] = a.kyy_values[e];
+              }
+            } else if (palette_size > 0) {
+              a.kyy_chunk_packed[at] = zero_code;  // column base, value 0.0
+            } else {
+              a.kyy_chunk_packed[at] = 0;
+              a.kyy_chunk_values[at] = 0.0f;
+            }
+          }
+        }
+        entry += kAlignSliceLanes * len;
+      });
+  if (overflow) return Status::error("align: the dataset passed to init differs from the planned one (sliced K_YY)");
   a.kyy_chunk_start[chunks] = entry;
   if (entry != plan.kyy_chunk_entries) {
     return Status::error("align: the dataset passed to init differs from the planned one (%lld vs %lld sliced K_YY entries)",
@@ -541,6 +569,7 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   const int64_t chunks = (m + kAlignSliceLanes - 1) / kAlignSliceLanes;
   MAORL_TRY(arena.allocate(chunks + 1, &a.kyy_chunk_start));
   MAORL_TRY(arena.allocate(chunks, &a.kyy_chunk_base));
+  MAORL_TRY(arena.allocate(chunks * kAlignSliceLanes, &a.kyy_chunk_rows));
   MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_chunk_entries, 1), &a.kyy_chunk_packed));
   MAORL_TRY(arena.allocate(sliced_value_count(plan), &a.kyy_chunk_values));
   // Workspace.
@@ -864,17 +893,18 @@ double gather_row_segments(const Aligner& a, const double* __restrict v, int64_t
 // mispredicts each row's end); the padding adds v_base * 0.0, a zero.
 void gather_dataset_block(const Aligner& a, const double* __restrict v, double* __restrict out) {
   const int64_t m = a.dataset_count;
-  const int64_t chunks = (m + kAlignSliceLanes - 1) / kAlignSliceLanes;
+  const int64_t chunks = slice_chunk_count(m);
   const uint32_t* __restrict packed = a.kyy_chunk_packed;
   const float* __restrict values = a.kyy_chunk_values;
   const double* __restrict palette = a.kyy_palette;
   const bool use_palette = a.plan.kyy_palette_size > 0;
   for (int64_t c = 0; c < chunks; ++c) {
-    const int64_t row0 = c * kAlignSliceLanes;
-    const int64_t lanes = std::min(kAlignSliceLanes, m - row0);
+    const int32_t* __restrict rows = a.kyy_chunk_rows + c * kAlignSliceLanes;
     const int32_t base = a.kyy_chunk_base[c];
     if (base < 0) {
-      for (int64_t lane = 0; lane < lanes; ++lane) out[row0 + lane] = gather_row_segments(a, v, row0 + lane);
+      for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+        if (rows[lane] >= 0) out[rows[lane]] = gather_row_segments(a, v, rows[lane]);
+      }
       continue;
     }
     const double* __restrict vb = v + base;
@@ -894,7 +924,9 @@ void gather_dataset_block(const Aligner& a, const double* __restrict v, double* 
         }
       }
     }
-    for (int64_t lane = 0; lane < lanes; ++lane) out[row0 + lane] = sum[lane];
+    for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+      if (rows[lane] >= 0) out[rows[lane]] = sum[lane];
+    }
   }
 }
 

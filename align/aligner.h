@@ -225,16 +225,19 @@ struct Aligner {
   uint32_t* kyy_packed = nullptr;     // offset | code << 16
   double* kyy_palette = nullptr;      // (double) of each distinct float value, then 0.0 (the sliced copy's padding)
   // Sliced copy of the same block for the gather-form product (issue 15,
-  // D74): rows in chunks of kAlignSliceLanes consecutive rows; chunk c holds
+  // D74): rows in chunks of kAlignSliceLanes rows (kyy_chunk_rows: within
+  // each window of 256 rows, longest first); chunk c holds
   // kAlignSliceLanes-wide steps kyy_chunk_start[c] .. kyy_chunk_start[c+1]
   // (in entries), entry kyy_chunk_start[c] + k * lanes + lane being the k-th
-  // entry of row c * lanes + lane (ascending column order), padded with zero
+  // entry of row kyy_chunk_rows[c * lanes + lane] (ascending column order), padded with zero
   // values to the chunk's longest row. Column = kyy_chunk_base[c] + (entry &
   // 0xffff); value kyy_palette[entry >> 16] with the palette, else
   // kyy_chunk_values. kyy_chunk_base[c] < 0: the chunk's columns span 2^16
   // or more, and its rows are read from the segments above instead.
   int64_t* kyy_chunk_start = nullptr;
   int32_t* kyy_chunk_base = nullptr;
+  int32_t* kyy_chunk_rows = nullptr;  // the row of each lane (-1: padding), rows longest first per window
+
   uint32_t* kyy_chunk_packed = nullptr;
   float* kyy_chunk_values = nullptr;  // only without a palette
   // Workspace, rewritten before every read.
