@@ -8,6 +8,7 @@
 #include <hdf5.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <memory>
@@ -234,6 +235,8 @@ TEST(HarnessMinari, ResumeOnAFileDatasetAndAChangedFile) {
     while (!engine_finished(engine)) engine_step(engine, &metrics);
     EXPECT_EQ(engine_state_hash(engine), straight);
   }
+  // The dataset commands never replace a file, so the change is made by hand.
+  ASSERT_EQ(std::remove((dir + "/r/data/main_data.hdf5").c_str()), 0);
   ASSERT_EQ(run_maorl("dataset collect --policy random --episodes 4 --seed 5 --format minari --out " + dir + "/r").exit_code, 0);
   RunConfig restored_config;
   ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
@@ -696,6 +699,32 @@ TEST(HarnessBehaviour, CollectIsDeterministicAndValidated) {
     EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.output;
     EXPECT_EQ(r.output.rfind("maorl: error: ", 0), 0u) << r.output;
   }
+}
+
+// A dataset file is an experiment's input: collect, export and import refuse
+// an --out that already holds one, in one line, and leave it byte for byte
+// as it was (docs/reliability.md).
+TEST(HarnessBehaviour, DatasetCommandsNeverReplaceAFile) {
+  const std::string dir = temp_dir("behaviour_keep");
+  const std::string csv = dir + "/keep.csv", minari = dir + "/keep";
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 2 --seed 1 --out " + csv).exit_code, 0);
+  ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 2 --seed 1 --format minari --out " + minari).exit_code, 0);
+  const std::string csv_before = read_text(csv), minari_before = read_text(minari + "/data/main_data.hdf5");
+  for (const std::string& command :
+       {"dataset collect --policy random --episodes 2 --seed 2 --out " + csv,
+        "dataset collect --policy random --episodes 2 --seed 2 --format minari --out " + minari,
+        "dataset export --out " + csv, "dataset export --format minari --out " + minari,
+        "dataset import " + minari + " --out " + csv}) {
+    const testing::CommandResult r = run_maorl(command);
+    EXPECT_EQ(r.exit_code, 1) << command << ": " << r.output;
+    EXPECT_EQ(r.output.rfind("maorl: error: ", 0), 0u) << r.output;
+    EXPECT_NE(r.output.find("already exists"), std::string::npos) << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  }
+  EXPECT_EQ(read_text(csv), csv_before);
+  EXPECT_EQ(read_text(minari + "/data/main_data.hdf5"), minari_before);
+  // A folder without the Minari file is not a dataset: writing into it is fine.
+  ASSERT_EQ(run_maorl("dataset export --format minari --out " + dir).exit_code, 0);
 }
 
 // --policy run:RUN_DIR: the online network of a finished run acts. With

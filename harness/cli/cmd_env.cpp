@@ -17,6 +17,7 @@
 #include "env/gridworld.h"
 #include "harness/cli/behaviour.h"
 #include "harness/engine/engine.h"
+#include "harness/io/files.h"
 #include "harness/io/minari.h"
 
 namespace maorl {
@@ -367,6 +368,16 @@ std::string dataset_id(const GridWorldConfig& env, const char* kind) {
   return "gridworld_" + layout + "-" + kind + "-v0";
 }
 
+// A dataset file is an experiment's input: a command never replaces one
+// (docs/reliability.md). The file of a Minari folder is
+// DIR/data/main_data.hdf5; an existing folder without it is fine.
+int refuse_existing_dataset(const char* command, const char* out, bool minari) {
+  const std::string target = minari ? std::string(out) + "/data/main_data.hdf5" : std::string(out);
+  if (!path_exists(target)) return -1;
+  return cli_error(kExitRuntime, Status::error("'maorl dataset %s': '%s' already exists; choose another --out or remove it first",
+                                               command, target.c_str()));
+}
+
 MinariMetadata minari_metadata(const Options& options, const GridWorldConfig& env) {
   MinariMetadata metadata;
   metadata.layout = options.env;
@@ -379,6 +390,8 @@ int dataset_export(const Options& options) {
   if (options.out == nullptr) {
     return cli_error(kExitUsage, Status::error("'maorl dataset export' needs --out FILE"));
   }
+  const int exists = refuse_existing_dataset("export", options.out, wants_minari(options));
+  if (exists >= 0) return exists;
   GridWorldConfig env;
   Status status = make_env_config(options, &env);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);
@@ -424,6 +437,8 @@ int dataset_import(const Options& options) {
     return cli_error(kExitUsage, Status::error("'maorl dataset import' takes exactly one dataset file or folder"));
   }
   if (options.out == nullptr) return cli_error(kExitUsage, Status::error("'maorl dataset import' needs --out FILE.csv"));
+  const int exists = refuse_existing_dataset("import", options.out, false);
+  if (exists >= 0) return exists;
   Arena arena;
   Dataset dataset;
   Status status = read_any_dataset(options, options.positional[0], arena, &dataset);
@@ -516,6 +531,8 @@ int dataset_collect(const Options& options) {
     return cli_error(kExitUsage, Status::error("'maorl dataset collect' needs --policy random|medium|expert"));
   }
   if (!options.episodes_set) return cli_error(kExitUsage, Status::error("'maorl dataset collect' needs --episodes N"));
+  const int exists = refuse_existing_dataset("collect", options.out, wants_minari(options));
+  if (exists >= 0) return exists;
   CollectConfig config;
   const char* run_dir = std::strncmp(options.policy, "run:", 4) == 0 ? options.policy + 4 : nullptr;
   std::unique_ptr<SnapshotPolicy> network;
