@@ -63,6 +63,10 @@ class Arena {
   int64_t used_bytes() const { return used_bytes_; }
   int64_t budget_bytes() const { return budget_bytes_; }
   int64_t peak_bytes() const { return peak_bytes_; }
+  // Plan by dry run (docs/architecture.md): an arena sized from its plan
+  // has peaked at exactly its budget once its owner is initialised; less
+  // means the plan over-counts, a programmer error its owners assert on.
+  bool peak_is_budget() const { return align_up(peak_bytes_, kArenaAlignment) == budget_bytes_; }
 
   // Bytes carved by state tables (core/state_table.h allocate()), so the
   // engine can check that its one list of tables covers everything it

@@ -149,9 +149,10 @@ Status collect_episodes(const GridWorldConfig& env, const CollectConfig& config,
 
   *out = EpisodeStore();
   Arena arena;
-  MAORL_TRY(arena.init("collect env", GridWorldState::plan_bytes(env) + 4 * kArenaAlignment));
+  MAORL_TRY(arena.init("collect env", GridWorldState::plan_bytes(env)));
   GridWorldState state;
   MAORL_TRY(state.allocate(arena, env));
+  MAORL_ASSERT(arena.peak_is_budget());
   gridworld_seed(state, config.seed, "collect.env");
   Rng rng = Rng::from_stream(config.seed, "collect.policy");
   float obs[kStateDim];

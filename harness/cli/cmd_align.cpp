@@ -39,11 +39,12 @@ bool parse_double(const char* text, double* out) {
 Status load_rows(const char* path, bool require_grid_poses, Arena& arena, Dataset* d, float** rows) {
   int64_t count = 0;
   MAORL_TRY(count_dataset_csv_rows(path, &count));
-  MAORL_TRY(arena.init(path, dataset_plan_bytes_for_rows(count) + align_up(count * 7 * 4, kArenaAlignment) + 8 * kArenaAlignment));
+  MAORL_TRY(arena.init(path, dataset_plan_bytes_for_rows(count) + align_up(count * 7 * 4, kArenaAlignment)));
   DatasetReadOptions options;
   options.require_grid_poses = require_grid_poses;
   MAORL_TRY(read_dataset_csv(path, arena, d, options));
   MAORL_TRY(arena.allocate(d->count * 7, rows));
+  MAORL_ASSERT(arena.peak_is_budget());
   for (int64_t i = 0; i < d->count; ++i) {
     float* r = *rows + 7 * i;
     std::memcpy(r, d->state + 3 * i, 3 * sizeof(float));
@@ -143,8 +144,9 @@ Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRows
   Aligner aligner;
   Arena align_arena;
   MAORL_TRY(aligner_plan(cfg, request.dataset_rows, &plan));
-  MAORL_TRY(align_arena.init("align", plan.total_bytes + 8 * kArenaAlignment));
+  MAORL_TRY(align_arena.init("align", plan.total_bytes));
   MAORL_TRY(aligner_init(cfg, plan, request.dataset_rows, align_arena, &aligner));
+  MAORL_ASSERT(align_arena.peak_is_budget());
   // X: every rollout row with its weight p_pi (1 unless given).
   for (int64_t i = 0; i < request.rollout_count; ++i) {
     aligner_push_rollout(aligner, request.rollout_rows + 7 * i, request.rollout_weights != nullptr ? request.rollout_weights[i] : 1.0);

@@ -308,13 +308,14 @@ Status fit_model(const RunConfig& config, const GridWorldConfig& env, bool with_
   pin_numeric_environment();
   int64_t rows = 0;
   MAORL_TRY(learned_model_data_rows(config, env, &rows));
-  MAORL_TRY(arena.init("model", learned_model_plan_bytes(config, rows, with_reward_model) + 16 * kArenaAlignment));
+  MAORL_TRY(arena.init("model", learned_model_plan_bytes(config, rows, with_reward_model)));
   const auto started = std::chrono::steady_clock::now();
   FitProgress fit_progress{ProgressReporter(stderr, ProgressReporter::stream_is_terminal(stderr)), started, started};
   SngpEpochHook hook;
   hook.on_epoch = report_fit_epoch;
   hook.context = &fit_progress;
   const Status status = learned_model_init(config, env, rows, with_reward_model, true, arena, model, &hook);
+  MAORL_ASSERT(!status.is_ok() || arena.peak_is_budget());
   fit_progress.reporter.finish();
   *fit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return status;

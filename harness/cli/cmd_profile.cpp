@@ -105,9 +105,10 @@ double time_sparse(const AlignConfig& base, const std::vector<float>& rows, int6
   AlignPlan plan;
   if (!aligner_plan(cfg, rows.data(), &plan).is_ok()) return std::nan("");
   Arena arena;
-  if (!arena.init("profile", plan.total_bytes + 8 * kArenaAlignment).is_ok()) return std::nan("");
+  if (!arena.init("profile", plan.total_bytes).is_ok()) return std::nan("");
   std::unique_ptr<Aligner> a(new Aligner());
   if (!aligner_init(cfg, plan, rows.data(), arena, a.get()).is_ok()) return std::nan("");
+  MAORL_ASSERT(arena.peak_is_budget());
   *arena_mb = (double)plan.total_bytes / 1e6;
   const int64_t rollout_rows = (int64_t)rollout.size() / 7;
   for (int64_t i = 0; i < n; ++i) aligner_push_rollout(*a, rollout.data() + 7 * (i % rollout_rows), 1.0);
@@ -173,11 +174,12 @@ Status warm_start_table(const AlignConfig& base, const std::vector<float>& rows,
   AlignPlan plan;
   MAORL_TRY(aligner_plan(cfg, rows.data(), &plan));
   Arena warm_arena, cold_arena;
-  MAORL_TRY(warm_arena.init("warm", plan.total_bytes + 8 * kArenaAlignment));
-  MAORL_TRY(cold_arena.init("cold", plan.total_bytes + 8 * kArenaAlignment));
+  MAORL_TRY(warm_arena.init("warm", plan.total_bytes));
+  MAORL_TRY(cold_arena.init("cold", plan.total_bytes));
   std::unique_ptr<Aligner> warm(new Aligner()), cold(new Aligner());
   MAORL_TRY(aligner_init(cfg, plan, rows.data(), warm_arena, warm.get()));
   MAORL_TRY(aligner_init(cfg, plan, rows.data(), cold_arena, cold.get()));
+  MAORL_ASSERT(warm_arena.peak_is_budget() && cold_arena.peak_is_budget());
   const int64_t prefill = std::max<int64_t>(1, rollout_rows - optimisations);
   for (int64_t i = 0; i < prefill; ++i) {
     aligner_push_rollout(*warm, rollout.data() + 7 * i, 1.0);

@@ -198,8 +198,9 @@ std::unique_ptr<PyGridWorld> make_gridworld(const py::object& layout, const std:
     raise_value_error("render_mode must be None or 'ansi', got '" + py::str(render_mode).cast<std::string>() + "'");
   }
   load_env_config(env->layout_name, reward_mode, step_penalty, wall_penalty, max_steps, &env->cfg);
-  check(env->arena.init("python GridWorld", GridWorldState::plan_bytes(env->cfg) + 8 * kArenaAlignment));
+  check(env->arena.init("python GridWorld", GridWorldState::plan_bytes(env->cfg)));
   check(env->state.allocate(env->arena, env->cfg));
+  MAORL_ASSERT(env->arena.peak_is_budget());
   const py::dict& helpers = g_helpers.cast<py::dict>();
   env->action_space = helpers["Discrete"](kNumActions);
   py::array_t<float> low(3), high(3);
