@@ -537,6 +537,27 @@ static Status build_sliced_kernel(Aligner& a, const AlignPlan& plan) {
   return Status::ok();
 }
 
+// The three copies of the dataset block of K_YY (CSR, compact, sliced), in
+// the order constant_bytes counts them.
+static Status allocate_kernel_copies(Aligner& a, const AlignPlan& plan, Arena& arena) {
+  const int64_t m = a.dataset_count;
+  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_start));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_columns));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_values));
+  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_segment));
+  MAORL_TRY(arena.allocate(plan.kyy_segment_count + 1, &a.kyy_segment_start));
+  MAORL_TRY(arena.allocate(plan.kyy_segment_count, &a.kyy_segment_base));
+  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_packed));
+  MAORL_TRY(arena.allocate(plan.kyy_palette_size + 1, &a.kyy_palette));
+  const int64_t chunks = (m + kAlignSliceLanes - 1) / kAlignSliceLanes;
+  MAORL_TRY(arena.allocate(chunks + 1, &a.kyy_chunk_start));
+  MAORL_TRY(arena.allocate(chunks, &a.kyy_chunk_base));
+  MAORL_TRY(arena.allocate(chunks * kAlignSliceLanes, &a.kyy_chunk_rows));
+  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_chunk_entries, 1), &a.kyy_chunk_packed));
+  MAORL_TRY(arena.allocate(sliced_value_count(plan), &a.kyy_chunk_values));
+  return Status::ok();
+}
+
 Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
                     Aligner* aligner) {
   Aligner& a = *aligner;
@@ -558,20 +579,7 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   MAORL_TRY(arena.allocate(plan.grid.cell_count() + 1, &a.cell_start));
   MAORL_TRY(arena.allocate(m, &a.cell_rows));
   fill_cells(plan.grid, a.dataset_rows, m, a.cell_start, a.cell_rows);
-  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_start));
-  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_columns));
-  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_values));
-  MAORL_TRY(arena.allocate(m + 1, &a.kyy_row_segment));
-  MAORL_TRY(arena.allocate(plan.kyy_segment_count + 1, &a.kyy_segment_start));
-  MAORL_TRY(arena.allocate(plan.kyy_segment_count, &a.kyy_segment_base));
-  MAORL_TRY(arena.allocate(plan.dataset_nnz, &a.kyy_packed));
-  MAORL_TRY(arena.allocate(plan.kyy_palette_size + 1, &a.kyy_palette));
-  const int64_t chunks = (m + kAlignSliceLanes - 1) / kAlignSliceLanes;
-  MAORL_TRY(arena.allocate(chunks + 1, &a.kyy_chunk_start));
-  MAORL_TRY(arena.allocate(chunks, &a.kyy_chunk_base));
-  MAORL_TRY(arena.allocate(chunks * kAlignSliceLanes, &a.kyy_chunk_rows));
-  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_chunk_entries, 1), &a.kyy_chunk_packed));
-  MAORL_TRY(arena.allocate(sliced_value_count(plan), &a.kyy_chunk_values));
+  MAORL_TRY(allocate_kernel_copies(a, plan, arena));
   // Workspace.
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.product));
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.gradient));
