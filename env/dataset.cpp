@@ -733,4 +733,14 @@ Status read_dataset_csv(const char* path, Arena& arena, Dataset* out, const Data
   return status;
 }
 
+void hash_dataset_transitions(Hasher& hasher, const Dataset& d) {
+  const size_t n = (size_t)d.count;
+  hasher.update_value(d.count);
+  hasher.update(d.state, n * kStateDim * sizeof(float));
+  hasher.update(d.action, n * sizeof(int32_t));
+  hasher.update(d.reward, n * sizeof(float));
+  hasher.update(d.next_state, n * kStateDim * sizeof(float));
+  hasher.update(d.done, n);
+}
+
 }  // namespace maorl

@@ -16,6 +16,7 @@
 #include <cstdint>
 
 #include "alloc/arena.h"
+#include "core/hash.h"
 #include "core/status.h"
 #include "env/gridworld.h"
 
@@ -162,5 +163,11 @@ struct EpisodeView {
 int64_t dataset_rows_from_episodes_count(const EpisodeView& episodes, int32_t rows_steps);
 Status dataset_from_episodes(const EpisodeView& episodes, int32_t rows_steps, double gamma, const char* source,
                              Arena& arena, Dataset* out);
+
+// Feeds the count and the transition fields (state, action, reward,
+// next_state, done) of `d`, in that order, to `hasher`: the part of a
+// dataset's identity both the engine's dataset hash and the learned model's
+// one-step hash cover (callers add their further fields after it).
+void hash_dataset_transitions(Hasher& hasher, const Dataset& d);
 
 }  // namespace maorl

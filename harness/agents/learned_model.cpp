@@ -149,13 +149,7 @@ static Status read_file_one_step(const RunConfig& config, int64_t rows, Arena& a
 
 static uint64_t one_step_hash(const Dataset& d) {
   Hasher hasher;
-  const size_t n = (size_t)d.count;
-  hasher.update_value(d.count);
-  hasher.update(d.state, n * kStateDim * sizeof(float));
-  hasher.update(d.action, n * sizeof(int32_t));
-  hasher.update(d.reward, n * sizeof(float));
-  hasher.update(d.next_state, n * kStateDim * sizeof(float));
-  hasher.update(d.done, n);
+  hash_dataset_transitions(hasher, d);
   return hasher.digest();
 }
 

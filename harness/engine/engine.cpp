@@ -97,13 +97,8 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
 
 static uint64_t dataset_content_hash(const Dataset& d) {
   Hasher hasher;
+  hash_dataset_transitions(hasher, d);
   const size_t n = (size_t)d.count;
-  hasher.update_value(d.count);
-  hasher.update(d.state, n * kStateDim * sizeof(float));
-  hasher.update(d.action, n * sizeof(int32_t));
-  hasher.update(d.reward, n * sizeof(float));
-  hasher.update(d.next_state, n * kStateDim * sizeof(float));
-  hasher.update(d.done, n);
   hasher.update(d.steps, n * sizeof(int32_t));
   hasher.update(d.end_reason, n);
   return hasher.digest();
