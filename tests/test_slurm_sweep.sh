@@ -39,6 +39,7 @@ TIMEOUT_TASK=0
 CANCEL_TASK=3
 START=$SECONDS
 LOCAL_PID=""
+FROZEN_DIRS=()
 
 note() { echo "[slurm-test $((SECONDS - START))s] $*"; }
 
@@ -58,9 +59,28 @@ fail() {
   exit 1
 }
 
+# The local sweep runs in its own session (setsid below), so its runs can be stopped as one process
+# group: SIGTERM first (the sweep passes it on), SIGKILL for whatever is left after 10 s. A plain
+# `wait` could hang for ever on a run that is stopped.
+stop_local_sweep() {
+  local deadline=$((SECONDS + 10))
+  kill -TERM -- "-$LOCAL_PID" 2>/dev/null || true
+  kill -CONT -- "-$LOCAL_PID" 2>/dev/null || true
+  while kill -0 -- "-$LOCAL_PID" 2>/dev/null && [ $SECONDS -lt $deadline ]; do sleep 0.1; done
+  kill -KILL -- "-$LOCAL_PID" 2>/dev/null || true
+  wait "$LOCAL_PID" 2>/dev/null || true
+  LOCAL_PID=""
+}
+
 cleanup() {
-  local status=$?
-  if [ -n "$LOCAL_PID" ]; then kill "$LOCAL_PID" 2>/dev/null || true; wait "$LOCAL_PID" 2>/dev/null || true; fi
+  local status=$? pid dir
+  # A frozen task's maorl would otherwise outlive the test, stopped. It is looked up again by its
+  # run folder, so a recycled pid is never hit; SIGKILL needs no SIGCONT.
+  for dir in "${FROZEN_DIRS[@]}"; do
+    pid=$(task_maorl_pid "$dir")
+    if [ -n "$pid" ]; then kill -KILL "$pid" 2>/dev/null || true; fi
+  done
+  if [ -n "$LOCAL_PID" ]; then stop_local_sweep; fi
   timeout 60 bash "$SLURM_LOCAL" stop "$CLUSTER" || true
   if [ "${MAORL_SLURM_KEEP:-0}" = 1 ]; then echo "kept $WORK"; else rm -rf "$WORK"; fi
   exit "$status"
@@ -85,7 +105,7 @@ note "cluster up: $(tail -n 1 "$WORK/start.err")"
 sq() { timeout 20 squeue "$@"; }
 
 # The reference: the same grid under the local sweep, at the same time as the cluster works.
-"$MAORL" sweep "${GRID[@]}" --jobs 1 --out "$LOCAL" >"$LOCAL.log" 2>&1 &
+setsid "$MAORL" sweep "${GRID[@]}" --jobs 1 --out "$LOCAL" >"$LOCAL.log" 2>&1 &
 LOCAL_PID=$!
 
 # --jobs 2 emits the throttle (--array=0-5%2), which sbatch has to accept; the node has 2 CPUs
@@ -126,13 +146,22 @@ all_tasks_ended() {
   for task in 0 1 2 3 4 5; do [ -n "$(task_state "$1" "$task")" ] || return 1; done
 }
 
-# The maorl process of a running array task: squeue gives the task's own job id, listpids its pids.
+# The maorl process of a running array task: the one whose command line has `--out DIR` with the
+# task's own run folder, which no other process has (the local sweep writes under $LOCAL). An
+# earlier version asked `scontrol listpids`; under proctrack/linuxproc that once named a process
+# of the local sweep, which was then frozen instead of the task (CI, 2026-12-16).
 task_maorl_pid() {
-  local job pid
-  job=$(sq -h -r -j "${ARRAY}_$1" -t R -o '%A' 2>/dev/null | head -n 1)
-  [ -n "$job" ] || return 0
-  for pid in $(timeout 20 scontrol listpids "$job" 2>/dev/null | awk 'NR > 1 { print $1 }'); do
-    if [ "$(cat "/proc/$pid/comm" 2>/dev/null)" = maorl ]; then echo "$pid"; return 0; fi
+  local dir=$1 proc pid k comm
+  local -a args
+  # /proc directly rather than pgrep: procps is not among the README's packages.
+  for proc in /proc/[0-9]*; do
+    pid=${proc#/proc/}
+    read -r comm 2>/dev/null <"$proc/comm" || continue
+    [ "$comm" = maorl ] || continue
+    mapfile -d '' args 2>/dev/null <"$proc/cmdline" || continue
+    for ((k = 0; k + 1 < ${#args[@]}; k++)); do
+      if [ "${args[k]}" = --out ] && [ "${args[k + 1]}" = "$dir" ]; then echo "$pid"; return 0; fi
+    done
   done
 }
 
@@ -145,10 +174,11 @@ freeze_after_first_snapshot() {
   local task=$1 dir="$OUT/runs/${RUNS[$1]}" pid="" deadline=$((SECONDS + 90))
   while [ -z "$pid" ]; do
     [ $SECONDS -lt $deadline ] || fail "array task $task never ran maorl"
-    pid=$(task_maorl_pid "$task")
+    pid=$(task_maorl_pid "$dir")
     [ -n "$pid" ] || sleep 0.05
   done
   kill -STOP "$pid"
+  FROZEN_DIRS+=("$dir")
   until has_snapshot "$dir"; do
     [ ! -f "$dir/summary.json" ] || fail "array task $task finished before it could be interrupted"
     [ $SECONDS -lt $deadline ] || fail "array task $task wrote no snapshot"
