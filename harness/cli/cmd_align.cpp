@@ -169,7 +169,11 @@ struct AlignOptions {
   const char* dataset_path = nullptr;
   const char* rollout_path = nullptr;
   const char* out_path = nullptr;
-  double lengthscale = 1.0, truncation = 1e-3, capacity_sum = 0.0, boost = 1.0, iterations = 100;
+  // The kernel and the boost start at the run's defaults (AlignConfig, D72), so `maorl align` and
+  // `maorl.align` in Python give the same priorities without flags. 100 iterations: a one-shot
+  // alignment, where a run does 3 per step from a warm start.
+  double lengthscale = AlignConfig{}.lengthscale, truncation = AlignConfig{}.truncation, capacity_sum = 0.0,
+         boost = AlignConfig{}.reward_boost, iterations = 100;
 };
 
 // The command line; returns -1 to go on, otherwise the exit code (2 after a

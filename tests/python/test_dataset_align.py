@@ -90,6 +90,23 @@ def test_align_equals_the_cli_on_off_lattice_rollouts(tmp_path):
         assert np.array_equal(p, p2)
 
 
+def test_cli_and_python_align_share_their_defaults(tmp_path):
+    # Without flags both must give the run's kernel (lengthscale 0.5, truncation 1e-3) and the same
+    # 100 iterations; the CLI once defaulted to lengthscale 1.
+    d = maorl.dataset("v0")
+    rows = maorl.transition_rows(d)
+    rollout = random_rollout(rows, 200, seed=2)
+    cli("dataset", "export", "--env", "v0", "--out", tmp_path / "d.csv")
+    write_rows_csv(tmp_path / "x.csv", rollout)
+    printed = cli_values(cli("align", "--dataset", tmp_path / "d.csv", "--rollout", tmp_path / "x.csv",
+                             "--out", tmp_path / "p.csv").stdout)
+    p, info = maorl.align(rows, rollout)
+    assert np.array_equal(p, np.loadtxt(tmp_path / "p.csv", skiprows=1, dtype=np.float64))
+    assert info["iterations"] == int(printed["iterations"]) == 100
+    lengthscale_one, _ = maorl.align(rows, rollout, lengthscale=1.0)
+    assert not np.array_equal(p, lengthscale_one)  # the comparison can tell the two kernels apart
+
+
 def _kernel(a, b, lengthscale, truncate):
     a = a.astype(np.float64)
     b = b.astype(np.float64)
