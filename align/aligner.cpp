@@ -181,6 +181,42 @@ void slice_layout(int64_t m, Nnz&& nnz, Lo&& lo, Hi&& hi, int32_t* order, Visit&
   }
 }
 
+// The grouped copy's layout of one chunk (issue 15, D75), the same for the
+// plan and for init: the chunk's rows (order[c * lanes ..], -1 for a missing
+// lane) have nnz(row) entries whose k-th column is column(row, k) (ascending)
+// and palette code code(row, k). Returns false when the columns span 2^15 or
+// more (the chunk's rows are then read from the segments); else calls
+// group(code, len) for each code present, ascending, len being the most
+// entries any lane has with that code, and sets *base to the smallest column.
+template <typename Nnz, typename Column, typename Code, typename Group>
+bool grouped_chunk(const int32_t* rows, Nnz&& nnz, Column&& column, Code&& code, int32_t* base, Group&& group) {
+  int32_t column_lo = INT32_MAX;
+  int32_t column_hi = 0;
+  int32_t counts[kAlignSliceLanes][kAlignGroupCodesMax] = {};
+  for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+    const int32_t row = rows[lane];
+    if (row < 0) continue;
+    const int32_t count = nnz(row);
+    for (int32_t k = 0; k < count; ++k) {
+      column_lo = std::min(column_lo, column(row, k));
+      column_hi = std::max(column_hi, column(row, k));
+      ++counts[lane][code(row, k)];
+    }
+  }
+  *base = column_lo == INT32_MAX ? 0 : column_lo;
+  if (column_lo != INT32_MAX && (int64_t)column_hi - column_lo >= (int64_t)kAlignGroupPad) return false;
+  for (int32_t value = 0; value < (int32_t)kAlignGroupCodesMax; ++value) {
+    int32_t len = 0;
+    int32_t full = INT32_MAX;  // steps where every lane has an entry (no padding)
+    for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+      len = std::max(len, counts[lane][value]);
+      full = std::min(full, counts[lane][value]);
+    }
+    if (len > 0) group(value, len, full);
+  }
+  return true;
+}
+
 int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   int64_t bytes = 0;
   bytes += align_up(dataset_count * kTransitionWidth * (int64_t)sizeof(float), kArenaAlignment);
@@ -202,6 +238,12 @@ int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   bytes += align_up(chunks * kAlignSliceLanes * (int64_t)sizeof(int32_t), kArenaAlignment);
   bytes += align_up(std::max<int64_t>(plan.kyy_chunk_entries, 1) * (int64_t)sizeof(uint32_t), kArenaAlignment);
   bytes += align_up(sliced_value_count(plan) * (int64_t)sizeof(float), kArenaAlignment);
+  // The grouped copy.
+  bytes += align_up((chunks + 1) * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up((plan.kyy_group_count + 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
+  bytes += align_up(std::max<int64_t>(plan.kyy_group_count, 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
+  bytes += align_up(std::max<int64_t>(plan.kyy_group_count, 1) * (int64_t)sizeof(double), kArenaAlignment);
+  bytes += align_up(std::max<int64_t>(plan.kyy_group_entries, 1) * (int64_t)sizeof(uint16_t), kArenaAlignment);
   return bytes;
 }
 
@@ -328,11 +370,18 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
   std::vector<int32_t> row_columns;
   // Per row for the sliced copy's layout: entries, smallest and largest column.
   std::vector<int32_t> row_nnz((size_t)m), row_lo((size_t)m), row_hi((size_t)m);
+  // Every entry (row order, ascending column within a row), for the grouped
+  // layout once the palette is known.
+  std::vector<int64_t> entry_start((size_t)m + 1, 0);
+  std::vector<KernelEntry> entries;
+  std::vector<KernelEntry> row_entries;
   for (int64_t i = 0; i < m; ++i) {
     row_columns.clear();
+    row_entries.clear();
     for_each_dataset_neighbour(plan->grid, kernel, cell_start.data(), cell_rows.data(), dataset_rows,
                                dataset_rows + i * kTransitionWidth, [&](int32_t column, double k) {
                                  row_columns.push_back(column);
+                                 row_entries.push_back(KernelEntry{column, (float)k});
                                  if (palette_fits) {
                                    palette.insert((float)k);
                                    palette_fits = (int64_t)palette.size() <= kPaletteCapacity;
@@ -340,6 +389,10 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
                                });
     const int32_t nnz = (int32_t)row_columns.size();
     std::sort(row_columns.begin(), row_columns.end());
+    std::sort(row_entries.begin(), row_entries.end(),
+              [](const KernelEntry& l, const KernelEntry& r) { return l.column < r.column; });
+    entries.insert(entries.end(), row_entries.begin(), row_entries.end());
+    entry_start[(size_t)i + 1] = (int64_t)entries.size();
     segments += for_each_segment(row_columns.data(), nnz, [](int64_t, int64_t, int32_t) {});
     nnz_total += nnz;
     nnz_max = std::max(nnz_max, nnz);
@@ -349,12 +402,39 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
   }
   std::vector<int32_t> order((size_t)(slice_chunk_count(m) * kAlignSliceLanes));
   int64_t chunk_entries = 0;
+  bool grouped = palette_fits && (int64_t)palette.size() <= kAlignGroupCodesMax;
   slice_layout(
       m, [&](int32_t i) { return row_nnz[(size_t)i]; }, [&](int32_t i) { return row_lo[(size_t)i]; },
       [&](int32_t i) { return row_hi[(size_t)i]; }, order.data(), [&](int64_t, int64_t len, bool fits, int32_t) {
         if (fits) chunk_entries += kAlignSliceLanes * len;
       });
-  plan->kyy_chunk_entries = chunk_entries;
+  if (grouped) {
+    const std::vector<float> values(palette.begin(), palette.end());  // ascending: codes are ranks
+    std::vector<uint8_t> codes(entries.size());
+    for (size_t e = 0; e < entries.size(); ++e) {
+      codes[e] = (uint8_t)(std::lower_bound(values.begin(), values.end(), entries[e].value) - values.begin());
+    }
+    for (int64_t c = 0; c < slice_chunk_count(m); ++c) {
+      int32_t base = 0;
+      grouped_chunk(
+          order.data() + c * kAlignSliceLanes, [&](int32_t i) { return row_nnz[(size_t)i]; },
+          [&](int32_t i, int32_t k) { return entries[(size_t)(entry_start[(size_t)i] + k)].column; },
+          [&](int32_t i, int32_t k) { return (int32_t)codes[(size_t)(entry_start[(size_t)i] + k)]; }, &base,
+          [&](int32_t, int32_t len, int32_t) {
+            ++plan->kyy_group_count;
+            plan->kyy_group_entries += kAlignSliceLanes * len;
+          });
+    }
+    // Short groups cost more per entry than they save (D75): grouped only
+    // with at least kAlignGroupStepsMin steps per group on average.
+    if (plan->kyy_group_entries < kAlignGroupStepsMin * kAlignSliceLanes * plan->kyy_group_count) {
+      grouped = false;
+      plan->kyy_group_count = 0;
+      plan->kyy_group_entries = 0;
+    }
+  }
+  plan->kyy_grouped = grouped;
+  plan->kyy_chunk_entries = grouped ? 0 : chunk_entries;
   plan->dataset_nnz = nnz_total;
   plan->kyy_segment_count = segments;
   plan->kyy_palette_size = palette_fits ? (int64_t)palette.size() : 0;
@@ -482,10 +562,63 @@ static Status build_compact_kernel(Aligner& a, const AlignPlan& plan) {
 // The sliced copy of the CSR rows (after the compact copy: it reuses its
 // palette codes), for the gather-form product. The padding's code names the
 // 0.0 after the palette.
+static Status build_grouped_kernel(Aligner& a, const AlignPlan& plan) {
+  const int64_t m = a.dataset_count;
+  const int64_t* row_start = a.kyy_row_start;
+  const int32_t* columns = a.kyy_columns;
+  // The chunks' rows: the sliced copy's order (its visit is not needed).
+  slice_layout(
+      m, [&](int32_t i) { return (int32_t)(row_start[i + 1] - row_start[i]); },
+      [&](int32_t i) { return columns[row_start[i]]; }, [&](int32_t i) { return columns[row_start[i + 1] - 1]; },
+      a.kyy_chunk_rows, [&](int64_t c, int64_t, bool, int32_t) { a.kyy_chunk_start[c] = 0; });
+  const int64_t chunks = slice_chunk_count(m);
+  a.kyy_chunk_start[chunks] = 0;
+  auto nnz = [&](int32_t i) { return (int32_t)(row_start[i + 1] - row_start[i]); };
+  auto column = [&](int32_t i, int32_t k) { return columns[row_start[i] + k]; };
+  auto code = [&](int32_t i, int32_t k) { return (int32_t)(a.kyy_packed[row_start[i] + k] >> 16); };
+  int64_t group = 0;
+  int64_t entry = 0;
+  bool overflow = false;
+  for (int64_t c = 0; c < chunks; ++c) {
+    a.kyy_chunk_group[c] = (int32_t)group;
+    const int32_t* rows = a.kyy_chunk_rows + c * kAlignSliceLanes;
+    int32_t base = 0;
+    const bool fits = grouped_chunk(rows, nnz, column, code, &base, [&](int32_t value, int32_t len, int32_t full) {
+      if (group >= plan.kyy_group_count || entry + kAlignSliceLanes * len > plan.kyy_group_entries) {
+        overflow = true;
+        return;
+      }
+      a.kyy_group_start[group] = entry;
+      a.kyy_group_full[group] = entry + kAlignSliceLanes * full;
+      a.kyy_group_value[group] = a.kyy_palette[value];
+      for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+        const int32_t i = rows[lane];
+        int64_t k = 0;
+        for (int32_t e = 0; i >= 0 && e < nnz(i); ++e) {
+          if (code(i, e) != value) continue;
+          a.kyy_group_index[entry + k * kAlignSliceLanes + lane] = (uint16_t)(column(i, e) - base);
+          ++k;
+        }
+        for (; k < len; ++k) a.kyy_group_index[entry + k * kAlignSliceLanes + lane] = kAlignGroupPad;
+      }
+      entry += kAlignSliceLanes * len;
+      ++group;
+    });
+    a.kyy_chunk_base[c] = fits ? base : -1;
+  }
+  if (overflow || group != plan.kyy_group_count || entry != plan.kyy_group_entries) {
+    return Status::error("align: the dataset passed to init differs from the planned one (grouped K_YY)");
+  }
+  a.kyy_chunk_group[chunks] = (int32_t)group;
+  a.kyy_group_start[group] = entry;
+  return Status::ok();
+}
+
 static Status build_sliced_kernel(Aligner& a, const AlignPlan& plan) {
   const int64_t m = a.dataset_count;
   const int64_t palette_size = plan.kyy_palette_size;
   a.kyy_palette[palette_size] = 0.0;
+  if (plan.kyy_grouped) return build_grouped_kernel(a, plan);
   const uint32_t zero_code = (uint32_t)palette_size << 16;
   const int64_t chunks = slice_chunk_count(m);
   int64_t entry = 0;
@@ -555,6 +688,11 @@ static Status allocate_kernel_copies(Aligner& a, const AlignPlan& plan, Arena& a
   MAORL_TRY(arena.allocate(chunks * kAlignSliceLanes, &a.kyy_chunk_rows));
   MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_chunk_entries, 1), &a.kyy_chunk_packed));
   MAORL_TRY(arena.allocate(sliced_value_count(plan), &a.kyy_chunk_values));
+  MAORL_TRY(arena.allocate(chunks + 1, &a.kyy_chunk_group));
+  MAORL_TRY(arena.allocate(plan.kyy_group_count + 1, &a.kyy_group_start));
+  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_group_count, 1), &a.kyy_group_full));
+  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_group_count, 1), &a.kyy_group_value));
+  MAORL_TRY(arena.allocate(std::max<int64_t>(plan.kyy_group_entries, 1), &a.kyy_group_index));
   return Status::ok();
 }
 
@@ -899,7 +1037,64 @@ double gather_row_segments(const Aligner& a, const double* __restrict v, int64_t
 // side, one lane each, so the adds of a row form one chain while the lanes
 // and the chunks overlap (a row-at-a-time loop waits on each add and
 // mispredicts each row's end); the padding adds v_base * 0.0, a zero.
+// The grouped copy (issue 15, D75): per chunk, per palette value, the lanes
+// sum v over their row's columns with that value, side by side, and each
+// lane then adds value * that sum to its row's output, values ascending. So
+// an entry costs one load of v and one add (the palette load and the
+// multiply are paid once per group), and a row's sum is split into one
+// chain per value. A padding entry adds +0.0 (offset 0 is read). AVX-512
+// masked gathers of v instead of the scalar loads were not faster on this
+// machine (D75), so this is plain C++, the same on both ISA levels.
+void gather_grouped(const Aligner& a, const double* __restrict v, double* __restrict out) {
+  const int64_t chunks = slice_chunk_count(a.dataset_count);
+  const uint16_t* __restrict index = a.kyy_group_index;
+  for (int64_t c = 0; c < chunks; ++c) {
+    const int32_t* __restrict rows = a.kyy_chunk_rows + c * kAlignSliceLanes;
+    const int32_t base = a.kyy_chunk_base[c];
+    if (base < 0) {
+      for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+        if (rows[lane] >= 0) out[rows[lane]] = gather_row_segments(a, v, rows[lane]);
+      }
+      continue;
+    }
+    const double* __restrict vb = v + base;
+    double acc[kAlignSliceLanes] = {};
+    for (int32_t g = a.kyy_chunk_group[c]; g < a.kyy_chunk_group[c + 1]; ++g) {
+      double sum[kAlignSliceLanes] = {};
+      const int64_t full = a.kyy_group_full[g];
+      const int64_t end = a.kyy_group_start[g + 1];
+      int64_t e = a.kyy_group_start[g];
+      // No padding here: the offsets are read four at a time from one 64-bit
+      // word (one load instead of four).
+      static_assert(kAlignSliceLanes == 8, "two 64-bit words of offsets per step");
+      for (; e < full; e += kAlignSliceLanes) {
+        uint64_t word[2];
+        std::memcpy(word, index + e, sizeof(word));
+        for (int64_t half = 0; half < 2; ++half) {
+          for (int64_t k = 0; k < 4; ++k) sum[4 * half + k] += vb[(word[half] >> (16 * k)) & 0xffffu];
+        }
+      }
+      for (; e < end; e += kAlignSliceLanes) {
+        for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+          const uint16_t word = index[e + lane];
+          const double x = vb[word & (kAlignGroupPad - 1)];
+          sum[lane] += (word & kAlignGroupPad) != 0 ? 0.0 : x;
+        }
+      }
+      const double value = a.kyy_group_value[g];
+      for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) acc[lane] += value * sum[lane];
+    }
+    for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+      if (rows[lane] >= 0) out[rows[lane]] = acc[lane];
+    }
+  }
+}
+
 void gather_dataset_block(const Aligner& a, const double* __restrict v, double* __restrict out) {
+  if (a.plan.kyy_grouped) {
+    gather_grouped(a, v, out);
+    return;
+  }
   const int64_t m = a.dataset_count;
   const int64_t chunks = slice_chunk_count(m);
   const uint32_t* __restrict packed = a.kyy_chunk_packed;
@@ -1059,32 +1254,31 @@ void fixed_step_update(Aligner& a, double step, double scale) {
   for (int64_t i = 0; i < active; ++i) p[i] -= step * (2.0 * (product[i] - scale * b[i]));
 }
 
-// Rebuilds the ascending list of p's nonzero entries after a projection.
-void rebuild_support(Aligner& a) {
-  AlignState& s = a.state;
-  const int64_t active = aligner_active_rows(a);
-  int64_t count = 0;
-  int32_t* __restrict support = s.support_rows;
-  const double* __restrict p = s.priorities;
-  for (int64_t i = 0; i < active; ++i) {
-    support[count] = (int32_t)i;  // branch-free: kept when p_i > 0
-    count += p[i] > 0.0 ? 1 : 0;
-  }
-  s.support_size[0] = count;
-}
-
+// Eq. 4.4's projection: the threshold, then p_i = max(in_i - tau, 0) and
+// the ascending support list in one pass (the same values as the
+// projection's own apply pass followed by a scan for p_i > 0).
 void project_priorities(Aligner& a, const double* in) {
   AlignState& s = a.state;
   const int64_t active = aligner_active_rows(a);
   const double total = aligner_capacity_sum(a);
+  double tau = 0.0;
   if (a.config.projection == SimplexProjection::kSort) {
-    simplex_project_sort(in, active, total, a.projection_scratch, s.priorities);
+    tau = simplex_threshold_sort(in, active, total, a.projection_scratch);
   } else if (a.config.projection == SimplexProjection::kCondat) {
-    simplex_project_condat(in, active, total, a.projection_scratch, s.priorities);
+    tau = simplex_threshold_condat(in, active, total, a.projection_scratch);
   } else {
-    simplex_project_michelot(in, active, total, a.projection_scratch, s.priorities);
+    tau = simplex_threshold_michelot(in, active, total, a.projection_scratch);
   }
-  rebuild_support(a);
+  int64_t count = 0;
+  int32_t* __restrict support = s.support_rows;
+  double* p = s.priorities;  // may be in itself (aligner_project)
+  for (int64_t i = 0; i < active; ++i) {
+    const double value = std::max(in[i] - tau, 0.0);
+    p[i] = value;
+    support[count] = (int32_t)i;  // branch-free: kept when p_i > 0
+    count += value > 0.0 ? 1 : 0;
+  }
+  s.support_size[0] = count;
 }
 
 double relative_change(const double* now, const double* before, int64_t count) {

@@ -142,6 +142,18 @@ MAORL_DECLARE_STATE(AlignState, AlignSizes, MAORL_ALIGN_STATE)
 // cells, which keeps that property (clamping never increases a cell distance).
 // Rows per chunk of the sliced K_YY (one 512-bit vector of doubles).
 constexpr int64_t kAlignSliceLanes = 8;
+// Largest palette the grouped product uses (issue 15, D75): it pays when a
+// row holds few distinct kernel values (v0 at l = 0.5: 4), not with more
+// and shorter groups (the profile's 2M case, the rows plus copies shifted
+// by 0.5, has about 8 values and was 2-3x slower grouped than sliced).
+constexpr int64_t kAlignGroupCodesMax = 4;
+// ... and when its groups are long: at least this many steps of 8 entries
+// per group on average (v0: 6.3), else the sliced copy is kept.
+constexpr int64_t kAlignGroupStepsMin = 4;
+// A grouped entry with this bit set is padding; the low 15 bits are a column
+// offset from the chunk's base, so a grouped chunk spans less than 2^15
+// columns (wider chunks read their rows from the segments).
+constexpr uint16_t kAlignGroupPad = 0x8000;
 
 struct AlignGrid {
   double origin[2] = {0.0, 0.0};
@@ -162,6 +174,10 @@ struct AlignPlan {
   int64_t kyy_segment_count = 0;     // compact K_YY: runs of one row whose columns span < 2^16
   int64_t kyy_palette_size = 0;      // distinct float values of the dataset block (0: too many, floats kept)
   int64_t kyy_chunk_entries = 0;     // sliced K_YY: entries of the chunks that fit 16-bit offsets, padding included
+                                     // (0 when the grouped copy replaces it)
+  bool kyy_grouped = false;          // the product reads the grouped copy (a palette of at most kAlignGroupCodesMax values)
+  int64_t kyy_group_count = 0;       // grouped K_YY: (chunk, palette value) runs
+  int64_t kyy_group_entries = 0;     // grouped K_YY: 16-bit entries, padding included
   int64_t state_bytes = 0;
   int64_t constant_bytes = 0;        // dataset copy, grid, K_YY dataset block
   int64_t workspace_bytes = 0;
@@ -240,6 +256,23 @@ struct Aligner {
 
   uint32_t* kyy_chunk_packed = nullptr;
   float* kyy_chunk_values = nullptr;  // only without a palette
+  // Grouped copy (issue 15, D75), used instead of the sliced one when the
+  // palette has at most kAlignGroupCodesMax values: the same chunks, rows
+  // and bases, but each chunk's entries are split by palette value. Chunk c
+  // holds groups kyy_chunk_group[c] .. kyy_chunk_group[c+1]; group g holds
+  // kAlignSliceLanes-wide steps kyy_group_start[g] .. kyy_group_start[g+1]
+  // (in entries) of 16-bit column offsets from the chunk's base, entry
+  // kyy_group_start[g] + k * lanes + lane being the k-th column of lane's
+  // row with value kyy_group_value[g] (ascending column order); a lane with
+  // fewer such columns is padded with kAlignGroupPad (adds nothing). Row i's
+  // output is the sum over its groups (values ascending) of value * (sum of
+  // v over the group's columns). kyy_chunk_base[c] < 0: the chunk's columns
+  // span 2^15 or more, its rows are read from the segments.
+  int32_t* kyy_chunk_group = nullptr;
+  int64_t* kyy_group_start = nullptr;
+  int64_t* kyy_group_full = nullptr;  // entries of group g before kyy_group_full[g] have no padding
+  double* kyy_group_value = nullptr;
+  uint16_t* kyy_group_index = nullptr;
   // Workspace, rewritten before every read.
   double* product = nullptr;          // K_YY p
   double* gradient = nullptr;

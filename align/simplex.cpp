@@ -9,28 +9,49 @@
 namespace maorl {
 namespace {
 
-// The canonical threshold over the set {y_i > tau_found}, summed in index
-// order so both algorithms produce it the same way. The set is never empty:
-// tau_found < max(y) whenever total > 0.
-double canonical_threshold(const double* y, int64_t n, double total, double tau_found) {
-  double sum = 0.0;
+// The canonical sum of a set of K values taken in index order (issue 15,
+// D75): the r-th value goes to partial sum r % 4 while r < 4 floor(K / 4),
+// the last K mod 4 to partial sum 0, and the result is (s0 + s1) + (s2 + s3).
+// This is the order of sum_above over a compacted set, so Michelot's last
+// pass (over exactly the final set) already holds it; the other two
+// projections add their final set in this order too.
+struct LaneSum {
+  double partial[4] = {0.0, 0.0, 0.0, 0.0};
   int64_t count = 0;
-  for (int64_t i = 0; i < n; ++i) {
-    if (y[i] > tau_found) {
-      sum += y[i];
-      ++count;
-    }
+  int64_t full = 0;  // 4 floor(K / 4)
+  void add(double value) {
+    partial[count < full ? count % 4 : 0] += value;
+    ++count;
   }
+  double total() const { return (partial[0] + partial[1]) + (partial[2] + partial[3]); }
+};
+
+// The canonical threshold over the set {y_i > tau_found}, summed in the
+// canonical order so every algorithm produces it the same way. The set is
+// never empty: tau_found < max(y) whenever total > 0.
+double canonical_threshold(const double* y, int64_t n, double total, double tau_found) {
+  int64_t size = 0;
+  for (int64_t i = 0; i < n; ++i) size += y[i] > tau_found ? 1 : 0;
+  LaneSum lanes;
+  lanes.full = size - size % 4;
+  for (int64_t i = 0; i < n; ++i) {
+    if (y[i] > tau_found) lanes.add(y[i]);
+  }
+  double sum = lanes.total();
+  int64_t count = lanes.count;
   if (count == 0) {
     // tau_found rounded up onto max(y) (total negligible next to |y|): the
     // maximal elements are the support.
     const double top = *std::max_element(y, y + n);
+    int64_t ties = 0;
+    for (int64_t i = 0; i < n; ++i) ties += y[i] == top ? 1 : 0;
+    LaneSum maximal;
+    maximal.full = ties - ties % 4;
     for (int64_t i = 0; i < n; ++i) {
-      if (y[i] == top) {
-        sum += y[i];
-        ++count;
-      }
+      if (y[i] == top) maximal.add(y[i]);
     }
+    sum = maximal.total();
+    count = maximal.count;
   }
   return (sum - total) / (double)count;
 }
@@ -40,8 +61,8 @@ void apply_threshold(const double* y, int64_t n, double tau, double* out) {
 }
 
 // Sum and count of the values above t, in four interleaved partial sums the
-// compiler can keep in one vector register (Michelot's passes; the canonical
-// threshold is summed in index order afterwards).
+// compiler can keep in one vector register (Michelot's passes). Over a set
+// whose values are all above t this is LaneSum's canonical order.
 struct SumCount {
   double sum;
   int64_t count;
@@ -79,7 +100,7 @@ int64_t keep_above(const double* y, int64_t n, double t, double* out) {  // out 
 
 }  // namespace
 
-double simplex_project_michelot(const double* y, int64_t n, double total, double* scratch, double* out) {
+double simplex_threshold_michelot(const double* y, int64_t n, double total, double* scratch) {
   MAORL_ASSERT(n > 0 && total > 0.0);
   // Michelot (1986): t_0 = (sum y - C) / n is a lower bound of the threshold
   // (sum max(y_i - t, 0) >= sum (y_i - t)); t_{k+1} = (sum_{y_i > t_k} y_i - C)
@@ -93,33 +114,34 @@ double simplex_project_michelot(const double* y, int64_t n, double total, double
   double* survivors = scratch;
   int64_t survivor_count = keep_above(y, n, t, survivors);
   bool converged = false;
+  SumCount final_set{0.0, 0};
   for (int pass = 0; pass < kPassesMax; ++pass) {
     const SumCount above = sum_above(survivors, survivor_count, t);
     if (above.count == 0 || above.count >= count) {
       converged = above.count > 0;
+      final_set = above;
       break;
     }
     count = above.count;
     t = (above.sum - total) / (double)count;
     survivor_count = keep_above(survivors, survivor_count, t, survivors);
   }
-  if (!converged) return simplex_project_condat(y, n, total, scratch, out);
-  // The canonical threshold over {y_i > t}: the survivors hold that set in
-  // index order, so this is canonical_threshold's sum term for term.
-  double sum = 0.0;
-  int64_t kept = 0;
-  for (int64_t k = 0; k < survivor_count; ++k) {
-    if (survivors[k] > t) {
-      sum += survivors[k];
-      ++kept;
-    }
-  }
-  const double tau = kept > 0 ? (sum - total) / (double)kept : canonical_threshold(y, n, total, t);
+  if (!converged) return simplex_threshold_condat(y, n, total, scratch);
+  // The canonical threshold over {y_i > t}. The survivors were kept by
+  // keep_above with this same t, so every survivor is above t and the last
+  // pass summed exactly that set, in index order, in sum_above's lanes: the
+  // canonical sum, term for term (no further pass).
+  MAORL_ASSERT(final_set.count == survivor_count);
+  return (final_set.sum - total) / (double)final_set.count;
+}
+
+double simplex_project_michelot(const double* y, int64_t n, double total, double* scratch, double* out) {
+  const double tau = simplex_threshold_michelot(y, n, total, scratch);
   apply_threshold(y, n, tau, out);
   return tau;
 }
 
-double simplex_project_sort(const double* y, int64_t n, double total, double* scratch, double* out) {
+double simplex_threshold_sort(const double* y, int64_t n, double total, double* scratch) {
   MAORL_ASSERT(n > 0 && total > 0.0);
   // The report's Algorithm 1, line 2: sort descending.
   double* sorted = scratch;
@@ -134,13 +156,16 @@ double simplex_project_sort(const double* y, int64_t n, double total, double* sc
     const double candidate = (prefix_sum - total) / (double)(k + 1);
     if (sorted[k] - candidate > 0.0) tau = candidate;
   }
-  tau = canonical_threshold(y, n, total, tau);
-  // Algorithm 1, line 5.
-  apply_threshold(y, n, tau, out);
+  return canonical_threshold(y, n, total, tau);
+}
+
+double simplex_project_sort(const double* y, int64_t n, double total, double* scratch, double* out) {
+  const double tau = simplex_threshold_sort(y, n, total, scratch);
+  apply_threshold(y, n, tau, out);  // Algorithm 1, line 5
   return tau;
 }
 
-double simplex_project_condat(const double* y, int64_t n, double total, double* scratch, double* out) {
+double simplex_threshold_condat(const double* y, int64_t n, double total, double* scratch) {
   MAORL_ASSERT(n > 0 && total > 0.0);
   double* candidates = scratch;      // the set v of Condat's Algorithm 2
   double* discarded = scratch + n;   // the set v~
@@ -188,7 +213,11 @@ double simplex_project_condat(const double* y, int64_t n, double total, double* 
     }
     candidate_count = kept;
   } while (candidate_count < previous_count);
-  const double tau = canonical_threshold(y, n, total, rho);
+  return canonical_threshold(y, n, total, rho);
+}
+
+double simplex_project_condat(const double* y, int64_t n, double total, double* scratch, double* out) {
+  const double tau = simplex_threshold_condat(y, n, total, scratch);
   apply_threshold(y, n, tau, out);
   return tau;
 }

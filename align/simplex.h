@@ -14,8 +14,9 @@
 //     times faster than Condat's branchy pass at M = 13k (docs/alignment.md).
 //
 // All end with the same canonical threshold: tau = (sum of y_i > tau_found
-// minus C) / count, summed in index order, so two results differ only
-// when the found thresholds straddle an input value to within rounding.
+// minus C) / count, the set summed in one fixed order (index order in four
+// interleaved partial sums, D75), so two results differ only when the found
+// thresholds straddle an input value to within rounding.
 // Neither allocates; the caller provides the scratch (from an arena).
 #pragma once
 
@@ -38,5 +39,10 @@ double simplex_project_condat(const double* y, int64_t n, double total, double* 
 // threshold, so it agrees with the other two. Scratch: n doubles (fits in
 // the Condat scratch, which the aligner allocates).
 double simplex_project_michelot(const double* y, int64_t n, double total, double* scratch, double* out);
+// The threshold tau alone (the projections above are these plus
+// out_i = max(y_i - tau, 0)), for a caller that fuses that pass with its own.
+double simplex_threshold_sort(const double* y, int64_t n, double total, double* scratch);
+double simplex_threshold_condat(const double* y, int64_t n, double total, double* scratch);
+double simplex_threshold_michelot(const double* y, int64_t n, double total, double* scratch);
 
 }  // namespace maorl

@@ -467,8 +467,13 @@ TEST(Aligner, TruncationBarelyChangesPriorities) {
 namespace maorl {
 namespace {
 
-// K_YY p from the compact copy (16-bit offsets, palette codes) must be the
-// float CSR product bit for bit: same values, same order of terms.
+// K_YY p from the compact copies against the float CSR's scatter, an
+// independent computation of the same sums. Without a palette the product
+// reads the sliced copy and adds the same terms in the same order: bit for
+// bit. With one it reads the grouped copy (D75), which sums each row per
+// kernel value first: every term here is positive, so the two differ by at
+// most a few roundings of the row's sum (1e-14 relative); a missing, extra
+// or wrong term moves an output by at least 1e-3 * 0.1 of a sum below 40.
 void expect_compact_product_equals_csr(Aligner& a, Rng& rng) {
   const int64_t n = aligner_active_rows(a);
   int64_t count = 0;
@@ -483,7 +488,13 @@ void expect_compact_product_equals_csr(Aligner& a, Rng& rng) {
   std::vector<double> csr(a.product, a.product + n);
   a.config.compact_product = true;
   aligner_compute_product(a);
-  for (int64_t i = 0; i < n; ++i) ASSERT_EQ(a.product[i], csr[(size_t)i]) << "row " << i;
+  for (int64_t i = 0; i < n; ++i) {
+    if (a.plan.kyy_grouped) {
+      ASSERT_LE(std::fabs(a.product[i] - csr[(size_t)i]), 1e-14 * std::fabs(csr[(size_t)i])) << "row " << i;
+    } else {
+      ASSERT_EQ(a.product[i], csr[(size_t)i]) << "row " << i;
+    }
+  }
 }
 
 TEST(AlignerSpeed, CompactProductEqualsFloatCsr) {
@@ -495,6 +506,7 @@ TEST(AlignerSpeed, CompactProductEqualsFloatCsr) {
   EXPECT_GT(a.plan.kyy_palette_size, 0);
   EXPECT_LE(a.plan.kyy_palette_size, 14);
   EXPECT_EQ(a.plan.kyy_segment_count, a.dataset_count);
+  EXPECT_TRUE(a.plan.kyy_grouped);  // a palette this small: the grouped copy
   bool inserted = false;
   const float ood[kTransitionWidth] = {1.5f, 0.5f, 0.0f, 2.0f, 2.5f, 0.5f, 0.0f};
   ASSERT_TRUE(aligner_add_ood(a, ood, &inserted).is_ok());
@@ -506,6 +518,7 @@ TEST(AlignerSpeed, CompactProductEqualsFloatCsr) {
   for (size_t i = 0; i < rows.size(); ++i) rows[i] += (float)(0.01 * rng.normal());
   auto jittered = make(config, rows);
   EXPECT_EQ(jittered->plan.kyy_palette_size, 0);
+  EXPECT_FALSE(jittered->plan.kyy_grouped);
   expect_compact_product_equals_csr(jittered->aligner, rng);
 }
 
@@ -537,29 +550,43 @@ TEST(AlignerSpeed, WideRowsAreSplitIntoSegments) {
   EXPECT_EQ(unsliced, 2 * ((kDuplicates + kAlignSliceLanes - 1) / kAlignSliceLanes));
 }
 
-// The gather-form product over the sliced copy, for every length of the last
-// chunk (M mod 8 = 0 .. 7, its missing lanes padded) and for single rows:
-// bit for bit the float CSR's scatter.
+// The gather-form product over the sliced copy (off-lattice rows, no
+// palette) and over the grouped copy (lattice rows, D75), for every length
+// of the last chunk (M mod 8 = 0 .. 7, its missing lanes padded) and for
+// single rows: against the float CSR's scatter (bit for bit for the sliced
+// copy, 1e-14 relative for the grouped one).
 TEST(AlignerSpeed, SlicedProductEqualsFloatCsrForEveryChunkFill) {
-  const std::vector<float> all = align_test::gridworld_rows(1, 2);
   Rng rng = Rng::from_seed(34);
-  for (int64_t m : {1, 2, 7, 8, 9, 15, 16, 17, 61, 300}) {
-    std::vector<float> rows(all.begin(), all.begin() + m * kTransitionWidth);
-    AlignConfig config;
-    config.ood_capacity = 2;
-    config.ring_capacity = 8;
-    auto f = make(config, rows);
-    Aligner& a = f->aligner;
-    EXPECT_GT(a.plan.kyy_chunk_entries, 0) << m;
-    EXPECT_EQ(a.plan.kyy_chunk_entries % kAlignSliceLanes, 0) << m;
-    expect_compact_product_equals_csr(a, rng);
-    bool inserted = false;
-    float ood[kTransitionWidth];
-    std::copy(rows.begin(), rows.begin() + kTransitionWidth, ood);
-    ood[4] += 0.3f;
-    ASSERT_TRUE(aligner_add_ood(a, ood, &inserted).is_ok());
-    ASSERT_TRUE(inserted);
-    expect_compact_product_equals_csr(a, rng);
+  for (bool jitter : {false, true}) {
+    // Off-lattice rows have hundreds of distinct kernel values (no palette)
+    // once M is a few hundred; lattice rows need a few thousand for groups
+    // long enough to be used. Every fill of the last chunk, from the first
+    // rows of the larger set.
+    const std::vector<float> all = align_test::gridworld_rows(2, jitter ? 2 : 3);
+    const int64_t top = jitter ? 300 : (int64_t)all.size() / kTransitionWidth;
+    for (int64_t m = top - 7; m <= top; ++m) {
+      std::vector<float> rows(all.begin(), all.begin() + m * kTransitionWidth);
+      if (jitter) {
+        for (float& value : rows) value += (float)(0.01 * rng.normal());
+      }
+      AlignConfig config;
+      config.ood_capacity = 2;
+      config.ring_capacity = 8;
+      auto f = make(config, rows);
+      Aligner& a = f->aligner;
+      EXPECT_EQ(a.plan.kyy_grouped, !jitter) << m;
+      const int64_t entries = jitter ? a.plan.kyy_chunk_entries : a.plan.kyy_group_entries;
+      EXPECT_GT(entries, 0) << m;
+      EXPECT_EQ(entries % kAlignSliceLanes, 0) << m;
+      expect_compact_product_equals_csr(a, rng);
+      bool inserted = false;
+      float ood[kTransitionWidth];
+      std::copy(rows.begin(), rows.begin() + kTransitionWidth, ood);
+      ood[4] += 0.3f;
+      ASSERT_TRUE(aligner_add_ood(a, ood, &inserted).is_ok());
+      ASSERT_TRUE(inserted);
+      expect_compact_product_equals_csr(a, rng);
+    }
   }
 }
 

@@ -89,12 +89,13 @@ SparseSetup* sparse_setup(int half) {
   }
   std::fprintf(stderr,
                "sparse M=%lld (l %g, tau %g): K_YY nnz %lld (mean row %.1f, max row %d, bound %d, palette %lld, "
-               "segments %lld, sliced entries %lld), arena %.1f MB (state %.1f, constant %.1f, "
+               "segments %lld, sliced entries %lld, grouped %d: %lld groups, %lld entries), arena %.1f MB (state %.1f, constant %.1f, "
                "workspace %.1f), support %lld, truncated rows %lld\n",
                (long long)s->config.dataset_rows, s->config.lengthscale, s->config.truncation,
                (long long)s->plan.dataset_nnz, (double)s->plan.dataset_nnz / (double)s->config.dataset_rows,
                s->plan.max_dataset_row_nnz,
                s->plan.max_row_nnz, (long long)s->plan.kyy_palette_size, (long long)s->plan.kyy_segment_count, (long long)s->plan.kyy_chunk_entries,
+               (int)s->plan.kyy_grouped, (long long)s->plan.kyy_group_count, (long long)s->plan.kyy_group_entries,
                s->plan.total_bytes / 1e6, s->plan.state_bytes / 1e6, s->plan.constant_bytes / 1e6,
                s->plan.workspace_bytes / 1e6, (long long)s->aligner.state.support_size[0],
                (long long)s->aligner.state.rows_truncated[0]);
