@@ -384,7 +384,11 @@ py::array_t<float, py::array::c_style | py::array::forcecast> transition_rows(co
   }
   if (array.ndim() != 2 || array.shape(1) != kTransitionWidth) {
     std::string shape = "(";
-    for (py::ssize_t i = 0; i < array.ndim(); ++i) shape += (i ? ", " : "") + std::to_string(array.shape(i));
+    // Appended piece by piece: GCC 12's -Wstringop-overflow misreads `const char* + std::string` here under LTO.
+    for (py::ssize_t i = 0; i < array.ndim(); ++i) {
+      if (i > 0) shape += ", ";
+      shape += std::to_string(array.shape(i));
+    }
     shape += array.ndim() == 1 ? ",)" : ")";
     raise_value_error(std::string(what) + " must have shape (N, 7): rows [s0, s1, s2, a, ns0, ns1, ns2]; got " + shape);
   }
