@@ -72,9 +72,9 @@ def test_bad_align_arrays():
     rows = maorl.transition_rows(maorl.dataset("v0"))[:200]
     good = rows[:50] + np.float32(0.25)
     cases = [
-        (rows[:, :6], good, "shape (N, 7)"),
-        (rows, good[:, :, None], "shape (N, 7)"),
-        (rows[0], good, "shape (N, 7)"),
+        (rows[:, :6], good, "shape (N, 7): rows [s0, s1, s2, a, ns0, ns1, ns2]; got (200, 6)"),
+        (rows, good[:, :, None], "got (50, 7, 1)"),
+        (rows[0], good, "got (7,)"),
         (rows.astype(np.int32), good, "float array"),
         (rows, good.astype(np.complex64), "float array"),
         (rows, np.array([["a"] * 7]), "float array"),
