@@ -352,6 +352,38 @@ static Status check_align_config(const AlignConfig& config, const float* dataset
   return Status::ok();
 }
 
+// The grouped copy's groups and entries (D75), from the rows' entries and
+// the sliced layout's row order; false (and nothing counted) when its
+// groups are too short to pay.
+static bool count_grouped_layout(int64_t m, const std::set<float>& palette, const std::vector<KernelEntry>& entries,
+                                 const std::vector<int64_t>& entry_start, const std::vector<int32_t>& row_nnz,
+                                 const std::vector<int32_t>& order, AlignPlan* plan) {
+  const std::vector<float> values(palette.begin(), palette.end());  // ascending: codes are ranks
+  std::vector<uint8_t> codes(entries.size());
+  for (size_t e = 0; e < entries.size(); ++e) {
+    codes[e] = (uint8_t)(std::lower_bound(values.begin(), values.end(), entries[e].value) - values.begin());
+  }
+  for (int64_t c = 0; c < slice_chunk_count(m); ++c) {
+    int32_t base = 0;
+    grouped_chunk(
+        order.data() + c * kAlignSliceLanes, [&](int32_t i) { return row_nnz[(size_t)i]; },
+        [&](int32_t i, int32_t k) { return entries[(size_t)(entry_start[(size_t)i] + k)].column; },
+        [&](int32_t i, int32_t k) { return (int32_t)codes[(size_t)(entry_start[(size_t)i] + k)]; }, &base,
+        [&](int32_t, int32_t len, int32_t) {
+          ++plan->kyy_group_count;
+          plan->kyy_group_entries += kAlignSliceLanes * len;
+        });
+  }
+  // Short groups cost more per entry than they save (D75): grouped only
+  // with at least kAlignGroupStepsMin steps per group on average.
+  if (plan->kyy_group_entries < kAlignGroupStepsMin * kAlignSliceLanes * plan->kyy_group_count) {
+    plan->kyy_group_count = 0;
+    plan->kyy_group_entries = 0;
+    return false;
+  }
+  return true;
+}
+
 // Counts the dataset block of K_YY through the grid: its entries, its
 // longest row, its column segments and its distinct values (the palette,
 // while it fits). Heap temporaries: plan runs once, before the arena exists.
@@ -408,31 +440,7 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
       [&](int32_t i) { return row_hi[(size_t)i]; }, order.data(), [&](int64_t, int64_t len, bool fits, int32_t) {
         if (fits) chunk_entries += kAlignSliceLanes * len;
       });
-  if (grouped) {
-    const std::vector<float> values(palette.begin(), palette.end());  // ascending: codes are ranks
-    std::vector<uint8_t> codes(entries.size());
-    for (size_t e = 0; e < entries.size(); ++e) {
-      codes[e] = (uint8_t)(std::lower_bound(values.begin(), values.end(), entries[e].value) - values.begin());
-    }
-    for (int64_t c = 0; c < slice_chunk_count(m); ++c) {
-      int32_t base = 0;
-      grouped_chunk(
-          order.data() + c * kAlignSliceLanes, [&](int32_t i) { return row_nnz[(size_t)i]; },
-          [&](int32_t i, int32_t k) { return entries[(size_t)(entry_start[(size_t)i] + k)].column; },
-          [&](int32_t i, int32_t k) { return (int32_t)codes[(size_t)(entry_start[(size_t)i] + k)]; }, &base,
-          [&](int32_t, int32_t len, int32_t) {
-            ++plan->kyy_group_count;
-            plan->kyy_group_entries += kAlignSliceLanes * len;
-          });
-    }
-    // Short groups cost more per entry than they save (D75): grouped only
-    // with at least kAlignGroupStepsMin steps per group on average.
-    if (plan->kyy_group_entries < kAlignGroupStepsMin * kAlignSliceLanes * plan->kyy_group_count) {
-      grouped = false;
-      plan->kyy_group_count = 0;
-      plan->kyy_group_entries = 0;
-    }
-  }
+  if (grouped) grouped = count_grouped_layout(m, palette, entries, entry_start, row_nnz, order, plan);
   plan->kyy_grouped = grouped;
   plan->kyy_chunk_entries = grouped ? 0 : chunk_entries;
   plan->dataset_nnz = nnz_total;
