@@ -41,6 +41,7 @@ using maorl::testing::make_engine;
 using maorl::testing::temp_dir;
 
 constexpr int kKills = 60;
+constexpr int kMaxKills = 240;
 constexpr int kStepsBetweenSnapshots = 100;
 
 RunConfig crash_config() {
@@ -135,7 +136,14 @@ TEST(HarnessCrash, SigkillDuringSnapshotWritesNeverLeavesAPartialFile) {
   int partial_temp_files = 0;   // kills that landed inside a write
   int complete_temp_files = 0;  // kills between the fsync and the rename
   int steps_advanced = 0;       // kills after which the snapshot had moved on
-  for (int kill_index = 0; kill_index < kKills; ++kill_index) {
+  // At least kKills kills; more (up to kMaxKills) while the kills have not yet landed inside a write
+  // or let the snapshot advance a few times, which a machine busier than at calibration can cause
+  // (CI under ASan with a full load: 3 advances in 60 kills). The checks below stay as strict.
+  int kills = 0;
+  for (int kill_index = 0;
+       kill_index < kKills || (kill_index < kMaxKills && (partial_temp_files == 0 || steps_advanced <= 3));
+       ++kill_index) {
+    ++kills;
     // Even kills: a delay anywhere in the cycle. Odd kills: aimed at a
     // write, whose data part takes only ~0.1-1 ms of a cycle: wait until the
     // child creates its .tmp, then kill within the next 0..150 us.
@@ -186,7 +194,7 @@ TEST(HarnessCrash, SigkillDuringSnapshotWritesNeverLeavesAPartialFile) {
   }
   std::printf("crash test: %d kills at 0..%lld us (cycle %lld us), %d inside a write (torn .tmp refused), "
               "%d after fsync before rename, final snapshot at step %llu, advanced %d times\n",
-              kKills, (long long)max_delay_us, (long long)cycle_us, partial_temp_files, complete_temp_files,
+              kills, (long long)max_delay_us, (long long)cycle_us, partial_temp_files, complete_temp_files,
               (unsigned long long)last_step, steps_advanced);
   ASSERT_TRUE(committed) << "no kill happened after a commit";
   // Without kills inside writes the test would not test what it claims.
