@@ -1041,6 +1041,16 @@ double gather_row_segments(const Aligner& a, const double* __restrict v, int64_t
   return sum;
 }
 
+// A chunk whose columns are too wide for its copy's offsets (base < 0: 2^16 columns in the
+// sliced copy, 2^15 in the grouped one) has no compact entries: its rows are summed from the
+// segments, one row at a time (D74).
+inline void gather_wide_chunk(const Aligner& a, const double* __restrict v, const int32_t* __restrict rows,
+                              double* __restrict out) {
+  for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
+    if (rows[lane] >= 0) out[rows[lane]] = gather_row_segments(a, v, rows[lane]);
+  }
+}
+
 // The sliced copy: the kAlignSliceLanes rows of a chunk are summed side by
 // side, one lane each, so the adds of a row form one chain while the lanes
 // and the chunks overlap (a row-at-a-time loop waits on each add and
@@ -1060,9 +1070,7 @@ void gather_grouped(const Aligner& a, const double* __restrict v, double* __rest
     const int32_t* __restrict rows = a.kyy_chunk_rows + c * kAlignSliceLanes;
     const int32_t base = a.kyy_chunk_base[c];
     if (base < 0) {
-      for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
-        if (rows[lane] >= 0) out[rows[lane]] = gather_row_segments(a, v, rows[lane]);
-      }
+      gather_wide_chunk(a, v, rows, out);
       continue;
     }
     const double* __restrict vb = v + base;
@@ -1113,9 +1121,7 @@ void gather_dataset_block(const Aligner& a, const double* __restrict v, double* 
     const int32_t* __restrict rows = a.kyy_chunk_rows + c * kAlignSliceLanes;
     const int32_t base = a.kyy_chunk_base[c];
     if (base < 0) {
-      for (int64_t lane = 0; lane < kAlignSliceLanes; ++lane) {
-        if (rows[lane] >= 0) out[rows[lane]] = gather_row_segments(a, v, rows[lane]);
-      }
+      gather_wide_chunk(a, v, rows, out);
       continue;
     }
     const double* __restrict vb = v + base;
