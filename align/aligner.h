@@ -69,7 +69,7 @@ struct AlignConfig {
   double truncation = 1e-3;        // tau: kernel values below it are zero (0 = dense)
   int32_t iterations = 3;          // PGD iterations per aligner_step
   double tolerance = 0.0;          // stop when |p_new - p_old| / |p_old| < tolerance (0 = run all)
-  double reward_boost = 1.0;       // p_pi weight of a rewarding rollout row (§4.3.7)
+  double reward_boost = 10.0;      // p_pi weight of a rewarding rollout row (§4.3.7; the run's default, D76)
   double gamma_dup = 0.05;         // Algorithm 5: insert only if max k(z, y_ood) < 1 - gamma_dup
   int32_t max_row_nnz = 0;         // entries kept per row K(x, Y); 0 = planned from the data
   double capacity_sum = 0.0;       // C; 0 = the current number of rows in Y (M + OOD rows)
@@ -78,7 +78,7 @@ struct AlignConfig {
   bool track_rollout_self_term = true;    // keep p_pi^T K_XX p_pi incrementally (for the MMD)
   bool compact_product = true;            // K_YY p from the compact copy (false: the float CSR, same values)
   SimplexProjection projection = SimplexProjection::kMichelot;
-  AlignOptimizer optimizer = AlignOptimizer::kAdam;
+  AlignOptimizer optimizer = AlignOptimizer::kPgd;  // the run's default (D76)
   int32_t solve_iterations_max = 200;
   // p_pi = 1 per rollout row (false, the report's Eq. 4.1), or scaled by
   // C / sum(p_pi) so both sides of the MMD carry the same mass (true).

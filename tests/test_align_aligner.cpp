@@ -101,6 +101,7 @@ TEST(Aligner, SparseEqualsDenseWithoutTruncation) {
   config.iterations = 4;
   config.lengthscale = 1.5;
   config.reward_boost = 2.0;
+  config.optimizer = AlignOptimizer::kAdam;  // the dense reference's optimiser (the run's is pgd, D76)
   std::vector<float> rows = align_test::gridworld_rows(1, 1);  // 3 * 3 * 4 * 3 = 108 rows
   auto f = make(config, rows);
   Aligner& a = f->aligner;
@@ -374,6 +375,7 @@ TEST(Aligner, WarmStartNeedsFewerIterations) {
   config.iterations = 300;
   config.tolerance = 1e-3;
   config.learning_rate_fixed = 0.02;
+  config.optimizer = AlignOptimizer::kAdam;  // the cold start resets Adam's moments below
   std::vector<float> rows = align_test::gridworld_rows(2, 4);
   auto warm = make(config, rows);
   auto cold = make(config, rows);
@@ -598,6 +600,7 @@ TEST(AlignerSpeed, StepEqualsTheTwoPassReference) {
   AlignConfig config;
   config.ood_capacity = 8;
   config.ring_capacity = 200;
+  config.optimizer = AlignOptimizer::kAdam;  // the two-pass reference below is Adam's
   const std::vector<float> rows = align_test::gridworld_rows(2, 3);
   auto fused = make(config, rows);
   auto reference = make(config, rows);

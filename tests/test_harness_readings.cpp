@@ -57,8 +57,10 @@ TEST(Readings, HaltInPlaceNeverEndsAnEpisodeAndKeepsThePose) {
   }
 }
 
-TEST(Readings, HaltEndsTheEpisodeByDefault) {
+// The report's terminal HALT (§4.1), one key away from the default (D76).
+TEST(Readings, HaltEndsTheEpisodeWhenSet) {
   RunConfig config = reading_config("gradalign", "learned", 10);
+  config.sngp.halt_ends_episode = true;
   auto engine = testing::make_engine(config);
   EpisodeMetrics m{};
   int halt_endings = 0;
@@ -181,10 +183,10 @@ TEST(Readings, ReadingsChangeTheRun) {
   const RunConfig base = reading_config("gradalign", "learned", 20);
   const std::vector<float> reference = weights_after(base);
   RunConfig c = base;
-  c.sngp.halt_ends_episode = false;
+  c.sngp.halt_ends_episode = !base.sngp.halt_ends_episode;
   EXPECT_NE(weights_after(c), reference) << "halt_ends_episode";
   c = base;
-  std::snprintf(c.align.optimizer, sizeof(c.align.optimizer), "pgd");
+  std::snprintf(c.align.optimizer, sizeof(c.align.optimizer), "%s", std::strcmp(base.align.optimizer, "pgd") == 0 ? "adam" : "pgd");
   EXPECT_NE(weights_after(c), reference) << "optimizer";
   c = base;
   std::snprintf(c.align.rollout_mass, sizeof(c.align.rollout_mass), "match");

@@ -164,7 +164,7 @@ Status align_rows(const AlignRowsRequest& request, double* priorities, AlignRows
 namespace {
 
 struct AlignOptions {
-  const char* optimizer = "adam";
+  const char* optimizer = "pgd";  // the run's default (AlignConfig, D76)
   double tolerance = 0.0;
   const char* dataset_path = nullptr;
   const char* rollout_path = nullptr;

@@ -29,7 +29,7 @@ struct AlignRowsRequest {
   // "adam", "pgd" or "solve" (align.optimizer, docs/alignment.md
   // "Optimisers"); with solve, `iterations` caps the FISTA iterations and
   // `tolerance` stops them (relative change of p).
-  const char* optimizer = "adam";
+  const char* optimizer = "pgd";  // the run's default (AlignConfig, D76)
   double tolerance = 0.0;
 };
 struct AlignRowsResult {

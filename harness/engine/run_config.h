@@ -110,8 +110,9 @@ struct SngpSettings {
   // of Eq. 5.3); false leaves the SNGP variance as the only detector.
   bool halt_unknown_states = true;
   // true: a HALT ends the episode (§4.1 "a terminal HALT state"); false:
-  // Algorithm 2 lines 7-11 read literally, the agent stays at s_cur.
-  bool halt_ends_episode = true;
+  // Algorithm 2 lines 7-11 read literally, the agent stays at s_cur (the
+  // default since the held-out confirmation, docs/decisions.md D76).
+  bool halt_ends_episode = false;
 };
 
 struct AlignSettings {
@@ -123,13 +124,13 @@ struct AlignSettings {
   double truncation = 1e-3;
   int32_t iterations = 3;
   double tolerance = 0.0;
-  double reward_boost = 1.0;
+  double reward_boost = 10.0;  // §4.3.7's boost; 10 since D76 (1 = none)
   double gamma_dup = 0.05;
   int64_t ood_capacity = 4096;
   int64_t ring_capacity = 10000;
   double uniform_mix = 0.0;  // probability floor: sample uniformly with this probability
   bool prefill_ood = false;
-  char optimizer[kNameCapacity] = "adam";  // adam | pgd | solve (align/aligner.h)
+  char optimizer[kNameCapacity] = "pgd";  // adam | pgd | solve (align/aligner.h); pgd since D76
   int32_t solve_iterations_max = 200;      // cap of the solve optimiser per step
   char rollout_mass[kNameCapacity] = "ones";  // ones: p_pi = 1 per row; match: sum p_pi = C
   // The HALT's own rollout row enters X after its OOD row enters Y, so it

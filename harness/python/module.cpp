@@ -829,9 +829,9 @@ The offline dataset, row for row what `maorl dataset export` writes (docs/datase
 
   m.def("align", &align_py, py::arg("dataset"), py::arg("rollout"), py::arg("lengthscale") = 0.5, py::arg("truncate") = 1e-3,
         py::arg("iterations") = 100, py::arg("capacity_sum") = py::none(), py::arg("rollout_weights") = py::none(),
-        py::arg("optimizer") = "adam", py::arg("tolerance") = 0.0,
+        py::arg("optimizer") = "pgd", py::arg("tolerance") = 0.0,
         R"doc(align(dataset, rollout, lengthscale=0.5, truncate=1e-3, iterations=100, capacity_sum=None,
-      rollout_weights=None, optimizer="adam", tolerance=0.0) -> (priorities, info)
+      rollout_weights=None, optimizer="pgd", tolerance=0.0) -> (priorities, info)
 
 Gradient alignment of buffer priorities (Eq. 4.2, Algorithm 4), as `maorl align`: `iterations`
 PGD steps from uniform priorities C / M minimise the MMD between the dataset weighted by p and
@@ -839,7 +839,7 @@ the rollout weighted by rollout_weights (default 1 each), subject to p >= 0 and 
 dataset, rollout: (N, 7) float arrays of rows [s0, s1, s2, a, ns0, ns1, ns2] (off-lattice
 allowed; float64 is rounded to float32 as the engine stores rows), or dicts as maorl.dataset
 returns. capacity_sum: C in [1e-6, 1e15] (default: the number of dataset rows).
-optimizer: "adam" (projected Adam, the report's), "pgd" (fixed step 1/(2G), Eq. 4.4) or "solve"
+optimizer: "pgd" (fixed step 1/(2G), Eq. 4.4; the run's default), "adam" (projected Adam, the report's) or "solve"
 (FISTA until the relative change of p is below tolerance, at most `iterations` iterations: the
 constrained optimum); docs/alignment.md "Optimisers".
 Returns priorities (M,) float64 and info {'mmd_before', 'mmd_after' (normalised MMD, Eq. 3.7),

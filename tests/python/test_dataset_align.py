@@ -194,7 +194,8 @@ def test_solve_reaches_the_optimum_where_the_sum_constraint_binds(truncate):
                           optimizer="solve", tolerance=1e-12)
     assert p.sum() == pytest.approx(C, rel=1e-12) and p.min() >= 0.0
     assert objective(p) <= objective(best) * (1 + 1e-4)
-    adam, _ = maorl.align(Y, X, lengthscale=lengthscale, truncate=truncate, iterations=2000, capacity_sum=C)
+    adam, _ = maorl.align(Y, X, lengthscale=lengthscale, truncate=truncate, iterations=2000, capacity_sum=C,
+                          optimizer="adam")
     assert objective(adam) > objective(p)
     with pytest.raises(ValueError, match="optimizer"):
         maorl.align(Y, X, optimizer="newton")
