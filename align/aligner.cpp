@@ -120,9 +120,13 @@ void fill_cells(const AlignGrid& grid, const float* dataset_rows, int64_t count,
   cell_start[0] = 0;
 }
 
-int64_t workspace_bytes(const AlignSizes& sizes, int64_t max_row_nnz) {
+int64_t workspace_bytes(const AlignSizes& sizes, int64_t max_row_nnz, bool weighted) {
   const int64_t y = sizes.y_capacity;
   int64_t bytes = 0;
+  if (weighted) {  // D77: c * v and the weighted projection's scratch
+    bytes += align_up(y * (int64_t)sizeof(double), kArenaAlignment);
+    bytes += align_up(simplex_weighted_scratch_count(y) * (int64_t)sizeof(WeightedValue), kArenaAlignment);
+  }
   bytes += 4 * align_up(y * (int64_t)sizeof(double), kArenaAlignment);  // product, gradient, previous, extrapolated
   bytes += align_up(y * (int64_t)sizeof(int32_t), kArenaAlignment);       // extrapolated_rows
   bytes += align_up(simplex_condat_scratch_count(y) * (int64_t)sizeof(double), kArenaAlignment);
@@ -244,6 +248,8 @@ int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   bytes += align_up(std::max<int64_t>(plan.kyy_group_count, 1) * (int64_t)sizeof(int64_t), kArenaAlignment);
   bytes += align_up(std::max<int64_t>(plan.kyy_group_count, 1) * (int64_t)sizeof(double), kArenaAlignment);
   bytes += align_up(std::max<int64_t>(plan.kyy_group_entries, 1) * (int64_t)sizeof(uint16_t), kArenaAlignment);
+  // The row multiplicities as doubles over all of Y (D77).
+  if (plan.weighted) bytes += align_up(plan.sizes.y_capacity * (int64_t)sizeof(double), kArenaAlignment);
   return bytes;
 }
 
@@ -287,7 +293,9 @@ void push_extension(Aligner& a, int32_t row, int32_t column, float value) {
   s.extension_next[entry] = s.extension_head[row];
   s.extension_head[row] = (int32_t)entry;
   // The Gershgorin bound of the pgd / solve step grows with the new entry.
-  s.kyy_row_abs_sum[row] += std::fabs((double)value);
+  // With counts (D77) an entry stands for c_column copies of the column.
+  const double copies = a.row_weight != nullptr ? a.row_weight[column] : 1.0;  // x * 1.0 == x
+  s.kyy_row_abs_sum[row] += std::fabs((double)value) * copies;
   s.kyy_row_abs_sum_max[0] = std::max(s.kyy_row_abs_sum_max[0], s.kyy_row_abs_sum[row]);
 }
 
@@ -309,6 +317,26 @@ double aligner_rollout_weight_max(const AlignConfig& config) { return std::max(1
 
 double aligner_rollout_weight(const AlignConfig& config, double reward) {
   return reward > 0.0 ? config.reward_boost : 1.0;  // §4.3.7
+}
+
+// Row multiplicities (D77): each at least 1; the Condat projection has no
+// weighted form, so it is refused when some count is above 1.
+static Status check_row_counts(const AlignConfig& config) {
+  if (config.row_counts == nullptr) return Status::ok();
+  bool weighted = false;
+  for (int64_t i = 0; i < config.dataset_rows; ++i) {
+    if (config.row_counts[i] < 1) {
+      return Status::error("align: row count %lld is %d; every dataset row stands for at least one copy", (long long)i,
+                           config.row_counts[i]);
+    }
+    weighted = weighted || config.row_counts[i] > 1;
+  }
+  if (weighted && config.projection == SimplexProjection::kCondat) {
+    return Status::error(
+        "align: the condat projection has no weighted form for a dataset with repeated rows; use michelot (the "
+        "default) or sort");
+  }
+  return Status::ok();
 }
 
 // The configuration and the dataset rows, checked before anything is sized.
@@ -349,7 +377,7 @@ static Status check_align_config(const AlignConfig& config, const float* dataset
       return Status::error("align: dataset row %lld has a non-finite value", (long long)i);
     }
   }
-  return Status::ok();
+  return check_row_counts(config);
 }
 
 // The grouped copy's groups and entries (D75), from the rows' entries and
@@ -470,13 +498,19 @@ static void size_align_arrays(const AlignConfig& config, AlignPlan* plan) {
   sizes.grid_cell_count = plan->grid.cell_count();
   plan->state_bytes = AlignState::plan_bytes(sizes);
   plan->constant_bytes = constant_bytes(*plan, m);
-  plan->workspace_bytes = workspace_bytes(sizes, plan->max_row_nnz);
+  plan->workspace_bytes = workspace_bytes(sizes, plan->max_row_nnz, plan->weighted);
   plan->total_bytes = plan->state_bytes + plan->constant_bytes + plan->workspace_bytes;
 }
 
 Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignPlan* plan) {
   *plan = AlignPlan{};
   MAORL_TRY(check_align_config(config, dataset_rows));
+  plan->copies = config.dataset_rows;
+  if (config.row_counts != nullptr) {
+    plan->copies = 0;
+    for (int64_t i = 0; i < config.dataset_rows; ++i) plan->copies += config.row_counts[i];
+    plan->weighted = plan->copies > config.dataset_rows;  // all 1: the plain aligner, bit for bit
+  }
   count_dataset_kernel(config, dataset_rows, plan);
   size_align_arrays(config, plan);
   return Status::ok();
@@ -704,6 +738,26 @@ static Status allocate_kernel_copies(Aligner& a, const AlignPlan& plan, Arena& a
   return Status::ok();
 }
 
+// The multiplicities (D77) as doubles (exact for any int32 count) and the
+// weighted workspace, only when some count is above 1.
+static Status allocate_row_weights(Aligner& a, const AlignConfig& config, const AlignPlan& plan, Arena& arena) {
+  a.config.row_counts = nullptr;  // not kept: the caller's array need not outlive init
+  if (!plan.weighted) return Status::ok();
+  if (config.row_counts == nullptr) return Status::error("align: the plan has row counts but init was given none");
+  const int64_t y = plan.sizes.y_capacity;
+  MAORL_TRY(arena.allocate(y, &a.row_weight));
+  MAORL_TRY(arena.allocate(y, &a.weighted_vector));
+  MAORL_TRY(arena.allocate(simplex_weighted_scratch_count(y), &a.weighted_scratch));
+  int64_t copies = 0;
+  for (int64_t i = 0; i < a.dataset_count; ++i) {
+    a.row_weight[i] = (double)config.row_counts[i];
+    copies += config.row_counts[i];
+  }
+  for (int64_t i = a.dataset_count; i < y; ++i) a.row_weight[i] = 1.0;  // OOD rows are single
+  if (copies != plan.copies) return Status::error("align: the row counts passed to init differ from the planned ones");
+  return Status::ok();
+}
+
 Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
                     Aligner* aligner) {
   Aligner& a = *aligner;
@@ -736,6 +790,7 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.candidates));
   MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_columns));
   MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_values));
+  MAORL_TRY(allocate_row_weights(a, config, plan, arena));
 
   MAORL_TRY(build_dataset_kernel(a, plan));
   MAORL_TRY(build_compact_kernel(a, plan));
@@ -752,12 +807,15 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   s.adam_beta_powers[1] = 1.0;
   for (int64_t i = 0; i < m; ++i) {
     double sum = 0.0;
-    for (int64_t e = a.kyy_row_start[i]; e < a.kyy_row_start[i + 1]; ++e) sum += std::fabs((double)a.kyy_values[e]);
+    // Gershgorin over the uncollapsed K_YY (D77): column j stands for c_j copies.
+    for (int64_t e = a.kyy_row_start[i]; e < a.kyy_row_start[i + 1]; ++e) {
+      sum += std::fabs((double)a.kyy_values[e]) * aligner_row_weight(a, a.kyy_columns[e]);  // x * 1.0 == x
+    }
     s.kyy_row_abs_sum[i] = sum;
     s.kyy_row_abs_sum_max[0] = std::max(s.kyy_row_abs_sum_max[0], sum);
   }
-  // Uniform start: C / M each (the fixed p_0 of Figure 6.8).
-  const double uniform = aligner_capacity_sum(a) / (double)m;
+  // Uniform start: C / M each (the fixed p_0 of Figure 6.8), M counting copies (D77).
+  const double uniform = aligner_capacity_sum(a) / (double)plan.copies;
   for (int64_t i = 0; i < m; ++i) {
     s.priorities[i] = uniform;
     s.support_rows[i] = (int32_t)i;
@@ -1189,8 +1247,29 @@ void aligner_compute_product_of(Aligner& a, const double* v, const int32_t* rows
   }
 }
 
+namespace {
+
+// The per-copy product of the uncollapsed problem (D77): copies of row j
+// hold equal priorities v_j, so (K_YY v)_i over the copies is sum_j K_ij c_j
+// v_j, K_YY of the distinct rows applied to c * v (zero where v is zero, as
+// the gather form needs). Without counts, K_YY v itself (no arithmetic
+// added: the default path's bits do not move).
+void product_per_copy(Aligner& a, const double* v, const int32_t* rows, int64_t count) {
+  if (a.row_weight == nullptr) {
+    aligner_compute_product_of(a, v, rows, count);
+    return;
+  }
+  const int64_t active = aligner_active_rows(a);
+  double* __restrict w = a.weighted_vector;
+  const double* __restrict c = a.row_weight;
+  for (int64_t i = 0; i < active; ++i) w[i] = c[i] * v[i];
+  aligner_compute_product_of(a, w, rows, count);
+}
+
+}  // namespace
+
 void aligner_compute_product(Aligner& a) {
-  aligner_compute_product_of(a, a.state.priorities, a.state.support_rows, a.state.support_size[0]);
+  product_per_copy(a, a.state.priorities, a.state.support_rows, a.state.support_size[0]);
 }
 
 double aligner_rollout_mass_scale(const Aligner& a) {
@@ -1276,7 +1355,13 @@ void project_priorities(Aligner& a, const double* in) {
   const int64_t active = aligner_active_rows(a);
   const double total = aligner_capacity_sum(a);
   double tau = 0.0;
-  if (a.config.projection == SimplexProjection::kSort) {
+  if (a.row_weight != nullptr) {
+    // Onto {p >= 0, sum c_i p_i = C}, the uncollapsed simplex (D77); the
+    // plan refused Condat.
+    tau = a.config.projection == SimplexProjection::kSort
+              ? simplex_threshold_weighted_sort(in, a.row_weight, active, total, a.weighted_scratch)
+              : simplex_threshold_weighted_michelot(in, a.row_weight, active, total, a.weighted_scratch);
+  } else if (a.config.projection == SimplexProjection::kSort) {
     tau = simplex_threshold_sort(in, active, total, a.projection_scratch);
   } else if (a.config.projection == SimplexProjection::kCondat) {
     tau = simplex_threshold_condat(in, active, total, a.projection_scratch);
@@ -1295,9 +1380,18 @@ void project_priorities(Aligner& a, const double* in) {
   s.support_size[0] = count;
 }
 
-double relative_change(const double* now, const double* before, int64_t count) {
+// Over the uncollapsed vector (D77): row i counts c_i times in both norms.
+double relative_change(const Aligner& a, const double* now, const double* before, int64_t count) {
   double change_sq = 0.0;
   double norm_sq = 0.0;
+  if (a.row_weight != nullptr) {
+    for (int64_t i = 0; i < count; ++i) {
+      const double d = now[i] - before[i];
+      change_sq += a.row_weight[i] * (d * d);
+      norm_sq += a.row_weight[i] * (before[i] * before[i]);
+    }
+    return std::sqrt(change_sq / norm_sq);
+  }
   for (int64_t i = 0; i < count; ++i) {
     const double d = now[i] - before[i];
     change_sq += d * d;
@@ -1327,7 +1421,7 @@ int32_t solve_to_tolerance(Aligner& a, double scale, AlignStepStats* stats) {
   int32_t iterations = 0;
   while (iterations < a.config.solve_iterations_max) {
     MAORL_ALIGN_PHASE(a, kGradientAdam, true);
-    aligner_compute_product_of(a, y, a.extrapolated_rows, y_count);
+    product_per_copy(a, y, a.extrapolated_rows, y_count);
     std::memcpy(before, s.priorities, sizeof(double) * (size_t)active);
     double* __restrict z = a.gradient;  // the gradient step, projected next
     for (int64_t i = 0; i < active; ++i) z[i] = y[i] - step * (2.0 * (a.product[i] - scale * b[i]));
@@ -1345,7 +1439,7 @@ int32_t solve_to_tolerance(Aligner& a, double scale, AlignStepStats* stats) {
       a.extrapolated_rows[y_count] = (int32_t)i;
       y_count += y[i] != 0.0 ? 1 : 0;
     }
-    stats->relative_change = relative_change(s.priorities, before, active);
+    stats->relative_change = relative_change(a, s.priorities, before, active);
     if (stats->relative_change < a.config.tolerance) break;
   }
   return iterations;
@@ -1360,6 +1454,15 @@ void aligner_project(Aligner& a) { project_priorities(a, a.state.priorities); }
 void aligner_build_sampling_table(Aligner& a) {
   AlignState& s = a.state;
   double sum = 0.0;
+  if (a.row_weight != nullptr) {
+    // Row j's mass is that of its c_j copies (D77).
+    for (int64_t si = 0; si < s.support_size[0]; ++si) {
+      const int32_t j = s.support_rows[si];
+      sum += a.row_weight[j] * s.priorities[j];
+      s.sampling_cumulative[si] = sum;
+    }
+    return;
+  }
   for (int64_t si = 0; si < s.support_size[0]; ++si) {
     sum += s.priorities[s.support_rows[si]];
     s.sampling_cumulative[si] = sum;
@@ -1387,7 +1490,7 @@ void iterate_fixed_count(Aligner& a, double learning_rate, double scale, AlignSt
     MAORL_ALIGN_PHASE(a, kProjection, false);
     ++stats->iterations_run;
     if (a.config.tolerance > 0.0) {
-      stats->relative_change = relative_change(s.priorities, a.previous, active);
+      stats->relative_change = relative_change(a, s.priorities, a.previous, active);
       if (stats->relative_change < a.config.tolerance) break;
     }
   }
@@ -1435,8 +1538,14 @@ void aligner_sample(const Aligner& a, Rng& rng, int32_t count, int64_t* out) {
 
 int64_t aligner_active_rows(const Aligner& a) { return a.dataset_count + a.state.ood_count[0]; }
 
+double aligner_row_weight(const Aligner& a, int64_t index) {
+  return a.row_weight != nullptr ? a.row_weight[index] : 1.0;
+}
+
+int64_t aligner_active_copies(const Aligner& a) { return a.plan.copies + a.state.ood_count[0]; }
+
 double aligner_capacity_sum(const Aligner& a) {
-  return a.config.capacity_sum > 0.0 ? a.config.capacity_sum : (double)aligner_active_rows(a);
+  return a.config.capacity_sum > 0.0 ? a.config.capacity_sum : (double)aligner_active_copies(a);
 }
 
 const float* aligner_y_row(const Aligner& a, int64_t index) { return y_row(a, index); }
@@ -1473,15 +1582,22 @@ double aligner_objective(Aligner& a, const double* p) {
   const int64_t active = aligner_active_rows(a);
   double quadratic = 0.0;
   double linear = 0.0;
+  // With counts (D77) p is per copy: column k weighs c_k p_k, and row j's
+  // terms count c_j times.
+  auto c = [&](int64_t k) { return aligner_row_weight(a, k); };
   for (int64_t j = 0; j < active; ++j) {
     if (p[j] == 0.0) continue;
     double column = 0.0;  // (K_YY p)_j, by symmetry
     if (j < a.dataset_count) {
-      for (int64_t e = a.kyy_row_start[j]; e < a.kyy_row_start[j + 1]; ++e) column += (double)a.kyy_values[e] * p[a.kyy_columns[e]];
+      for (int64_t e = a.kyy_row_start[j]; e < a.kyy_row_start[j + 1]; ++e) {
+        column += (double)a.kyy_values[e] * (c(a.kyy_columns[e]) * p[a.kyy_columns[e]]);
+      }
     }
-    for (int32_t e = s.extension_head[j]; e >= 0; e = s.extension_next[e]) column += (double)s.extension_values[e] * p[s.extension_columns[e]];
-    quadratic += p[j] * column;
-    linear += s.linear_term[j] * p[j];
+    for (int32_t e = s.extension_head[j]; e >= 0; e = s.extension_next[e]) {
+      column += (double)s.extension_values[e] * (c(s.extension_columns[e]) * p[s.extension_columns[e]]);
+    }
+    quadratic += (c(j) * p[j]) * column;
+    linear += s.linear_term[j] * (c(j) * p[j]);
   }
   const double scale = aligner_rollout_mass_scale(a);  // p_pi -> scale p_pi
   return quadratic + scale * scale * aligner_rollout_self_term(a) - 2.0 * scale * linear;
@@ -1495,9 +1611,11 @@ double aligner_mmd(Aligner& a, bool normalised) {
   double priority_sum = 0.0;
   for (int64_t si = 0; si < s.support_size[0]; ++si) {
     const int32_t j = s.support_rows[si];
-    quadratic += s.priorities[j] * a.product[j];
-    linear += s.linear_term[j] * s.priorities[j];
-    priority_sum += s.priorities[j];
+    // Row j's mass is its c_j copies' (D77); c_j * p_j == p_j without counts.
+    const double mass = aligner_row_weight(a, j) * s.priorities[j];
+    quadratic += mass * a.product[j];
+    linear += s.linear_term[j] * mass;
+    priority_sum += mass;
   }
   const double self_term = aligner_rollout_self_term(a);
   if (!normalised) {

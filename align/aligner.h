@@ -36,6 +36,7 @@
 #include <cstdint>
 
 #include "align/kernel.h"
+#include "align/simplex.h"
 #include "alloc/arena.h"
 #include "core/rng.h"
 #include "core/state_table.h"
@@ -72,7 +73,7 @@ struct AlignConfig {
   double reward_boost = 10.0;      // p_pi weight of a rewarding rollout row (§4.3.7; the run's default, D76)
   double gamma_dup = 0.05;         // Algorithm 5: insert only if max k(z, y_ood) < 1 - gamma_dup
   int32_t max_row_nnz = 0;         // entries kept per row K(x, Y); 0 = planned from the data
-  double capacity_sum = 0.0;       // C; 0 = the current number of rows in Y (M + OOD rows)
+  double capacity_sum = 0.0;       // C; 0 = the current number of rows in Y (M + OOD rows; with row_counts, their sum + OOD rows)
   double learning_rate_fixed = 0.0;       // > 0 replaces the §4.3.7 schedule
   bool learning_rate_count_saturates = false;  // N in the schedule stops at ring_capacity
   bool track_rollout_self_term = true;    // keep p_pi^T K_XX p_pi incrementally (for the MMD)
@@ -86,6 +87,12 @@ struct AlignConfig {
   double adam_beta1 = 0.9;
   double adam_beta2 = 0.999;
   double adam_epsilon = 1e-8;
+  // Row multiplicities (issue 13, D77): dataset row i stands for
+  // row_counts[i] >= 1 identical copies, each with priority p_i (so its
+  // sampling mass is c_i p_i). Null, or all 1, is the plain aligner, bit for
+  // bit. Read by aligner_plan and aligner_init only: init copies the counts
+  // into its arena and clears this pointer in its own copy of the config.
+  const int32_t* row_counts = nullptr;
 };
 
 // Array lengths of the state table, resolved by aligner_plan.
@@ -129,7 +136,7 @@ struct AlignSizes {
   X(int64_t, extension_count, 1)                                                      \
   X(int32_t, support_rows, cfg.y_capacity)             /* indices with p > 0, ascending */ \
   X(int64_t, support_size, 1)                                                        \
-  X(double, sampling_cumulative, cfg.y_capacity)  /* prefix sums of p over support */ \
+  X(double, sampling_cumulative, cfg.y_capacity)  /* prefix sums of p (c p with counts) over support */ \
   X(int64_t, align_steps, 1)                                                          \
   X(int64_t, iterations_total, 1)                                                     \
   X(double, kyy_row_abs_sum, cfg.y_capacity)      /* sum_j |K_ij|, for the pgd/solve step */ \
@@ -178,6 +185,8 @@ struct AlignPlan {
   bool kyy_grouped = false;          // the product reads the grouped copy (a palette of at most kAlignGroupCodesMax values)
   int64_t kyy_group_count = 0;       // grouped K_YY: (chunk, palette value) runs
   int64_t kyy_group_entries = 0;     // grouped K_YY: 16-bit entries, padding included
+  bool weighted = false;             // some row count is above 1 (D77); false: the counts are ignored
+  int64_t copies = 0;                // sum of the row counts: the M of the uncollapsed dataset
   int64_t state_bytes = 0;
   int64_t constant_bytes = 0;        // dataset copy, grid, K_YY dataset block
   int64_t workspace_bytes = 0;
@@ -273,8 +282,13 @@ struct Aligner {
   int64_t* kyy_group_full = nullptr;  // entries of group g before kyy_group_full[g] have no padding
   double* kyy_group_value = nullptr;
   uint16_t* kyy_group_index = nullptr;
+  // Row multiplicities (D77), only when plan.weighted: c_i for the dataset
+  // rows, 1 for the OOD slots (Algorithm 5's rows are single). Null otherwise.
+  double* row_weight = nullptr;
   // Workspace, rewritten before every read.
-  double* product = nullptr;          // K_YY p
+  double* weighted_vector = nullptr;  // c * v, the vector K_YY is applied to (weighted only)
+  WeightedValue* weighted_scratch = nullptr;  // the weighted projection's scratch (weighted only)
+  double* product = nullptr;          // K_YY p (weighted: K_YY (c * p), the per-copy product)
   double* gradient = nullptr;
   double* previous = nullptr;         // p before the iteration (tolerance test; FISTA's p_{k-1})
   double* extrapolated = nullptr;     // FISTA's y_k
@@ -330,7 +344,9 @@ Status aligner_add_ood(Aligner& aligner, const float row[kTransitionWidth], bool
 AlignStepStats aligner_step(Aligner& aligner);
 // Phases of one step.
 double aligner_learning_rate(const Aligner& aligner);  // §4.3.7
-void aligner_compute_product(Aligner& aligner);        // product = K_YY p over p's support
+// product = K_YY p over p's support; with row counts (D77) K_YY (c * p), the
+// per-copy product of the uncollapsed problem.
+void aligner_compute_product(Aligner& aligner);
 // product = K_YY v for any finite v whose nonzero entries are rows[0 .. count),
 // ascending (the order of the terms of each output; the gather form reads
 // every v_j of the dataset block, so the other entries must be zero).
@@ -347,11 +363,17 @@ void aligner_project(Aligner& aligner);                // onto {p >= 0, sum p = 
 void aligner_build_sampling_table(Aligner& aligner);
 
 // ---- sampling ----------------------------------------------------------------
-// count row indices from Categorical(p) (index >= M names OOD row index - M).
+// count row indices from Categorical(p) (index >= M names OOD row index - M);
+// with row counts (D77), from Categorical(c * p): row j stands for its c_j copies.
 void aligner_sample(const Aligner& aligner, Rng& rng, int32_t count, int64_t* out);
 
 // ---- diagnostics ---------------------------------------------------------------
 int64_t aligner_active_rows(const Aligner& aligner);   // M + OOD rows stored
+// Copies row index stands for: its count (D77), 1 for OOD rows and without counts.
+double aligner_row_weight(const Aligner& aligner, int64_t index);
+// Rows of the uncollapsed Y: the sum of the counts plus the OOD rows (the
+// default C; equal to aligner_active_rows without counts).
+int64_t aligner_active_copies(const Aligner& aligner);
 double aligner_capacity_sum(const Aligner& aligner);   // C
 const float* aligner_y_row(const Aligner& aligner, int64_t index);
 double aligner_rollout_self_term(const Aligner& aligner);  // p_pi^T K_XX p_pi

@@ -222,4 +222,104 @@ double simplex_project_condat(const double* y, int64_t n, double total, double* 
   return tau;
 }
 
+// ---- weighted (row multiplicities, issue 13, D77) ------------------------------
+
+namespace {
+
+// The canonical weighted threshold over {y_i > tau_found}, in index order.
+// The set is never empty in exact arithmetic; when rounding empties it
+// (total negligible next to |y|) the maximal elements are the support, as
+// in canonical_threshold.
+double canonical_weighted_threshold(const double* y, const double* c, int64_t n, double total, double tau_found) {
+  double sum = 0.0;
+  double weight = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    if (y[i] > tau_found) {
+      sum += c[i] * y[i];
+      weight += c[i];
+    }
+  }
+  if (weight == 0.0) {
+    const double top = *std::max_element(y, y + n);
+    for (int64_t i = 0; i < n; ++i) {
+      if (y[i] == top) {
+        sum += c[i] * y[i];
+        weight += c[i];
+      }
+    }
+  }
+  return (sum - total) / weight;
+}
+
+}  // namespace
+
+double simplex_threshold_weighted_sort(const double* y, const double* c, int64_t n, double total,
+                                       WeightedValue* scratch) {
+  MAORL_ASSERT(n > 0 && total > 0.0);
+  // Algorithm 1 on the expanded vector: in descending order, a value held c
+  // times enters the prefix with all its copies at once. Within a run of k
+  // copies of v after a prefix (P, W), v - (P + k v - C) / (W + k) has the
+  // sign of W v - P + C for every k, so Algorithm 1's test keeps either
+  // the whole run or none of it.
+  for (int64_t i = 0; i < n; ++i) scratch[i] = WeightedValue{y[i], c[i]};
+  std::sort(scratch, scratch + n, [](const WeightedValue& l, const WeightedValue& r) { return l.value > r.value; });
+  double prefix_sum = 0.0;
+  double prefix_weight = 0.0;
+  double tau = scratch[0].value - total / scratch[0].weight;
+  for (int64_t k = 0; k < n; ++k) {
+    prefix_sum += scratch[k].weight * scratch[k].value;
+    prefix_weight += scratch[k].weight;
+    const double candidate = (prefix_sum - total) / prefix_weight;
+    if (scratch[k].value - candidate > 0.0) tau = candidate;
+  }
+  return canonical_weighted_threshold(y, c, n, total, tau);
+}
+
+double simplex_threshold_weighted_michelot(const double* y, const double* c, int64_t n, double total,
+                                           WeightedValue* scratch) {
+  MAORL_ASSERT(n > 0 && total > 0.0);
+  // Michelot's passes with weights: t_0 = (sum c y - C) / sum c is a lower
+  // bound (sum c max(y - t, 0) >= sum c (y - t)), and t_{k+1} = (sum over
+  // {y > t_k} of c y - C) / (sum over it of c) rises to the threshold while
+  // the set shrinks; it stops when the set stops shrinking. After 64 passes
+  // it falls back to the sort.
+  constexpr int kPassesMax = 64;
+  double sum = 0.0;
+  double weight = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    sum += c[i] * y[i];
+    weight += c[i];
+  }
+  double t = (sum - total) / weight;
+  int64_t count = n;
+  int64_t kept = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    scratch[kept] = WeightedValue{y[i], c[i]};
+    kept += y[i] > t ? 1 : 0;
+  }
+  for (int pass = 0; pass < kPassesMax; ++pass) {
+    sum = 0.0;
+    weight = 0.0;
+    int64_t above = 0;
+    for (int64_t i = 0; i < kept; ++i) {
+      if (scratch[i].value > t) {
+        sum += scratch[i].weight * scratch[i].value;
+        weight += scratch[i].weight;
+        ++above;
+      }
+    }
+    if (above == 0) break;  // rounding emptied the set: the canonical pass decides
+    if (above >= count) return canonical_weighted_threshold(y, c, n, total, t);
+    count = above;
+    t = (sum - total) / weight;
+    int64_t next = 0;
+    for (int64_t i = 0; i < kept; ++i) {
+      scratch[next] = scratch[i];
+      next += scratch[i].value > t ? 1 : 0;
+    }
+    kept = next;
+  }
+  return simplex_threshold_weighted_sort(y, c, n, total, scratch);
+}
+
 }  // namespace maorl

@@ -45,4 +45,23 @@ double simplex_threshold_sort(const double* y, int64_t n, double total, double* 
 double simplex_threshold_condat(const double* y, int64_t n, double total, double* scratch);
 double simplex_threshold_michelot(const double* y, int64_t n, double total, double* scratch);
 
+// Weighted projection for rows held once with a multiplicity (issue 13,
+// D77): the projection of the vector that repeats y_i c_i times onto
+// {p >= 0, sum p = total} keeps equal entries equal, so it is
+// out_i = max(y_i - tau, 0) with sum_i c_i max(y_i - tau, 0) = total.
+// These return that tau (c_i >= 1; all c_i = 1 is the unweighted problem,
+// but summed in plain index order, not in the lanes above). The canonical
+// threshold is (sum of c_i y_i over {y_i > tau_found} - total) / (sum of
+// c_i over that set), summed in index order. Condat's online pass has no
+// weighted form here: the aligner refuses it with multiplicities.
+struct WeightedValue {
+  double value;
+  double weight;
+};
+inline int64_t simplex_weighted_scratch_count(int64_t n) { return n; }
+double simplex_threshold_weighted_sort(const double* y, const double* c, int64_t n, double total,
+                                       WeightedValue* scratch);
+double simplex_threshold_weighted_michelot(const double* y, const double* c, int64_t n, double total,
+                                           WeightedValue* scratch);
+
 }  // namespace maorl
