@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "align/aligner.h"
 #include "harness/agents/agents_maorl.h"
 #include "harness/agents/learned_model.h"
 #include "harness/cli/behaviour.h"
@@ -424,6 +425,43 @@ TEST(HarnessModelFile, GradalignOnAFileResumesBitForBit) {
   EXPECT_TRUE(maorl_learned_model(engine)->data_from_file);
   EpisodeMetrics metrics;
   while (!engine_finished(engine)) engine_step(engine, &metrics);
+  EXPECT_EQ(engine_state_hash(engine), straight);
+}
+
+// gradalign on a random-policy file, whose rows repeat (issue 13, D77): the
+// aligner holds the distinct rows with their counts (their sum is the
+// file's row count), and a run snapshotted mid-way resumes bit for bit (the
+// counts are rebuilt from the file at init, not snapshotted).
+TEST(HarnessModelFile, GradalignOnRepeatedRowsCollapsesAndResumes) {
+  const std::string dir = temp_dir("dedup_resume");
+  ASSERT_EQ(run_maorl("dataset collect --policy random --episodes 6 --format minari --out " + dir + "/r").exit_code, 0);
+  RunConfig config = file_run("gradalign", dir + "/r", 4);
+  config.sngp.epochs = 3;
+  {
+    std::unique_ptr<Engine> engine = testing::make_engine(config);
+    const Aligner* a = maorl_aligner(*engine);
+    ASSERT_NE(a, nullptr);
+    EXPECT_TRUE(a->plan.weighted) << "a random policy's file repeats rows";
+    EXPECT_EQ(a->plan.copies, engine->dataset.count);
+    EXPECT_LT(a->dataset_count, engine->dataset.count);
+  }
+  const uint64_t straight = run_to_end(config);
+  const std::string snapshot = dir + "/mid.snap";
+  {
+    std::unique_ptr<Engine> engine = testing::make_engine(config);
+    EpisodeMetrics metrics;
+    while (engine->run.episode[0] < 2) engine_step(*engine, &metrics);
+    ASSERT_TRUE(engine_write_snapshot(*engine, snapshot.c_str()).is_ok());
+  }
+  RunConfig restored_config;
+  ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
+  Engine engine;
+  ASSERT_TRUE(engine_init(restored_config, false, &engine).is_ok());
+  const Status restored = engine_restore_snapshot(engine, snapshot.c_str());
+  ASSERT_TRUE(restored.is_ok()) << restored.message();
+  EpisodeMetrics metrics;
+  while (!engine_finished(engine)) engine_step(engine, &metrics);
+  EXPECT_TRUE(engine.fault.is_ok()) << engine.fault.message();
   EXPECT_EQ(engine_state_hash(engine), straight);
 }
 

@@ -9,9 +9,11 @@
 //   one Double-DQN step                                     (engine_step)
 #include "harness/agents/agents_maorl.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <new>
+#include <vector>
 
 #include "align/aligner.h"
 #include "align/nsa.h"
@@ -45,6 +47,13 @@ struct MaorlExtras {
   float* dataset_rows = nullptr;
   uint8_t* goal_row = nullptr;
   float* row = nullptr;  // aligned scratch: one transition row
+  // gradalign on a dataset with identical rows (issue 13, D77): the aligner
+  // holds each distinct row once, in order of its first copy, with its
+  // count; dataset_rows and goal_row are then indexed by distinct row.
+  // Null when every row is distinct (the aligner then sees the dataset as is).
+  int64_t distinct_count = 0;      // rows the aligner holds
+  int32_t* row_counts = nullptr;   // copies of each distinct row
+  int32_t* first_copy = nullptr;   // the dataset row a distinct row's draws report
 };
 
 void maorl_extras_destroy(MaorlExtras* extras) { delete extras; }
@@ -107,6 +116,54 @@ static Status carve_maorl_buffers(int64_t dataset_rows, Arena* arena, MaorlExtra
 
 static bool has_aligner_family(AgentKind agent) { return agent == AgentKind::GradAlign || agent == AgentKind::Nsa; }
 
+// Two dataset rows are copies when every field a minibatch reads is the
+// same bit for bit (state, action, reward, next state, done, steps, end
+// reason): then the aligner's rows are equal (so are their priorities,
+// D77) and a draw of either fills the same minibatch entry.
+static int compare_dataset_rows(const Dataset& d, int64_t i, int64_t j) {
+  int c = std::memcmp(d.state + 3 * i, d.state + 3 * j, 3 * sizeof(float));
+  if (c == 0) c = std::memcmp(d.next_state + 3 * i, d.next_state + 3 * j, 3 * sizeof(float));
+  if (c == 0) c = std::memcmp(&d.action[i], &d.action[j], sizeof(int32_t));
+  if (c == 0) c = std::memcmp(&d.reward[i], &d.reward[j], sizeof(float));
+  if (c == 0) c = std::memcmp(&d.steps[i], &d.steps[j], sizeof(int32_t));
+  if (c == 0) c = (int)d.done[i] - (int)d.done[j];
+  if (c == 0) c = (int)d.end_reason[i] - (int)d.end_reason[j];
+  return c;
+}
+
+// The distinct rows of the dataset in order of first copy: first_copy[j] is
+// the first dataset row of the j-th distinct row, counts[j] its copies, and
+// the return value their number (== d.count without duplicates). Heap
+// temporaries: it runs once, at plan and at init. The order is a total one
+// (content, then index), so the result is the same on every machine.
+static int64_t distinct_rows(const Dataset& d, std::vector<int32_t>* first_copy, std::vector<int32_t>* counts) {
+  const int64_t m = d.count;
+  std::vector<int32_t> order((size_t)m);
+  for (int64_t i = 0; i < m; ++i) order[(size_t)i] = (int32_t)i;
+  std::sort(order.begin(), order.end(), [&](int32_t l, int32_t r) {
+    const int c = compare_dataset_rows(d, l, r);
+    return c != 0 ? c < 0 : l < r;
+  });
+  std::vector<int32_t> representative((size_t)m);  // the first copy of each row
+  for (int64_t k = 0; k < m; ++k) {
+    const int32_t i = order[(size_t)k];
+    const bool same = k > 0 && compare_dataset_rows(d, order[(size_t)k - 1], i) == 0;
+    representative[(size_t)i] = same ? representative[(size_t)order[(size_t)k - 1]] : i;
+  }
+  std::vector<int32_t>& distinct_of = order;  // reused: dataset row -> distinct row
+  first_copy->clear();
+  counts->clear();
+  for (int64_t i = 0; i < m; ++i) {
+    if (representative[(size_t)i] == i) {
+      distinct_of[(size_t)i] = (int32_t)first_copy->size();
+      first_copy->push_back((int32_t)i);
+      counts->push_back(0);
+    }
+    ++(*counts)[(size_t)distinct_of[(size_t)representative[(size_t)i]]];
+  }
+  return (int64_t)first_copy->size();
+}
+
 // The plan needs the dataset (the aligner's K_YY size depends on the data),
 // so planning generates it into a temporary arena.
 Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
@@ -127,8 +184,17 @@ Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
     fill_dataset_rows(d, rows);
     MAORL_TRY(carve_maorl_buffers(d.count, nullptr, &layout, &align_bytes));
     if (e.agent == AgentKind::GradAlign) {
+      std::vector<int32_t> first_copy, counts;
+      const int64_t distinct = distinct_rows(d, &first_copy, &counts);
+      AlignConfig config = align_config_from(e.config, distinct);
+      if (distinct < d.count) {
+        // The distinct rows with their counts (D77), as init will build them.
+        for (int64_t j = 0; j < distinct; ++j) std::memmove(rows + 7 * j, rows + 7 * (int64_t)first_copy[(size_t)j], 7 * sizeof(float));
+        config.row_counts = counts.data();
+        align_bytes += align_up(2 * distinct * (int64_t)sizeof(int32_t), kArenaAlignment);  // counts, first copies
+      }
       AlignPlan p;
-      MAORL_TRY(aligner_plan(align_config_from(e.config, d.count), rows, &p));
+      MAORL_TRY(aligner_plan(config, rows, &p));
       align_bytes += p.total_bytes;
     } else {
       NsaPlan p;
@@ -164,6 +230,24 @@ static Status prefill_ood(Engine& e, MaorlExtras& x) {
   return Status::ok();
 }
 
+// gradalign's dataset rows and goal flags reduced to the distinct rows with
+// their counts (D77), in place (first_copy[j] >= j), when there are copies.
+static Status collapse_copies(const Engine& e, Arena& arena, MaorlExtras* x) {
+  std::vector<int32_t> first_copy, counts;
+  x->distinct_count = distinct_rows(e.dataset, &first_copy, &counts);
+  if (x->distinct_count == e.dataset.count) return Status::ok();
+  MAORL_TRY(arena.allocate(2 * x->distinct_count, &x->row_counts));
+  x->first_copy = x->row_counts + x->distinct_count;
+  for (int64_t j = 0; j < x->distinct_count; ++j) {
+    const int64_t i = first_copy[(size_t)j];
+    x->row_counts[j] = counts[(size_t)j];
+    x->first_copy[j] = (int32_t)i;
+    std::memmove(x->dataset_rows + 7 * j, x->dataset_rows + 7 * i, 7 * sizeof(float));
+    x->goal_row[j] = x->goal_row[i];
+  }
+  return Status::ok();
+}
+
 Status maorl_agents_init(Engine& e, bool fresh) {
   MaorlExtras* x = new (std::nothrow) MaorlExtras();
   if (x == nullptr) return Status::error("out of memory building the agent");
@@ -192,7 +276,9 @@ Status maorl_agents_init(Engine& e, bool fresh) {
     for (int64_t i = 0; i < m; ++i) x->goal_row[i] = e.dataset.end_reason[i] == (uint8_t)TerminalReason::Goal;
     if (e.agent == AgentKind::GradAlign) {
       RunPhaseScope phase(e.phase_hook, RunPhase::kAlignerInit);
-      x->align_cfg = align_config_from(e.config, m);
+      MAORL_TRY(collapse_copies(e, arena, x));
+      x->align_cfg = align_config_from(e.config, x->distinct_count);
+      x->align_cfg.row_counts = x->row_counts;
       MAORL_TRY(aligner_plan(x->align_cfg, x->dataset_rows, &x->align_plan));
       MAORL_TRY(aligner_init(x->align_cfg, x->align_plan, x->dataset_rows, arena, &x->aligner));
       x->has_aligner = true;
@@ -323,7 +409,10 @@ bool maorl_sample_minibatch(Engine& e) {
     // from the previous optimum), then draw from Categorical(p).
     if (a.state.ring_size[0] > 0) aligner_step(a);
     const double mix = e.config.align.uniform_mix;
-    const int64_t rows = aligner_active_rows(a);
+    // Indices below are of the uncollapsed Y: dataset rows, then OOD rows
+    // (with copies collapsed, D77, a distinct row reports its first copy).
+    const int64_t rows = aligner_active_copies(a);
+    const int64_t held = a.dataset_count;  // rows the aligner holds before its OOD rows
     if (a.phase_hook != nullptr) a.phase_hook->mark(a.phase_hook->context, AlignPhase::kSampling, true);
     for (int32_t i = 0; i < batch; ++i) {
       int64_t index = 0;
@@ -331,11 +420,16 @@ bool maorl_sample_minibatch(Engine& e) {
         index = (int64_t)rng.uniform_u64((uint64_t)rows);  // the probability floor (beyond the report)
       } else {
         aligner_sample(a, rng, 1, &index);
+        if (index >= held) {
+          index += e.dataset.count - held;
+        } else if (x.first_copy != nullptr) {
+          index = x.first_copy[index];
+        }
       }
       if (index < e.dataset.count) {
         copy_dataset_row(e, index, e.batch, i);
       } else {
-        copy_ood_row(e, aligner_y_row(a, index), e.batch, i, index);
+        copy_ood_row(e, aligner_y_row(a, index - e.dataset.count + held), e.batch, i, index);
       }
     }
     if (a.phase_hook != nullptr) a.phase_hook->mark(a.phase_hook->context, AlignPhase::kSampling, false);
@@ -391,7 +485,8 @@ void maorl_sampling_mass(const Engine& e, double* mass) {
     const double c = aligner_capacity_sum(a);
     const int64_t rows = aligner_active_rows(a);
     for (int64_t i = 0; i < rows; ++i) {
-      if (a.state.priorities[i] > 0.0) add(aligner_y_row(a, i), a.state.priorities[i] / c);
+      // Row i's mass is that of its copies (D77); c_i p_i == p_i without them.
+      if (a.state.priorities[i] > 0.0) add(aligner_y_row(a, i), aligner_row_weight(a, i) * a.state.priorities[i] / c);
     }
   } else if (x.has_nsa) {
     const Nsa& n = x.nsa;
@@ -423,18 +518,23 @@ AgentDiagnostics maorl_end_episode(Engine& e) {
   if (x.has_aligner) {
     Aligner& a = x.aligner;
     d.mmd = aligner_mmd(a, true);
+    // Copies count as rows (D77): the figures of the uncollapsed aligner.
     d.nonzero_priorities = a.state.support_size[0];
+    if (x.row_counts != nullptr) {
+      d.nonzero_priorities = 0;
+      for (int64_t k = 0; k < a.state.support_size[0]; ++k) d.nonzero_priorities += (int64_t)aligner_row_weight(a, a.state.support_rows[k]);
+    }
     const double c = aligner_capacity_sum(a);
     double max_p = 0.0, goal = 0.0;
-    const int64_t rows = aligner_active_rows(a);
-    for (int64_t i = 0; i < rows; ++i) {
+    const int64_t rows = aligner_active_copies(a);
+    for (int64_t i = 0; i < aligner_active_rows(a); ++i) {
       const double p = a.state.priorities[i];
       if (p > max_p) max_p = p;
-      if (i < e.dataset.count && x.goal_row[i] != 0) goal += p;
+      if (i < a.dataset_count && x.goal_row[i] != 0) goal += aligner_row_weight(a, i) * p;
     }
     const double mix = e.config.align.uniform_mix;
     int64_t goal_rows = 0;
-    for (int64_t i = 0; i < e.dataset.count; ++i) goal_rows += x.goal_row[i];
+    for (int64_t i = 0; i < e.dataset.count; ++i) goal_rows += e.dataset.end_reason[i] == (uint8_t)TerminalReason::Goal;
     d.max_priority = c > 0 ? max_p / c : 0.0;
     d.goal_mass = (1.0 - mix) * (c > 0 ? goal / c : 0.0) + mix * (double)goal_rows / (double)rows;
     d.ood_rows = a.state.ood_count[0];
