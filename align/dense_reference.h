@@ -4,13 +4,16 @@
 //
 // It stores K_YY (M x M) and K_XY (N x M, one dense row per ring slot) as
 // dense matrices of Scalar, recomputes b = K_XY^T p_pi at every step, and
-// runs the same Adam + projection iterations with K_YY p as a dense product.
+// runs the same Adam or fixed-step (pgd) + projection iterations with K_YY p
+// as a dense product (solve is not mirrored: its tests use numpy's FISTA).
 // Kernel values are rounded to float before being stored, exactly as the
 // sparse aligner stores them, so with truncation 0 both see identical
 // matrices. It allocates on the heap (it is a reference, not the engine).
 #pragma once
 
 #include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -33,7 +36,14 @@ class DenseAligner {
     rows_.assign(dataset_rows, dataset_rows + m_ * kTransitionWidth);
     kyy_.resize(m_, m_);
     for (int64_t i = 0; i < m_; ++i) {
-      for (int64_t j = 0; j < m_; ++j) kyy_(i, j) = value(row(i), row(j));
+      double abs_sum = 0.0;
+      for (int64_t j = 0; j < m_; ++j) {
+        kyy_(i, j) = value(row(i), row(j));
+        abs_sum += std::fabs((double)kyy_(i, j));
+      }
+      // pgd's step is 1 / (2 G), G the largest row sum |K_YY| (Gershgorin,
+      // aligner_fixed_step); the same sum in the same column order.
+      row_abs_sum_max_ = std::max(row_abs_sum_max_, abs_sum);
     }
     kxy_.setZero(config.ring_capacity, m_);
     weights_.setZero(config.ring_capacity);
@@ -74,6 +84,12 @@ class DenseAligner {
       product_scalar_.noalias() = kyy_ * p_scalar_;
       product_ = product_scalar_.template cast<double>();
       gradient_ = 2.0 * (product_ - b_);
+      if (config_.optimizer == AlignOptimizer::kPgd) {
+        const double step = 1.0 / (2.0 * std::max(1.0, row_abs_sum_max_));
+        for (int64_t i = 0; i < m_; ++i) p_(i) -= step * gradient_(i);
+        simplex_project_condat(p_.data(), m_, capacity_sum(), scratch_.data(), p_.data());
+        continue;
+      }
       ++adam_step_;
       beta_powers_[0] *= config_.adam_beta1;
       beta_powers_[1] *= config_.adam_beta2;
@@ -134,6 +150,7 @@ class DenseAligner {
   Vector p_scalar_, product_scalar_, b_scalar_;
   int64_t head_ = 0, size_ = 0, seen_ = 0, adam_step_ = 0;
   double beta_powers_[2] = {1.0, 1.0};
+  double row_abs_sum_max_ = 0.0;
 };
 
 }  // namespace maorl

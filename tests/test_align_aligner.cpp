@@ -93,15 +93,16 @@ TEST(Aligner, IncrementalTermsEqualFromScratch) {
 }
 
 // With truncation 0 the sparse aligner holds the same matrices as the dense
-// reference, so K_YY p, the gradient, L and whole PGD steps must agree.
-TEST(Aligner, SparseEqualsDenseWithoutTruncation) {
+// reference, so K_YY p, the gradient, L and whole steps must agree, for
+// projected Adam and for the fixed step (the run's optimiser, D76).
+void expect_sparse_equals_dense(AlignOptimizer optimizer) {
   AlignConfig config;
   config.truncation = 0.0;
   config.ring_capacity = 30;
   config.iterations = 4;
   config.lengthscale = 1.5;
   config.reward_boost = 2.0;
-  config.optimizer = AlignOptimizer::kAdam;  // the dense reference's optimiser (the run's is pgd, D76)
+  config.optimizer = optimizer;
   std::vector<float> rows = align_test::gridworld_rows(1, 1);  // 3 * 3 * 4 * 3 = 108 rows
   auto f = make(config, rows);
   Aligner& a = f->aligner;
@@ -112,6 +113,7 @@ TEST(Aligner, SparseEqualsDenseWithoutTruncation) {
   EXPECT_EQ(a.plan.dataset_nnz, m * m);
   Rng rng = Rng::from_seed(3);
   float row[kTransitionWidth];
+  double moved = 0.0;
   for (int step = 0; step < 60; ++step) {
     rollout_row(rows, rng, true, row);
     const double weight = step % 4 == 0 ? 2.0 : 1.0;
@@ -122,8 +124,10 @@ TEST(Aligner, SparseEqualsDenseWithoutTruncation) {
     for (int64_t i = 0; i < m; ++i) {
       ASSERT_NEAR(a.state.linear_term[i], dense.linear_term()(i), 1e-10) << "step " << step;
       ASSERT_NEAR(a.state.priorities[i], dense.priorities()(i), 1e-9) << "step " << step << " row " << i;
+      moved = std::max(moved, std::fabs(a.state.priorities[i] - 1.0));
     }
   }
+  EXPECT_GT(moved, 0.05) << "the steps must move p away from uniform for the comparison to mean anything";
   // K_YY p and the gradient at the final p.
   aligner_compute_gradient(a);
   dense.set_priorities(dense.priorities());
@@ -136,6 +140,9 @@ TEST(Aligner, SparseEqualsDenseWithoutTruncation) {
   }
   EXPECT_NEAR(aligner_mmd(a, false), dense.objective(p), 1e-6 * std::fabs(dense.objective(p)));
 }
+
+TEST(Aligner, SparseEqualsDenseWithoutTruncation) { expect_sparse_equals_dense(AlignOptimizer::kAdam); }
+TEST(Aligner, SparseEqualsDenseWithoutTruncationPgd) { expect_sparse_equals_dense(AlignOptimizer::kPgd); }
 
 // §4.3.4: an equality kernel (here a lengthscale so small that distinct
 // lattice rows have k < tau) and unique rows make K_YY = I, so
