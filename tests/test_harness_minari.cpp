@@ -175,6 +175,24 @@ uint64_t run_to_end(const RunConfig& config) {
   return engine_state_hash(*engine);
 }
 
+// Runs `config` into its second episode, writes a snapshot there and
+// restores it into a fresh engine built from the snapshot's own
+// configuration (as `maorl resume` does); the caller runs it on.
+void snapshot_after_two_episodes_and_restore(const RunConfig& config, const std::string& snapshot,
+                                             std::unique_ptr<Engine>* resumed) {
+  {
+    std::unique_ptr<Engine> engine = testing::make_engine(config);
+    EpisodeMetrics metrics;
+    while (engine->run.episode[0] < 2) engine_step(*engine, &metrics);
+    ASSERT_TRUE(engine_write_snapshot(*engine, snapshot.c_str()).is_ok());
+  }
+  RunConfig restored_config;
+  ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
+  resumed->reset(new Engine());
+  ASSERT_TRUE(engine_init(restored_config, false, resumed->get()).is_ok());
+  const Status restored = engine_restore_snapshot(**resumed, snapshot.c_str());
+  ASSERT_TRUE(restored.is_ok()) << restored.message();
+}
 // The CSV and the Minari copy of a behaviour dataset are the same run; the
 // generated dataset is another run; a run without dataset.path hashes as it
 // did before the key existed (tests/golden covers that too).
@@ -220,21 +238,12 @@ TEST(HarnessMinari, ResumeOnAFileDatasetAndAChangedFile) {
   const uint64_t straight = run_to_end(config);
   const std::string snapshot = dir + "/mid.snap";
   {
-    std::unique_ptr<Engine> engine = testing::make_engine(config);
+    std::unique_ptr<Engine> engine;
+    snapshot_after_two_episodes_and_restore(config, snapshot, &engine);
+    ASSERT_FALSE(::testing::Test::HasFatalFailure());
     EpisodeMetrics metrics;
-    while (engine->run.episode[0] < 2) engine_step(*engine, &metrics);
-    ASSERT_TRUE(engine_write_snapshot(*engine, snapshot.c_str()).is_ok());
-  }
-  {
-    RunConfig restored_config;
-    ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
-    Engine engine;
-    ASSERT_TRUE(engine_init(restored_config, false, &engine).is_ok());
-    const Status restored = engine_restore_snapshot(engine, snapshot.c_str());
-    ASSERT_TRUE(restored.is_ok()) << restored.message();
-    EpisodeMetrics metrics;
-    while (!engine_finished(engine)) engine_step(engine, &metrics);
-    EXPECT_EQ(engine_state_hash(engine), straight);
+    while (!engine_finished(*engine)) engine_step(*engine, &metrics);
+    EXPECT_EQ(engine_state_hash(*engine), straight);
   }
   // The dataset commands never replace a file, so the change is made by hand.
   ASSERT_EQ(std::remove((dir + "/r/data/main_data.hdf5").c_str()), 0);
@@ -409,19 +418,10 @@ TEST(HarnessModelFile, GradalignOnAFileResumesBitForBit) {
   RunConfig config = file_run("gradalign", dir + "/e", 4);
   config.sngp.epochs = 5;
   const uint64_t straight = run_to_end(config);
-  const std::string snapshot = dir + "/mid.snap";
-  {
-    std::unique_ptr<Engine> engine = testing::make_engine(config);
-    EpisodeMetrics metrics;
-    while (engine->run.episode[0] < 2) engine_step(*engine, &metrics);
-    ASSERT_TRUE(engine_write_snapshot(*engine, snapshot.c_str()).is_ok());
-  }
-  RunConfig restored_config;
-  ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
-  Engine engine;
-  ASSERT_TRUE(engine_init(restored_config, false, &engine).is_ok());
-  const Status restored = engine_restore_snapshot(engine, snapshot.c_str());
-  ASSERT_TRUE(restored.is_ok()) << restored.message();
+  std::unique_ptr<Engine> resumed;
+  snapshot_after_two_episodes_and_restore(config, dir + "/mid.snap", &resumed);
+  ASSERT_FALSE(::testing::Test::HasFatalFailure());
+  Engine& engine = *resumed;
   EXPECT_TRUE(maorl_learned_model(engine)->data_from_file);
   EpisodeMetrics metrics;
   while (!engine_finished(engine)) engine_step(engine, &metrics);
@@ -446,19 +446,10 @@ TEST(HarnessModelFile, GradalignOnRepeatedRowsCollapsesAndResumes) {
     EXPECT_LT(a->dataset_count, engine->dataset.count);
   }
   const uint64_t straight = run_to_end(config);
-  const std::string snapshot = dir + "/mid.snap";
-  {
-    std::unique_ptr<Engine> engine = testing::make_engine(config);
-    EpisodeMetrics metrics;
-    while (engine->run.episode[0] < 2) engine_step(*engine, &metrics);
-    ASSERT_TRUE(engine_write_snapshot(*engine, snapshot.c_str()).is_ok());
-  }
-  RunConfig restored_config;
-  ASSERT_TRUE(snapshot_read_config(snapshot.c_str(), &restored_config).is_ok());
-  Engine engine;
-  ASSERT_TRUE(engine_init(restored_config, false, &engine).is_ok());
-  const Status restored = engine_restore_snapshot(engine, snapshot.c_str());
-  ASSERT_TRUE(restored.is_ok()) << restored.message();
+  std::unique_ptr<Engine> resumed;
+  snapshot_after_two_episodes_and_restore(config, dir + "/mid.snap", &resumed);
+  ASSERT_FALSE(::testing::Test::HasFatalFailure());
+  Engine& engine = *resumed;
   EpisodeMetrics metrics;
   while (!engine_finished(engine)) engine_step(engine, &metrics);
   EXPECT_TRUE(engine.fault.is_ok()) << engine.fault.message();
