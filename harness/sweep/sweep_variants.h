@@ -5,8 +5,8 @@
 //   [variant.default]
 //   [variant.threshold_1]
 //   "sngp.halt_threshold" = 1.0
-//   [variant.literal_alg2]
-//   sngp.halt_ends_episode = false    # dotted keys work too
+//   [variant.terminal_halt]
+//   sngp.halt_ends_episode = true    # dotted keys work too
 //
 // Only the file's shape is checked here; whether a key exists and its value
 // fits is decided by `maorl run`'s own configuration resolution, which the
