@@ -221,6 +221,43 @@ bool grouped_chunk(const int32_t* rows, Nnz&& nnz, Column&& column, Code&& code,
   return true;
 }
 
+// Rows per window of the grouped copy's row order.
+constexpr int64_t kGroupWindow = 1024;
+
+// The grouped copy's row order (issue 15), the same for the plan and for
+// init: within each window of kGroupWindow consecutive rows, rows by their
+// entries per palette code, compared as (count of code 0, of code 1, ...)
+// largest first (ties: the lower row first, a total order). A group is
+// padded to the most entries any of its chunk's lanes has with its code, so
+// rows whose counts agree code by code share chunks: on v0 at l = 0.5 this
+// pads 232,954 entries to 244,888 where the sliced copy's order (by total
+// length, windows of 256) padded them to 281,152. As in slice_layout, the
+// order changes no output: each row is its own row's sum.
+template <typename Nnz, typename Code>
+void grouped_layout(int64_t m, Nnz&& nnz, Code&& code, int32_t* order) {
+  for (int64_t i = 0; i < m; ++i) order[i] = (int32_t)i;
+  const int64_t padded = slice_chunk_count(m) * kAlignSliceLanes;
+  for (int64_t i = m; i < padded; ++i) order[i] = -1;
+  // Counted again per comparison (about 20 entries a row): init runs once and
+  // allocates nothing outside its arena.
+  auto counts = [&](int32_t row, int32_t* out) {
+    for (int64_t v = 0; v < kAlignGroupCodesMax; ++v) out[v] = 0;
+    for (int32_t k = 0; k < nnz(row); ++k) ++out[code(row, k)];
+  };
+  for (int64_t w = 0; w < m; w += kGroupWindow) {
+    std::sort(order + w, order + std::min(m, w + kGroupWindow), [&](int32_t l, int32_t r) {
+      int32_t cl[kAlignGroupCodesMax];
+      int32_t cr[kAlignGroupCodesMax];
+      counts(l, cl);
+      counts(r, cr);
+      for (int64_t v = 0; v < kAlignGroupCodesMax; ++v) {
+        if (cl[v] != cr[v]) return cl[v] > cr[v];
+      }
+      return l < r;
+    });
+  }
+}
+
 int64_t constant_bytes(const AlignPlan& plan, int64_t dataset_count) {
   int64_t bytes = 0;
   bytes += align_up(dataset_count * kTransitionWidth * (int64_t)sizeof(float), kArenaAlignment);
@@ -385,12 +422,16 @@ static Status check_align_config(const AlignConfig& config, const float* dataset
 // groups are too short to pay.
 static bool count_grouped_layout(int64_t m, const std::set<float>& palette, const std::vector<KernelEntry>& entries,
                                  const std::vector<int64_t>& entry_start, const std::vector<int32_t>& row_nnz,
-                                 const std::vector<int32_t>& order, AlignPlan* plan) {
+                                 AlignPlan* plan) {
   const std::vector<float> values(palette.begin(), palette.end());  // ascending: codes are ranks
   std::vector<uint8_t> codes(entries.size());
   for (size_t e = 0; e < entries.size(); ++e) {
     codes[e] = (uint8_t)(std::lower_bound(values.begin(), values.end(), entries[e].value) - values.begin());
   }
+  std::vector<int32_t> order((size_t)(slice_chunk_count(m) * kAlignSliceLanes));
+  grouped_layout(
+      m, [&](int32_t i) { return row_nnz[(size_t)i]; },
+      [&](int32_t i, int32_t k) { return (int32_t)codes[(size_t)(entry_start[(size_t)i] + k)]; }, order.data());
   for (int64_t c = 0; c < slice_chunk_count(m); ++c) {
     int32_t base = 0;
     grouped_chunk(
@@ -468,7 +509,7 @@ static void count_dataset_kernel(const AlignConfig& config, const float* dataset
       [&](int32_t i) { return row_hi[(size_t)i]; }, order.data(), [&](int64_t, int64_t len, bool fits, int32_t) {
         if (fits) chunk_entries += kAlignSliceLanes * len;
       });
-  if (grouped) grouped = count_grouped_layout(m, palette, entries, entry_start, row_nnz, order, plan);
+  if (grouped) grouped = count_grouped_layout(m, palette, entries, entry_start, row_nnz, plan);
   plan->kyy_grouped = grouped;
   plan->kyy_chunk_entries = grouped ? 0 : chunk_entries;
   plan->dataset_nnz = nnz_total;
@@ -608,16 +649,13 @@ static Status build_grouped_kernel(Aligner& a, const AlignPlan& plan) {
   const int64_t m = a.dataset_count;
   const int64_t* row_start = a.kyy_row_start;
   const int32_t* columns = a.kyy_columns;
-  // The chunks' rows: the sliced copy's order (its visit is not needed).
-  slice_layout(
-      m, [&](int32_t i) { return (int32_t)(row_start[i + 1] - row_start[i]); },
-      [&](int32_t i) { return columns[row_start[i]]; }, [&](int32_t i) { return columns[row_start[i + 1] - 1]; },
-      a.kyy_chunk_rows, [&](int64_t c, int64_t, bool, int32_t) { a.kyy_chunk_start[c] = 0; });
-  const int64_t chunks = slice_chunk_count(m);
-  a.kyy_chunk_start[chunks] = 0;
   auto nnz = [&](int32_t i) { return (int32_t)(row_start[i + 1] - row_start[i]); };
   auto column = [&](int32_t i, int32_t k) { return columns[row_start[i] + k]; };
   auto code = [&](int32_t i, int32_t k) { return (int32_t)(a.kyy_packed[row_start[i] + k] >> 16); };
+  // The chunks' rows: the grouped order (the plan counted with the same).
+  grouped_layout(m, nnz, code, a.kyy_chunk_rows);
+  const int64_t chunks = slice_chunk_count(m);
+  for (int64_t c = 0; c <= chunks; ++c) a.kyy_chunk_start[c] = 0;
   int64_t group = 0;
   int64_t entry = 0;
   bool overflow = false;
@@ -1371,11 +1409,22 @@ void project_priorities(Aligner& a, const double* in) {
   int64_t count = 0;
   int32_t* __restrict support = s.support_rows;
   double* p = s.priorities;  // may be in itself (aligner_project)
+  // The values and their count first (a loop the compiler vectorises), the
+  // list after: when every row is in the support, the usual case of a step
+  // (issue 15), it is 0..active-1 and needs no compare per row.
   for (int64_t i = 0; i < active; ++i) {
     const double value = std::max(in[i] - tau, 0.0);
     p[i] = value;
-    support[count] = (int32_t)i;  // branch-free: kept when p_i > 0
     count += value > 0.0 ? 1 : 0;
+  }
+  if (count == active) {
+    for (int64_t i = 0; i < active; ++i) support[i] = (int32_t)i;
+  } else {
+    int64_t kept = 0;
+    for (int64_t i = 0; i < active; ++i) {
+      support[kept] = (int32_t)i;  // branch-free: kept when p_i > 0
+      kept += p[i] > 0.0 ? 1 : 0;
+    }
   }
   s.support_size[0] = count;
 }

@@ -1,6 +1,7 @@
 #include "align/simplex.h"
 
 #include <algorithm>
+#include <cstring>
 #include <functional>
 #include <limits>
 
@@ -88,6 +89,54 @@ SumCount sum_above(const double* __restrict y, int64_t n, double t) {
   return SumCount{(partial[0] + partial[1]) + (partial[2] + partial[3]), counts[0] + counts[1] + counts[2] + counts[3]};
 }
 
+// sum_above(y, n, -infinity) (the same lanes, so the same sum bit for bit)
+// and the smallest value, in one pass: Michelot's first pass.
+struct FirstPass {
+  SumCount above;
+  double min;
+};
+
+// Written with GCC's vector extension so the four lanes are one vector
+// register (the scalar form was not vectorised): lane k takes values
+// 4j + k, each add and compare is the same IEEE operation as the scalar
+// lane's, so the sum is sum_above's bit for bit.
+FirstPass sum_above_all(const double* __restrict y, int64_t n) {
+  typedef double Lanes __attribute__((vector_size(32)));
+  typedef int64_t Masks __attribute__((vector_size(32)));
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  Lanes partial = {0.0, 0.0, 0.0, 0.0};
+  Masks counts = {0, 0, 0, 0};
+  Lanes mins = {kInf, kInf, kInf, kInf};
+  const Lanes below_all = {-kInf, -kInf, -kInf, -kInf};
+  int64_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    Lanes x;
+    std::memcpy(&x, y + i, sizeof(x));
+    const Masks above = x > below_all;  // all ones where x > -inf (not NaN)
+    Lanes kept;
+    const Masks bits = (Masks)x & above;  // x, or +0.0 where not above
+    std::memcpy(&kept, &bits, sizeof(kept));
+    partial += kept;
+    counts -= above;
+    mins = x < mins ? x : mins;
+  }
+  double lane[4];
+  double low[4];
+  int64_t count[4];
+  std::memcpy(lane, &partial, sizeof(lane));
+  std::memcpy(low, &mins, sizeof(low));
+  std::memcpy(count, &counts, sizeof(count));
+  for (; i < n; ++i) {
+    if (y[i] > -kInf) {
+      lane[0] += y[i];
+      ++count[0];
+    }
+    low[0] = y[i] < low[0] ? y[i] : low[0];
+  }
+  return FirstPass{SumCount{(lane[0] + lane[1]) + (lane[2] + lane[3]), count[0] + count[1] + count[2] + count[3]},
+                   std::min(std::min(low[0], low[1]), std::min(low[2], low[3]))};
+}
+
 // Copies the values above t, in order (branch-free), returns how many.
 int64_t keep_above(const double* y, int64_t n, double t, double* out) {  // out may be y (kept <= i)
   int64_t kept = 0;
@@ -108,8 +157,14 @@ double simplex_threshold_michelot(const double* y, int64_t n, double total, doub
   // changing after a few passes. Each pass keeps the survivors (in index
   // order) in scratch, so later passes are shorter.
   constexpr int kPassesMax = 64;
-  const SumCount first = sum_above(y, n, -std::numeric_limits<double>::infinity());
+  const FirstPass pass0 = sum_above_all(y, n);
+  const SumCount first = pass0.above;
   double t = (first.sum - total) / (double)first.count;
+  // Every value above t_0 (the usual case of an aligner step, whose support
+  // is nearly every row): the first pass below would keep all n and sum them
+  // in the same lanes as the pass above, so t_0 is already its result, bit
+  // for bit (issue 15).
+  if (first.count == n && pass0.min > t) return t;
   int64_t count = first.count;
   double* survivors = scratch;
   int64_t survivor_count = keep_above(y, n, t, survivors);

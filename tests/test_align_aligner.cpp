@@ -710,6 +710,41 @@ TEST(AlignerSpeed, MichelotProjectionAgreesWithCondatAndSort) {
   check(levels, 1234.0);
 }
 
+// The three thresholds are one canonical value (align/simplex.cpp: the final
+// set summed in index order in four lanes), so they agree bit for bit, both
+// when every value is above Michelot's first bound (its early return, issue
+// 15) and when some are not (its passes).
+TEST(AlignerSpeed, MichelotThresholdIsTheCanonicalOneBitForBit) {
+  Rng rng = Rng::from_seed(35);
+  int64_t early = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const int64_t n = 1 + (int64_t)rng.uniform_u64(5000);
+    std::vector<double> y((size_t)n);
+    // Priorities after a gradient step: positive values near C / n, plus a
+    // few negative ones in half of the trials.
+    for (double& v : y) v = 1.0 + 0.3 * rng.normal();
+    if (trial % 2 == 1) {
+      for (int64_t k = 0; k < 1 + n / 50; ++k) y[(size_t)rng.uniform_u64((uint64_t)n)] = -rng.uniform_double();
+    }
+    const double total = (double)n * (trial % 4 == 0 ? 2.0 : trial % 4 == 1 ? 1.0 : 0.2);
+    double sum = 0.0, low = y[0];
+    for (double v : y) {
+      sum += v;
+      low = std::min(low, v);
+    }
+    early += low > (sum - total) / (double)n ? 1 : 0;
+    std::vector<double> scratch((size_t)simplex_condat_scratch_count(n));
+    const double by_michelot = simplex_threshold_michelot(y.data(), n, total, scratch.data());
+    const double by_condat = simplex_threshold_condat(y.data(), n, total, scratch.data());
+    const double by_sort = simplex_threshold_sort(y.data(), n, total, scratch.data());
+    ASSERT_EQ(by_michelot, by_condat) << "trial " << trial << ", n " << n;
+    ASSERT_EQ(by_michelot, by_sort) << "trial " << trial << ", n " << n;
+  }
+  // Both paths were taken.
+  EXPECT_GE(early, 100);
+  EXPECT_LT(early, 300);
+}
+
 // A ring row pushed before an OOD row was added is evicted with exactly the
 // entries it added (its kernel row is recomputed over the Y it saw), so b
 // stays the from-scratch sum over the ring through OOD inserts and evictions.
