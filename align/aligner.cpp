@@ -980,6 +980,41 @@ void aligner_linear_term_update(Aligner& a, const int32_t* columns, const float*
   }
 }
 
+namespace {
+
+// The term 2 quantise(w_x w_j k(x, x_j)) of one ring row, remembered for the
+// last few (squared distance, weight) pairs seen: a policy that loops fills
+// the ring with copies of a few rows, and then almost every pair repeats one
+// of them. The term is a function of (d2, w_j) alone (k(x, x_j) is a
+// function of d2, as in RbfKernel::value), so the memo changes no value, and
+// it lives on the stack of one call, never in the state (issue 15).
+struct SelfTermMemo {
+  static constexpr int kEntries = 4;
+  double distance_sq[kEntries];
+  double ring_weight[kEntries];
+  int64_t term[kEntries];
+  int used = 0;
+  int next = 0;
+
+  int64_t lookup_or_compute(const RbfKernel& kernel, double weight, double d2, double ring_weight_j) {
+    for (int e = 0; e < used; ++e) {
+      if (distance_sq[e] == d2 && ring_weight[e] == ring_weight_j) return term[e];
+    }
+    // RbfKernel::value from the same d2 (the cutoff test was done by the caller).
+    const double k_raw = std::exp(-d2 * kernel.inverse_two_lengthscale_sq);
+    const double k = k_raw >= kernel.truncation ? k_raw : 0.0;
+    const int64_t value = k > 0.0 ? 2 * quantise(weight * ring_weight_j * k, kSelfTermScale) : 0;
+    distance_sq[next] = d2;
+    ring_weight[next] = ring_weight_j;
+    term[next] = value;
+    next = (next + 1) % kEntries;
+    used = used < kEntries ? used + 1 : used;
+    return value;
+  }
+};
+
+}  // namespace
+
 int64_t aligner_self_term_delta(const Aligner& a, const float row[kTransitionWidth], double weight, int64_t skip_slot) {
   const AlignState& s = a.state;
   int64_t delta = quantise(weight * weight, kSelfTermScale);  // k(x, x) = 1
@@ -987,12 +1022,14 @@ int64_t aligner_self_term_delta(const Aligner& a, const float row[kTransitionWid
   // does not depend on the order, so this equals the scan of the whole ring.
   const AlignGrid& grid = a.plan.grid;
   const CellRange range = neighbour_cells(grid, row);
+  SelfTermMemo memo;
   for (int32_t cy = range.y_lo; cy <= range.y_hi; ++cy) {
     for (int32_t cx = range.x_lo; cx <= range.x_hi; ++cx) {
       for (int32_t slot = s.ring_cell_head[(int64_t)cy * grid.width + cx]; slot >= 0; slot = s.ring_cell_next[slot]) {
         if (slot == skip_slot) continue;
-        const double k = a.kernel.value(row, s.ring_rows + (int64_t)slot * kTransitionWidth);
-        if (k > 0.0) delta += 2 * quantise(weight * s.ring_weights[slot] * k, kSelfTermScale);
+        const double d2 = RbfKernel::distance_sq(row, s.ring_rows + (int64_t)slot * kTransitionWidth);
+        if (d2 > a.kernel.cutoff_distance_sq) continue;  // k = 0, as RbfKernel::value returns
+        delta += memo.lookup_or_compute(a.kernel, weight, d2, s.ring_weights[slot]);
       }
     }
   }
