@@ -341,11 +341,17 @@ double simplex_threshold_weighted_michelot(const double* y, const double* c, int
   constexpr int kPassesMax = 64;
   double sum = 0.0;
   double weight = 0.0;
+  double low = std::numeric_limits<double>::infinity();
   for (int64_t i = 0; i < n; ++i) {
     sum += c[i] * y[i];
     weight += c[i];
+    low = y[i] < low ? y[i] : low;
   }
   double t = (sum - total) / weight;
+  // Every value above t_0 (no NaN: the sum would be NaN): the first pass
+  // below would keep all n and return the canonical threshold at this t, so
+  // return it now (issue 15, D78).
+  if (low > t) return canonical_weighted_threshold(y, c, n, total, t);
   int64_t count = n;
   int64_t kept = 0;
   for (int64_t i = 0; i < n; ++i) {

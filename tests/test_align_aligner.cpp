@@ -745,6 +745,41 @@ TEST(AlignerSpeed, MichelotThresholdIsTheCanonicalOneBitForBit) {
   EXPECT_LT(early, 300);
 }
 
+// The same for the weighted thresholds (rows with multiplicities, D77): the
+// sort and Michelot end in one canonical pass, so they agree bit for bit on
+// both of Michelot's paths (its early return, D78, and its passes).
+TEST(AlignerSpeed, WeightedMichelotThresholdIsTheCanonicalOneBitForBit) {
+  Rng rng = Rng::from_seed(36);
+  int64_t early = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const int64_t n = 1 + (int64_t)rng.uniform_u64(3000);
+    std::vector<double> y((size_t)n), c((size_t)n);
+    double copies = 0.0;
+    for (int64_t i = 0; i < n; ++i) {
+      y[(size_t)i] = 1.0 + 0.3 * rng.normal();
+      c[(size_t)i] = (double)(1 + rng.uniform_u64(trial % 3 == 0 ? 1 : 40));
+      copies += c[(size_t)i];
+    }
+    if (trial % 2 == 1) {
+      for (int64_t k = 0; k < 1 + n / 50; ++k) y[(size_t)rng.uniform_u64((uint64_t)n)] = -rng.uniform_double();
+    }
+    const double total = copies * (trial % 4 == 0 ? 2.0 : trial % 4 == 1 ? 1.0 : 0.2);
+    double sum = 0.0, weight = 0.0, low = y[0];
+    for (int64_t i = 0; i < n; ++i) {
+      sum += c[(size_t)i] * y[(size_t)i];
+      weight += c[(size_t)i];
+      low = std::min(low, y[(size_t)i]);
+    }
+    early += low > (sum - total) / weight ? 1 : 0;
+    std::vector<WeightedValue> scratch((size_t)n);
+    const double by_michelot = simplex_threshold_weighted_michelot(y.data(), c.data(), n, total, scratch.data());
+    const double by_sort = simplex_threshold_weighted_sort(y.data(), c.data(), n, total, scratch.data());
+    ASSERT_EQ(by_michelot, by_sort) << "trial " << trial << ", n " << n;
+  }
+  EXPECT_GE(early, 100);
+  EXPECT_LT(early, 300);
+}
+
 // A ring row pushed before an OOD row was added is evicted with exactly the
 // entries it added (its kernel row is recomputed over the Y it saw), so b
 // stays the from-scratch sum over the ring through OOD inserts and evictions.
