@@ -710,29 +710,43 @@ TEST(AlignerSpeed, MichelotProjectionAgreesWithCondatAndSort) {
   check(levels, 1234.0);
 }
 
+// Priorities after a gradient step, as the projection sees them: positive
+// values near 1, plus a few negative ones in odd trials.
+static std::vector<double> stepped_priorities(Rng& rng, int64_t n, int trial) {
+  std::vector<double> y((size_t)n);
+  for (double& v : y) v = 1.0 + 0.3 * rng.normal();
+  if (trial % 2 == 1) {
+    for (int64_t k = 0; k < 1 + n / 50; ++k) y[(size_t)rng.uniform_u64((uint64_t)n)] = -rng.uniform_double();
+  }
+  return y;
+}
+
+// The capacity for a trial (2, 1 or 0.2 per copy) and whether every value is
+// above Michelot's first bound (sum c y - C) / sum c, i.e. its early return.
+static double trial_capacity(int trial, double copies) { return copies * (trial % 4 == 0 ? 2.0 : trial % 4 == 1 ? 1.0 : 0.2); }
+
+static bool above_first_bound(const std::vector<double>& y, const std::vector<double>& c, double total) {
+  double sum = 0.0, weight = 0.0, low = y[0];
+  for (size_t i = 0; i < y.size(); ++i) {
+    sum += c[i] * y[i];
+    weight += c[i];
+    low = std::min(low, y[i]);
+  }
+  return low > (sum - total) / weight;
+}
+
 // The three thresholds are one canonical value (align/simplex.cpp: the final
 // set summed in index order in four lanes), so they agree bit for bit, both
-// when every value is above Michelot's first bound (its early return, issue
-// 15) and when some are not (its passes).
+// when every value is above Michelot's first bound (its early return, D78)
+// and when some are not (its passes).
 TEST(AlignerSpeed, MichelotThresholdIsTheCanonicalOneBitForBit) {
   Rng rng = Rng::from_seed(35);
   int64_t early = 0;
   for (int trial = 0; trial < 400; ++trial) {
     const int64_t n = 1 + (int64_t)rng.uniform_u64(5000);
-    std::vector<double> y((size_t)n);
-    // Priorities after a gradient step: positive values near C / n, plus a
-    // few negative ones in half of the trials.
-    for (double& v : y) v = 1.0 + 0.3 * rng.normal();
-    if (trial % 2 == 1) {
-      for (int64_t k = 0; k < 1 + n / 50; ++k) y[(size_t)rng.uniform_u64((uint64_t)n)] = -rng.uniform_double();
-    }
-    const double total = (double)n * (trial % 4 == 0 ? 2.0 : trial % 4 == 1 ? 1.0 : 0.2);
-    double sum = 0.0, low = y[0];
-    for (double v : y) {
-      sum += v;
-      low = std::min(low, v);
-    }
-    early += low > (sum - total) / (double)n ? 1 : 0;
+    const std::vector<double> y = stepped_priorities(rng, n, trial);
+    const double total = trial_capacity(trial, (double)n);
+    early += above_first_bound(y, std::vector<double>((size_t)n, 1.0), total) ? 1 : 0;
     std::vector<double> scratch((size_t)simplex_condat_scratch_count(n));
     const double by_michelot = simplex_threshold_michelot(y.data(), n, total, scratch.data());
     const double by_condat = simplex_threshold_condat(y.data(), n, total, scratch.data());
@@ -747,30 +761,21 @@ TEST(AlignerSpeed, MichelotThresholdIsTheCanonicalOneBitForBit) {
 
 // The same for the weighted thresholds (rows with multiplicities, D77): the
 // sort and Michelot end in one canonical pass, so they agree bit for bit on
-// both of Michelot's paths (its early return, D78, and its passes).
+// both of Michelot's paths.
 TEST(AlignerSpeed, WeightedMichelotThresholdIsTheCanonicalOneBitForBit) {
   Rng rng = Rng::from_seed(36);
   int64_t early = 0;
   for (int trial = 0; trial < 400; ++trial) {
     const int64_t n = 1 + (int64_t)rng.uniform_u64(3000);
-    std::vector<double> y((size_t)n), c((size_t)n);
+    const std::vector<double> y = stepped_priorities(rng, n, trial);
+    std::vector<double> c((size_t)n);
     double copies = 0.0;
-    for (int64_t i = 0; i < n; ++i) {
-      y[(size_t)i] = 1.0 + 0.3 * rng.normal();
-      c[(size_t)i] = (double)(1 + rng.uniform_u64(trial % 3 == 0 ? 1 : 40));
-      copies += c[(size_t)i];
+    for (double& count : c) {
+      count = (double)(1 + rng.uniform_u64(trial % 3 == 0 ? 1 : 40));
+      copies += count;
     }
-    if (trial % 2 == 1) {
-      for (int64_t k = 0; k < 1 + n / 50; ++k) y[(size_t)rng.uniform_u64((uint64_t)n)] = -rng.uniform_double();
-    }
-    const double total = copies * (trial % 4 == 0 ? 2.0 : trial % 4 == 1 ? 1.0 : 0.2);
-    double sum = 0.0, weight = 0.0, low = y[0];
-    for (int64_t i = 0; i < n; ++i) {
-      sum += c[(size_t)i] * y[(size_t)i];
-      weight += c[(size_t)i];
-      low = std::min(low, y[(size_t)i]);
-    }
-    early += low > (sum - total) / weight ? 1 : 0;
+    const double total = trial_capacity(trial, copies);
+    early += above_first_bound(y, c, total) ? 1 : 0;
     std::vector<WeightedValue> scratch((size_t)n);
     const double by_michelot = simplex_threshold_weighted_michelot(y.data(), c.data(), n, total, scratch.data());
     const double by_sort = simplex_threshold_weighted_sort(y.data(), c.data(), n, total, scratch.data());
