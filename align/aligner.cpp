@@ -985,8 +985,8 @@ namespace {
 // The term 2 quantise(w_x w_j k(x, x_j)) of one ring row, remembered for the
 // last few (squared distance, weight) pairs seen: a policy that loops fills
 // the ring with copies of a few rows, and then almost every pair repeats one
-// of them. The term is a function of (d2, w_j) alone (k(x, x_j) is a
-// function of d2, as in RbfKernel::value), so the memo changes no value, and
+// of them. The term is a function of (d2, w_j) alone (k(x, x_j) is
+// RbfKernel::value_from_distance_sq(d2)), so the memo changes no value, and
 // it lives on the stack of one call, never in the state (issue 15).
 struct SelfTermMemo {
   static constexpr int kEntries = 4;
@@ -1000,9 +1000,7 @@ struct SelfTermMemo {
     for (int e = 0; e < used; ++e) {
       if (distance_sq[e] == d2 && ring_weight[e] == ring_weight_j) return term[e];
     }
-    // RbfKernel::value from the same d2 (the cutoff test was done by the caller).
-    const double k_raw = std::exp(-d2 * kernel.inverse_two_lengthscale_sq);
-    const double k = k_raw >= kernel.truncation ? k_raw : 0.0;
+    const double k = kernel.value_from_distance_sq(d2);
     const int64_t value = k > 0.0 ? 2 * quantise(weight * ring_weight_j * k, kSelfTermScale) : 0;
     distance_sq[next] = d2;
     ring_weight[next] = ring_weight_j;
@@ -1028,7 +1026,7 @@ int64_t aligner_self_term_delta(const Aligner& a, const float row[kTransitionWid
       for (int32_t slot = s.ring_cell_head[(int64_t)cy * grid.width + cx]; slot >= 0; slot = s.ring_cell_next[slot]) {
         if (slot == skip_slot) continue;
         const double d2 = RbfKernel::distance_sq(row, s.ring_rows + (int64_t)slot * kTransitionWidth);
-        if (d2 > a.kernel.cutoff_distance_sq) continue;  // k = 0, as RbfKernel::value returns
+        if (d2 > a.kernel.cutoff_distance_sq) continue;  // k = 0: not worth a memo entry
         delta += memo.lookup_or_compute(a.kernel, weight, d2, s.ring_weights[slot]);
       }
     }
@@ -1467,21 +1465,15 @@ void project_priorities(Aligner& a, const double* in) {
 }
 
 // Over the uncollapsed vector (D77): row i counts c_i times in both norms.
+// Without counts every weight is 1.0 and 1.0 * x == x, so the plain norms.
 double relative_change(const Aligner& a, const double* now, const double* before, int64_t count) {
   double change_sq = 0.0;
   double norm_sq = 0.0;
-  if (a.row_weight != nullptr) {
-    for (int64_t i = 0; i < count; ++i) {
-      const double d = now[i] - before[i];
-      change_sq += a.row_weight[i] * (d * d);
-      norm_sq += a.row_weight[i] * (before[i] * before[i]);
-    }
-    return std::sqrt(change_sq / norm_sq);
-  }
   for (int64_t i = 0; i < count; ++i) {
     const double d = now[i] - before[i];
-    change_sq += d * d;
-    norm_sq += before[i] * before[i];
+    const double c = aligner_row_weight(a, i);
+    change_sq += c * (d * d);
+    norm_sq += c * (before[i] * before[i]);
   }
   return std::sqrt(change_sq / norm_sq);
 }

@@ -43,13 +43,15 @@ struct RbfKernel {
     return sum;
   }
 
-  // k(u, v) with truncation; symmetric bit for bit because (a - b)^2 == (b - a)^2.
-  double value(const float* u, const float* v) const {
-    const double d2 = distance_sq(u, v);
+  // k with truncation as a function of the squared distance alone.
+  double value_from_distance_sq(double d2) const {
     if (d2 > cutoff_distance_sq) return 0.0;
     const double k = std::exp(-d2 * inverse_two_lengthscale_sq);
     return k >= truncation ? k : 0.0;
   }
+
+  // k(u, v) with truncation; symmetric bit for bit because (a - b)^2 == (b - a)^2.
+  double value(const float* u, const float* v) const { return value_from_distance_sq(distance_sq(u, v)); }
 };
 
 }  // namespace maorl

@@ -61,60 +61,34 @@ void apply_threshold(const double* y, int64_t n, double tau, double* out) {
   for (int64_t i = 0; i < n; ++i) out[i] = std::max(y[i] - tau, 0.0);
 }
 
-// Sum and count of the values above t, in four interleaved partial sums the
-// compiler can keep in one vector register (Michelot's passes). Over a set
-// whose values are all above t this is LaneSum's canonical order.
+// Sum and count of the values above t, in four interleaved partial sums
+// (Michelot's passes), and the smallest value. Lane k takes values 4j + k
+// and the last n mod 4 go to lane 0, so over a set whose values are all
+// above t this is LaneSum's canonical order. Written with GCC's vector
+// extension so the four lanes are one register (the scalar form was not
+// vectorised); each add and compare is the same IEEE operation a scalar
+// lane would do.
 struct SumCount {
   double sum;
   int64_t count;
-};
-
-SumCount sum_above(const double* __restrict y, int64_t n, double t) {
-  double partial[4] = {0.0, 0.0, 0.0, 0.0};
-  int64_t counts[4] = {0, 0, 0, 0};
-  int64_t i = 0;
-  for (; i + 4 <= n; i += 4) {
-    for (int k = 0; k < 4; ++k) {
-      const bool above = y[i + k] > t;
-      partial[k] += above ? y[i + k] : 0.0;
-      counts[k] += above ? 1 : 0;
-    }
-  }
-  for (; i < n; ++i) {
-    if (y[i] > t) {
-      partial[0] += y[i];
-      ++counts[0];
-    }
-  }
-  return SumCount{(partial[0] + partial[1]) + (partial[2] + partial[3]), counts[0] + counts[1] + counts[2] + counts[3]};
-}
-
-// sum_above(y, n, -infinity) (the same lanes, so the same sum bit for bit)
-// and the smallest value, in one pass: Michelot's first pass.
-struct FirstPass {
-  SumCount above;
   double min;
 };
 
-// Written with GCC's vector extension so the four lanes are one vector
-// register (the scalar form was not vectorised): lane k takes values
-// 4j + k, each add and compare is the same IEEE operation as the scalar
-// lane's, so the sum is sum_above's bit for bit.
-FirstPass sum_above_all(const double* __restrict y, int64_t n) {
+SumCount sum_above(const double* __restrict y, int64_t n, double t) {
   typedef double Lanes __attribute__((vector_size(32)));
   typedef int64_t Masks __attribute__((vector_size(32)));
   constexpr double kInf = std::numeric_limits<double>::infinity();
   Lanes partial = {0.0, 0.0, 0.0, 0.0};
   Masks counts = {0, 0, 0, 0};
   Lanes mins = {kInf, kInf, kInf, kInf};
-  const Lanes below_all = {-kInf, -kInf, -kInf, -kInf};
+  const Lanes threshold = {t, t, t, t};
   int64_t i = 0;
   for (; i + 4 <= n; i += 4) {
     Lanes x;
     std::memcpy(&x, y + i, sizeof(x));
-    const Masks above = x > below_all;  // all ones where x > -inf (not NaN)
-    Lanes kept;
+    const Masks above = x > threshold;    // all ones where x > t (never for NaN)
     const Masks bits = (Masks)x & above;  // x, or +0.0 where not above
+    Lanes kept;
     std::memcpy(&kept, &bits, sizeof(kept));
     partial += kept;
     counts -= above;
@@ -127,14 +101,14 @@ FirstPass sum_above_all(const double* __restrict y, int64_t n) {
   std::memcpy(low, &mins, sizeof(low));
   std::memcpy(count, &counts, sizeof(count));
   for (; i < n; ++i) {
-    if (y[i] > -kInf) {
+    if (y[i] > t) {
       lane[0] += y[i];
       ++count[0];
     }
     low[0] = y[i] < low[0] ? y[i] : low[0];
   }
-  return FirstPass{SumCount{(lane[0] + lane[1]) + (lane[2] + lane[3]), count[0] + count[1] + count[2] + count[3]},
-                   std::min(std::min(low[0], low[1]), std::min(low[2], low[3]))};
+  return SumCount{(lane[0] + lane[1]) + (lane[2] + lane[3]), count[0] + count[1] + count[2] + count[3],
+                  std::min(std::min(low[0], low[1]), std::min(low[2], low[3]))};
 }
 
 // Copies the values above t, in order (branch-free), returns how many.
@@ -157,19 +131,18 @@ double simplex_threshold_michelot(const double* y, int64_t n, double total, doub
   // changing after a few passes. Each pass keeps the survivors (in index
   // order) in scratch, so later passes are shorter.
   constexpr int kPassesMax = 64;
-  const FirstPass pass0 = sum_above_all(y, n);
-  const SumCount first = pass0.above;
+  const SumCount first = sum_above(y, n, -std::numeric_limits<double>::infinity());
   double t = (first.sum - total) / (double)first.count;
   // Every value above t_0 (the usual case of an aligner step, whose support
   // is nearly every row): the first pass below would keep all n and sum them
   // in the same lanes as the pass above, so t_0 is already its result, bit
   // for bit (issue 15).
-  if (first.count == n && pass0.min > t) return t;
+  if (first.count == n && first.min > t) return t;
   int64_t count = first.count;
   double* survivors = scratch;
   int64_t survivor_count = keep_above(y, n, t, survivors);
   bool converged = false;
-  SumCount final_set{0.0, 0};
+  SumCount final_set{0.0, 0, 0.0};
   for (int pass = 0; pass < kPassesMax; ++pass) {
     const SumCount above = sum_above(survivors, survivor_count, t);
     if (above.count == 0 || above.count >= count) {

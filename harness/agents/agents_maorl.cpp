@@ -164,6 +164,16 @@ static int64_t distinct_rows(const Dataset& d, std::vector<int32_t>* first_copy,
   return (int64_t)first_copy->size();
 }
 
+// The aligner's rows reduced to the distinct ones, in place: row j becomes
+// the row of its first copy (first_copy[j] >= j, so nothing is overwritten
+// before it is read).
+static void keep_first_copies(float* rows, const std::vector<int32_t>& first_copy) {
+  for (size_t j = 0; j < first_copy.size(); ++j) {
+    std::memmove(rows + kTransitionWidth * (int64_t)j, rows + kTransitionWidth * (int64_t)first_copy[j],
+                 kTransitionWidth * sizeof(float));
+  }
+}
+
 // The plan needs the dataset (the aligner's K_YY size depends on the data),
 // so planning generates it into a temporary arena.
 Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
@@ -189,7 +199,7 @@ Status maorl_agents_plan(const Engine& e, MemoryPlan* plan) {
       AlignConfig config = align_config_from(e.config, distinct);
       if (distinct < d.count) {
         // The distinct rows with their counts (D77), as init will build them.
-        for (int64_t j = 0; j < distinct; ++j) std::memmove(rows + 7 * j, rows + 7 * (int64_t)first_copy[(size_t)j], 7 * sizeof(float));
+        keep_first_copies(rows, first_copy);
         config.row_counts = counts.data();
         align_bytes += align_up(2 * distinct * (int64_t)sizeof(int32_t), kArenaAlignment);  // counts, first copies
       }
@@ -238,11 +248,11 @@ static Status collapse_copies(const Engine& e, Arena& arena, MaorlExtras* x) {
   if (x->distinct_count == e.dataset.count) return Status::ok();
   MAORL_TRY(arena.allocate(2 * x->distinct_count, &x->row_counts));
   x->first_copy = x->row_counts + x->distinct_count;
+  keep_first_copies(x->dataset_rows, first_copy);
   for (int64_t j = 0; j < x->distinct_count; ++j) {
     const int64_t i = first_copy[(size_t)j];
     x->row_counts[j] = counts[(size_t)j];
     x->first_copy[j] = (int32_t)i;
-    std::memmove(x->dataset_rows + 7 * j, x->dataset_rows + 7 * i, 7 * sizeof(float));
     x->goal_row[j] = x->goal_row[i];
   }
   return Status::ok();
