@@ -2,6 +2,7 @@
 
 #include <Eigen/Core>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 
 namespace maorl {
@@ -26,6 +27,110 @@ using ConstVectorMap = Eigen::Map<const Eigen::VectorXf, Eigen::Unaligned>;
 
 // Every workspace buffer is one arena allocation, rounded up to the arena's alignment.
 int64_t buffer_bytes(int64_t floats) { return align_up(floats * (int64_t)sizeof(float), kArenaAlignment); }
+
+// Eigen's packet type at this build's instruction-set level (4, 8 or 16
+// floats), and whether Eigen vectorises at all.
+using Packet = Eigen::internal::packet_traits<float>::type;
+constexpr int32_t kPacket = Eigen::internal::packet_traits<float>::size;
+constexpr bool kVectorised = Eigen::internal::packet_traits<float>::Vectorizable;
+
+// kRows rows of z = W a, packet by packet along the batch: the arithmetic of
+// Eigen's lazyProduct for this shape (etor_product_packet_impl<RowMajor>),
+// every output packet starting from +0 and accumulating pmadd(W(o, k), a(k,
+// b..b+P), acc) in order k = 0, ..., in - 1, with Eigen's own pset1, ploadu
+// and pmadd, so the fused or unfused multiply-add is the one Eigen would use
+// at this level. Eigen runs one such dependent chain at a time, which leaves
+// the CPU waiting on the multiply-add latency; here 2 kRows independent
+// chains are in flight (docs/performance.md, D79).
+template <int32_t kRows>
+void rows_by_packets(const float* w, const float* a, int32_t in, int32_t batch, float* z) {
+  using Eigen::internal::pmadd;
+  using Eigen::internal::pset1;
+  const int32_t packets = batch / kPacket;
+  int32_t j = 0;
+  for (; j + 2 <= packets; j += 2) {
+    Packet acc[kRows][2];
+    for (int32_t r = 0; r < kRows; ++r) acc[r][0] = acc[r][1] = pset1<Packet>(0.0f);
+    for (int32_t k = 0; k < in; ++k) {
+      const float* column = a + (int64_t)k * batch + (int64_t)j * kPacket;
+      const Packet x0 = Eigen::internal::ploadu<Packet>(column);
+      const Packet x1 = Eigen::internal::ploadu<Packet>(column + kPacket);
+      for (int32_t r = 0; r < kRows; ++r) {
+        const Packet weight = pset1<Packet>(w[(int64_t)r * in + k]);
+        acc[r][0] = pmadd(weight, x0, acc[r][0]);
+        acc[r][1] = pmadd(weight, x1, acc[r][1]);
+      }
+    }
+    for (int32_t r = 0; r < kRows; ++r) {
+      Eigen::internal::pstoreu(z + (int64_t)r * batch + (int64_t)j * kPacket, acc[r][0]);
+      Eigen::internal::pstoreu(z + (int64_t)r * batch + (int64_t)(j + 1) * kPacket, acc[r][1]);
+    }
+  }
+  if (j < packets) {
+    Packet acc[kRows];
+    for (int32_t r = 0; r < kRows; ++r) acc[r] = pset1<Packet>(0.0f);
+    for (int32_t k = 0; k < in; ++k) {
+      const Packet x = Eigen::internal::ploadu<Packet>(a + (int64_t)k * batch + (int64_t)j * kPacket);
+      for (int32_t r = 0; r < kRows; ++r) acc[r] = pmadd(pset1<Packet>(w[(int64_t)r * in + k]), x, acc[r]);
+    }
+    for (int32_t r = 0; r < kRows; ++r) Eigen::internal::pstoreu(z + (int64_t)r * batch + (int64_t)j * kPacket, acc[r]);
+  }
+}
+
+// z = W a (W out x in row-major, a in x batch and z out x batch row-major)
+// when Eigen would compute every entry of z by packets: a vectorised build,
+// a batch that is a whole number of packets and a z whose rows are then all
+// packet-aligned (an arena buffer), so Eigen's slice traversal has neither
+// a scalar head nor a scalar tail. Returns false otherwise, and the caller
+// keeps Eigen's expression. Mlp.ForwardIsTheEigenExpressionBitForBit checks
+// the two agree on every shape it draws.
+bool product_by_packets(const float* w, const float* a, int32_t out, int32_t in, int32_t batch, float* z) {
+  if (!kVectorised || batch % kPacket != 0 ||
+      reinterpret_cast<uintptr_t>(z) % (uintptr_t)(kPacket * sizeof(float)) != 0) {
+    return false;
+  }
+  int32_t o = 0;
+  for (; o + 4 <= out; o += 4) rows_by_packets<4>(w + (int64_t)o * in, a, in, batch, z + (int64_t)o * batch);
+  const float* w_rest = w + (int64_t)o * in;
+  float* z_rest = z + (int64_t)o * batch;
+  switch (out - o) {
+    case 3: rows_by_packets<3>(w_rest, a, in, batch, z_rest); break;
+    case 2: rows_by_packets<2>(w_rest, a, in, batch, z_rest); break;
+    case 1: rows_by_packets<1>(w_rest, a, in, batch, z_rest); break;
+    default: break;
+  }
+  return true;
+}
+
+// dL/dz_{l-1} = (W^T delta) * [z_{l-1} > 0] (PyTorch's threshold_backward:
+// the derivative at 0 is taken as 0), with W out x in row-major and delta,
+// z and the result features x batch row-major.
+//
+// The arithmetic is exactly that of Eigen's w.transpose().lazyProduct(delta)
+// followed by a select, which this replaces: W^T is column-major and the
+// destination row-major, so Eigen evaluates every entry as its own strided
+// dot product, sum_k W(k, i) delta(k, b) from the k = 0 product in order k =
+// 1, ..., out - 1 (the default-traversal redux), a scalar loop that took about
+// 60% of the backward pass (docs/performance.md, D79). Here the same products
+// are added in the same order, but along a whole row of the batch at once, so
+// the compiler vectorises along b; with -ffp-contract=off the multiply and the
+// add stay two roundings, as in Eigen. Mlp.BackwardIsTheEigenExpressionBitForBit
+// compares the two on every shape it draws.
+void backpropagate_through_layer(const float* w, const float* delta, const float* z_previous, int32_t out, int32_t in,
+                                 int32_t batch, float* delta_previous) {
+  for (int32_t i = 0; i < in; ++i) {
+    float* row = delta_previous + (int64_t)i * batch;
+    const float w0 = w[i];
+    for (int32_t b = 0; b < batch; ++b) row[b] = w0 * delta[b];
+    for (int32_t k = 1; k < out; ++k) {
+      const float wk = w[(int64_t)k * in + i];
+      const float* delta_k = delta + (int64_t)k * batch;
+      for (int32_t b = 0; b < batch; ++b) row[b] = row[b] + wk * delta_k[b];
+    }
+    const float* z = z_previous + (int64_t)i * batch;
+    for (int32_t b = 0; b < batch; ++b) row[b] = z[b] > 0.0f ? row[b] : 0.0f;
+  }
+}
 
 }  // namespace
 
@@ -144,7 +249,9 @@ void mlp_forward(const MlpConfig& cfg, const float* params, const float* inputs,
       z_vector.noalias() = w.lazyProduct(ConstVectorMap(previous, in));
       z_vector += b;
     } else {
-      z.noalias() = w.lazyProduct(a_previous);
+      if (!product_by_packets(w.data(), previous, out, in, batch, workspace.pre_activation[layer])) {
+        z.noalias() = w.lazyProduct(a_previous);
+      }
       z.colwise() += b;
     }
     if (layer < cfg.hidden_layers) {
@@ -177,13 +284,9 @@ void mlp_backward(const MlpConfig& cfg, const float* params, int32_t batch, MlpW
     grad_b.noalias() = delta.rowwise().sum();
     if (layer == 0) break;  // no gradient with respect to the network input is needed
 
-    // dL/da_{l-1} = W^T delta, then through the ReLU: dL/dz_{l-1} = dL/da_{l-1} * [z_{l-1} > 0]
-    // (PyTorch's threshold_backward: the derivative at 0 is taken as 0).
-    ConstWeightMap w(params + mlp_weight_offset(cfg, layer), out, in);
-    ConstBatchMap z_previous(workspace.pre_activation[layer - 1], in, batch);
-    BatchMap delta_previous(workspace.delta[1 - current], in, batch);
-    delta_previous.noalias() = w.transpose().lazyProduct(delta);
-    delta_previous = (z_previous.array() > 0.0f).select(delta_previous, 0.0f);
+    // dL/da_{l-1} = W^T delta, then through the ReLU.
+    backpropagate_through_layer(params + mlp_weight_offset(cfg, layer), workspace.delta[current],
+                                workspace.pre_activation[layer - 1], out, in, batch, workspace.delta[1 - current]);
     current = 1 - current;
   }
 }

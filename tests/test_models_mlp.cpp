@@ -2,6 +2,8 @@
 // independent double-precision references and hand-derived values.
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -235,6 +237,131 @@ TEST_P(MlpShapes, BackwardMatchesCentralFiniteDifferences) {
     EXPECT_NEAR((double)grad[i], numeric, 1e-4 * (1.0 + std::fabs(numeric))) << "parameter " << i;
   }
   EXPECT_GT(largest_gradient, 0.1);  // the check is not vacuous
+}
+
+// A buffer of n floats starting at a multiple of 64 bytes, as every arena
+// allocation does: Eigen's row sums start their vector loop at the first
+// aligned element, so the alignment is part of the arithmetic.
+float* aligned_floats(std::vector<float>& storage, size_t n) {
+  storage.assign(n + 16, 0.0f);
+  const uintptr_t address = reinterpret_cast<uintptr_t>(storage.data());
+  return storage.data() + ((64 - address % 64) % 64) / sizeof(float);
+}
+
+// The backward pass as it was written with Eigen expressions before D79,
+// on the forward's workspace: the arithmetic mlp_backward must keep bit for
+// bit, because every golden hash of every agent depends on it.
+void eigen_expression_backward(const MlpConfig& cfg, const float* params, int32_t batch, MlpWorkspace& workspace,
+                               const float* grad_outputs, float* grad_params) {
+  using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using ColMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
+  const size_t width = (size_t)mlp_max_width(cfg) * batch;
+  std::vector<float> storage[2];
+  float* delta[2] = {aligned_floats(storage[0], width), aligned_floats(storage[1], width)};
+  int32_t current = 0;
+  Eigen::Map<RowMajor>(delta[current], cfg.output, batch) = Eigen::Map<const ColMajor>(grad_outputs, cfg.output, batch);
+  for (int32_t layer = mlp_layer_count(cfg) - 1; layer >= 0; --layer) {
+    const int32_t in = mlp_layer_in(cfg, layer);
+    const int32_t out = mlp_layer_out(cfg, layer);
+    Eigen::Map<const RowMajor> a_previous(layer == 0 ? workspace.input : workspace.activation[layer - 1], in, batch);
+    Eigen::Map<const RowMajor> d(delta[current], out, batch);
+    Eigen::Map<RowMajor> grad_w(grad_params + mlp_weight_offset(cfg, layer), out, in);
+    Eigen::Map<Eigen::VectorXf> grad_b(grad_params + mlp_bias_offset(cfg, layer), out);
+    grad_w.noalias() = d.lazyProduct(a_previous.transpose());
+    grad_b.noalias() = d.rowwise().sum();
+    if (layer == 0) break;
+    Eigen::Map<const RowMajor> w(params + mlp_weight_offset(cfg, layer), out, in);
+    Eigen::Map<const RowMajor> z_previous(workspace.pre_activation[layer - 1], in, batch);
+    Eigen::Map<RowMajor> delta_previous(delta[1 - current], in, batch);
+    delta_previous.noalias() = w.transpose().lazyProduct(d);
+    delta_previous = (z_previous.array() > 0.0f).select(delta_previous, 0.0f);
+    current = 1 - current;
+  }
+}
+
+// The forward pass of a batch as it was written with Eigen expressions
+// before D79, on 64-byte aligned buffers like the workspace's.
+std::vector<float> eigen_expression_forward(const MlpConfig& cfg, const float* params, const float* inputs,
+                                            int32_t batch) {
+  using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using ColMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
+  const size_t width = (size_t)mlp_max_width(cfg) * batch;
+  std::vector<float> storage[2];
+  float* activation[2] = {aligned_floats(storage[0], width), aligned_floats(storage[1], width)};
+  Eigen::Map<RowMajor>(activation[0], cfg.input, batch) = Eigen::Map<const ColMajor>(inputs, cfg.input, batch);
+  int32_t current = 0;
+  for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
+    const int32_t in = mlp_layer_in(cfg, layer);
+    const int32_t out = mlp_layer_out(cfg, layer);
+    Eigen::Map<const RowMajor> w(params + mlp_weight_offset(cfg, layer), out, in);
+    Eigen::Map<const Eigen::VectorXf> b(params + mlp_bias_offset(cfg, layer), out);
+    Eigen::Map<RowMajor> z(activation[1 - current], out, batch);
+    z.noalias() = w.lazyProduct(Eigen::Map<const RowMajor>(activation[current], in, batch));
+    z.colwise() += b;
+    if (layer < cfg.hidden_layers) z = z.cwiseMax(0.0f);
+    current = 1 - current;
+  }
+  std::vector<float> outputs((size_t)cfg.output * batch);
+  Eigen::Map<ColMajor>(outputs.data(), cfg.output, batch) = Eigen::Map<const RowMajor>(activation[current], cfg.output, batch);
+  return outputs;
+}
+
+// mlp_forward is the Eigen expression above bit for bit, on the shapes of
+// the backward check below; batches of whole packets take the packet
+// kernel, the others Eigen's own traversal.
+TEST(Mlp, ForwardIsTheEigenExpressionBitForBit) {
+  const std::vector<std::vector<int32_t>> shapes = {{32}, {1}, {3}, {17}, {64}, {16, 8}, {33, 5, 20}, {}};
+  uint64_t seed = 400;
+  for (const std::vector<int32_t>& hidden : shapes) {
+    for (int32_t input : {1, 3, 10}) {
+      for (int32_t output : {1, 3, 9}) {
+        const MlpConfig cfg = make_config(input, hidden, output);
+        for (int32_t batch : {2, 7, 8, 16, 31, 32, 33, 48, 64}) {
+          MlpFixture f(cfg, batch, ++seed);
+          const std::vector<float> x = random_inputs(batch * input, ++seed);
+          std::vector<float> actual((size_t)batch * output, -1.0f);
+          mlp_forward(cfg, f.params.data(), x.data(), batch, f.workspace, actual.data());
+          const std::vector<float> expected = eigen_expression_forward(cfg, f.params.data(), x.data(), batch);
+          for (size_t i = 0; i < expected.size(); ++i) {
+            ASSERT_EQ(std::bit_cast<uint32_t>(actual[i]), std::bit_cast<uint32_t>(expected[i]))
+                << "output " << i << " of " << input << "-" << hidden.size() << " hidden-" << output << ", batch "
+                << batch << ": " << actual[i] << " against " << expected[i];
+          }
+        }
+      }
+    }
+  }
+}
+
+// mlp_backward is the Eigen expression above bit for bit, on networks of
+// several depths and widths (1, odd, below and above a vector register)
+// and batches that do and do not fill the registers. A reordered sum or a
+// fused multiply-add would change some of these bits.
+TEST(Mlp, BackwardIsTheEigenExpressionBitForBit) {
+  const std::vector<std::vector<int32_t>> shapes = {{32}, {1}, {3}, {17}, {64}, {16, 8}, {33, 5, 20}, {}};
+  uint64_t seed = 40;
+  for (const std::vector<int32_t>& hidden : shapes) {
+    for (int32_t input : {1, 3, 10}) {
+      for (int32_t output : {1, 3, 9}) {
+        const MlpConfig cfg = make_config(input, hidden, output);
+        for (int32_t batch : {1, 2, 7, 8, 16, 31, 32, 33, 64}) {
+          MlpFixture f(cfg, batch, ++seed);
+          const std::vector<float> x = random_inputs(batch * input, ++seed);
+          const std::vector<float> c = random_inputs(batch * output, ++seed);
+          std::vector<float> out((size_t)batch * output);
+          mlp_forward(cfg, f.params.data(), x.data(), batch, f.workspace, out.data());
+          std::vector<float> expected(f.params.size(), -1.0f), actual(f.params.size(), -2.0f);
+          eigen_expression_backward(cfg, f.params.data(), batch, f.workspace, c.data(), expected.data());
+          mlp_backward(cfg, f.params.data(), batch, f.workspace, c.data(), actual.data());
+          for (size_t i = 0; i < expected.size(); ++i) {
+            ASSERT_EQ(std::bit_cast<uint32_t>(actual[i]), std::bit_cast<uint32_t>(expected[i]))
+                << "parameter " << i << " of " << input << "-" << hidden.size() << " hidden-" << output << ", batch "
+                << batch << ": " << actual[i] << " against " << expected[i];
+          }
+        }
+      }
+    }
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(HiddenLayers, MlpShapes,
