@@ -10,7 +10,6 @@ namespace maorl {
 namespace {
 
 using MatrixRowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using MatrixColMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
 using WeightMap = Eigen::Map<MatrixRowMajor, Eigen::Unaligned>;
 using ConstWeightMap = Eigen::Map<const MatrixRowMajor, Eigen::Unaligned>;
 // Workspace activations are feature-major: features x batch, row-major, so
@@ -18,10 +17,8 @@ using ConstWeightMap = Eigen::Map<const MatrixRowMajor, Eigen::Unaligned>;
 // rather than along a layer only 3 units wide.
 using BatchMap = Eigen::Map<MatrixRowMajor, Eigen::Unaligned>;
 using ConstBatchMap = Eigen::Map<const MatrixRowMajor, Eigen::Unaligned>;
-// The caller's batches are sample-major (batch x features, row-major), which
-// is the same memory as a features x batch column-major matrix.
-using ConstSampleMajorMap = Eigen::Map<const MatrixColMajor, Eigen::Unaligned>;
-using SampleMajorMap = Eigen::Map<MatrixColMajor, Eigen::Unaligned>;
+// The caller's batches are sample-major (batch x features, row-major);
+// to_feature_major and to_sample_major copy between the two.
 using VectorMap = Eigen::Map<Eigen::VectorXf, Eigen::Unaligned>;
 using ConstVectorMap = Eigen::Map<const Eigen::VectorXf, Eigen::Unaligned>;
 
@@ -132,6 +129,72 @@ void backpropagate_through_layer(const float* w, const float* delta, const float
   }
 }
 
+// dst (cols x rows, row-major) = src^T for src rows x cols row-major with
+// few columns: the copies between the callers' sample-major batches and the
+// feature-major workspace. With the feature count fixed at compile time (the
+// GridWorld's 3 inputs and 3 actions, and 1-4 generally) the compiler
+// vectorises the de-interleaving; otherwise it is a strided scalar copy.
+template <int32_t kCols>
+void transpose_small(const float* src, int32_t rows, int32_t cols, float* dst) {
+  const int32_t c_count = kCols > 0 ? kCols : cols;
+  for (int32_t r = 0; r < rows; ++r) {
+    for (int32_t c = 0; c < c_count; ++c) dst[(int64_t)c * rows + r] = src[(int64_t)r * c_count + c];
+  }
+}
+
+// dst (cols x rows, row-major) = src^T for src rows x cols row-major with
+// few rows: the feature-major outputs back into the callers' batches.
+template <int32_t kRows>
+void transpose_few_rows(const float* src, int32_t rows, int32_t cols, float* dst) {
+  const int32_t r_count = kRows > 0 ? kRows : rows;
+  for (int32_t c = 0; c < cols; ++c) {
+    for (int32_t r = 0; r < r_count; ++r) dst[(int64_t)c * r_count + r] = src[(int64_t)r * cols + c];
+  }
+}
+
+// Sample-major (batch x features) to feature-major (features x batch).
+void to_feature_major(const float* src, int32_t batch, int32_t features, float* dst) {
+  switch (features) {
+    case 1: std::memcpy(dst, src, sizeof(float) * (size_t)batch); break;
+    case 2: transpose_small<2>(src, batch, features, dst); break;
+    case 3: transpose_small<3>(src, batch, features, dst); break;
+    case 4: transpose_small<4>(src, batch, features, dst); break;
+    default: transpose_small<0>(src, batch, features, dst); break;
+  }
+}
+
+// Feature-major (features x batch) to sample-major (batch x features).
+void to_sample_major(const float* src, int32_t features, int32_t batch, float* dst) {
+  switch (features) {
+    case 1: std::memcpy(dst, src, sizeof(float) * (size_t)batch); break;
+    case 2: transpose_few_rows<2>(src, features, batch, dst); break;
+    case 3: transpose_few_rows<3>(src, features, batch, dst); break;
+    case 4: transpose_few_rows<4>(src, features, batch, dst); break;
+    default: transpose_few_rows<0>(src, features, batch, dst); break;
+  }
+}
+
+// Every layer's widths and parameter offsets, worked out once per pass: the
+// exported mlp_layer_in / mlp_weight_offset were not inlined into the
+// passes' loops and took about 5% of a DQN step (perf, D79).
+struct LayerShape {
+  int32_t in;
+  int32_t out;
+  int64_t weight;  // offset of W; b follows at weight + out * in
+};
+
+int32_t layer_shapes(const MlpConfig& cfg, LayerShape* shapes) {
+  const int32_t count = cfg.hidden_layers + 1;
+  int64_t offset = 0;
+  for (int32_t layer = 0; layer < count; ++layer) {
+    const int32_t in = layer == 0 ? cfg.input : cfg.hidden[layer - 1];
+    const int32_t out = layer == cfg.hidden_layers ? cfg.output : cfg.hidden[layer];
+    shapes[layer] = LayerShape{in, out, offset};
+    offset += (int64_t)out * in + out;
+  }
+  return count;
+}
+
 }  // namespace
 
 Status mlp_validate(const MlpConfig& cfg) {
@@ -229,14 +292,16 @@ void mlp_forward(const MlpConfig& cfg, const float* params, const float* inputs,
                  MlpWorkspace& workspace, float* outputs) {
   MAORL_ASSERT(batch >= 1 && batch <= workspace.max_batch);
   workspace.batch = batch;
-  BatchMap(workspace.input, cfg.input, batch) = ConstSampleMajorMap(inputs, cfg.input, batch);
+  to_feature_major(inputs, batch, cfg.input, workspace.input);
 
+  LayerShape shapes[kMlpMaxLayers];
+  const int32_t layers = layer_shapes(cfg, shapes);
   const float* previous = workspace.input;
-  for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
-    const int32_t in = mlp_layer_in(cfg, layer);
-    const int32_t out = mlp_layer_out(cfg, layer);
-    ConstWeightMap w(params + mlp_weight_offset(cfg, layer), out, in);
-    ConstVectorMap b(params + mlp_bias_offset(cfg, layer), out);
+  for (int32_t layer = 0; layer < layers; ++layer) {
+    const int32_t in = shapes[layer].in;
+    const int32_t out = shapes[layer].out;
+    ConstWeightMap w(params + shapes[layer].weight, out, in);
+    ConstVectorMap b(params + shapes[layer].weight + (int64_t)out * in, out);
     ConstBatchMap a_previous(previous, in, batch);
     BatchMap z(workspace.pre_activation[layer], out, batch);
     // z = W a + b, one sample per column.
@@ -260,7 +325,7 @@ void mlp_forward(const MlpConfig& cfg, const float* params, const float* inputs,
       previous = workspace.activation[layer];
     }
   }
-  SampleMajorMap(outputs, cfg.output, batch) = ConstBatchMap(workspace.pre_activation[cfg.hidden_layers], cfg.output, batch);
+  to_sample_major(workspace.pre_activation[cfg.hidden_layers], cfg.output, batch, outputs);
 }
 
 void mlp_backward(const MlpConfig& cfg, const float* params, int32_t batch, MlpWorkspace& workspace,
@@ -269,23 +334,25 @@ void mlp_backward(const MlpConfig& cfg, const float* params, int32_t batch, MlpW
   // delta holds dL/dz_l for the layer being processed; the output layer is
   // linear, so dL/dz_L is the incoming gradient itself.
   int32_t current = 0;
-  BatchMap(workspace.delta[current], cfg.output, batch) = ConstSampleMajorMap(grad_outputs, cfg.output, batch);
+  to_feature_major(grad_outputs, batch, cfg.output, workspace.delta[current]);
 
-  for (int32_t layer = mlp_layer_count(cfg) - 1; layer >= 0; --layer) {
-    const int32_t in = mlp_layer_in(cfg, layer);
-    const int32_t out = mlp_layer_out(cfg, layer);
+  LayerShape shapes[kMlpMaxLayers];
+  const int32_t layers = layer_shapes(cfg, shapes);
+  for (int32_t layer = layers - 1; layer >= 0; --layer) {
+    const int32_t in = shapes[layer].in;
+    const int32_t out = shapes[layer].out;
     const float* a_previous_data = layer == 0 ? workspace.input : workspace.activation[layer - 1];
     ConstBatchMap a_previous(a_previous_data, in, batch);
     ConstBatchMap delta(workspace.delta[current], out, batch);
-    WeightMap grad_w(grad_params + mlp_weight_offset(cfg, layer), out, in);
-    VectorMap grad_b(grad_params + mlp_bias_offset(cfg, layer), out);
+    WeightMap grad_w(grad_params + shapes[layer].weight, out, in);
+    VectorMap grad_b(grad_params + shapes[layer].weight + (int64_t)out * in, out);
     // dL/dW = delta a^T and dL/db = sum over the batch of delta.
     grad_w.noalias() = delta.lazyProduct(a_previous.transpose());
     grad_b.noalias() = delta.rowwise().sum();
     if (layer == 0) break;  // no gradient with respect to the network input is needed
 
     // dL/da_{l-1} = W^T delta, then through the ReLU.
-    backpropagate_through_layer(params + mlp_weight_offset(cfg, layer), workspace.delta[current],
+    backpropagate_through_layer(params + shapes[layer].weight, workspace.delta[current],
                                 workspace.pre_activation[layer - 1], out, in, batch, workspace.delta[1 - current]);
     current = 1 - current;
   }

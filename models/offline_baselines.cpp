@@ -180,6 +180,65 @@ static void bc_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& 
   mlp_backward(cfg.net, state.params, size, workspace.train, workspace.grad_logits, grad_params);
 }
 
+// The BC gradient without the loss value, on the feature-major logits the
+// forward leaves in its workspace (actions x size), so every loop runs along
+// the batch and vectorises, where bc_gradient's rows are only 3 actions
+// long (D79). Every entry goes through the same IEEE operations in the same
+// order as in bc_gradient: the row maximum by std::max from action 0, the
+// shift, Eigen's exp, the sum from 0 in action order, one division, the same
+// gradient expression. Eigen's vectorised exp gives each entry the same bits
+// wherever it sits in a packet, but an entry past the last whole packet
+// takes the scalar exp, so this path is used only when there is no such
+// entry (size x actions a whole number of packets) and bc_gradient runs
+// otherwise. Bc.StepIsTheSameWithAndWithoutTheLossValue checks the two agree.
+static bool bc_gradient_by_columns(const BcConfig& cfg, const BcState& state, BcWorkspace& workspace,
+                                   const float* states, const int32_t* actions, int32_t size, float* grad_params) {
+  const int32_t n = cfg.net.output;
+  const int64_t entries = (int64_t)size * n;
+  if (entries % Eigen::internal::packet_traits<float>::size != 0) return false;
+  for (int32_t i = 0; i < size; ++i) MAORL_ASSERT(actions[i] >= 0 && actions[i] < n);
+  mlp_forward(cfg.net, state.params, states, size, workspace.train, workspace.logits);
+  const float* logits = workspace.train.pre_activation[cfg.net.hidden_layers];  // n x size
+  // workspace.logits (the sample-major copy) is not read on this path: it
+  // holds the exponentials, then the gradient, feature-major; grad_logits
+  // holds one value per column until the gradient is stored into it.
+  float* column = workspace.grad_logits;
+  float* values = workspace.logits;
+  for (int32_t i = 0; i < size; ++i) column[i] = logits[i];
+  for (int32_t a = 1; a < n; ++a) {
+    const float* row = logits + (int64_t)a * size;
+    for (int32_t i = 0; i < size; ++i) column[i] = std::max(column[i], row[i]);
+  }
+  for (int32_t a = 0; a < n; ++a) {
+    const float* row = logits + (int64_t)a * size;
+    float* out = values + (int64_t)a * size;
+    for (int32_t i = 0; i < size; ++i) out[i] = row[i] - column[i];
+  }
+  Eigen::Map<Eigen::ArrayXf, Eigen::Aligned64> shifted(values, entries);
+  shifted = shifted.exp();
+  for (int32_t i = 0; i < size; ++i) column[i] = 0.0f;
+  for (int32_t a = 0; a < n; ++a) {
+    const float* row = values + (int64_t)a * size;
+    for (int32_t i = 0; i < size; ++i) column[i] += row[i];
+  }
+  for (int32_t i = 0; i < size; ++i) column[i] = 1.0f / column[i];
+  const float inverse_size = 1.0f / (float)size;
+  const float penalty = 2.0f * cfg.beta / (float)entries;
+  for (int32_t a = 0; a < n; ++a) {
+    const float* row = logits + (int64_t)a * size;
+    float* out = values + (int64_t)a * size;
+    for (int32_t i = 0; i < size; ++i) {
+      const float p = out[i] * column[i];
+      out[i] = (p - (a == actions[i] ? 1.0f : 0.0f)) * inverse_size + penalty * row[i];
+    }
+  }
+  for (int32_t a = 0; a < n; ++a) {
+    for (int32_t i = 0; i < size; ++i) workspace.grad_logits[(int64_t)i * n + a] = values[(int64_t)a * size + i];
+  }
+  mlp_backward(cfg.net, state.params, size, workspace.train, workspace.grad_logits, grad_params);
+  return true;
+}
+
 float bc_loss_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& workspace, const float* states,
                        const int32_t* actions, int32_t size, float* grad_params) {
   float loss = 0.0f;
@@ -190,7 +249,9 @@ float bc_loss_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& w
 void bc_train_step(const BcConfig& cfg, BcState& state, BcWorkspace& workspace, const float* states,
                    const int32_t* actions, int32_t size, float* loss_out) {
   const int64_t count = state.params_count;
-  bc_gradient(cfg, state, workspace, states, actions, size, workspace.grads, loss_out);
+  if (loss_out != nullptr || !bc_gradient_by_columns(cfg, state, workspace, states, actions, size, workspace.grads)) {
+    bc_gradient(cfg, state, workspace, states, actions, size, workspace.grads, loss_out);
+  }
   clip_grad_norm(workspace.grads, count,
                  cfg.grad_clip_norm > 0.0f ? cfg.grad_clip_norm : std::numeric_limits<float>::infinity());
   state.adam_step[0] += 1;
@@ -216,11 +277,17 @@ int32_t bcq_constrained_argmax(const float* q, const float* logits, int32_t acti
   MAORL_ASSERT(actions >= 1);
   float max_logit = logits[0];
   for (int32_t b = 1; b < actions; ++b) max_logit = std::max(max_logit, logits[b]);
+  // Branch-free: whether an action is allowed and whether it beats the best
+  // so far depend on the data, and mispredicted branches made this loop 5%
+  // of a whole BCQ run (perf, D79). The selection is the same.
   int32_t best = -1;
+  float best_q = 0.0f;
   for (int32_t a = 0; a < actions; ++a) {
-    if (!(logits[a] - max_logit > log_threshold)) continue;
+    const bool allowed = logits[a] - max_logit > log_threshold;
     // A strict > keeps the first of equal values, as argmax_action does.
-    if (best < 0 || q[a] > q[best]) best = a;
+    const bool take = allowed && (best < 0 || q[a] > best_q);
+    best = take ? a : best;
+    best_q = take ? q[a] : best_q;
   }
   // Only a NaN logit leaves the set empty; the fault checks report it, and
   // the unconstrained argmax keeps the step defined meanwhile.

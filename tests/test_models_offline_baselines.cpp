@@ -243,6 +243,37 @@ TEST(Bc, LossGradientMatchesFiniteDifference) {
   EXPECT_GE(checked, count * 9 / 10);
 }
 
+// bc_train_step without the loss value takes the feature-major path
+// (bc_gradient_by_columns) whenever the batch's entries fill whole packets,
+// and the row-wise bc_gradient otherwise or when the loss is asked for: the
+// parameters and Adam's moments after many steps must be the same bits
+// either way, on batches that take each path, on inputs large enough that
+// some exponentials underflow to 0, and with the penalty on and off.
+TEST(Bc, StepIsTheSameWithAndWithoutTheLossValue) {
+  for (int32_t size : {32, 16, 7}) {
+    for (float beta : {0.5f, 0.0f}) {
+      for (float scale : {1.0f, 40.0f}) {
+        Fixture with_loss(6), without_loss(6);
+        with_loss.bc_cfg.beta = without_loss.bc_cfg.beta = beta;
+        for (int step = 0; step < 60; ++step) {
+          BatchData b = random_batch(size, 100 + (uint64_t)step);
+          for (float& x : b.state) x *= scale;
+          float loss = -1.0f;
+          bc_train_step(with_loss.bc_cfg, with_loss.bc, with_loss.bc_ws, b.state.data(), b.action.data(), size, &loss);
+          bc_train_step(without_loss.bc_cfg, without_loss.bc, without_loss.bc_ws, b.state.data(), b.action.data(), size,
+                        nullptr);
+          ASSERT_GE(loss, 0.0f);
+          const size_t bytes = sizeof(float) * (size_t)with_loss.bc.params_count;
+          ASSERT_EQ(std::memcmp(with_loss.bc.params, without_loss.bc.params, bytes), 0)
+              << "batch " << size << ", beta " << beta << ", input scale " << scale << ", step " << step;
+          ASSERT_EQ(std::memcmp(with_loss.bc.adam_m, without_loss.bc.adam_m, bytes), 0) << "step " << step;
+          ASSERT_EQ(std::memcmp(with_loss.bc.adam_v, without_loss.bc.adam_v, bytes), 0) << "step " << step;
+        }
+      }
+    }
+  }
+}
+
 TEST(Bc, LearnsTheActionFrequenciesOfTheData) {
   // One state; the data takes actions 0, 1, 2 with frequencies 5/8, 2/8, 1/8.
   // Without the logit penalty the cross-entropy optimum is G = those frequencies.
