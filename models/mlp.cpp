@@ -31,23 +31,36 @@ using Packet = Eigen::internal::packet_traits<float>::type;
 constexpr int32_t kPacket = Eigen::internal::packet_traits<float>::size;
 constexpr bool kVectorised = Eigen::internal::packet_traits<float>::Vectorizable;
 
-// kRows rows of z = W a, packet by packet along the batch: the arithmetic of
+// kRows rows of z = W a + b, packet by packet along the batch, and of the
+// hidden activation relu(z) when activation is not null: the arithmetic of
 // Eigen's lazyProduct for this shape (etor_product_packet_impl<RowMajor>),
 // every output packet starting from +0 and accumulating pmadd(W(o, k), a(k,
 // b..b+P), acc) in order k = 0, ..., in - 1, with Eigen's own pset1, ploadu
 // and pmadd, so the fused or unfused multiply-add is the one Eigen would use
-// at this level. Eigen runs one such dependent chain at a time, which leaves
-// the CPU waiting on the multiply-add latency; here 2 kRows independent
-// chains are in flight (docs/performance.md, D79).
+// at this level; then the bias as `z.colwise() += b` adds it, padd(z, b(o)),
+// and the ReLU as `z.cwiseMax(0.0f)` takes it, pmax(z, 0). Eigen runs one
+// dependent chain of multiply-adds at a time, which leaves the CPU waiting
+// on their latency, and makes a pass of its own for the bias and one for
+// the ReLU; here 2 kRows chains are in flight and the three are one pass
+// (docs/performance.md, D79).
 template <int32_t kRows>
-void rows_by_packets(const float* w, const float* a, int32_t in, int32_t batch, float* z) {
+void rows_by_packets(const float* w, const float* bias, const float* a, int32_t in, int32_t batch, float* z,
+                     float* activation) {
+  using Eigen::internal::padd;
   using Eigen::internal::pmadd;
   using Eigen::internal::pset1;
+  const Packet zero = pset1<Packet>(0.0f);
+  auto finish = [&](int32_t r, int32_t j, Packet acc) {
+    const Packet value = padd(acc, pset1<Packet>(bias[r]));
+    const int64_t at = (int64_t)r * batch + (int64_t)j * kPacket;
+    Eigen::internal::pstoreu(z + at, value);
+    if (activation != nullptr) Eigen::internal::pstoreu(activation + at, Eigen::internal::pmax(value, zero));
+  };
   const int32_t packets = batch / kPacket;
   int32_t j = 0;
   for (; j + 2 <= packets; j += 2) {
     Packet acc[kRows][2];
-    for (int32_t r = 0; r < kRows; ++r) acc[r][0] = acc[r][1] = pset1<Packet>(0.0f);
+    for (int32_t r = 0; r < kRows; ++r) acc[r][0] = acc[r][1] = zero;
     for (int32_t k = 0; k < in; ++k) {
       const float* column = a + (int64_t)k * batch + (int64_t)j * kPacket;
       const Packet x0 = Eigen::internal::ploadu<Packet>(column);
@@ -59,41 +72,49 @@ void rows_by_packets(const float* w, const float* a, int32_t in, int32_t batch, 
       }
     }
     for (int32_t r = 0; r < kRows; ++r) {
-      Eigen::internal::pstoreu(z + (int64_t)r * batch + (int64_t)j * kPacket, acc[r][0]);
-      Eigen::internal::pstoreu(z + (int64_t)r * batch + (int64_t)(j + 1) * kPacket, acc[r][1]);
+      finish(r, j, acc[r][0]);
+      finish(r, j + 1, acc[r][1]);
     }
   }
   if (j < packets) {
     Packet acc[kRows];
-    for (int32_t r = 0; r < kRows; ++r) acc[r] = pset1<Packet>(0.0f);
+    for (int32_t r = 0; r < kRows; ++r) acc[r] = zero;
     for (int32_t k = 0; k < in; ++k) {
       const Packet x = Eigen::internal::ploadu<Packet>(a + (int64_t)k * batch + (int64_t)j * kPacket);
       for (int32_t r = 0; r < kRows; ++r) acc[r] = pmadd(pset1<Packet>(w[(int64_t)r * in + k]), x, acc[r]);
     }
-    for (int32_t r = 0; r < kRows; ++r) Eigen::internal::pstoreu(z + (int64_t)r * batch + (int64_t)j * kPacket, acc[r]);
+    for (int32_t r = 0; r < kRows; ++r) finish(r, j, acc[r]);
   }
 }
 
-// z = W a (W out x in row-major, a in x batch and z out x batch row-major)
-// when Eigen would compute every entry of z by packets: a vectorised build,
-// a batch that is a whole number of packets and a z whose rows are then all
-// packet-aligned (an arena buffer), so Eigen's slice traversal has neither
-// a scalar head nor a scalar tail. Returns false otherwise, and the caller
-// keeps Eigen's expression. Mlp.ForwardIsTheEigenExpressionBitForBit checks
-// the two agree on every shape it draws.
-bool product_by_packets(const float* w, const float* a, int32_t out, int32_t in, int32_t batch, float* z) {
-  if (!kVectorised || batch % kPacket != 0 ||
-      reinterpret_cast<uintptr_t>(z) % (uintptr_t)(kPacket * sizeof(float)) != 0) {
+// z = W a + b and, when activation is not null, activation = relu(z) (W out
+// x in row-major, a in x batch and z out x batch row-major) when Eigen would
+// compute every entry of each of its three expressions by packets: a
+// vectorised build, a batch that is a whole number of packets and z and
+// activation rows that are then all packet-aligned (arena buffers), so
+// Eigen's traversals have neither a scalar head nor a scalar tail. Returns
+// false otherwise, and the caller keeps Eigen's expressions.
+// Mlp.ForwardIsTheEigenExpressionBitForBit checks the two agree on every
+// shape it draws.
+bool layer_by_packets(const float* w, const float* bias, const float* a, int32_t out, int32_t in, int32_t batch,
+                      float* z, float* activation) {
+  const uintptr_t packet_bytes = (uintptr_t)(kPacket * sizeof(float));
+  if (!kVectorised || batch % kPacket != 0 || reinterpret_cast<uintptr_t>(z) % packet_bytes != 0 ||
+      (activation != nullptr && reinterpret_cast<uintptr_t>(activation) % packet_bytes != 0)) {
     return false;
   }
   int32_t o = 0;
-  for (; o + 4 <= out; o += 4) rows_by_packets<4>(w + (int64_t)o * in, a, in, batch, z + (int64_t)o * batch);
+  for (; o + 4 <= out; o += 4) {
+    rows_by_packets<4>(w + (int64_t)o * in, bias + o, a, in, batch, z + (int64_t)o * batch,
+                       activation != nullptr ? activation + (int64_t)o * batch : nullptr);
+  }
   const float* w_rest = w + (int64_t)o * in;
   float* z_rest = z + (int64_t)o * batch;
+  float* activation_rest = activation != nullptr ? activation + (int64_t)o * batch : nullptr;
   switch (out - o) {
-    case 3: rows_by_packets<3>(w_rest, a, in, batch, z_rest); break;
-    case 2: rows_by_packets<2>(w_rest, a, in, batch, z_rest); break;
-    case 1: rows_by_packets<1>(w_rest, a, in, batch, z_rest); break;
+    case 3: rows_by_packets<3>(w_rest, bias + o, a, in, batch, z_rest, activation_rest); break;
+    case 2: rows_by_packets<2>(w_rest, bias + o, a, in, batch, z_rest, activation_rest); break;
+    case 1: rows_by_packets<1>(w_rest, bias + o, a, in, batch, z_rest, activation_rest); break;
     default: break;
   }
   return true;
@@ -314,9 +335,13 @@ void mlp_forward(const MlpConfig& cfg, const float* params, const float* inputs,
       z_vector.noalias() = w.lazyProduct(ConstVectorMap(previous, in));
       z_vector += b;
     } else {
-      if (!product_by_packets(w.data(), previous, out, in, batch, workspace.pre_activation[layer])) {
-        z.noalias() = w.lazyProduct(a_previous);
+      float* activation = layer < cfg.hidden_layers ? workspace.activation[layer] : nullptr;
+      if (layer_by_packets(w.data(), b.data(), previous, out, in, batch, workspace.pre_activation[layer],
+                           activation)) {
+        if (activation != nullptr) previous = activation;
+        continue;
       }
+      z.noalias() = w.lazyProduct(a_previous);
       z.colwise() += b;
     }
     if (layer < cfg.hidden_layers) {

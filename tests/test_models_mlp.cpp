@@ -280,35 +280,62 @@ void eigen_expression_backward(const MlpConfig& cfg, const float* params, int32_
 }
 
 // The forward pass of a batch as it was written with Eigen expressions
-// before D79, on 64-byte aligned buffers like the workspace's.
-std::vector<float> eigen_expression_forward(const MlpConfig& cfg, const float* params, const float* inputs,
-                                            int32_t batch) {
+// before D79, on 64-byte aligned buffers like the workspace's: the outputs,
+// and every layer's pre-activation and (hidden layers) activation, which the
+// backward pass reads from the workspace.
+struct ForwardRecord {
+  std::vector<float> outputs;
+  std::vector<std::vector<float>> pre_activation, activation;
+};
+
+ForwardRecord eigen_expression_forward(const MlpConfig& cfg, const float* params, const float* inputs, int32_t batch) {
   using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   using ColMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
   const size_t width = (size_t)mlp_max_width(cfg) * batch;
-  std::vector<float> storage[2];
+  std::vector<float> storage[3];
   float* activation[2] = {aligned_floats(storage[0], width), aligned_floats(storage[1], width)};
+  float* z_data = aligned_floats(storage[2], width);
   Eigen::Map<RowMajor>(activation[0], cfg.input, batch) = Eigen::Map<const ColMajor>(inputs, cfg.input, batch);
+  ForwardRecord record;
   int32_t current = 0;
   for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
     const int32_t in = mlp_layer_in(cfg, layer);
     const int32_t out = mlp_layer_out(cfg, layer);
     Eigen::Map<const RowMajor> w(params + mlp_weight_offset(cfg, layer), out, in);
     Eigen::Map<const Eigen::VectorXf> b(params + mlp_bias_offset(cfg, layer), out);
-    Eigen::Map<RowMajor> z(activation[1 - current], out, batch);
+    Eigen::Map<RowMajor> z(z_data, out, batch);
     z.noalias() = w.lazyProduct(Eigen::Map<const RowMajor>(activation[current], in, batch));
     z.colwise() += b;
-    if (layer < cfg.hidden_layers) z = z.cwiseMax(0.0f);
+    record.pre_activation.emplace_back(z_data, z_data + (size_t)out * batch);
+    Eigen::Map<RowMajor> a(activation[1 - current], out, batch);
+    if (layer < cfg.hidden_layers) {
+      a = z.cwiseMax(0.0f);
+      record.activation.emplace_back(activation[1 - current], activation[1 - current] + (size_t)out * batch);
+    } else {
+      a = z;
+    }
     current = 1 - current;
   }
-  std::vector<float> outputs((size_t)cfg.output * batch);
-  Eigen::Map<ColMajor>(outputs.data(), cfg.output, batch) = Eigen::Map<const RowMajor>(activation[current], cfg.output, batch);
-  return outputs;
+  record.outputs.resize((size_t)cfg.output * batch);
+  Eigen::Map<ColMajor>(record.outputs.data(), cfg.output, batch) =
+      Eigen::Map<const RowMajor>(activation[current], cfg.output, batch);
+  return record;
 }
 
-// mlp_forward is the Eigen expression above bit for bit, on the shapes of
-// the backward check below; batches of whole packets take the packet
-// kernel, the others Eigen's own traversal.
+// Whether two float arrays hold the same bits, with the first difference.
+::testing::AssertionResult same_bits(const float* actual, const std::vector<float>& expected) {
+  for (size_t i = 0; i < expected.size(); ++i) {
+    if (std::bit_cast<uint32_t>(actual[i]) != std::bit_cast<uint32_t>(expected[i])) {
+      return ::testing::AssertionFailure() << "entry " << i << ": " << actual[i] << " against " << expected[i];
+    }
+  }
+  return ::testing::AssertionSuccess();
+}
+
+// mlp_forward is the Eigen expression above bit for bit, in its outputs and
+// in the workspace the backward pass reads, on the shapes of the backward
+// check below; batches of whole packets take the packet kernel, the others
+// Eigen's own traversal.
 TEST(Mlp, ForwardIsTheEigenExpressionBitForBit) {
   const std::vector<std::vector<int32_t>> shapes = {{32}, {1}, {3}, {17}, {64}, {16, 8}, {33, 5, 20}, {}};
   uint64_t seed = 400;
@@ -321,11 +348,17 @@ TEST(Mlp, ForwardIsTheEigenExpressionBitForBit) {
           const std::vector<float> x = random_inputs(batch * input, ++seed);
           std::vector<float> actual((size_t)batch * output, -1.0f);
           mlp_forward(cfg, f.params.data(), x.data(), batch, f.workspace, actual.data());
-          const std::vector<float> expected = eigen_expression_forward(cfg, f.params.data(), x.data(), batch);
-          for (size_t i = 0; i < expected.size(); ++i) {
-            ASSERT_EQ(std::bit_cast<uint32_t>(actual[i]), std::bit_cast<uint32_t>(expected[i]))
-                << "output " << i << " of " << input << "-" << hidden.size() << " hidden-" << output << ", batch "
-                << batch << ": " << actual[i] << " against " << expected[i];
+          const ForwardRecord expected = eigen_expression_forward(cfg, f.params.data(), x.data(), batch);
+          const std::string where = std::to_string(input) + "-" + std::to_string(hidden.size()) + " hidden-" +
+                                    std::to_string(output) + ", batch " + std::to_string(batch);
+          ASSERT_TRUE(same_bits(actual.data(), expected.outputs)) << "outputs of " << where;
+          for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
+            ASSERT_TRUE(same_bits(f.workspace.pre_activation[layer], expected.pre_activation[(size_t)layer]))
+                << "pre-activation " << layer << " of " << where;
+            if (layer < cfg.hidden_layers) {
+              ASSERT_TRUE(same_bits(f.workspace.activation[layer], expected.activation[(size_t)layer]))
+                  << "activation " << layer << " of " << where;
+            }
           }
         }
       }
