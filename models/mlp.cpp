@@ -150,49 +150,44 @@ void backpropagate_through_layer(const float* w, const float* delta, const float
   }
 }
 
-// dst (cols x rows, row-major) = src^T for src rows x cols row-major with
-// few columns: the copies between the callers' sample-major batches and the
-// feature-major workspace. With the feature count fixed at compile time (the
-// GridWorld's 3 inputs and 3 actions, and 1-4 generally) the compiler
-// vectorises the de-interleaving; otherwise it is a strided scalar copy.
-template <int32_t kCols>
-void transpose_small(const float* src, int32_t rows, int32_t cols, float* dst) {
-  const int32_t c_count = kCols > 0 ? kCols : cols;
-  for (int32_t r = 0; r < rows; ++r) {
-    for (int32_t c = 0; c < c_count; ++c) dst[(int64_t)c * rows + r] = src[(int64_t)r * c_count + c];
+// The copies between the callers' sample-major batches (batch x features)
+// and the feature-major workspace (features x batch), one sample at a time.
+// With the feature count fixed at compile time (the GridWorld's 3 inputs and
+// 3 actions, and 1-4 generally) the compiler vectorises the interleaving;
+// otherwise it is a strided scalar copy. A copy moves no bit.
+template <int32_t kFeatures, bool kToFeatureMajor>
+void copy_layout(const float* src, int32_t batch, int32_t features, float* dst) {
+  const int32_t count = kFeatures > 0 ? kFeatures : features;
+  for (int32_t b = 0; b < batch; ++b) {
+    for (int32_t f = 0; f < count; ++f) {
+      const int64_t sample_major = (int64_t)b * count + f;
+      const int64_t feature_major = (int64_t)f * batch + b;
+      if (kToFeatureMajor) {
+        dst[feature_major] = src[sample_major];
+      } else {
+        dst[sample_major] = src[feature_major];
+      }
+    }
   }
 }
 
-// dst (cols x rows, row-major) = src^T for src rows x cols row-major with
-// few rows: the feature-major outputs back into the callers' batches.
-template <int32_t kRows>
-void transpose_few_rows(const float* src, int32_t rows, int32_t cols, float* dst) {
-  const int32_t r_count = kRows > 0 ? kRows : rows;
-  for (int32_t c = 0; c < cols; ++c) {
-    for (int32_t r = 0; r < r_count; ++r) dst[(int64_t)c * r_count + r] = src[(int64_t)r * cols + c];
+template <bool kToFeatureMajor>
+void copy_layout_for(const float* src, int32_t batch, int32_t features, float* dst) {
+  switch (features) {
+    case 1: std::memcpy(dst, src, sizeof(float) * (size_t)batch); break;
+    case 2: copy_layout<2, kToFeatureMajor>(src, batch, features, dst); break;
+    case 3: copy_layout<3, kToFeatureMajor>(src, batch, features, dst); break;
+    case 4: copy_layout<4, kToFeatureMajor>(src, batch, features, dst); break;
+    default: copy_layout<0, kToFeatureMajor>(src, batch, features, dst); break;
   }
 }
 
-// Sample-major (batch x features) to feature-major (features x batch).
 void to_feature_major(const float* src, int32_t batch, int32_t features, float* dst) {
-  switch (features) {
-    case 1: std::memcpy(dst, src, sizeof(float) * (size_t)batch); break;
-    case 2: transpose_small<2>(src, batch, features, dst); break;
-    case 3: transpose_small<3>(src, batch, features, dst); break;
-    case 4: transpose_small<4>(src, batch, features, dst); break;
-    default: transpose_small<0>(src, batch, features, dst); break;
-  }
+  copy_layout_for<true>(src, batch, features, dst);
 }
 
-// Feature-major (features x batch) to sample-major (batch x features).
 void to_sample_major(const float* src, int32_t features, int32_t batch, float* dst) {
-  switch (features) {
-    case 1: std::memcpy(dst, src, sizeof(float) * (size_t)batch); break;
-    case 2: transpose_few_rows<2>(src, features, batch, dst); break;
-    case 3: transpose_few_rows<3>(src, features, batch, dst); break;
-    case 4: transpose_few_rows<4>(src, features, batch, dst); break;
-    default: transpose_few_rows<0>(src, features, batch, dst); break;
-  }
+  copy_layout_for<false>(src, batch, features, dst);
 }
 
 // Every layer's widths and parameter offsets, worked out once per pass: the

@@ -332,69 +332,67 @@ ForwardRecord eigen_expression_forward(const MlpConfig& cfg, const float* params
   return ::testing::AssertionSuccess();
 }
 
-// mlp_forward is the Eigen expression above bit for bit, in its outputs and
-// in the workspace the backward pass reads, on the shapes of the backward
-// check below; batches of whole packets take the packet kernel, the others
-// Eigen's own traversal.
-TEST(Mlp, ForwardIsTheEigenExpressionBitForBit) {
+// Calls check(cfg, batch, where) for networks of several depths and widths
+// (1, odd, below and above a vector register) and for batches that do and
+// do not fill the registers, where describes the case for a failure message.
+template <typename Check>
+void for_each_network_and_batch(const Check& check) {
   const std::vector<std::vector<int32_t>> shapes = {{32}, {1}, {3}, {17}, {64}, {16, 8}, {33, 5, 20}, {}};
-  uint64_t seed = 400;
   for (const std::vector<int32_t>& hidden : shapes) {
     for (int32_t input : {1, 3, 10}) {
       for (int32_t output : {1, 3, 9}) {
         const MlpConfig cfg = make_config(input, hidden, output);
-        for (int32_t batch : {2, 7, 8, 16, 31, 32, 33, 48, 64}) {
-          MlpFixture f(cfg, batch, ++seed);
-          const std::vector<float> x = random_inputs(batch * input, ++seed);
-          std::vector<float> actual((size_t)batch * output, -1.0f);
-          mlp_forward(cfg, f.params.data(), x.data(), batch, f.workspace, actual.data());
-          const ForwardRecord expected = eigen_expression_forward(cfg, f.params.data(), x.data(), batch);
+        for (int32_t batch : {1, 2, 7, 8, 16, 31, 32, 33, 48, 64}) {
           const std::string where = std::to_string(input) + "-" + std::to_string(hidden.size()) + " hidden-" +
                                     std::to_string(output) + ", batch " + std::to_string(batch);
-          ASSERT_TRUE(same_bits(actual.data(), expected.outputs)) << "outputs of " << where;
-          for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
-            ASSERT_TRUE(same_bits(f.workspace.pre_activation[layer], expected.pre_activation[(size_t)layer]))
-                << "pre-activation " << layer << " of " << where;
-            if (layer < cfg.hidden_layers) {
-              ASSERT_TRUE(same_bits(f.workspace.activation[layer], expected.activation[(size_t)layer]))
-                  << "activation " << layer << " of " << where;
-            }
-          }
+          check(cfg, batch, where);
+          if (::testing::Test::HasFatalFailure()) return;
         }
       }
     }
   }
 }
 
-// mlp_backward is the Eigen expression above bit for bit, on networks of
-// several depths and widths (1, odd, below and above a vector register)
-// and batches that do and do not fill the registers. A reordered sum or a
-// fused multiply-add would change some of these bits.
-TEST(Mlp, BackwardIsTheEigenExpressionBitForBit) {
-  const std::vector<std::vector<int32_t>> shapes = {{32}, {1}, {3}, {17}, {64}, {16, 8}, {33, 5, 20}, {}};
-  uint64_t seed = 40;
-  for (const std::vector<int32_t>& hidden : shapes) {
-    for (int32_t input : {1, 3, 10}) {
-      for (int32_t output : {1, 3, 9}) {
-        const MlpConfig cfg = make_config(input, hidden, output);
-        for (int32_t batch : {1, 2, 7, 8, 16, 31, 32, 33, 64}) {
-          MlpFixture f(cfg, batch, ++seed);
-          const std::vector<float> x = random_inputs(batch * input, ++seed);
-          const std::vector<float> c = random_inputs(batch * output, ++seed);
-          std::vector<float> out((size_t)batch * output);
-          mlp_forward(cfg, f.params.data(), x.data(), batch, f.workspace, out.data());
-          std::vector<float> expected(f.params.size(), -1.0f), actual(f.params.size(), -2.0f);
-          eigen_expression_backward(cfg, f.params.data(), batch, f.workspace, c.data(), expected.data());
-          mlp_backward(cfg, f.params.data(), batch, f.workspace, c.data(), actual.data());
-          for (size_t i = 0; i < expected.size(); ++i) {
-            ASSERT_EQ(std::bit_cast<uint32_t>(actual[i]), std::bit_cast<uint32_t>(expected[i]))
-                << "parameter " << i << " of " << input << "-" << hidden.size() << " hidden-" << output << ", batch "
-                << batch << ": " << actual[i] << " against " << expected[i];
-          }
-        }
+// mlp_forward is the Eigen expression above bit for bit, in its outputs and
+// in the workspace the backward pass reads; batches of whole packets take
+// the packet kernel, the others Eigen's own traversal, batch 1 the
+// matrix-vector path of both.
+TEST(Mlp, ForwardIsTheEigenExpressionBitForBit) {
+  uint64_t seed = 400;
+  for_each_network_and_batch([&](const MlpConfig& cfg, int32_t batch, const std::string& where) {
+    MlpFixture f(cfg, batch, ++seed);
+    const std::vector<float> x = random_inputs(batch * cfg.input, ++seed);
+    std::vector<float> actual((size_t)batch * cfg.output, -1.0f);
+    mlp_forward(cfg, f.params.data(), x.data(), batch, f.workspace, actual.data());
+    if (batch == 1) return;  // the reference is the batch path; MlpShapes.SingleSample... bounds batch 1
+    const ForwardRecord expected = eigen_expression_forward(cfg, f.params.data(), x.data(), batch);
+    ASSERT_TRUE(same_bits(actual.data(), expected.outputs)) << "outputs of " << where;
+    for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
+      ASSERT_TRUE(same_bits(f.workspace.pre_activation[layer], expected.pre_activation[(size_t)layer]))
+          << "pre-activation " << layer << " of " << where;
+      if (layer < cfg.hidden_layers) {
+        ASSERT_TRUE(same_bits(f.workspace.activation[layer], expected.activation[(size_t)layer]))
+            << "activation " << layer << " of " << where;
       }
     }
-  }
+  });
+}
+
+// mlp_backward is the Eigen expression above bit for bit. A reordered sum or
+// a fused multiply-add would change some of these bits.
+TEST(Mlp, BackwardIsTheEigenExpressionBitForBit) {
+  uint64_t seed = 40;
+  for_each_network_and_batch([&](const MlpConfig& cfg, int32_t batch, const std::string& where) {
+    MlpFixture f(cfg, batch, ++seed);
+    const std::vector<float> x = random_inputs(batch * cfg.input, ++seed);
+    const std::vector<float> c = random_inputs(batch * cfg.output, ++seed);
+    std::vector<float> out((size_t)batch * cfg.output);
+    mlp_forward(cfg, f.params.data(), x.data(), batch, f.workspace, out.data());
+    std::vector<float> expected(f.params.size(), -1.0f), actual(f.params.size(), -2.0f);
+    eigen_expression_backward(cfg, f.params.data(), batch, f.workspace, c.data(), expected.data());
+    mlp_backward(cfg, f.params.data(), batch, f.workspace, c.data(), actual.data());
+    ASSERT_TRUE(same_bits(actual.data(), expected)) << "parameters of " << where;
+  });
 }
 
 INSTANTIATE_TEST_SUITE_P(HiddenLayers, MlpShapes,
