@@ -183,7 +183,7 @@ static void bc_gradient(const BcConfig& cfg, const BcState& state, BcWorkspace& 
 // The BC gradient without the loss value, on the feature-major logits the
 // forward leaves in its workspace (actions x size), so every loop runs along
 // the batch and vectorises, where bc_gradient's rows are only 3 actions
-// long (D79). Every entry goes through the same IEEE operations in the same
+// long (D80). Every entry goes through the same IEEE operations in the same
 // order as in bc_gradient: the row maximum by std::max from action 0, the
 // shift, Eigen's exp, the sum from 0 in action order, one division, the same
 // gradient expression. Eigen's vectorised exp gives each entry the same bits
@@ -278,8 +278,8 @@ int32_t bcq_constrained_argmax(const float* q, const float* logits, int32_t acti
   float max_logit = logits[0];
   for (int32_t b = 1; b < actions; ++b) max_logit = std::max(max_logit, logits[b]);
   // Branch-free: whether an action is allowed and whether it beats the best
-  // so far depend on the data, and mispredicted branches made this loop 5%
-  // of a whole BCQ run (perf, D79). The selection is the same.
+  // so far depend on the data (perf put this loop at 5% of a whole BCQ run,
+  // D80). The selection is the same.
   int32_t best = -1;
   float best_q = 0.0f;
   for (int32_t a = 0; a < actions; ++a) {

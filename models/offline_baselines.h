@@ -84,7 +84,7 @@ void bc_init(const BcConfig& cfg, BcState& state, Rng& init_rng);
 struct BcWorkspace {
   MlpWorkspace train;     // forward on s, kept for the backward pass
   MlpWorkspace evaluate;  // no-gradient forwards (s' of a batch, one state)
-  float* logits = nullptr;       // batch x actions, l(s)
+  float* logits = nullptr;       // batch x actions, l(s) (scratch on the column path, models/offline_baselines.cpp)
   float* logits_next = nullptr;  // batch x actions, l(s')
   float* grad_logits = nullptr;  // batch x actions
   float* grads = nullptr;        // param_count
