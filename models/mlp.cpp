@@ -191,8 +191,8 @@ void to_sample_major(const float* src, int32_t features, int32_t batch, float* d
 }
 
 // Every layer's widths and parameter offsets, worked out once per pass: the
-// exported mlp_layer_in / mlp_weight_offset were not inlined into the
-// passes' loops and took about 5% of a DQN step (perf, D79).
+// passes called mlp_weight_offset (a loop over the layers before) for every
+// layer, which was not inlined and took about 5% of a DQN step (perf, D79).
 struct LayerShape {
   int32_t in;
   int32_t out;
@@ -203,8 +203,8 @@ int32_t layer_shapes(const MlpConfig& cfg, LayerShape* shapes) {
   const int32_t count = cfg.hidden_layers + 1;
   int64_t offset = 0;
   for (int32_t layer = 0; layer < count; ++layer) {
-    const int32_t in = layer == 0 ? cfg.input : cfg.hidden[layer - 1];
-    const int32_t out = layer == cfg.hidden_layers ? cfg.output : cfg.hidden[layer];
+    const int32_t in = mlp_layer_in(cfg, layer);
+    const int32_t out = mlp_layer_out(cfg, layer);
     shapes[layer] = LayerShape{in, out, offset};
     offset += (int64_t)out * in + out;
   }

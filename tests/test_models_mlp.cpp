@@ -355,16 +355,17 @@ void for_each_network_and_batch(const Check& check) {
 
 // mlp_forward is the Eigen expression above bit for bit, in its outputs and
 // in the workspace the backward pass reads; batches of whole packets take
-// the packet kernel, the others Eigen's own traversal, batch 1 the
-// matrix-vector path of both.
+// the packet kernel, the others Eigen's own traversal. Batch 1 takes the
+// matrix-vector path, which D79 left alone and the reference does not model
+// (MlpShapes.SingleSampleAgreesWithTheSameRowOfABatch bounds it).
 TEST(Mlp, ForwardIsTheEigenExpressionBitForBit) {
   uint64_t seed = 400;
   for_each_network_and_batch([&](const MlpConfig& cfg, int32_t batch, const std::string& where) {
+    if (batch == 1) return;
     MlpFixture f(cfg, batch, ++seed);
     const std::vector<float> x = random_inputs(batch * cfg.input, ++seed);
     std::vector<float> actual((size_t)batch * cfg.output, -1.0f);
     mlp_forward(cfg, f.params.data(), x.data(), batch, f.workspace, actual.data());
-    if (batch == 1) return;  // the reference is the batch path; MlpShapes.SingleSample... bounds batch 1
     const ForwardRecord expected = eigen_expression_forward(cfg, f.params.data(), x.data(), batch);
     ASSERT_TRUE(same_bits(actual.data(), expected.outputs)) << "outputs of " << where;
     for (int32_t layer = 0; layer < mlp_layer_count(cfg); ++layer) {
