@@ -240,8 +240,13 @@ float prior_scale(const SngpConfig& cfg) {
 // Forward and backward of the minibatch in ws.batch_input/batch_target:
 // returns the loss and leaves d loss / d parameters in ws.gradients.
 // From dz (in ws.feature_grad) back through the random features and the
-// residual backbone into the parameters' gradients.
-void backward_backbone(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n) {
+// residual backbone into the parameters' gradients. Without
+// `input_layer_gradient` the input layer's gradient is left at zero and the
+// products that only feed it (W_1^T da into dh_0, then dh_0 x^T) are not
+// computed: training with a fixed input layer discards them (train_batch),
+// and every other gradient is the same bits either way (D81).
+void backward_backbone(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n,
+                       bool input_layer_gradient) {
   const int32_t h = cfg.hidden;
   const int32_t d = cfg.features;
   const int64_t block = (int64_t)h * cfg.batch_size;
@@ -265,16 +270,21 @@ void backward_backbone(const SngpConfig& cfg, const SngpState& state, SngpWorksp
     MatrixMap grad_w(grads + sngp_hidden_weight_offset(cfg, l), h, h);
     blocked_product(grad_w, da, h_prev.transpose(), false);
     VectorMap(grads + sngp_hidden_bias_offset(cfg, l), h) = da.rowwise().sum();
-    blocked_product(dh, w.transpose(), da, true);
+    if (l > 0 || input_layer_gradient) blocked_product(dh, w.transpose(), da, true);
   }
 
+  if (!input_layer_gradient) {
+    std::fill(grads + sngp_input_weight_offset(cfg), grads + sngp_hidden_weight_offset(cfg, 0), 0.0f);
+    return;
+  }
   ConstMatrixMap x(ws.batch_input, cfg.input_dim, n);
   MatrixMap grad_w_in(grads + sngp_input_weight_offset(cfg), h, cfg.input_dim);
   blocked_product(grad_w_in, dh, x.transpose(), false);
   VectorMap(grads + sngp_input_bias_offset(cfg), h) = dh.rowwise().sum();
 }
 
-float loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n) {
+float loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, int32_t n,
+                        bool input_layer_gradient) {
   const int32_t d = cfg.features;
   const int32_t o = cfg.output_dim;
   const float* params = state.parameters;
@@ -320,20 +330,17 @@ float loss_and_gradient(const SngpConfig& cfg, const SngpState& state, SngpWorks
   MatrixMap grad_beta(grads + sngp_beta_offset(cfg), o, d);
   grad_beta = grad_rows.transpose() + (2.0f * scale) * beta;
 
-  backward_backbone(cfg, state, ws, n);
+  backward_backbone(cfg, state, ws, n, input_layer_gradient);
   return loss;
 }
 
 // One minibatch: forward, loss, backward into ws.gradients, Adam, spectral
 // normalisation. Returns the minibatch loss.
 float train_batch(const SngpConfig& cfg, SngpState& state, SngpWorkspace& ws, int32_t n) {
-  const float loss = loss_and_gradient(cfg, state, ws, n);
+  // A fixed input layer gets zero gradients, which leave Adam's moments and
+  // the parameters unchanged.
+  const float loss = loss_and_gradient(cfg, state, ws, n, cfg.train_input_layer);
   float* params = state.parameters;
-  if (!cfg.train_input_layer) {
-    // Zero gradients leave Adam's moments and the parameters unchanged.
-    const int64_t end = sngp_hidden_weight_offset(cfg, 0);
-    for (int64_t i = sngp_input_weight_offset(cfg); i < end; ++i) ws.gradients[i] = 0.0f;
-  }
   AdamConfig adam;
   adam.lr = cfg.lr;
   state.adam_step[0] += 1;
@@ -705,7 +712,7 @@ float sngp_loss_and_gradient(const SngpConfig& cfg, const SngpState& state, Sngp
   MAORL_ASSERT(rows >= 1 && rows <= cfg.batch_size);
   for (int64_t i = 0; i < (int64_t)rows * cfg.input_dim; ++i) ws.batch_input[i] = cfg.input_scale * batch_input[i];
   for (int64_t i = 0; i < (int64_t)rows * cfg.output_dim; ++i) ws.batch_target[i] = batch_target[i];
-  return loss_and_gradient(cfg, state, ws, rows);
+  return loss_and_gradient(cfg, state, ws, rows, true);
 }
 
 void sngp_forward_batch(const SngpConfig& cfg, const SngpState& state, SngpWorkspace& ws, const float* batch_input,

@@ -230,6 +230,33 @@ TEST(SngpGradient, MatchesCentralFiniteDifferencesForEveryParameter) {
   EXPECT_GT(checked_backbone, 20) << "the backbone must receive gradient through the features";
 }
 
+void copy_state(const SngpState& from, SngpState& to) {
+  std::vector<std::pair<const void*, size_t>> fields;
+  from.visit([&](const char*, const auto* ptr, int64_t count) {
+    fields.push_back({ptr, sizeof(*ptr) * (size_t)count});
+  });
+  size_t i = 0;
+  to.visit([&](const char*, auto* ptr, int64_t count) {
+    ASSERT_EQ(fields[i].second, sizeof(*ptr) * (size_t)count);
+    std::memcpy(ptr, fields[i].first, fields[i].second);
+    ++i;
+  });
+  ASSERT_EQ(i, fields.size());
+}
+
+bool states_bit_equal(const SngpState& a, const SngpState& b) {
+  std::vector<std::pair<const void*, size_t>> fields;
+  a.visit([&](const char*, const auto* ptr, int64_t count) { fields.push_back({ptr, sizeof(*ptr) * (size_t)count}); });
+  size_t i = 0;
+  bool equal = true;
+  b.visit([&](const char*, const auto* ptr, int64_t count) {
+    equal = equal && fields[i].second == sizeof(*ptr) * (size_t)count &&
+            std::memcmp(ptr, fields[i].first, fields[i].second) == 0;
+    ++i;
+  });
+  return equal;
+}
+
 // train_input_layer = false: W_in starts as c times an isometry (orthonormal
 // columns scaled to c) and no training step moves it or b_in.
 TEST(SngpFixedInputLayer, IsAScaledIsometryAndTrainingLeavesItUnchanged) {
@@ -270,6 +297,60 @@ TEST(SngpFixedInputLayer, IsAScaledIsometryAndTrainingLeavesItUnchanged) {
   EXPECT_GT(moved, 100) << "the rest of the network still trains";
 }
 
+
+// With a fixed input layer a training step skips the products that feed only
+// the input layer's gradient (D81). The gradient it steps with must be the
+// full gradient's bits for every other parameter, through two residual
+// layers (the lower one's gradient flows through the upper one's W^T da,
+// which must still be computed), and zero for the input layer.
+TEST(SngpFixedInputLayer, TrainingStepsWithTheFullGradientsBitsElsewhere) {
+  SngpConfig cfg;
+  cfg.input_dim = 3;
+  cfg.output_dim = 2;
+  cfg.hidden = 16;
+  cfg.features = 32;
+  cfg.residual_layers = 2;
+  cfg.batch_size = 8;
+  cfg.train_input_layer = false;
+  const int rows = cfg.batch_size;  // one epoch is one minibatch
+  std::vector<float> inputs, targets;
+  toy_data(rows, cfg.input_dim, cfg.output_dim, 7, &inputs, &targets);
+  Model trained(cfg, rows), reference(cfg, rows);
+  Rng init_rng = Rng::from_seed(5), shuffle_rng = Rng::from_seed(6);
+  sngp_init(cfg, trained.state, init_rng);
+  // beta starts at zero, which would zero every backbone gradient.
+  Rng beta_rng = Rng::from_seed(8);
+  float* beta = trained.state.parameters + sngp_beta_offset(cfg);
+  for (int64_t i = 0; i < (int64_t)cfg.output_dim * cfg.features; ++i) beta[i] = (float)(0.5 * beta_rng.normal());
+  copy_state(trained.state, reference.state);
+
+  sngp_train_epoch(cfg, trained.state, trained.ws, inputs.data(), targets.data(), rows, shuffle_rng);
+  // The minibatch in the epoch's shuffled order, as sngp_loss_and_gradient takes it (input units).
+  std::vector<float> batch_input((size_t)rows * cfg.input_dim), batch_target((size_t)rows * cfg.output_dim);
+  for (int j = 0; j < rows; ++j) {
+    const int32_t row = trained.ws.order[j];
+    for (int i = 0; i < cfg.input_dim; ++i) batch_input[(size_t)(j * cfg.input_dim + i)] = inputs[(size_t)(row * cfg.input_dim + i)];
+    for (int i = 0; i < cfg.output_dim; ++i) {
+      batch_target[(size_t)(j * cfg.output_dim + i)] = targets[(size_t)(row * cfg.output_dim + i)];
+    }
+  }
+  sngp_loss_and_gradient(cfg, reference.state, reference.ws, batch_input.data(), batch_target.data(), rows);
+
+  const int64_t input_end = sngp_hidden_weight_offset(cfg, 0);
+  int nonzero_input = 0, nonzero_lower = 0;
+  for (int64_t i = 0; i < input_end; ++i) {
+    EXPECT_EQ(trained.ws.gradients[i], 0.0f) << i;
+    nonzero_input += reference.ws.gradients[i] != 0.0f ? 1 : 0;
+  }
+  for (int64_t i = input_end; i < sngp_parameter_count(cfg); ++i) {
+    EXPECT_EQ(std::memcmp(&trained.ws.gradients[i], &reference.ws.gradients[i], sizeof(float)), 0) << "parameter " << i;
+  }
+  for (int64_t i = input_end; i < sngp_hidden_weight_offset(cfg, 1); ++i) {
+    nonzero_lower += reference.ws.gradients[i] != 0.0f ? 1 : 0;
+  }
+  EXPECT_GT(nonzero_input, 10) << "the full gradient does reach the input layer";
+  EXPECT_GT(nonzero_lower, 10) << "the lower residual layer receives gradient through the upper one";
+}
 TEST(SngpSpectralNormalisation, EveryBackboneWeightStaysNearCAfterEveryStep) {
   // One persistent power iteration per step (the default, as in
   // torch.nn.utils.spectral_norm) estimates from below and lags the moving
@@ -389,33 +470,6 @@ TEST(SngpCovariance, MatchesDirectDenseComputation) {
 
 // Copies every state field from `from` to `to` through visit(), the way a
 // snapshot does.
-void copy_state(const SngpState& from, SngpState& to) {
-  std::vector<std::pair<const void*, size_t>> fields;
-  from.visit([&](const char*, const auto* ptr, int64_t count) {
-    fields.push_back({ptr, sizeof(*ptr) * (size_t)count});
-  });
-  size_t i = 0;
-  to.visit([&](const char*, auto* ptr, int64_t count) {
-    ASSERT_EQ(fields[i].second, sizeof(*ptr) * (size_t)count);
-    std::memcpy(ptr, fields[i].first, fields[i].second);
-    ++i;
-  });
-  ASSERT_EQ(i, fields.size());
-}
-
-bool states_bit_equal(const SngpState& a, const SngpState& b) {
-  std::vector<std::pair<const void*, size_t>> fields;
-  a.visit([&](const char*, const auto* ptr, int64_t count) { fields.push_back({ptr, sizeof(*ptr) * (size_t)count}); });
-  size_t i = 0;
-  bool equal = true;
-  b.visit([&](const char*, const auto* ptr, int64_t count) {
-    equal = equal && fields[i].second == sizeof(*ptr) * (size_t)count &&
-            std::memcmp(ptr, fields[i].first, fields[i].second) == 0;
-    ++i;
-  });
-  return equal;
-}
-
 TEST(SngpState, RestoredCopyPredictsAndTrainsBitIdentically) {
   SngpConfig cfg;
   cfg.hidden = 32;
