@@ -24,16 +24,18 @@ for ((round = 1; round <= rounds; ++round)); do
   for binary in "$@"; do
     "$binary" --benchmark_filter="$filter" --benchmark_repetitions=7 --benchmark_min_time=0.1 \
       --benchmark_enable_random_interleaving=true --benchmark_format=csv 2>/dev/null |
-      awk -F, -v who="$binary" '/^"BM_/ && !/_(mean|median|stddev|cv)"/ {gsub("\"", "", $1); print who, $1, $4}' \
+      awk -F, -v who="$binary" '/^"BM_/ && !/_(mean|median|stddev|cv)"/ {gsub("\"", "", $1); print who, $1, $4, $5}' \
         >>"$samples"
   done
 done
 python3 - "$samples" <<'PY'
 import collections, statistics, sys
 times = collections.defaultdict(list)
+units = {}
 for line in open(sys.argv[1]):
-    binary, name, cpu = line.split()
+    binary, name, cpu, unit = line.split()
     times[(name, binary)].append(float(cpu))
+    units[name] = unit
 for (name, binary), values in sorted(times.items()):
-    print(f"{name:26s} {binary:40s} min {min(values):9.0f}  median {statistics.median(values):9.0f}  n={len(values)}")
+    print(f"{name:26s} {binary:40s} min {min(values):10.1f}  median {statistics.median(values):10.1f} {units[name]}  n={len(values)}")
 PY
