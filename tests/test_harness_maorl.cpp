@@ -95,6 +95,19 @@ TEST(ProfileCommand, PrintsPhasesTheDenseBaselineAndScaling) {
   EXPECT_GT(std::stod(value_of(r.output, "align_step_us_p50")), 0.0);
   EXPECT_GT(std::stod(value_of(r.output, "dense_align_step_us_p50")), 0.0);
   EXPECT_NE(r.output.find("2M"), std::string::npos);
+  // The scaling rows end in K_YY's entries; "2M_apart" is two copies of the
+  // data too far apart for the kernel to join them, so exactly twice base's.
+  auto last_field_of_row = [&](const std::string& name) -> long long {
+    const size_t at = r.output.find("\n" + name + " ");
+    if (at == std::string::npos) return -1;
+    const size_t end = r.output.find('\n', at + 1);
+    const std::string line = r.output.substr(at + 1, end - at - 1);
+    return std::stoll(line.substr(line.find_last_of(' ') + 1));
+  };
+  const long long base_nnz = last_field_of_row("base");
+  ASSERT_GT(base_nnz, 0) << r.output;
+  EXPECT_EQ(last_field_of_row("2M_apart"), 2 * base_nnz) << r.output;
+  EXPECT_GT(last_field_of_row("2M"), 2 * base_nnz) << "the half-cell copies are within the kernel's reach";
   EXPECT_NE(testing::read_text(dir + "/trace.json").find("\"traceEvents\""), std::string::npos);
   EXPECT_NE(testing::read_text(dir + "/warm_start.csv").find("optimisation,warm_us"), std::string::npos);
   // The progress line when stderr is not a terminal: one line, no carriage return.

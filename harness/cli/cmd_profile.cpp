@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <string>
 #include <sys/stat.h>
@@ -98,7 +99,7 @@ double median_us(const std::vector<double>& v) { return percentile(v, 0.5); }
 // its ring filled by cycling `rollout` rows; returns the median time of
 // `steps` pushes + align steps in microseconds.
 double time_sparse(const AlignConfig& base, const std::vector<float>& rows, int64_t n, const std::vector<float>& rollout,
-                   int steps, double* arena_mb) {
+                   int steps, double* arena_mb, int64_t* kyy_nnz = nullptr) {
   AlignConfig cfg = base;
   cfg.dataset_rows = (int64_t)rows.size() / 7;
   cfg.ring_capacity = n;
@@ -110,6 +111,7 @@ double time_sparse(const AlignConfig& base, const std::vector<float>& rows, int6
   if (!aligner_init(cfg, plan, rows.data(), arena, a.get()).is_ok()) return std::nan("");
   MAORL_ASSERT(arena.peak_is_budget());
   *arena_mb = (double)plan.total_bytes / 1e6;
+  if (kyy_nnz != nullptr) *kyy_nnz = plan.dataset_nnz;
   const int64_t rollout_rows = (int64_t)rollout.size() / 7;
   for (int64_t i = 0; i < n; ++i) aligner_push_rollout(*a, rollout.data() + 7 * (i % rollout_rows), 1.0);
   std::vector<double> times;
@@ -141,10 +143,15 @@ double time_dense(const AlignConfig& base, const std::vector<float>& rows, int64
   return median_us(times);
 }
 
-// M doubled: each dataset row again with its next state moved by half a
-// cell, so the kernel sees twice as many distinct rows at the same density
-// pattern; M halved: every other row.
-std::vector<float> scale_rows(const std::vector<float>& rows, double factor) {
+// M halved: every other row. M doubled, two ways. "2M": each dataset row
+// again with its next state moved by half a cell, so every row also has its
+// copy and its neighbours' copies within the kernel's reach: twice the rows
+// and more entries per row (the data denser; v0: 3.4x the entries of K_YY).
+// "2M_apart": the copies moved in x and x' by `apart_shift`, beyond the
+// kernel's cutoff from every original row: twice the rows at the same
+// density, so K_YY is two copies of the same block (docs/performance.md,
+// "Scaling").
+std::vector<float> scale_rows(const std::vector<float>& rows, double factor, float apart_shift = 0.0f) {
   std::vector<float> out;
   const size_t m = rows.size() / 7;
   if (factor < 1.0) {
@@ -152,7 +159,42 @@ std::vector<float> scale_rows(const std::vector<float>& rows, double factor) {
   } else {
     out = rows;
     for (size_t i = 0; i < m; ++i) {
-      for (int d = 0; d < 7; ++d) out.push_back(rows[7 * i + d] + (d >= 4 ? 0.5f : 0.0f));
+      for (int d = 0; d < 7; ++d) {
+        const float shift = apart_shift > 0.0f ? (d == 0 || d == 4 ? apart_shift : 0.0f) : (d >= 4 ? 0.5f : 0.0f);
+        out.push_back(rows[7 * i + d] + shift);
+      }
+    }
+  }
+  return out;
+}
+
+// The shift of the "2M_apart" copies: the extent of x and x' over the
+// dataset and rollout rows plus twice the cutoff radius and one cell, so no
+// copy is within the cutoff of an original row and the grid over (x, y)
+// (at most 64 cells a side) keeps cells about as narrow as the cutoff for
+// the GridWorld layouts. 0 (no such case) without truncation.
+float apart_shift(const AlignConfig& base, const std::vector<float>& rows, const std::vector<float>& rollout) {
+  const double radius = RbfKernel::make(base.lengthscale, base.truncation).cutoff_radius();
+  if (!std::isfinite(radius)) return 0.0f;
+  float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+  for (const std::vector<float>* v : {&rows, &rollout}) {
+    for (size_t i = 0; i < v->size() / 7; ++i) {
+      for (int d : {0, 4}) {
+        lo = std::min(lo, (*v)[7 * i + d]);
+        hi = std::max(hi, (*v)[7 * i + d]);
+      }
+    }
+  }
+  return (float)std::ceil((double)(hi - lo) + 2.0 * radius + 1.0);
+}
+
+// The rollout rows for "2M_apart": each row, then its copy shifted as the
+// dataset's copies are, so both copies of the data receive rollout mass.
+std::vector<float> apart_rollout(const std::vector<float>& rollout, float shift) {
+  std::vector<float> out;
+  for (size_t i = 0; i < rollout.size() / 7; ++i) {
+    for (int copy = 0; copy < 2; ++copy) {
+      for (int d = 0; d < 7; ++d) out.push_back(rollout[7 * i + d] + (copy == 1 && (d == 0 || d == 4) ? shift : 0.0f));
     }
   }
   return out;
@@ -347,22 +389,31 @@ void print_dense_comparison(const AlignConfig& base, const std::vector<float>& r
 void print_scaling(const AlignConfig& base, const std::vector<float>& rows, const std::vector<float>& rollout) {
   const int64_t n = base.ring_capacity;
   std::printf("\nscaling (push + align step, median us; standalone aligners, same process)\n");
-  std::printf("%-10s %10s %10s %12s %12s %10s\n", "case", "M", "N", "sparse_us", "dense_us", "arena_MB");
+  std::printf("%-10s %10s %10s %12s %12s %10s %12s\n", "case", "M", "N", "sparse_us", "dense_us", "arena_MB",
+              "K_YY_nnz");
   struct Case {
     const char* name;
     double m_factor;
     double n_factor;
+    bool apart;
   };
-  const Case cases[] = {{"base", 1, 1}, {"M/2", 0.5, 1}, {"2M", 2, 1}, {"N/2", 1, 0.5}, {"2N", 1, 2}};
+  const Case cases[] = {{"base", 1, 1, false},     {"M/2", 0.5, 1, false}, {"2M", 2, 1, false},
+                        {"2M_apart", 2, 1, true}, {"N/2", 1, 0.5, false}, {"2N", 1, 2, false}};
+  const float shift = apart_shift(base, rows, rollout);
+  const std::vector<float> apart = apart_rollout(rollout, shift);
   for (const Case& c : cases) {
-    const std::vector<float> scaled = c.m_factor == 1.0 ? rows : scale_rows(rows, c.m_factor);
+    if (c.apart && shift == 0.0f) continue;
+    const std::vector<float> scaled = c.m_factor == 1.0 ? rows : scale_rows(rows, c.m_factor, c.apart ? shift : 0.0f);
     const int64_t m = (int64_t)scaled.size() / 7;
     const int64_t n_case = (int64_t)((double)n * c.n_factor);
     double mb = 0.0;
-    const double s_us = time_sparse(base, scaled, n_case, rollout, 20, &mb);
+    int64_t nnz = 0;
+    const std::vector<float>& case_rollout = c.apart ? apart : rollout;
+    const double s_us = time_sparse(base, scaled, n_case, case_rollout, 20, &mb, &nnz);
     const bool dense_fits = (double)m * (double)m * 4.0 + (double)n_case * (double)m * 4.0 < 2.5e9;
-    const double d_us = dense_fits ? time_dense(base, scaled, n_case, rollout, 3) : std::nan("");
-    std::printf("%-10s %10" PRId64 " %10" PRId64 " %12.1f %12.1f %10.1f\n", c.name, m, n_case, s_us, d_us, mb);
+    const double d_us = dense_fits ? time_dense(base, scaled, n_case, case_rollout, 3) : std::nan("");
+    std::printf("%-10s %10" PRId64 " %10" PRId64 " %12.1f %12.1f %10.1f %12" PRId64 "\n", c.name, m, n_case, s_us, d_us,
+                mb, nnz);
   }
 }
 
