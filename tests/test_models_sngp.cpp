@@ -257,9 +257,8 @@ bool states_bit_equal(const SngpState& a, const SngpState& b) {
   return equal;
 }
 
-// train_input_layer = false: W_in starts as c times an isometry (orthonormal
-// columns scaled to c) and no training step moves it or b_in.
-TEST(SngpFixedInputLayer, IsAScaledIsometryAndTrainingLeavesItUnchanged) {
+// A small model with a fixed input layer, for the two tests below.
+SngpConfig small_fixed_input_config() {
   SngpConfig cfg;
   cfg.input_dim = 3;
   cfg.output_dim = 2;
@@ -267,6 +266,13 @@ TEST(SngpFixedInputLayer, IsAScaledIsometryAndTrainingLeavesItUnchanged) {
   cfg.features = 32;
   cfg.batch_size = 8;
   cfg.train_input_layer = false;
+  return cfg;
+}
+
+// train_input_layer = false: W_in starts as c times an isometry (orthonormal
+// columns scaled to c) and no training step moves it or b_in.
+TEST(SngpFixedInputLayer, IsAScaledIsometryAndTrainingLeavesItUnchanged) {
+  const SngpConfig cfg = small_fixed_input_config();
   const int rows = 40;
   std::vector<float> inputs, targets;
   toy_data(rows, cfg.input_dim, cfg.output_dim, 5, &inputs, &targets);
@@ -304,14 +310,8 @@ TEST(SngpFixedInputLayer, IsAScaledIsometryAndTrainingLeavesItUnchanged) {
 // layers (the lower one's gradient flows through the upper one's W^T da,
 // which must still be computed), and zero for the input layer.
 TEST(SngpFixedInputLayer, TrainingStepsWithTheFullGradientsBitsElsewhere) {
-  SngpConfig cfg;
-  cfg.input_dim = 3;
-  cfg.output_dim = 2;
-  cfg.hidden = 16;
-  cfg.features = 32;
+  SngpConfig cfg = small_fixed_input_config();
   cfg.residual_layers = 2;
-  cfg.batch_size = 8;
-  cfg.train_input_layer = false;
   const int rows = cfg.batch_size;  // one epoch is one minibatch
   std::vector<float> inputs, targets;
   toy_data(rows, cfg.input_dim, cfg.output_dim, 7, &inputs, &targets);
