@@ -120,6 +120,14 @@ void fill_cells(const AlignGrid& grid, const float* dataset_rows, int64_t count,
   cell_start[0] = 0;
 }
 
+// Hash buckets of the ring's groups (D83): a power of two, at least twice
+// the most groups there can be (one per ring slot).
+int64_t ring_group_buckets(int64_t ring_capacity) {
+  int64_t buckets = 1;
+  while (buckets < 2 * ring_capacity) buckets *= 2;
+  return buckets;
+}
+
 int64_t workspace_bytes(const AlignSizes& sizes, int64_t max_row_nnz, bool weighted) {
   const int64_t y = sizes.y_capacity;
   int64_t bytes = 0;
@@ -133,6 +141,13 @@ int64_t workspace_bytes(const AlignSizes& sizes, int64_t max_row_nnz, bool weigh
   bytes += align_up(y * (int64_t)sizeof(KernelEntry), kArenaAlignment);
   bytes += align_up(max_row_nnz * (int64_t)sizeof(int32_t), kArenaAlignment);
   bytes += align_up(max_row_nnz * (int64_t)sizeof(float), kArenaAlignment);
+  // The ring's groups (D83).
+  const int64_t ring = sizes.ring_capacity;
+  bytes += 5 * align_up(ring * (int64_t)sizeof(int32_t), kArenaAlignment);  // of_slot, count, cell_next/prev, hash_next
+  bytes += align_up(ring * kTransitionWidth * (int64_t)sizeof(float), kArenaAlignment);
+  bytes += align_up(ring * (int64_t)sizeof(double), kArenaAlignment);
+  bytes += align_up(sizes.grid_cell_count * (int64_t)sizeof(int32_t), kArenaAlignment);
+  bytes += align_up(ring_group_buckets(ring) * (int64_t)sizeof(int32_t), kArenaAlignment);
   return bytes;
 }
 
@@ -320,6 +335,100 @@ const float* y_row(const Aligner& a, int64_t index) {
 
 // Ring slot of the i-th oldest row.
 int64_t ring_slot(const Aligner& a, int64_t i) { return (a.state.ring_head[0] + i) % a.plan.sizes.ring_capacity; }
+
+// ---- the ring's groups (D83) ---------------------------------------------------
+// Ring rows with the same bits of (row, weight) make the same term
+// 2 quantise(w_x w_j k(x, x_j)) in p_pi^T K_XX p_pi's update, so the update
+// visits each group once and adds count x term: the same int64 sum as one
+// term per ring row. A group is found by a hash of those bits (computed
+// from the values, never from addresses) and lives in its row's grid cell.
+
+uint64_t ring_group_hash(const float* row, double weight) {
+  uint64_t h = 0x9e3779b97f4a7c15ull;
+  auto mix = [&](uint64_t word) {
+    h = (h ^ word) * 0xbf58476d1ce4e5b9ull;
+    h ^= h >> 31;
+  };
+  for (int d = 0; d < kTransitionWidth; ++d) {
+    uint32_t bits;
+    std::memcpy(&bits, row + d, sizeof(bits));
+    mix(bits);
+  }
+  uint64_t weight_bits;
+  std::memcpy(&weight_bits, &weight, sizeof(weight_bits));
+  mix(weight_bits);
+  return h;
+}
+
+bool ring_group_matches(const Aligner& a, int32_t g, const float* row, double weight) {
+  return std::memcmp(a.ring_group_rows + (int64_t)g * kTransitionWidth, row, sizeof(float) * kTransitionWidth) == 0 &&
+         std::memcmp(a.ring_group_weight + g, &weight, sizeof(double)) == 0;
+}
+
+int64_t ring_group_bucket_of(const Aligner& a, const float* row, double weight) {
+  return (int64_t)(ring_group_hash(row, weight) & (uint64_t)(ring_group_buckets(a.plan.sizes.ring_capacity) - 1));
+}
+
+// Adds the row in `slot` (already written to the ring) to its group.
+void ring_group_add(Aligner& a, int64_t slot) {
+  const float* row = a.state.ring_rows + slot * kTransitionWidth;
+  const double weight = a.state.ring_weights[slot];
+  const int64_t bucket = ring_group_bucket_of(a, row, weight);
+  int32_t g = a.ring_group_bucket[bucket];
+  while (g >= 0 && !ring_group_matches(a, g, row, weight)) g = a.ring_group_hash_next[g];
+  if (g < 0) {
+    g = a.ring_group_free;
+    MAORL_ASSERT(g >= 0);  // at most one group per occupied slot
+    a.ring_group_free = a.ring_group_hash_next[g];
+    std::memcpy(a.ring_group_rows + (int64_t)g * kTransitionWidth, row, sizeof(float) * kTransitionWidth);
+    a.ring_group_weight[g] = weight;
+    a.ring_group_count[g] = 0;
+    a.ring_group_hash_next[g] = a.ring_group_bucket[bucket];
+    a.ring_group_bucket[bucket] = g;
+    const int64_t cell = grid_cell(a.plan.grid, row);
+    a.ring_group_cell_prev[g] = -1;
+    a.ring_group_cell_next[g] = a.ring_group_cell_head[cell];
+    if (a.ring_group_cell_head[cell] >= 0) a.ring_group_cell_prev[a.ring_group_cell_head[cell]] = g;
+    a.ring_group_cell_head[cell] = g;
+  }
+  ++a.ring_group_count[g];
+  a.ring_group_of_slot[slot] = g;
+}
+
+// Takes the row in `slot` (still in the ring) out of its group.
+void ring_group_remove(Aligner& a, int64_t slot) {
+  const int32_t g = a.ring_group_of_slot[slot];
+  MAORL_ASSERT(g >= 0 && a.ring_group_count[g] > 0);
+  if (--a.ring_group_count[g] > 0) return;
+  const float* row = a.ring_group_rows + (int64_t)g * kTransitionWidth;
+  const int64_t cell = grid_cell(a.plan.grid, row);
+  const int32_t prev = a.ring_group_cell_prev[g], next = a.ring_group_cell_next[g];
+  if (prev >= 0) {
+    a.ring_group_cell_next[prev] = next;
+  } else {
+    a.ring_group_cell_head[cell] = next;
+  }
+  if (next >= 0) a.ring_group_cell_prev[next] = prev;
+  int32_t* link = &a.ring_group_bucket[ring_group_bucket_of(a, row, a.ring_group_weight[g])];
+  while (*link != g) link = &a.ring_group_hash_next[*link];
+  *link = a.ring_group_hash_next[g];
+  a.ring_group_hash_next[g] = a.ring_group_free;
+  a.ring_group_free = g;
+}
+
+// The groups of the current ring, from nothing (init and restore).
+void ring_groups_rebuild(Aligner& a) {
+  const AlignSizes& sizes = a.plan.sizes;
+  for (int64_t c = 0; c < sizes.grid_cell_count; ++c) a.ring_group_cell_head[c] = -1;
+  for (int64_t b = 0; b < ring_group_buckets(sizes.ring_capacity); ++b) a.ring_group_bucket[b] = -1;
+  for (int64_t g = 0; g < sizes.ring_capacity; ++g) {
+    a.ring_group_hash_next[g] = g + 1 < sizes.ring_capacity ? (int32_t)(g + 1) : -1;
+    a.ring_group_of_slot[g] = -1;
+  }
+  a.ring_group_free = sizes.ring_capacity > 0 ? 0 : -1;
+  if (!a.config.track_rollout_self_term) return;
+  for (int64_t i = 0; i < a.state.ring_size[0]; ++i) ring_group_add(a, ring_slot(a, i));
+}
 
 void push_extension(Aligner& a, int32_t row, int32_t column, float value) {
   AlignState& s = a.state;
@@ -828,6 +937,15 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.candidates));
   MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_columns));
   MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_values));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_of_slot));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_count));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_cell_next));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_cell_prev));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_hash_next));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity * kTransitionWidth, &a.ring_group_rows));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_weight));
+  MAORL_TRY(arena.allocate(sizes.grid_cell_count, &a.ring_group_cell_head));
+  MAORL_TRY(arena.allocate(ring_group_buckets(sizes.ring_capacity), &a.ring_group_bucket));
   MAORL_TRY(allocate_row_weights(a, config, plan, arena));
 
   MAORL_TRY(build_dataset_kernel(a, plan));
@@ -860,10 +978,11 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   }
   s.support_size[0] = m;
   aligner_build_sampling_table(a);
+  ring_groups_rebuild(a);
   return Status::ok();
 }
 
-Status aligner_check_after_restore(Aligner& a) {
+Status aligner_after_restore(Aligner& a) {
   const AlignState& s = a.state;
   const AlignSizes& sizes = a.plan.sizes;
   if (s.ring_size[0] < 0 || s.ring_size[0] > sizes.ring_capacity || s.ring_head[0] < 0 ||
@@ -893,7 +1012,12 @@ Status aligner_check_after_restore(Aligner& a) {
       return Status::error("align: restored ring slot %lld saw %d OOD rows but only %lld are stored", (long long)slot,
                            s.ring_ood_count[slot], (long long)s.ood_count[0]);
     }
+    // A ring row picks its grid cell (and its group's) from its values.
+    if (!row_is_finite(s.ring_rows + slot * kTransitionWidth)) {
+      return Status::error("align: restored ring slot %lld holds a non-finite transition", (long long)slot);
+    }
   }
+  ring_groups_rebuild(a);
   return Status::ok();
 }
 
@@ -1021,6 +1145,24 @@ int64_t aligner_self_term_delta(const Aligner& a, const float row[kTransitionWid
   const AlignGrid& grid = a.plan.grid;
   const CellRange range = neighbour_cells(grid, row);
   SelfTermMemo memo;
+  if (a.config.track_rollout_self_term) {
+    // Per group of equal ring rows (D83): count x the term every member
+    // adds, less the skipped slot's own copy.
+    const int32_t skip_group = skip_slot >= 0 ? a.ring_group_of_slot[skip_slot] : -1;
+    for (int32_t cy = range.y_lo; cy <= range.y_hi; ++cy) {
+      for (int32_t cx = range.x_lo; cx <= range.x_hi; ++cx) {
+        for (int32_t g = a.ring_group_cell_head[(int64_t)cy * grid.width + cx]; g >= 0; g = a.ring_group_cell_next[g]) {
+          const int64_t count = a.ring_group_count[g] - (g == skip_group ? 1 : 0);
+          if (count == 0) continue;
+          const double d2 = RbfKernel::distance_sq(row, a.ring_group_rows + (int64_t)g * kTransitionWidth);
+          if (d2 > a.kernel.cutoff_distance_sq) continue;
+          delta += count * memo.lookup_or_compute(a.kernel, weight, d2, a.ring_group_weight[g]);
+        }
+      }
+    }
+    return delta;
+  }
+  // Without tracking the groups are not kept: one term per ring row.
   for (int32_t cy = range.y_lo; cy <= range.y_hi; ++cy) {
     for (int32_t cx = range.x_lo; cx <= range.x_hi; ++cx) {
       for (int32_t slot = s.ring_cell_head[(int64_t)cy * grid.width + cx]; slot >= 0; slot = s.ring_cell_next[slot]) {
@@ -1058,6 +1200,7 @@ void aligner_push_rollout(Aligner& a, const float row[kTransitionWidth], double 
       MAORL_ALIGN_PHASE(a, kSelfTerm, false);
     }
     ring_cell_remove_oldest(a, old);
+    if (a.config.track_rollout_self_term) ring_group_remove(a, old);
     s.ring_head[0] = (old + 1) % capacity;
     --s.ring_size[0];
   }
@@ -1071,6 +1214,7 @@ void aligner_push_rollout(Aligner& a, const float row[kTransitionWidth], double 
   s.ring_weights[slot] = weight;
   s.ring_ood_count[slot] = (int32_t)s.ood_count[0];
   ring_cell_append(a, slot);
+  if (a.config.track_rollout_self_term) ring_group_add(a, slot);
   MAORL_ALIGN_PHASE(a, kNewKernelRow, true);
   const int32_t nnz = kernel_row_over(a, row, s.ood_count[0], columns, values, &truncated);
   MAORL_ALIGN_PHASE(a, kNewKernelRow, false);

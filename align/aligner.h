@@ -297,6 +297,24 @@ struct Aligner {
   KernelEntry* candidates = nullptr;  // a kernel row before the nnz bound is applied
   int32_t* row_columns = nullptr;     // one kernel row (max_row_nnz), for OOD inserts and recomputation
   float* row_values = nullptr;
+  // Derived from the ring, not state (issue 15, D83): its rows grouped by
+  // exact bits of (row, weight), so that p_pi^T K_XX p_pi's update visits
+  // each distinct pair once and adds count x term. Kept in step with the
+  // ring by aligner_push_rollout and rebuilt from the restored ring by
+  // aligner_after_restore; unused without track_rollout_self_term.
+  // Group g: row ring_group_rows[7 g ..], weight, count of ring slots; the
+  // groups of a grid cell are a doubly linked list, those of a hash bucket
+  // a singly linked one (which also links the free groups).
+  int32_t* ring_group_of_slot = nullptr;   // ring_capacity: the group of each occupied slot
+  float* ring_group_rows = nullptr;        // ring_capacity x 7
+  double* ring_group_weight = nullptr;
+  int32_t* ring_group_count = nullptr;
+  int32_t* ring_group_cell_next = nullptr;
+  int32_t* ring_group_cell_prev = nullptr;
+  int32_t* ring_group_hash_next = nullptr;
+  int32_t* ring_group_cell_head = nullptr;  // grid_cell_count
+  int32_t* ring_group_bucket = nullptr;     // ring_group_buckets(ring_capacity)
+  int32_t ring_group_free = -1;             // first free group
 };
 
 // ---- planning and init -------------------------------------------------------
@@ -308,9 +326,10 @@ Status aligner_plan(const AlignConfig& config, const float* dataset_rows, AlignP
 Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
                     Aligner* aligner);
 // Checks a restored state's counters against the plan (snapshots are written
-// and read by core/ through state.visit()); every cache is in the state, so
-// nothing needs rebuilding.
-Status aligner_check_after_restore(Aligner& aligner);
+// and read by core/ through state.visit()), then rebuilds the one derived
+// structure, the ring's groups (D83), from the restored ring; every other
+// cache is in the state.
+Status aligner_after_restore(Aligner& aligner);
 
 // ---- rollout ring (X, p_pi) ----------------------------------------------------
 // p_pi weight of a rollout row with reward r: reward_boost if r > 0, else 1 (§4.3.7).

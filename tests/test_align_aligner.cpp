@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
 #include <cstdio>
 #include <memory>
 #include <vector>
@@ -90,6 +93,50 @@ TEST(Aligner, IncrementalTermsEqualFromScratch) {
   EXPECT_EQ(a.state.ring_size[0], 400);
   EXPECT_EQ(a.state.rollout_rows_seen[0], 3000);
   EXPECT_EQ(a.state.rows_truncated[0], 0);
+}
+
+// The ring's groups (D83) are derived, not state: a restored aligner must
+// rebuild them from the ring it was given, or the self term's next updates
+// miss the rows already there. A second aligner gets a copy of the first's
+// state mid-run (a full, wrapped ring of repeated rows in both weights),
+// then both take the same pushes.
+TEST(Aligner, RestoredRingGroupsContinueTheSelfTermExactly) {
+  AlignConfig config;
+  config.ring_capacity = 200;
+  config.reward_boost = 10.0;
+  auto original = make(config, align_test::gridworld_rows(1, 2));
+  auto restored = make(config, align_test::gridworld_rows(1, 2));
+  Rng rng = Rng::from_seed(12);
+  float row[kTransitionWidth];
+  auto push_both = [&](bool both) {
+    rollout_row(original->rows, rng, false, row);
+    const double weight = rng.uniform_double() < 0.2 ? 10.0 : 1.0;
+    aligner_push_rollout(original->aligner, row, weight);
+    if (both) aligner_push_rollout(restored->aligner, row, weight);
+  };
+  for (int i = 0; i < 500; ++i) push_both(false);
+  std::vector<std::pair<const void*, size_t>> fields;
+  original->aligner.state.visit([&](const char*, const auto* ptr, int64_t count) {
+    fields.push_back({ptr, sizeof(*ptr) * (size_t)count});
+  });
+  size_t field = 0;
+  restored->aligner.state.visit([&](const char*, auto* ptr, int64_t count) {
+    ASSERT_EQ(fields[field].second, sizeof(*ptr) * (size_t)count);
+    std::memcpy(ptr, fields[field].first, fields[field].second);
+    ++field;
+  });
+  ASSERT_TRUE(aligner_after_restore(restored->aligner).is_ok());
+  for (int i = 0; i < 300; ++i) {
+    push_both(true);
+    ASSERT_EQ(restored->aligner.state.rollout_self_term_fixed[0], original->aligner.state.rollout_self_term_fixed[0])
+        << "push " << i;
+  }
+  EXPECT_EQ(restored->aligner.state.rollout_self_term_fixed[0], aligner_recompute_self_term(restored->aligner));
+  // A restored ring row that is not finite has no grid cell: refused, not used.
+  restored->aligner.state.ring_rows[3] = std::numeric_limits<float>::quiet_NaN();
+  const Status refused = aligner_after_restore(restored->aligner);
+  EXPECT_FALSE(refused.is_ok());
+  EXPECT_NE(std::string(refused.message()).find("non-finite"), std::string::npos) << refused.message();
 }
 
 // With truncation 0 the sparse aligner holds the same matrices as the dense
@@ -371,7 +418,7 @@ TEST(Aligner, NoHeapAllocationsPerStep) {
     if (i % 200 == 0) (void)aligner_mmd(a, true);
   }
   EXPECT_EQ(scope.allocations(), 0);
-  EXPECT_TRUE(aligner_check_after_restore(a).is_ok());
+  EXPECT_TRUE(aligner_after_restore(a).is_ok());
 }
 
 // Figure 6.8: realigning from the previous optimum (warm start, §4.3.5) needs

@@ -326,7 +326,7 @@ void maorl_agents_tables(Engine& e, StateTableList* list) { list_maorl_tables(ex
 
 Status maorl_agents_after_restore(Engine& e) {
   MaorlExtras& x = extras_of(e);
-  if (x.has_aligner) MAORL_TRY(aligner_check_after_restore(x.aligner));
+  if (x.has_aligner) MAORL_TRY(aligner_after_restore(x.aligner));
   // The SNGP state came from the snapshot: tabulate that model (the table
   // is derived data, never snapshotted).
   if (x.has_model) learned_model_build_table(x.model);

@@ -15,7 +15,7 @@
 //   2  the rest is an edit script applied to a real snapshot of a GradAlign
 //      engine (true rollout MDP, so no model training) taken in memory at
 //      start-up, and the result is resealed as in mode 1; this reaches the
-//      aligner sections and aligner_check_after_restore. An edit script
+//      aligner sections and aligner_after_restore. An edit script
 //      keeps the inputs small although that snapshot is about 1 MB (its
 //      aligner state is sized by the 11870 dataset rows of v0). Each edit
 //      is u32 offset | u8 op | u8 length | bytes, op % 3 = overwrite,
