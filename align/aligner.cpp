@@ -905,6 +905,20 @@ static Status allocate_row_weights(Aligner& a, const AlignConfig& config, const 
   return Status::ok();
 }
 
+// The ring's groups (D83), sized as workspace_bytes counts them.
+static Status allocate_ring_groups(Aligner& a, const AlignSizes& sizes, Arena& arena) {
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_of_slot));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_count));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_cell_next));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_cell_prev));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_hash_next));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity * kTransitionWidth, &a.ring_group_rows));
+  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_weight));
+  MAORL_TRY(arena.allocate(sizes.grid_cell_count, &a.ring_group_cell_head));
+  MAORL_TRY(arena.allocate(ring_group_buckets(sizes.ring_capacity), &a.ring_group_bucket));
+  return Status::ok();
+}
+
 Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const float* dataset_rows, Arena& arena,
                     Aligner* aligner) {
   Aligner& a = *aligner;
@@ -937,15 +951,7 @@ Status aligner_init(const AlignConfig& config, const AlignPlan& plan, const floa
   MAORL_TRY(arena.allocate(sizes.y_capacity, &a.candidates));
   MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_columns));
   MAORL_TRY(arena.allocate(plan.max_row_nnz, &a.row_values));
-  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_of_slot));
-  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_count));
-  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_cell_next));
-  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_cell_prev));
-  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_hash_next));
-  MAORL_TRY(arena.allocate(sizes.ring_capacity * kTransitionWidth, &a.ring_group_rows));
-  MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_weight));
-  MAORL_TRY(arena.allocate(sizes.grid_cell_count, &a.ring_group_cell_head));
-  MAORL_TRY(arena.allocate(ring_group_buckets(sizes.ring_capacity), &a.ring_group_bucket));
+  MAORL_TRY(allocate_ring_groups(a, sizes, arena));
   MAORL_TRY(allocate_row_weights(a, config, plan, arena));
 
   MAORL_TRY(build_dataset_kernel(a, plan));
