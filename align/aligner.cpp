@@ -366,7 +366,7 @@ bool ring_group_matches(const Aligner& a, int32_t g, const float* row, double we
 }
 
 int64_t ring_group_bucket_of(const Aligner& a, const float* row, double weight) {
-  return (int64_t)(ring_group_hash(row, weight) & (uint64_t)(ring_group_buckets(a.plan.sizes.ring_capacity) - 1));
+  return (int64_t)(ring_group_hash(row, weight) & (uint64_t)(a.ring_group_bucket_count - 1));
 }
 
 // Adds the row in `slot` (already written to the ring) to its group.
@@ -420,7 +420,7 @@ void ring_group_remove(Aligner& a, int64_t slot) {
 void ring_groups_rebuild(Aligner& a) {
   const AlignSizes& sizes = a.plan.sizes;
   for (int64_t c = 0; c < sizes.grid_cell_count; ++c) a.ring_group_cell_head[c] = -1;
-  for (int64_t b = 0; b < ring_group_buckets(sizes.ring_capacity); ++b) a.ring_group_bucket[b] = -1;
+  for (int64_t b = 0; b < a.ring_group_bucket_count; ++b) a.ring_group_bucket[b] = -1;
   for (int64_t g = 0; g < sizes.ring_capacity; ++g) {
     a.ring_group_hash_next[g] = g + 1 < sizes.ring_capacity ? (int32_t)(g + 1) : -1;
     a.ring_group_of_slot[g] = -1;
@@ -915,7 +915,8 @@ static Status allocate_ring_groups(Aligner& a, const AlignSizes& sizes, Arena& a
   MAORL_TRY(arena.allocate(sizes.ring_capacity * kTransitionWidth, &a.ring_group_rows));
   MAORL_TRY(arena.allocate(sizes.ring_capacity, &a.ring_group_weight));
   MAORL_TRY(arena.allocate(sizes.grid_cell_count, &a.ring_group_cell_head));
-  MAORL_TRY(arena.allocate(ring_group_buckets(sizes.ring_capacity), &a.ring_group_bucket));
+  a.ring_group_bucket_count = ring_group_buckets(sizes.ring_capacity);
+  MAORL_TRY(arena.allocate(a.ring_group_bucket_count, &a.ring_group_bucket));
   return Status::ok();
 }
 

@@ -313,7 +313,8 @@ struct Aligner {
   int32_t* ring_group_cell_prev = nullptr;
   int32_t* ring_group_hash_next = nullptr;
   int32_t* ring_group_cell_head = nullptr;  // grid_cell_count
-  int32_t* ring_group_bucket = nullptr;     // ring_group_buckets(ring_capacity)
+  int32_t* ring_group_bucket = nullptr;     // ring_group_bucket_count heads, a power of two
+  int64_t ring_group_bucket_count = 0;
   int32_t ring_group_free = -1;             // first free group
 };
 

@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <string>
 #include <cstdio>
@@ -18,6 +17,7 @@
 #include "core/rng.h"
 #include "test_align_data.h"
 #include "test_align_fixture.h"
+#include "test_state_copy.h"
 
 namespace maorl {
 namespace {
@@ -115,16 +115,7 @@ TEST(Aligner, RestoredRingGroupsContinueTheSelfTermExactly) {
     if (both) aligner_push_rollout(restored->aligner, row, weight);
   };
   for (int i = 0; i < 500; ++i) push_both(false);
-  std::vector<std::pair<const void*, size_t>> fields;
-  original->aligner.state.visit([&](const char*, const auto* ptr, int64_t count) {
-    fields.push_back({ptr, sizeof(*ptr) * (size_t)count});
-  });
-  size_t field = 0;
-  restored->aligner.state.visit([&](const char*, auto* ptr, int64_t count) {
-    ASSERT_EQ(fields[field].second, sizeof(*ptr) * (size_t)count);
-    std::memcpy(ptr, fields[field].first, fields[field].second);
-    ++field;
-  });
+  testing_state::copy_state(original->aligner.state, restored->aligner.state);
   ASSERT_TRUE(aligner_after_restore(restored->aligner).is_ok());
   for (int i = 0; i < 300; ++i) {
     push_both(true);

@@ -15,6 +15,7 @@
 #include "alloc/heap_counter/heap_counter.h"
 #include "models/learned_mdp.h"
 #include "models/sngp.h"
+#include "test_state_copy.h"
 
 namespace maorl {
 namespace {
@@ -230,19 +231,7 @@ TEST(SngpGradient, MatchesCentralFiniteDifferencesForEveryParameter) {
   EXPECT_GT(checked_backbone, 20) << "the backbone must receive gradient through the features";
 }
 
-void copy_state(const SngpState& from, SngpState& to) {
-  std::vector<std::pair<const void*, size_t>> fields;
-  from.visit([&](const char*, const auto* ptr, int64_t count) {
-    fields.push_back({ptr, sizeof(*ptr) * (size_t)count});
-  });
-  size_t i = 0;
-  to.visit([&](const char*, auto* ptr, int64_t count) {
-    ASSERT_EQ(fields[i].second, sizeof(*ptr) * (size_t)count);
-    std::memcpy(ptr, fields[i].first, fields[i].second);
-    ++i;
-  });
-  ASSERT_EQ(i, fields.size());
-}
+using testing_state::copy_state;
 
 bool states_bit_equal(const SngpState& a, const SngpState& b) {
   std::vector<std::pair<const void*, size_t>> fields;

@@ -151,6 +151,11 @@ double time_dense(const AlignConfig& base, const std::vector<float>& rows, int64
 // kernel's cutoff from every original row: twice the rows at the same
 // density, so K_YY is two copies of the same block (docs/performance.md,
 // "Scaling").
+// Appends a copy of one row with x and x' moved by `shift` (a "2M_apart" copy).
+void push_apart_copy(const float* row, float shift, std::vector<float>* out) {
+  for (int d = 0; d < 7; ++d) out->push_back(row[d] + (d == 0 || d == 4 ? shift : 0.0f));
+}
+
 std::vector<float> scale_rows(const std::vector<float>& rows, double factor, float apart_shift = 0.0f) {
   std::vector<float> out;
   const size_t m = rows.size() / 7;
@@ -159,9 +164,10 @@ std::vector<float> scale_rows(const std::vector<float>& rows, double factor, flo
   } else {
     out = rows;
     for (size_t i = 0; i < m; ++i) {
-      for (int d = 0; d < 7; ++d) {
-        const float shift = apart_shift > 0.0f ? (d == 0 || d == 4 ? apart_shift : 0.0f) : (d >= 4 ? 0.5f : 0.0f);
-        out.push_back(rows[7 * i + d] + shift);
+      if (apart_shift > 0.0f) {
+        push_apart_copy(rows.data() + 7 * i, apart_shift, &out);
+      } else {
+        for (int d = 0; d < 7; ++d) out.push_back(rows[7 * i + d] + (d >= 4 ? 0.5f : 0.0f));
       }
     }
   }
@@ -193,9 +199,8 @@ float apart_shift(const AlignConfig& base, const std::vector<float>& rows, const
 std::vector<float> apart_rollout(const std::vector<float>& rollout, float shift) {
   std::vector<float> out;
   for (size_t i = 0; i < rollout.size() / 7; ++i) {
-    for (int copy = 0; copy < 2; ++copy) {
-      for (int d = 0; d < 7; ++d) out.push_back(rollout[7 * i + d] + (copy == 1 && (d == 0 || d == 4) ? shift : 0.0f));
-    }
+    out.insert(out.end(), rollout.begin() + (long)(7 * i), rollout.begin() + (long)(7 * i + 7));
+    push_apart_copy(rollout.data() + 7 * i, shift, &out);
   }
   return out;
 }
