@@ -1,5 +1,7 @@
 # maorl.dataset and maorl.align against the CLI's files, bit for bit, and
 # align against a numpy FISTA solution of a small problem.
+import gc
+
 import numpy as np
 import pytest
 
@@ -49,8 +51,14 @@ def test_dataset_arrays_are_zero_copy_views():
     # all arrays share one owner, kept alive by the arrays themselves
     assert d["s"].base is d["a"].base
     s = d["s"]
+    values = s.copy()  # an owning copy, made while the dict still holds the owner
     del d
-    assert s.sum() == s.sum()  # still readable after the dict is gone
+    gc.collect()
+    # The view alone keeps the arena alive: after the dict is gone it still
+    # reads the same rows, and those are the rows of a fresh dataset.
+    assert np.array_equal(s, values)
+    assert np.array_equal(s, maorl.dataset("v0")["s"])
+    assert len(s) > 0 and np.any(s != 0)
 
 
 def random_rollout(rows, count, seed, noise=0.3):
