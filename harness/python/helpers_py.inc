@@ -1,7 +1,7 @@
 R"PYSRC(
 # Python half of the maorl module (harness/python/helpers_py.inc, embedded in
 # the extension): Gymnasium-style spaces, the GridWorld docstring, the
-# metrics.csv reader, and the gymnasium.Env subclass when gymnasium exists.
+# metrics.csv reader. The gymnasium.Env is maorl.gym (harness/python/maorl/gym.py).
 import csv as _csv
 import os as _os
 
@@ -206,19 +206,4 @@ def read_metrics(run_dir):
         return out
     return pandas.DataFrame.from_records(out)
 
-
-def _gymnasium_gridworld(core):
-    try:
-        import gymnasium
-    except ImportError:
-        return core
-
-    class GridWorld(core, gymnasium.Env):
-        __doc__ = core.__doc__
-        metadata = {"render_modes": ["ansi"]}
-        render_mode = "ansi"
-
-    GridWorld.__module__ = "maorl"
-    GridWorld.__qualname__ = "GridWorld"
-    return GridWorld
 )PYSRC"

@@ -1,4 +1,4 @@
-// The CPython extension module `maorl` (docs/python.md): the engine's
+// The CPython extension module `maorl._core` (docs/python.md): the engine's
 // GridWorld, dataset generator, aligner and run commands from Python.
 //
 // This is the only translation unit built with exceptions. Engine calls
@@ -898,7 +898,9 @@ of the file's bytes (no copy, read-only); they are not always aligned to their e
 
 }  // namespace
 
-PYBIND11_MODULE(maorl, m) {
+// The compiled half of the package maorl (harness/python/maorl/__init__.py
+// re-exports it; maorl.gym wraps GridWorld as a gymnasium.Env).
+PYBIND11_MODULE(_core, m) {
   m.doc() = R"doc(MAORL engine from Python: GridWorld, the offline dataset, alignment, runs and snapshots.
 
 The functions call the C++ engine (the same code as the `maorl` binary), so
@@ -920,9 +922,4 @@ one-line message. See docs/python.md.)doc";
 
   m.attr("read_metrics") = helpers["read_metrics"];
   m.attr("transition_rows") = helpers["transition_rows"];
-
-  // Gymnasium: when it is importable, GridWorld is also a gymnasium.Env.
-  helpers["_core_GridWorld"] = m.attr("GridWorld");
-  py::object wrapped = helpers["_gymnasium_gridworld"](m.attr("GridWorld"));
-  m.attr("GridWorld") = wrapped;
 }

@@ -1,4 +1,6 @@
-"""Type stubs of the maorl extension module (harness/python/module.cpp; docs/python.md)."""
+"""Type stubs of the compiled engine module maorl._core (harness/python/module.cpp; docs/python.md).
+
+The package maorl re-exports every name here (harness/python/maorl/__init__.py)."""
 
 import os
 from typing import Any, Mapping, Optional, Sequence, Tuple, TypedDict, Union
@@ -96,7 +98,7 @@ class AlignInfo(TypedDict):
 
 def align(dataset: _Rows, rollout: _Rows, lengthscale: float = 0.5, truncate: float = 1e-3, iterations: int = 100,
           capacity_sum: Optional[float] = None,
-          rollout_weights: Optional[npt.ArrayLike] = None, optimizer: str = "adam",
+          rollout_weights: Optional[npt.ArrayLike] = None, optimizer: str = "pgd",
           tolerance: float = 0.0) -> Tuple[npt.NDArray[np.float64], AlignInfo]: ...
 
 def run(config: Optional[_Path] = None, *, out: Optional[_Path] = None, progress: bool = False,
