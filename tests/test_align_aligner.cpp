@@ -14,6 +14,7 @@
 #include "align/simplex.h"
 #include "align/unconstrained.h"
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "core/rng.h"
 #include "test_align_data.h"
 #include "test_align_fixture.h"
@@ -408,7 +409,7 @@ TEST(Aligner, NoHeapAllocationsPerStep) {
     aligner_sample(a, rng, 32, batch);
     if (i % 200 == 0) (void)aligner_mmd(a, true);
   }
-  EXPECT_EQ(scope.allocations(), 0);
+  EXPECT_NO_HEAP_ALLOCATIONS(scope);
   EXPECT_TRUE(aligner_after_restore(a).is_ok());
 }
 

@@ -6,6 +6,7 @@
 #include "alloc/arena.h"
 #include "alloc/fixed.h"
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 
 namespace maorl {
 namespace {
@@ -80,8 +81,28 @@ TEST(RingBuffer, EvictsOldestFirst) {
   EXPECT_EQ(ring.at(2), 4);
 }
 
+// The skip of every zero-allocation check rests on heap_counter_available():
+// in the normal build it must say the counter counts, and asking it inside a
+// scope must not add to the scope's count.
+TEST(HeapCounter, SaysWhetherItCounts) {
+  if (!heap_counter_available()) {
+    EXPECT_STRNE(heap_counter_unavailable_reason(), "");
+    HeapCounterScope scope;
+    EXPECT_EQ(scope.allocations(), -1);  // an unguarded "== 0" fails here
+    GTEST_SKIP() << heap_counter_unavailable_reason();
+  }
+  EXPECT_STREQ(heap_counter_unavailable_reason(), "");
+  HeapCounterScope scope;
+  EXPECT_TRUE(heap_counter_available());
+  EXPECT_EQ(scope.allocations(), 0);
+  static void* volatile block = nullptr;
+  block = std::malloc(8);
+  std::free(block);
+  EXPECT_EQ(scope.allocations(), 1);
+}
+
 TEST(HeapCounter, CountsAllocations) {
-  if (!heap_counter_available()) GTEST_SKIP() << "heap counter disabled under AddressSanitizer";
+  if (!heap_counter_available()) GTEST_SKIP() << heap_counter_unavailable_reason();
   HeapCounterScope scope;
   // volatile sinks keep the compiler from eliding the new/delete pairs.
   static std::string* volatile text = nullptr;
@@ -121,7 +142,7 @@ TEST(HeapCounter, ArenaAndEigenMapLoopDoesNotAllocate) {
     Y = T.cwiseMax(0.0f);
     checksum += Y.sum();
   }
-  EXPECT_EQ(scope.allocations(), 0);
+  EXPECT_NO_HEAP_ALLOCATIONS(scope);
   EXPECT_GT(checksum, 0.0f);
 }
 

@@ -7,6 +7,7 @@
 #include <cstring>
 
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "env/gridworld.h"
 
 namespace maorl {
@@ -291,7 +292,7 @@ TEST(GridWorld, RandomEpisodesStepWithoutHeapAllocation) {
       gridworld_reset(env.cfg, env.state, obs);
     }
   }
-  EXPECT_EQ(scope.allocations(), 0);
+  EXPECT_NO_HEAP_ALLOCATIONS(scope);
   EXPECT_GT(episodes, 10);
   EXPECT_GT(terminals, 0);
 }

@@ -3,6 +3,7 @@
 #include <vector>
 
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "harness_test_util.h"
 
 namespace maorl {
@@ -77,8 +78,7 @@ TEST_P(Determinism, StepLoopDoesNotAllocate) {
   HeapCounterScope scope;
   int episodes = 0;
   while (!engine_finished(*engine)) episodes += engine_step(*engine, &m) ? 1 : 0;
-  const int64_t allocations = scope.allocations();
-  EXPECT_EQ(allocations, 0);
+  EXPECT_NO_HEAP_ALLOCATIONS(scope);
   EXPECT_GE(episodes, 1);
 }
 

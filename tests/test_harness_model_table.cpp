@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "harness/agents/agents_maorl.h"
 #include "harness/cli/cmd_run.h"
 #include "harness/agents/learned_model.h"
@@ -157,7 +158,7 @@ TEST(ModelTableAllocation, TableStepsDoNotAllocate) {
     const int64_t hits_before = maorl_learned_model(*engine)->table_hits;
     HeapCounterScope scope;
     for (int i = 0; i < 2000; ++i) engine_step(*engine, &m);
-    EXPECT_EQ(scope.allocations(), 0) << agent;
+    EXPECT_NO_HEAP_ALLOCATIONS(scope) << agent;
     EXPECT_EQ(maorl_learned_model(*engine)->table_hits - hits_before, 2000) << agent;
   }
 }

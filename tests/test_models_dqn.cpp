@@ -10,6 +10,7 @@
 
 #include "alloc/arena.h"
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "core/rng.h"
 #include "models/dqn.h"
 
@@ -313,7 +314,7 @@ TEST(Dqn, TrainStepAndQValuesDoNotAllocate) {
     dqn_q_values(f.cfg, f.state.online, f.workspace, s, q);
     checksum += q[argmax_action(q, 3)];
   }
-  EXPECT_EQ(scope.allocations(), 0);
+  EXPECT_NO_HEAP_ALLOCATIONS(scope);
   EXPECT_TRUE(std::isfinite(checksum));
 }
 

@@ -11,6 +11,7 @@
 
 #include "alloc/arena.h"
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "core/rng.h"
 #include "models/adam.h"
 #include "models/mlp.h"
@@ -411,11 +412,11 @@ TEST(Mlp, ForwardAndBackwardDoNotAllocate) {
     mlp_backward(cfg, f.params.data(), 32, f.workspace, out.data(), grad.data());
     mlp_forward(cfg, f.params.data(), x.data(), 1, f.workspace, out.data());
   }
-  EXPECT_EQ(scope.allocations(), 0);
+  EXPECT_NO_HEAP_ALLOCATIONS(scope);
 }
 
 TEST(HeapCounter, SeesAnAllocation) {
-  if (!heap_counter_available()) GTEST_SKIP() << "heap counter disabled under AddressSanitizer";
+  if (!heap_counter_available()) GTEST_SKIP() << heap_counter_unavailable_reason();
   HeapCounterScope scope;
   std::vector<float>* v = new std::vector<float>(10);
   EXPECT_GE(scope.allocations(), 2);

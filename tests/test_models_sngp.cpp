@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "models/learned_mdp.h"
 #include "models/sngp.h"
 #include "test_state_copy.h"
@@ -511,7 +512,7 @@ TEST(SngpAllocation, TrainingEpochAndPredictionDoNotTouchTheHeap) {
   {
     HeapCounterScope scope;
     sngp_train_epoch(cfg, model.state, model.ws, inputs.data(), targets.data(), rows, shuffle_rng);
-    EXPECT_EQ(scope.allocations(), 0) << "training epoch";
+    EXPECT_NO_HEAP_ALLOCATIONS(scope) << "training epoch";
   }
   ASSERT_TRUE(sngp_finalize(cfg, model.state, model.ws, inputs.data(), rows).is_ok());
   {
@@ -520,7 +521,7 @@ TEST(SngpAllocation, TrainingEpochAndPredictionDoNotTouchTheHeap) {
     LearnedMdpConfig mdp;
     const float state[3] = {1.0f, 2.0f, 0.0f};
     const LearnedStep step = learned_mdp_step(cfg, mdp, model.state, model.ws, state, 2);
-    EXPECT_EQ(scope.allocations(), 0) << "prediction";
+    EXPECT_NO_HEAP_ALLOCATIONS(scope) << "prediction";
     EXPECT_TRUE(std::isfinite(step.normalised_variance));
   }
 }

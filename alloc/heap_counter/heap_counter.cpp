@@ -5,17 +5,31 @@
 #include <cstdlib>
 #include <new>
 
-#if defined(__SANITIZE_ADDRESS__)
-// AddressSanitizer owns malloc and operator new; replacing them would fight
-// its interceptors. In sanitizer builds the counter is unavailable and the
-// zero-allocation tests skip themselves (the normal build runs them).
+// clang spells the sanitizer checks as __has_feature; gcc defines the macros.
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(memory_sanitizer) || __has_feature(thread_sanitizer)
+#define MAORL_HEAP_COUNTER_OFF 1
+#endif
+#endif
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define MAORL_HEAP_COUNTER_OFF 1
+#endif
+
+#if defined(MAORL_HEAP_COUNTER_OFF)
+// A sanitizer owns malloc and operator new; replacing them would fight its
+// interceptors. In sanitizer builds the counter cannot count: it says so, and
+// allocations() is -1 so that an unguarded "== 0" check fails rather than
+// passing without having counted (the normal build runs the checks).
 namespace maorl {
 void heap_counter_enable(bool) {}
 HeapCounts heap_counter_read() { return HeapCounts{0, 0}; }
 bool heap_counter_available() { return false; }
+const char* heap_counter_unavailable_reason() {
+  return "the heap counter cannot count in a sanitizer build (the sanitizer owns malloc); the normal build runs this check";
+}
 HeapCounterScope::HeapCounterScope() : start_{0, 0} {}
 HeapCounterScope::~HeapCounterScope() {}
-int64_t HeapCounterScope::allocations() const { return 0; }
+int64_t HeapCounterScope::allocations() const { return -1; }
 }  // namespace maorl
 #else
 extern "C" {
@@ -40,12 +54,41 @@ inline void count_free(void* p) {
 }  // namespace
 
 namespace maorl {
-bool heap_counter_available() { return true; }
 void heap_counter_enable(bool on) { g_enabled.store(on); }
 HeapCounts heap_counter_read() { return HeapCounts{g_allocations.load(), g_frees.load()}; }
-HeapCounterScope::HeapCounterScope() : start_(heap_counter_read()) { heap_counter_enable(true); }
+
+// One malloc/free pair with counting on must move both counts, or these
+// wrappers are not the malloc the program calls. The pair is taken back out of
+// the counts, so asking never disturbs an open HeapCounterScope.
+bool heap_counter_available() {
+  static const bool counts = [] {
+    const bool was_enabled = g_enabled.load();
+    const HeapCounts before = heap_counter_read();
+    heap_counter_enable(true);
+    static void* volatile probe = nullptr;  // volatile: the pair cannot be elided
+    probe = std::malloc(16);
+    std::free(probe);
+    heap_counter_enable(was_enabled);
+    const HeapCounts after = heap_counter_read();
+    g_allocations.fetch_sub(after.allocations - before.allocations);
+    g_frees.fetch_sub(after.frees - before.frees);
+    return after.allocations > before.allocations && after.frees > before.frees;
+  }();
+  return counts;
+}
+const char* heap_counter_unavailable_reason() {
+  return heap_counter_available() ? "" : "the heap counter does not see a probe allocation (its malloc wrappers are not linked)";
+}
+HeapCounterScope::HeapCounterScope() : start_{0, 0} {
+  (void)heap_counter_available();  // the one-time probe runs before the start is read
+  start_ = heap_counter_read();
+  heap_counter_enable(true);
+}
 HeapCounterScope::~HeapCounterScope() { heap_counter_enable(false); }
-int64_t HeapCounterScope::allocations() const { return heap_counter_read().allocations - start_.allocations; }
+int64_t HeapCounterScope::allocations() const {
+  if (!heap_counter_available()) return -1;
+  return heap_counter_read().allocations - start_.allocations;
+}
 }  // namespace maorl
 
 extern "C" {
