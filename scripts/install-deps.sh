@@ -6,7 +6,7 @@ set -euo pipefail
 packages=(g++ cmake ninja-build pkg-config libeigen3-dev libsuitesparse-dev libtomlplusplus-dev
           libxxhash-dev libgtest-dev libbenchmark-dev nlohmann-json3-dev librsvg2-bin
           libhdf5-dev python3-h5py
-          pybind11-dev python3-dev python3-numpy python3-pytest)
+          pybind11-dev python3-dev python3-numpy python3-pytest python3-venv)
 missing=()
 for p in "${packages[@]}"; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

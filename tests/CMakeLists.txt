@@ -114,6 +114,25 @@ if(MAORL_PYTHON)
   endforeach()
 endif()
 
+# The field's own libraries (Gymnasium, Minari, d3rlpy, rliable, MiniGrid;
+# docs/reliability.md): pytest under .venv, which scripts/test.sh makes from
+# tests/python/requirements.txt before it runs CTest (scripts/python-env.sh).
+# One CTest entry per file of tests/python/field; without the venv each fails
+# and names the script that makes it, so a missing venv never reads as a pass.
+set(MAORL_TEST_VENV ${PROJECT_SOURCE_DIR}/.venv CACHE PATH "virtual environment of the field-library tests")
+if(MAORL_PYTHON)
+  file(GLOB field_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/field/test_*.py)
+  foreach(source ${field_tests})
+    get_filename_component(name ${source} NAME_WE)
+    string(REGEX REPLACE "^test_" "" name ${name})
+    add_test(NAME Field.${name}
+             COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/python/field/run.sh ${MAORL_TEST_VENV} ${source})
+    set_tests_properties(Field.${name} PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MAORL_BIN=$<TARGET_FILE:maorl>;MAORL_STATS_PROBE=$<TARGET_FILE:stats_probe>;PYTHONDONTWRITEBYTECODE=1;MAORL_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+      TIMEOUT 900)
+  endforeach()
+endif()
+
 # The scripts of `maorl sweep --emit slurm` submitted to a real one-node Slurm that
 # scripts/slurm-local.sh starts in a temporary folder (installing slurm-wlm and munge
 # when they are missing): job array, afterok aggregation, a scancel and a time-limit
