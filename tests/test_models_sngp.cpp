@@ -455,7 +455,10 @@ TEST(SngpCovariance, MatchesDirectDenseComputation) {
   Eigen::VectorXd phi_query(cfg.features);
   for (int f = 0; f < cfg.features; ++f) phi_query(f) = (double)model.ws.features[f];
   const double expected_variance = phi_query.dot(expected * phi_query) / expected_max;
-  EXPECT_NEAR(variance, expected_variance, 1e-7 * expected_variance);
+  // The normaliser is variance_max, which may differ from the dense maximum
+  // by 1e-6 relative (above); the ratio inherits that error (seen: 2.7e-7 at
+  // x86-64-v3, where the float features round differently from v4).
+  EXPECT_NEAR(variance, expected_variance, 2e-6 * expected_variance);
 }
 
 // Copies every state field from `from` to `to` through visit(), the way a
