@@ -123,14 +123,11 @@ Status plain_plan(const Engine&, MemoryPlan* plan) {
 }
 void maorl_tables_const(const Engine& e, StateTableList* list) { maorl_agents_tables(e, list); }
 void maorl_tables(Engine& e, StateTableList* list) { maorl_agents_tables(e, list); }
-void baselines_tables_const(const Engine& e, StateTableList* list) { baselines_tables(e, list); }
-void baselines_tables_mutable(Engine& e, StateTableList* list) { baselines_tables(e, list); }
-int32_t baselines_greedy_action(Engine& e, const float* obs, float* q) {
-  // cql acts greedily like DQN; bcq only among the actions its behaviour
-  // model supports (docs/baselines.md).
-  if (e.agent == AgentKind::Bcq) return baselines_bcq_greedy_action(e, obs, q);
-  return argmax_action(q, kNumActions);
-}
+void learner_tables_const(const Engine& e, StateTableList* list) { baselines_tables(e, list); }
+void learner_tables(Engine& e, StateTableList* list) { baselines_tables(e, list); }
+// bcq acts greedily only among the actions its behaviour model supports
+// (docs/baselines.md); dqn and cql act greedily on Q.
+int32_t bcq_greedy_action(Engine& e, const float* obs, float* q) { return baselines_bcq_greedy_action(e, obs, q); }
 
 struct FamilyHooks {
   Status (*plan)(const Engine&, MemoryPlan*);
@@ -140,28 +137,89 @@ struct FamilyHooks {
   Status (*after_restore)(Engine&);
   void (*begin_episode)(Engine&, float*);
   void (*note_halt)(Engine&, const float*, int32_t, const float*);
-  int32_t (*greedy_action)(Engine&, const float*, float*);
-  DqnStepStats (*train_step)(Engine&, const DqnBatch&);
   Status (*check_finite)(const Engine&);
   AgentDiagnostics (*end_episode)(Engine&);
 };
 
-constexpr FamilyHooks kPlainHooks{plain_plan, nullptr, nullptr, nullptr, nullptr, nullptr,
-                                  nullptr,    nullptr, nullptr, nullptr, nullptr};
-constexpr FamilyHooks kMaorlHooks{maorl_agents_plan,  maorl_agents_init, maorl_tables_const,  maorl_tables,
-                                  maorl_agents_after_restore, maorl_begin_episode, maorl_note_halt, nullptr,
-                                  nullptr,            maorl_check_finite, maorl_end_episode};
-constexpr FamilyHooks kBaselineHooks{baselines_plan, baselines_init, baselines_tables_const, baselines_tables_mutable,
-                                     nullptr,        nullptr,        nullptr,                baselines_greedy_action,
-                                     baselines_train_step, baselines_check_finite, nullptr};
+constexpr FamilyHooks kPlainHooks{
+    .plan = plain_plan,
+    .init = nullptr,
+    .tables_const = nullptr,
+    .tables = nullptr,
+    .after_restore = nullptr,
+    .begin_episode = nullptr,
+    .note_halt = nullptr,
+    .check_finite = nullptr,
+    .end_episode = nullptr,
+};
+constexpr FamilyHooks kMaorlHooks{
+    .plan = maorl_agents_plan,
+    .init = maorl_agents_init,
+    .tables_const = maorl_tables_const,
+    .tables = maorl_tables,
+    .after_restore = maorl_agents_after_restore,
+    .begin_episode = maorl_begin_episode,
+    .note_halt = maorl_note_halt,
+    .check_finite = maorl_check_finite,
+    .end_episode = maorl_end_episode,
+};
 
 const FamilyHooks& family_hooks(const Engine& e) {
   switch (agent_family(e.agent)) {
     case AgentFamily::Plain: return kPlainHooks;
     case AgentFamily::Maorl: return kMaorlHooks;
-    case AgentFamily::Baseline: return kBaselineHooks;
   }
   return kPlainHooks;
+}
+
+// The gradient step on a sampled minibatch, whatever the sampler (D84): the
+// learner's own state (bcq's behaviour-cloning network) comes after the
+// family's in the model arena and in the list of tables. dqn has no hooks.
+struct LearnerHooks {
+  Status (*plan)(const Engine&, MemoryPlan*);
+  Status (*init)(Engine&, bool);
+  void (*tables_const)(const Engine&, StateTableList*);
+  void (*tables)(Engine&, StateTableList*);
+  int32_t (*greedy_action)(Engine&, const float*, float*);
+  DqnStepStats (*train_step)(Engine&, const DqnBatch&);
+  Status (*check_finite)(const Engine&);
+};
+
+constexpr LearnerHooks kDqnLearner{
+    .plan = nullptr,
+    .init = nullptr,
+    .tables_const = nullptr,
+    .tables = nullptr,
+    .greedy_action = nullptr,
+    .train_step = nullptr,
+    .check_finite = nullptr,
+};
+constexpr LearnerHooks kCqlLearner{
+    .plan = baselines_plan,
+    .init = baselines_init,
+    .tables_const = nullptr,
+    .tables = nullptr,
+    .greedy_action = nullptr,
+    .train_step = baselines_train_step,
+    .check_finite = nullptr,
+};
+constexpr LearnerHooks kBcqLearner{
+    .plan = baselines_plan,
+    .init = baselines_init,
+    .tables_const = learner_tables_const,
+    .tables = learner_tables,
+    .greedy_action = bcq_greedy_action,
+    .train_step = baselines_train_step,
+    .check_finite = baselines_check_finite,
+};
+
+const LearnerHooks& learner_hooks(const Engine& e) {
+  switch (e.learner) {
+    case Learner::Dqn: return kDqnLearner;
+    case Learner::Cql: return kCqlLearner;
+    case Learner::Bcq: return kBcqLearner;
+  }
+  return kDqnLearner;
 }
 
 // The buffer an agent samples from: what a transition is stored into, how a
@@ -227,21 +285,31 @@ const BufferHooks& buffer_hooks(const Engine& e) {
 
 }  // namespace
 
-Status agents_plan(const Engine& e, MemoryPlan* plan) { return family_hooks(e).plan(e, plan); }
+Status agents_plan(const Engine& e, MemoryPlan* plan) {
+  MAORL_TRY(family_hooks(e).plan(e, plan));
+  const LearnerHooks& l = learner_hooks(e);
+  return l.plan != nullptr ? l.plan(e, plan) : Status::ok();
+}
 
 Status agents_init(Engine& e, bool fresh) {
   const FamilyHooks& h = family_hooks(e);
-  return h.init != nullptr ? h.init(e, fresh) : Status::ok();
+  if (h.init != nullptr) MAORL_TRY(h.init(e, fresh));
+  const LearnerHooks& l = learner_hooks(e);
+  return l.init != nullptr ? l.init(e, fresh) : Status::ok();
 }
 
 void agents_tables(const Engine& e, StateTableList* list) {
   const FamilyHooks& h = family_hooks(e);
   if (h.tables_const != nullptr) h.tables_const(e, list);
+  const LearnerHooks& l = learner_hooks(e);
+  if (l.tables_const != nullptr) l.tables_const(e, list);
 }
 
 void agents_tables(Engine& e, StateTableList* list) {
   const FamilyHooks& h = family_hooks(e);
   if (h.tables != nullptr) h.tables(e, list);
+  const LearnerHooks& l = learner_hooks(e);
+  if (l.tables != nullptr) l.tables(e, list);
 }
 
 Status agents_after_restore(Engine& e) {
@@ -284,14 +352,14 @@ bool agent_sample_minibatch(Engine& e) { return buffer_hooks(e).sample(e); }
 
 int32_t agent_greedy_action(Engine& e, const float* obs, float* q) {
   dqn_q_values(e.dqn_cfg, e.dqn.online, e.dqn_ws, obs, q);
-  const FamilyHooks& h = family_hooks(e);
-  if (h.greedy_action != nullptr) return h.greedy_action(e, obs, q);
+  const LearnerHooks& l = learner_hooks(e);
+  if (l.greedy_action != nullptr) return l.greedy_action(e, obs, q);
   return argmax_action(q, kNumActions);
 }
 
 DqnStepStats agent_train_step(Engine& e, const DqnBatch& batch) {
-  const FamilyHooks& h = family_hooks(e);
-  if (h.train_step != nullptr) return h.train_step(e, batch);
+  const LearnerHooks& l = learner_hooks(e);
+  if (l.train_step != nullptr) return l.train_step(e, batch);
   return dqn_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, batch);
 }
 
@@ -306,7 +374,9 @@ void agent_buffer_rows(const Engine& e, MmdProbe& probe) { buffer_hooks(e).rows(
 
 Status agents_check_finite(const Engine& e) {
   const FamilyHooks& h = family_hooks(e);
-  return h.check_finite != nullptr ? h.check_finite(e) : Status::ok();
+  if (h.check_finite != nullptr) MAORL_TRY(h.check_finite(e));
+  const LearnerHooks& l = learner_hooks(e);
+  return l.check_finite != nullptr ? l.check_finite(e) : Status::ok();
 }
 
 AgentDiagnostics agent_end_episode(Engine& e) {

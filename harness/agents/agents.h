@@ -1,7 +1,8 @@
 // The agents: what differs between online, offline, gradalign, nsa and mborl
-// is only (1) the MDP the rollout steps in and (2) where the minibatch comes
-// from (docs/decisions.md D15); the offline baselines cql and bcq also change
-// (3) the gradient step and bcq (4) the greedy action (docs/baselines.md). engine_step() calls these hooks in the order of
+// is (1) the MDP the rollout steps in and (2) where the minibatch comes from
+// (docs/decisions.md D15); the learner (run.learner, D84) chooses (3) the
+// gradient step and, for bcq, (4) the greedy action, for any of them
+// (docs/baselines.md). engine_step() calls these hooks in the order of
 // Algorithm 2; each agent's implementation reads like its algorithm box.
 #pragma once
 
@@ -49,9 +50,9 @@ void agent_store_transition(Engine& engine, const TransitionRecord& transition);
 void agent_note_halt(Engine& engine, const float state[3], int32_t action, const float next_state[3]);
 bool agent_sample_minibatch(Engine& engine);
 // The greedy action at obs (q receives Q_online(obs, .)): argmax_a Q, or for
-// bcq the argmax over the actions its behaviour model supports.
+// the bcq learner the argmax over the actions its behaviour model supports.
 int32_t agent_greedy_action(Engine& engine, const float* obs, float* q);
-// One gradient step on the sampled minibatch: Double DQN, or the cql/bcq step.
+// One gradient step on the sampled minibatch: the learner's (Double DQN, cql or bcq).
 DqnStepStats agent_train_step(Engine& engine, const DqnBatch& batch);
 AgentDiagnostics agent_end_episode(Engine& engine);
 // Non-finite priorities or model values, as an error naming the component.

@@ -1,4 +1,6 @@
-// cql and bcq (docs/baselines.md). Per step, in the order of engine_step:
+// The cql and bcq learners (docs/baselines.md, docs/decisions.md D84). Per
+// step, in the order of engine_step, for the cql and bcq agents (offline with
+// these learners; under another sampler only the minibatch's source changes):
 //   a ~ epsilon-greedy(Q)          (bcq: greedy over A_tau(s))     agent_greedy_action
 //   s <- T_true(s, a)              pacing only, nothing is stored (as offline)
 //   minibatch ~ U(dataset)         the naive offline sampling      agent_sample_minibatch
@@ -46,9 +48,9 @@ static int64_t bc_bytes(const Engine& e) {
 }
 
 Status baselines_plan(const Engine& e, MemoryPlan* plan) {
-  // bcq's behaviour model lives in the model arena (it is one); cql adds no memory.
-  plan->add("model", e.agent == AgentKind::Bcq ? bc_bytes(e) : 0);
-  plan->add("align", 0);
+  // bcq's behaviour model lives in the model arena (it is one), after a learned
+  // dynamics model when the agent has one; cql adds no memory.
+  plan->add("model", e.learner == Learner::Bcq ? bc_bytes(e) : 0);
   return Status::ok();
 }
 
@@ -57,7 +59,7 @@ Status baselines_init(Engine& e, bool fresh) {
   if (x == nullptr) return Status::error("out of memory building the agent");
   e.extras.baselines = x;
   x->cql_alpha = (float)e.config.cql.alpha;
-  if (e.agent != AgentKind::Bcq) return Status::ok();
+  if (e.learner != Learner::Bcq) return Status::ok();
   x->bc_cfg = baselines_bc_config(e.config, e.dqn_cfg);
   MAORL_TRY(bc_validate(x->bc_cfg));
   Arena& arena = e.arenas.model;
@@ -97,7 +99,7 @@ Status baselines_check_finite(const Engine& e) {
 
 DqnStepStats baselines_train_step(Engine& e, const DqnBatch& batch) {
   BaselineExtras& x = *e.extras.baselines;
-  if (e.agent == AgentKind::Cql) return cql_train_step(e.dqn_cfg, x.cql_alpha, e.dqn, e.dqn_ws, batch);
+  if (e.learner == Learner::Cql) return cql_train_step(e.dqn_cfg, x.cql_alpha, e.dqn, e.dqn_ws, batch);
   // A non-finite BC weight is found by the once-per-episode scan (baselines_check_finite).
   return bcq_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, x.bc_cfg, x.bc, x.bc_ws, x.log_threshold, batch, nullptr);
 }

@@ -1,9 +1,11 @@
-// The field's offline baselines as agents: cql (conservative Q-learning) and
+// The field's offline baselines as learners: cql (conservative Q-learning) and
 // bcq (batch-constrained Q-learning), discrete forms (models/offline_baselines.h,
-// docs/baselines.md). Both learn exactly as the naive offline agent does --
-// paced by the true environment, a uniform minibatch of the static dataset
-// every step, the same Double-DQN network and hyperparameters -- and differ
-// only in the gradient step (cql, bcq) and the greedy action (bcq).
+// docs/baselines.md). A learner is the gradient step on whatever minibatch the
+// agent's buffer samples (run.learner, docs/decisions.md D84); the cql and bcq
+// agents are offline with these learners -- paced by the true environment, a
+// uniform minibatch of the static dataset every step, the same Double-DQN
+// network and hyperparameters -- and differ from offline only in the gradient
+// step (cql, bcq) and the greedy action (bcq).
 #pragma once
 
 #include "harness/agents/agents.h"
@@ -17,7 +19,7 @@ BcConfig baselines_bc_config(const RunConfig& config, const DqnConfig& dqn);
 
 Status baselines_plan(const Engine& e, MemoryPlan* plan);
 Status baselines_init(Engine& e, bool fresh);
-// bcq's BcState (cql has no table of its own), for the engine's one list of tables.
+// The bcq learner's BcState (cql has no table of its own), for the engine's one list of tables.
 void baselines_tables(const Engine& e, StateTableList* list);
 void baselines_tables(Engine& e, StateTableList* list);
 Status baselines_check_finite(const Engine& e);
@@ -27,7 +29,7 @@ DqnStepStats baselines_train_step(Engine& e, const DqnBatch& batch);
 // bcq's greedy action at obs given q = Q_online(obs, .).
 int32_t baselines_bcq_greedy_action(Engine& e, const float* obs, const float* q);
 
-// Tests: bcq's behaviour-cloning state, workspace and log tau (nullptr / 0 for other agents).
+// Tests: bcq's behaviour-cloning state, workspace and log tau (nullptr / 0 for other learners).
 const BcState* baselines_bc_state(const Engine& e);
 BcWorkspace* baselines_bc_workspace(Engine& e);
 float baselines_bcq_log_threshold(const Engine& e);

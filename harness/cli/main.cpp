@@ -19,7 +19,7 @@ void print_help() {
       "usage: maorl <command> [options]\n"
       "\n"
       "  run      [--env v0|v1|FILE] [--agent online|offline|gradalign|nsa|mborl|cql|bcq] [--seed N] [--episodes N]\n"
-      "           [--config FILE] [--out DIR] [--snapshot-every STEPS] [--rollout-mdp learned|true]\n"
+      "           [--learner auto|dqn|cql|bcq] [--config FILE] [--out DIR] [--snapshot-every STEPS] [--rollout-mdp learned|true]\n"
       "           [--set table.key=value ...] [--profile] [--memory-limit MIB]\n"
       "                                           run an experiment (default: v0, gradalign, seed 0);\n"
       "                                           --profile adds wall time by phase of the whole run\n"

@@ -23,6 +23,18 @@ const char* agent_name(AgentKind kind) {
   return kAgentNames[index];
 }
 
+const char* learner_name(Learner learner) {
+  // kLearnerChoices[0] is "auto"; the learners follow in MAORL_LEARNERS order.
+  return kLearnerChoices[1 + (int)learner];
+}
+
+Learner run_learner(const RunConfig& config, AgentKind agent) {
+  for (int i = 1; kLearnerChoices[i] != nullptr; ++i) {
+    if (std::strcmp(config.run.learner, kLearnerChoices[i]) == 0) return (Learner)(i - 1);
+  }
+  return agent_own_learner(agent);  // auto
+}
+
 bool parse_agent(const char* name, AgentKind* kind) {
   for (int i = 0; i < kAgentCount; ++i) {
     if (std::strcmp(name, kAgentNames[i]) == 0) {
@@ -50,6 +62,7 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   MAORL_TRY(run_config_validate(config));
   e->config = config;
   if (!parse_agent(config.run.agent, &e->agent)) return Status::error("run.agent: unknown agent '%s'", config.run.agent);
+  e->learner = run_learner(config, e->agent);
   e->config_hash = run_config_hash(config);
   MAORL_TRY(load_layout(config.run.env, &e->env_cfg.layout).with_context("--env %s", config.run.env));
   e->env_cfg.reward.large_mode = std::strcmp(config.env.reward_mode, "large") == 0;

@@ -22,25 +22,36 @@
 
 namespace maorl {
 
-#define MAORL_AGENT_ENUM(member, name, family, buffer) member,
+#define MAORL_AGENT_ENUM(member, name, family, buffer, learner) member,
 enum class AgentKind : int32_t { MAORL_AGENTS(MAORL_AGENT_ENUM) };
 #undef MAORL_AGENT_ENUM
+#define MAORL_LEARNER_ENUM(member, name) member,
+enum class Learner : int32_t { MAORL_LEARNERS(MAORL_LEARNER_ENUM) };
+#undef MAORL_LEARNER_ENUM
 
-// An agent's family and buffer, from MAORL_AGENTS (see there).
-enum class AgentFamily : uint8_t { Plain, Maorl, Baseline };
+// An agent's family, buffer and own learner, from MAORL_AGENTS (see there).
+enum class AgentFamily : uint8_t { Plain, Maorl };
 enum class AgentBuffer : uint8_t { Replay, Dataset, Aligned };
-#define MAORL_AGENT_FAMILY(member, name, family, buffer) AgentFamily::family,
+#define MAORL_AGENT_FAMILY(member, name, family, buffer, learner) AgentFamily::family,
 inline constexpr AgentFamily kAgentFamilies[] = {MAORL_AGENTS(MAORL_AGENT_FAMILY)};
 #undef MAORL_AGENT_FAMILY
-#define MAORL_AGENT_BUFFER(member, name, family, buffer) AgentBuffer::buffer,
+#define MAORL_AGENT_BUFFER(member, name, family, buffer, learner) AgentBuffer::buffer,
 inline constexpr AgentBuffer kAgentBuffers[] = {MAORL_AGENTS(MAORL_AGENT_BUFFER)};
 #undef MAORL_AGENT_BUFFER
+#define MAORL_AGENT_LEARNER(member, name, family, buffer, learner) Learner::learner,
+inline constexpr Learner kAgentLearners[] = {MAORL_AGENTS(MAORL_AGENT_LEARNER)};
+#undef MAORL_AGENT_LEARNER
 inline AgentFamily agent_family(AgentKind kind) { return kAgentFamilies[(int)kind]; }
 inline AgentBuffer agent_buffer(AgentKind kind) { return kAgentBuffers[(int)kind]; }
+inline Learner agent_own_learner(AgentKind kind) { return kAgentLearners[(int)kind]; }
 // offline, cql and bcq: paced by the true environment, learning only from the
 // static dataset, uniformly (docs/decisions.md D15, docs/baselines.md).
 inline bool agent_learns_offline(AgentKind kind) { return agent_buffer(kind) == AgentBuffer::Dataset; }
 const char* agent_name(AgentKind kind);
+const char* learner_name(Learner learner);
+// The learner of a run: run.learner, or the agent's own for auto
+// (run_config_validate refuses a learner that contradicts cql or bcq).
+Learner run_learner(const RunConfig& config, AgentKind agent);
 // False for a name that is not in MAORL_AGENTS.
 bool parse_agent(const char* name, AgentKind* kind);
 const char* terminal_reason_name(TerminalReason reason);
@@ -130,6 +141,7 @@ struct Engine {
   // ---- constant for the whole run ----
   RunConfig config;
   AgentKind agent = AgentKind::Online;
+  Learner learner = Learner::Dqn;  // the gradient step (resolve_learner)
   uint64_t config_hash = 0;
   GridWorldConfig env_cfg;
   DatasetConfig dataset_cfg;

@@ -45,6 +45,9 @@ void bind_run_env_dataset(RunConfig* c, Binder& b) {
   using T = ConfigType;
   b.add("run", "env", T::String, c->run.env, 0, 0, nullptr, kPathCapacity, "layout: v0, v1 or a map file");
   b.add("run", "agent", T::Choice, c->run.agent, 0, 0, kAgentNames, kNameCapacity, "agent");
+  b.add("run", "learner", T::Choice, c->run.learner, 0, 0, kLearnerChoices, kNameCapacity,
+        "gradient step on each minibatch: dqn, cql or bcq; auto = the agent's own (dqn; cql and bcq for those agents)");
+  b.added_later();
   b.add("run", "seed", T::Int64, &c->run.seed, 0, 9.0e15, nullptr, 0, "run seed");
   b.add("run", "episodes", T::Int32, &c->run.episodes, 1, 1000000, nullptr, 0, "training episodes");
   b.add("run", "snapshot_every", T::Int64, &c->run.snapshot_every, 0, kHuge, nullptr, 0, "snapshot interval in steps, 0 = final only");
@@ -189,6 +192,13 @@ uint64_t run_config_hash(const RunConfig& config) {
   // another interval is the same run and must hash the same.
   RunConfig copy = config;
   copy.run.snapshot_every = 0;
+  // Naming the agent's own learner (gradalign with learner dqn, cql with
+  // learner cql) is the same run as auto (D84).
+  for (int a = 0; a < kAgentCount; ++a) {
+    if (std::strcmp(copy.run.agent, kAgentNames[a]) == 0 && std::strcmp(copy.run.learner, kAgentOwnLearnerNames[a]) == 0) {
+      std::snprintf(copy.run.learner, sizeof(copy.run.learner), "auto");
+    }
+  }
   RunConfigBindings bindings;
   bind_run_config(&copy, &bindings);
   RunConfig defaults;
@@ -243,6 +253,7 @@ namespace {
 struct RunFlags {
   const char* env = nullptr;
   const char* agent = nullptr;
+  const char* learner = nullptr;
   const char* config_path = nullptr;
   const char* seed = nullptr;
   const char* episodes = nullptr;
@@ -256,7 +267,7 @@ struct RunFlags {
 // First pass: collect the flags; the layout defaults must be applied before
 // the config file and the overrides, and the layout may come from either.
 Status collect_run_flags(int argc, char** argv, const char* command, RunFlags* f, RunCommandLine* out) {
-  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile, kMemoryLimit };
+  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile, kMemoryLimit, kLearner };
   static const option kOptions[] = {
       {"env", required_argument, nullptr, kEnv},           {"agent", required_argument, nullptr, kAgent},
       {"seed", required_argument, nullptr, kSeed},         {"episodes", required_argument, nullptr, kEpisodes},
@@ -266,6 +277,7 @@ Status collect_run_flags(int argc, char** argv, const char* command, RunFlags* f
       {"trace", required_argument, nullptr, kTrace},       {"rollout-mdp", required_argument, nullptr, kRolloutMdp},
       {"profile", no_argument, nullptr, kProfile},
       {"memory-limit", required_argument, nullptr, kMemoryLimit},
+      {"learner", required_argument, nullptr, kLearner},
       {nullptr, 0, nullptr, 0}};
   opterr = 0;
   optind = 1;
@@ -275,6 +287,7 @@ Status collect_run_flags(int argc, char** argv, const char* command, RunFlags* f
     switch (c) {
       case kEnv: f->env = optarg; break;
       case kAgent: f->agent = optarg; break;
+      case kLearner: f->learner = optarg; break;
       case kSeed: f->seed = optarg; break;
       case kEpisodes: f->episodes = optarg; break;
       case kConfig: f->config_path = optarg; break;
@@ -349,6 +362,7 @@ Status resolve_run_flags(const RunFlags& f, RunConfig& config) {
   if (f.config_path != nullptr) MAORL_TRY(config_apply_file(f.config_path, bindings.items, bindings.count));
   if (f.env != nullptr) MAORL_TRY(set("run", "env", f.env));
   if (f.agent != nullptr) MAORL_TRY(set("run", "agent", f.agent).with_context("--agent"));
+  if (f.learner != nullptr) MAORL_TRY(set("run", "learner", f.learner).with_context("--learner"));
   if (f.seed != nullptr) MAORL_TRY(set("run", "seed", f.seed).with_context("--seed"));
   if (f.episodes != nullptr) MAORL_TRY(set("run", "episodes", f.episodes).with_context("--episodes"));
   if (f.snapshot_every != nullptr) {
@@ -371,6 +385,13 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
 }
 
 Status run_config_validate(const RunConfig& config) {
+  // cql and bcq are offline with their learner (D84): another learner under
+  // their name would be another agent than the name says.
+  const bool learner_agent = std::strcmp(config.run.agent, "cql") == 0 || std::strcmp(config.run.agent, "bcq") == 0;
+  if (learner_agent && std::strcmp(config.run.learner, "auto") != 0 && std::strcmp(config.run.learner, config.run.agent) != 0) {
+    return Status::error("run.learner = %s contradicts agent %s, which is offline with learner %s (use agent offline with "
+                         "learner %s)", config.run.learner, config.run.agent, config.run.agent, config.run.learner);
+  }
   if (config.dqn.epsilon_end > config.dqn.epsilon_start) {
     return Status::error("dqn.epsilon_end (%g) must not exceed dqn.epsilon_start (%g)", config.dqn.epsilon_end,
                          config.dqn.epsilon_start);

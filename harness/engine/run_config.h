@@ -12,29 +12,53 @@
 
 namespace maorl {
 
-// Every agent once: X(enum member, name, family, buffer). The AgentKind enum
-// (engine.h), the names, the run.agent choice list, the sweep's --agents
-// check (docs/decisions.md D48) and the agents' hook tables
+// Every agent once: X(enum member, name, family, buffer, learner). The
+// AgentKind enum (engine.h), the names, the run.agent choice list, the
+// sweep's --agents check (docs/decisions.md D48) and the agents' hook tables
 // (harness/agents/agents.cpp, D71) all come from this list. The family owns
-// the agent's own state and hooks: Plain (none), Maorl (learned model,
-// aligner or NSA queue: harness/agents/agents_maorl.cpp), Baseline (cql/bcq:
-// harness/agents/agents_baselines.cpp). The buffer is what its minibatches
-// are drawn from: Replay (FIFO of its own rollouts), Dataset (uniform over
-// the static dataset) or Aligned (the MAORL sampling mechanism g).
-#define MAORL_AGENTS(X)                           \
-  X(Online, "online", Plain, Replay)              \
-  X(Offline, "offline", Plain, Dataset)           \
-  X(GradAlign, "gradalign", Maorl, Aligned)       \
-  X(Nsa, "nsa", Maorl, Aligned)                   \
-  X(Mborl, "mborl", Maorl, Replay)                \
-  X(Cql, "cql", Baseline, Dataset)                \
-  X(Bcq, "bcq", Baseline, Dataset)
+// the agent's own state and hooks: Plain (none) or Maorl (learned model,
+// aligner or NSA queue: harness/agents/agents_maorl.cpp). The buffer is what
+// its minibatches are drawn from: Replay (FIFO of its own rollouts), Dataset
+// (uniform over the static dataset) or Aligned (the MAORL sampling mechanism
+// g). The learner is the gradient step an agent takes unless run.learner
+// names another (MAORL_LEARNERS, docs/decisions.md D84): cql and bcq are the
+// names of offline with the cql and bcq learners.
+#define MAORL_AGENTS(X)                                \
+  X(Online, "online", Plain, Replay, Dqn)              \
+  X(Offline, "offline", Plain, Dataset, Dqn)           \
+  X(GradAlign, "gradalign", Maorl, Aligned, Dqn)       \
+  X(Nsa, "nsa", Maorl, Aligned, Dqn)                   \
+  X(Mborl, "mborl", Maorl, Replay, Dqn)                \
+  X(Cql, "cql", Plain, Dataset, Cql)                   \
+  X(Bcq, "bcq", Plain, Dataset, Bcq)
 
-#define MAORL_AGENT_NAME(member, name, family, buffer) name,
+// Every learner once: X(enum member, name). The gradient step on a sampled
+// minibatch (harness/agents/agents.cpp, agents_baselines.cpp): dqn (Double DQN, Appendix
+// A), cql (Double DQN + alpha times the CQL regulariser) and bcq (Q step with
+// targets over the behaviour model's actions, plus a behaviour-cloning step);
+// docs/baselines.md. run.learner = auto is the agent's own.
+#define MAORL_LEARNERS(X) \
+  X(Dqn, "dqn")           \
+  X(Cql, "cql")           \
+  X(Bcq, "bcq")
+
+#define MAORL_LEARNER_NAME(member, name) name,
+// "auto" (the agent's own learner), then the learners in list order, then nullptr.
+inline constexpr const char* kLearnerChoices[] = {"auto", MAORL_LEARNERS(MAORL_LEARNER_NAME) nullptr};
+#undef MAORL_LEARNER_NAME
+#define MAORL_LEARNER_NAME_CONSTANT(member, name) inline constexpr const char* kLearnerName##member = name;
+MAORL_LEARNERS(MAORL_LEARNER_NAME_CONSTANT)
+#undef MAORL_LEARNER_NAME_CONSTANT
+
+#define MAORL_AGENT_NAME(member, name, family, buffer, learner) name,
 // The agents' names in list order, then nullptr (a choice list).
 inline constexpr const char* kAgentNames[] = {MAORL_AGENTS(MAORL_AGENT_NAME) nullptr};
 #undef MAORL_AGENT_NAME
 inline constexpr int kAgentCount = (int)(sizeof(kAgentNames) / sizeof(kAgentNames[0])) - 1;
+#define MAORL_AGENT_OWN_LEARNER(member, name, family, buffer, learner) kLearnerName##learner,
+// Each agent's own learner by name, in list order (what run.learner = auto means).
+inline constexpr const char* kAgentOwnLearnerNames[] = {MAORL_AGENTS(MAORL_AGENT_OWN_LEARNER)};
+#undef MAORL_AGENT_OWN_LEARNER
 
 inline constexpr int kNameCapacity = 32;
 inline constexpr int kPathCapacity = 1024;
@@ -42,6 +66,8 @@ inline constexpr int kPathCapacity = 1024;
 struct RunSettings {
   char env[kPathCapacity] = "v0";  // "v0", "v1" or a map file
   char agent[kNameCapacity] = "gradalign";
+  // The gradient step (MAORL_LEARNERS); auto = the agent's own (D84).
+  char learner[kNameCapacity] = "auto";
   int64_t seed = 0;
   int32_t episodes = 300;
   int64_t snapshot_every = 0;  // steps; 0 = only the final snapshot

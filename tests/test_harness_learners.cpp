@@ -1,0 +1,163 @@
+// The learner as a key for every sampler (run.learner, docs/decisions.md
+// D84): offline with learner cql (bcq) is the cql (bcq) agent bit for bit,
+// naming an agent's own learner is the same run as auto, gradalign with the
+// cql or bcq learner learns differently from gradalign and from the offline
+// baselines and resumes bit-exactly, and a learner that contradicts cql or
+// bcq is refused.
+#include <gtest/gtest.h>
+
+#include <string>
+#include <vector>
+
+#include "harness/agents/agents.h"
+#include "harness/agents/agents_baselines.h"
+#include "harness/agents/agents_maorl.h"
+#include "harness_test_util.h"
+
+namespace maorl {
+namespace {
+
+using testing::make_config;
+using testing::make_engine;
+
+// Short gradalign runs: the model's quality and the episodes' length are not
+// under test, only which gradient step the run takes.
+RunConfig short_run(const char* agent, int64_t seed, int32_t episodes) {
+  RunConfig config = make_config("v1", agent, seed, episodes);
+  config.sngp.epochs = 10;
+  config.env.max_steps = 300;
+  return config;
+}
+
+RunConfig with_learner(RunConfig config, const char* learner) {
+  std::snprintf(config.run.learner, sizeof(config.run.learner), "%s", learner);
+  return config;
+}
+
+// Every state table of the run (the agent's included) without the
+// configuration hash, which names the agent and so differs between two
+// agent names for the same run.
+uint64_t tables_hash(const Engine& e) {
+  StateTableList list;
+  engine_tables(e, &list);
+  Hasher hasher;
+  hash_state_tables(list, hasher);
+  return hasher.digest();
+}
+
+struct Trace {
+  std::vector<uint64_t> tables, state_hashes;
+  std::vector<double> losses;
+};
+
+Trace run_trace(const RunConfig& config) {
+  auto engine = make_engine(config);
+  Trace t;
+  EpisodeMetrics m{};
+  while (!engine_finished(*engine)) {
+    if (engine_step(*engine, &m)) {
+      t.tables.push_back(tables_hash(*engine));
+      t.state_hashes.push_back(m.state_hash);
+      t.losses.push_back(m.mean_loss);
+    }
+  }
+  return t;
+}
+
+TEST(Learners, OfflineWithTheCqlOrBcqLearnerIsThatAgentBitForBit) {
+  for (const char* env : {"v0", "v1"}) {
+    for (const char* learner : {"cql", "bcq"}) {
+      const Trace agent = run_trace(make_config(env, learner, 2, 3));
+      const Trace offline = run_trace(with_learner(make_config(env, "offline", 2, 3), learner));
+      EXPECT_EQ(offline.tables, agent.tables) << env << " " << learner;
+      EXPECT_EQ(offline.losses, agent.losses) << env << " " << learner;
+      // The agents' names differ, so the configuration (and state) hashes do.
+      EXPECT_NE(offline.state_hashes.back(), agent.state_hashes.back()) << env << " " << learner;
+      // And the learner changes offline's learning: the check above can fail.
+      const Trace dqn = run_trace(make_config(env, "offline", 2, 3));
+      EXPECT_NE(dqn.tables.back(), offline.tables.back()) << env << " " << learner;
+    }
+  }
+}
+
+TEST(Learners, NamingTheAgentsOwnLearnerIsTheSameRunAsAuto) {
+  const RunConfig gradalign = short_run("gradalign", 1, 2);
+  EXPECT_EQ(run_config_hash(with_learner(gradalign, "dqn")), run_config_hash(gradalign));
+  EXPECT_NE(run_config_hash(with_learner(gradalign, "cql")), run_config_hash(gradalign));
+  const RunConfig cql = make_config("v1", "cql", 1, 2);
+  EXPECT_EQ(run_config_hash(with_learner(cql, "cql")), run_config_hash(cql));
+  const Trace a = run_trace(gradalign);
+  const Trace b = run_trace(with_learner(gradalign, "dqn"));
+  EXPECT_EQ(a.state_hashes, b.state_hashes);
+}
+
+TEST(Learners, ContradictingCqlOrBcqIsRefused) {
+  for (const char* agent : {"cql", "bcq"}) {
+    for (const char* learner : {"dqn", "cql", "bcq"}) {
+      const Status status = run_config_validate(with_learner(make_config("v1", agent, 1, 1), learner));
+      EXPECT_EQ(status.is_ok(), std::string(agent) == learner) << agent << " " << learner;
+      if (!status.is_ok()) {
+        EXPECT_NE(std::string(status.message()).find("contradicts"), std::string::npos);
+      }
+    }
+  }
+  const testing::CommandResult r = testing::run_maorl("plan --env v1 --agent cql --learner bcq");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("contradicts agent cql"), std::string::npos) << r.output;
+}
+
+// gradalign's aligned minibatches trained with the cql and bcq steps: the
+// learner's gradient step is used (the run differs from gradalign's and from
+// the offline baseline's), bcq's behaviour network sits after the aligner's
+// tables in the model arena, and a snapshot mid-run resumes bit-exactly.
+class AlignedLearner : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(AlignedLearner, DiffersFromGradalignAndResumesBitExactly) {
+  const bool bcq = std::string(GetParam()) == "bcq";
+  RunConfig gradalign = short_run("gradalign", 5, 3);
+  RunConfig baseline = short_run(GetParam(), 5, 3);
+  // A threshold that binds early, so that bcq's Q step differs from the
+  // Double DQN's within these few episodes (at 0.3 it does only once the
+  // behaviour model has peaked).
+  gradalign.bcq.threshold = baseline.bcq.threshold = 0.9;
+  const RunConfig config = with_learner(gradalign, GetParam());
+  const Trace reference = run_trace(config);
+  ASSERT_EQ(reference.tables.size(), 3u);
+  EXPECT_NE(reference.losses, run_trace(gradalign).losses);
+  EXPECT_NE(reference.losses, run_trace(baseline).losses);
+  {
+    auto engine = make_engine(config);
+    EXPECT_EQ(engine->learner, bcq ? Learner::Bcq : Learner::Cql);
+    EXPECT_NE(maorl_aligner(*engine), nullptr);
+    EXPECT_EQ(baselines_bc_state(*engine) != nullptr, bcq);
+  }
+  const std::string dir = testing::temp_dir("aligned_learner");
+  for (int64_t cut : {1, 450}) {
+    auto engine = make_engine(config);
+    std::vector<uint64_t> hashes;
+    EpisodeMetrics m{};
+    while (!engine_finished(*engine) && engine->run.global_step[0] < cut) {
+      if (engine_step(*engine, &m)) hashes.push_back(m.state_hash);
+    }
+    if (engine_finished(*engine)) continue;
+    const std::string path = dir + "/cut.snap";
+    ASSERT_TRUE(engine_write_snapshot(*engine, path.c_str()).is_ok());
+    engine.reset();
+    RunConfig restored_config;
+    ASSERT_TRUE(snapshot_read_config(path.c_str(), &restored_config).is_ok());
+    EXPECT_STREQ(restored_config.run.learner, GetParam());
+    std::unique_ptr<Engine> resumed(new Engine());
+    ASSERT_TRUE(engine_init(restored_config, false, resumed.get()).is_ok());
+    const Status status = engine_restore_snapshot(*resumed, path.c_str());
+    ASSERT_TRUE(status.is_ok()) << status.message();
+    while (!engine_finished(*resumed)) {
+      if (engine_step(*resumed, &m)) hashes.push_back(m.state_hash);
+    }
+    EXPECT_EQ(hashes, reference.state_hashes) << "diverged after resuming at step " << cut;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Learners, AlignedLearner, ::testing::Values("cql", "bcq"));
+
+}  // namespace
+}  // namespace maorl
