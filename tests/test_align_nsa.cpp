@@ -2,12 +2,15 @@
 // FIFO queue, OOD synthetic rows and uniform sampling.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <utility>
 #include <memory>
 #include <vector>
 
 #include "align/nsa.h"
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "core/rng.h"
 #include "test_align_data.h"
 
@@ -69,20 +72,61 @@ TEST(Nsa, FindReturnsExactlyTheRowsWithinTolerance) {
   }
 }
 
+// The distance written out here, apart from nsa_distance, in the same double
+// arithmetic, so that the brute force below ranks ties exactly as find must.
+double reference_distance(NsaDistance kind, const float* u, const float* v) {
+  double sum = 0.0, worst = 0.0;
+  for (int d = 0; d < kTransitionWidth; ++d) {
+    const double diff = (double)u[d] - (double)v[d];
+    sum += diff * diff;
+    worst = std::max(worst, std::fabs(diff));
+  }
+  return kind == NsaDistance::kEuclidean ? std::sqrt(sum) : worst;
+}
+
+// The bound keeps the max_matches closest rows within the tolerance (ties to
+// the lower row), listed in ascending row order: checked against a brute-force
+// sort of every dataset row by (distance, row), for lattice queries (many
+// ties) and off-lattice ones, both distances and several bounds.
 TEST(Nsa, MaxMatchesKeepsTheClosest) {
-  NsaConfig config;
-  config.tolerance = 3.0;
-  config.max_matches = 5;
-  auto f = make(config, align_test::gridworld_rows(1, 3));
-  int64_t found[5];
-  bool truncated = false;
-  const float* query = f->rows.data() + 40 * kTransitionWidth;
-  const int32_t count = nsa_find(f->nsa, query, found, &truncated);
-  EXPECT_TRUE(truncated);
-  EXPECT_EQ(count, 5);
-  bool has_self = false;
-  for (int i = 0; i < count; ++i) has_self = has_self || found[i] == 40;
-  EXPECT_TRUE(has_self);
+  const std::vector<float> rows = align_test::gridworld_rows(1, 3);
+  Rng rng = Rng::from_seed(8);
+  int64_t truncations = 0;
+  for (NsaDistance distance : {NsaDistance::kMaxAbs, NsaDistance::kEuclidean}) {
+    for (int32_t max_matches : {1, 5, 17}) {
+      NsaConfig config;
+      config.distance = distance;
+      config.tolerance = 2.5;
+      config.max_matches = max_matches;
+      auto f = make(config, rows);
+      const int64_t m = f->nsa.dataset_count;
+      for (int q = 0; q < 60; ++q) {
+        float query[kTransitionWidth];
+        const int64_t base = (int64_t)rng.uniform_u64((uint64_t)m);
+        for (int d = 0; d < kTransitionWidth; ++d) {
+          query[d] = rows[(size_t)(base * kTransitionWidth + d)] + (q % 2 == 0 ? (float)(0.6 * rng.normal()) : 0.0f);
+        }
+        std::vector<std::pair<double, int64_t>> within;
+        for (int64_t i = 0; i < m; ++i) {
+          const double dist = reference_distance(distance, query, rows.data() + i * kTransitionWidth);
+          if (dist <= config.tolerance) within.push_back({dist, i});
+        }
+        std::sort(within.begin(), within.end());
+        const size_t keep = std::min(within.size(), (size_t)max_matches);
+        std::vector<int64_t> expected;
+        for (size_t i = 0; i < keep; ++i) expected.push_back(within[i].second);
+        std::sort(expected.begin(), expected.end());
+        std::vector<int64_t> found((size_t)max_matches, -1);
+        bool truncated = false;
+        const int32_t count = nsa_find(f->nsa, query, found.data(), &truncated);
+        EXPECT_EQ(truncated, within.size() > (size_t)max_matches) << "query " << q;
+        found.resize((size_t)count);
+        ASSERT_EQ(found, expected) << "query " << q << ", bound " << max_matches << ", " << within.size() << " within";
+        truncations += truncated ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_GT(truncations, 200);  // the bound must bite for the test to mean anything
 }
 
 TEST(Nsa, QueueIsFifoWithSyntheticRowsAndUniformSampling) {
@@ -124,7 +168,7 @@ TEST(Nsa, QueueIsFifoWithSyntheticRowsAndUniformSampling) {
     ASSERT_EQ(one, two);
     for (int i = 0; i < 8; ++i) counts[(size_t)i] += one == expected[i];
   }
-  EXPECT_EQ(scope.allocations(), 0);
+  EXPECT_NO_HEAP_ALLOCATIONS(scope);
   double chi_square = 0.0;
   for (int c : counts) chi_square += (c - 10000.0) * (c - 10000.0) / 10000.0;
   EXPECT_LT(chi_square, 30.0);  // 7 degrees of freedom, P(> 30) < 1e-4
