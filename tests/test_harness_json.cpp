@@ -245,17 +245,39 @@ TEST(HarnessJson, NumbersKeepTheirPrintfPrecision) {
   EXPECT_FALSE(json_get_number(back, "missing", &rate));
 }
 
-TEST(HarnessJson, EngineCoreDoesNotIncludeNlohmann) {
-  const std::string command = std::string("grep -rl nlohmann ") + MAORL_SOURCE_DIR + "/core " + MAORL_SOURCE_DIR + "/alloc " +
-                              MAORL_SOURCE_DIR + "/env " + MAORL_SOURCE_DIR + "/models " + MAORL_SOURCE_DIR + "/align";
+// grep -rl exits 0 when it lists a file, 1 when it searched everything and
+// found nothing, 2 on an error (a folder missing, a file unreadable). Only
+// exit 1 with no output means "no mention"; an empty output from a grep that
+// failed proves nothing, so that fails the test.
+struct GrepResult {
+  int exit_code;
+  std::string files;
+};
+
+GrepResult grep_files_mentioning(const std::string& word, const std::vector<std::string>& folders) {
+  std::string command = "grep -rl ";
+  command.append(word);
+  for (const std::string& folder : folders) command.append(" ").append(MAORL_SOURCE_DIR).append("/").append(folder);
+  GrepResult result{-1, ""};
   FILE* pipe = popen(command.c_str(), "r");
-  ASSERT_NE(pipe, nullptr);
+  if (pipe == nullptr) return result;
   char buffer[4096];
-  std::string found;
   size_t n;
-  while ((n = std::fread(buffer, 1, sizeof(buffer), pipe)) > 0) found.append(buffer, n);
-  pclose(pipe);
-  EXPECT_EQ(found, "") << "files of the engine core that mention nlohmann";
+  while ((n = std::fread(buffer, 1, sizeof(buffer), pipe)) > 0) result.files.append(buffer, n);
+  const int status = pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+TEST(HarnessJson, EngineCoreDoesNotIncludeNlohmann) {
+  // The same search over the JSON layer must find it, or the tool is not
+  // searching what this test thinks it does.
+  const GrepResult control = grep_files_mentioning("nlohmann", {"harness/io"});
+  ASSERT_EQ(control.exit_code, 0) << "grep over harness/io failed: " << control.files;
+  ASSERT_NE(control.files.find("json_io"), std::string::npos) << control.files;
+  const GrepResult core = grep_files_mentioning("nlohmann", {"core", "alloc", "env", "models", "align"});
+  EXPECT_EQ(core.exit_code, 1) << "grep exits 0 when it finds a file, 2 when it cannot search";
+  EXPECT_EQ(core.files, "") << "files of the engine core that mention nlohmann";
 }
 
 }  // namespace
