@@ -39,6 +39,8 @@ struct Generated {
 // switch, sequences by recursion, de-duplication by a std::set. It shares no
 // code with env/ except the map text.
 
+using FullRow = std::tuple<int, int, int, int, float, int, int, int, int, int, int>;
+
 struct BruteCounts {
   int64_t transitions = 0, terminal = 0, lava = 0, goal = 0;
 };
@@ -52,48 +54,64 @@ struct Brute {
   using Row = std::tuple<int, int, int, int, float, int, int, int, int>;
   std::set<Row> seen;
   BruteCounts counts;
+  // Every row kept, in the order emitted: (x, y, dir, first action, reward,
+  // nx, ny, ndir, done, steps, end: 0 none, 1 goal, 2 lava).
+  std::vector<FullRow> rows;
 
-  void emit(int x, int y, int d, int a, double r, int nx, int ny, int nd, bool done, char end) {
+  void emit(int x, int y, int d, int a, double r, int nx, int ny, int nd, bool done, char end, int steps) {
     if (end == 'L' && !include_lava) return;
     if (dedupe && !seen.insert(Row{x, y, d, a, (float)r, nx, ny, nd, done}).second) return;
     ++counts.transitions;
     counts.terminal += done;
     counts.lava += end == 'L';
     counts.goal += end == 'G';
+    rows.push_back(FullRow{x, y, d, a, (float)r, nx, ny, nd, done, steps, end == 'G' ? 1 : end == 'L' ? 2 : 0});
+  }
+
+  // One action from a floor pose, as docs/decisions.md D1-D3 describe it:
+  // turns change only the direction, forward into a wall stays, arriving on
+  // lava or the goal ends the episode; returns the cell arrived on.
+  char step(int x, int y, int d, int a, int* nx, int* ny, int* nd, double* reward) const {
+    *nx = x;
+    *ny = y;
+    *nd = d;
+    char arrived = '.';
+    if (a == 0) *nd = d == 0 ? 3 : d - 1;
+    if (a == 1) *nd = d == 3 ? 0 : d + 1;
+    if (a == 2) {
+      switch (d) {
+        case 0: ++*nx; break;
+        case 1: ++*ny; break;
+        case 2: --*nx; break;
+        default: --*ny; break;
+      }
+      arrived = map[*ny][*nx];
+      if (arrived == '#') {
+        *nx = x;
+        *ny = y;
+      }
+    }
+    *reward = step_penalty;
+    if (arrived == 'L') *reward += -1.764;
+    if (arrived == 'G') *reward += 3.528;
+    return arrived;
   }
 
   void extend(int x0, int y0, int d0, int a0, int depth, int x, int y, int d, double r, double discount) {
     if (depth == n_step) {
-      emit(x0, y0, d0, a0, r, x, y, d, false, '.');
+      emit(x0, y0, d0, a0, r, x, y, d, false, '.', n_step);
       return;
     }
     for (int a = 0; a < 3; ++a) {
-      int nx = x, ny = y, nd = d;
-      char arrived = '.';
-      if (a == 0) nd = d == 0 ? 3 : d - 1;
-      if (a == 1) nd = d == 3 ? 0 : d + 1;
-      if (a == 2) {
-        switch (d) {
-          case 0: ++nx; break;
-          case 1: ++ny; break;
-          case 2: --nx; break;
-          default: --ny; break;
-        }
-        arrived = map[ny][nx];
-        if (arrived == '#') {
-          nx = x;
-          ny = y;
-        }
-      }
-      double reward = step_penalty;
-      if (arrived == 'L') reward += -1.764;
-      if (arrived == 'G') reward += 3.528;
+      int nx = 0, ny = 0, nd = 0;
+      double reward = 0.0;
+      const char arrived = step(x, y, d, a, &nx, &ny, &nd, &reward);
       const double total = r + discount * reward;
       const int first = depth == 0 ? a : a0;
       if (arrived == 'L' || arrived == 'G') {
         // Every sequence with this prefix ends here: one row each.
         for (int copy = 0; copy < std::pow(3, n_step - 1 - depth); ++copy) {
-          emit(x0, y0, d0, first, total, nx, ny, nd, true, arrived);
+          emit(x0, y0, d0, first, total, nx, ny, nd, true, arrived, depth + 1);
         }
       } else {
         extend(x0, y0, d0, first, depth + 1, nx, ny, nd, total, discount * gamma);
@@ -104,10 +122,19 @@ struct Brute {
   BruteCounts run(const char* layout_name) {
     Layout layout;
     EXPECT_TRUE(builtin_layout(layout_name, &layout).is_ok());
+    return run(layout, std::strcmp(layout_name, "v0") == 0 ? -0.005 : 0.0);
+  }
+
+  // The map as the characters a map file holds.
+  void read_map(const Layout& layout) {
     char text[kLayoutTextCapacity];
     format_layout(layout, text, sizeof(text));
     for (int y = 0; y < kGridSize; ++y) std::memcpy(map[y], text + y * (kGridSize + 1), kGridSize + 1);
-    step_penalty = std::strcmp(layout_name, "v0") == 0 ? -0.005 : 0.0;
+  }
+
+  BruteCounts run(const Layout& layout, double penalty) {
+    read_map(layout);
+    step_penalty = penalty;
     for (int y = 0; y < kGridSize; ++y) {
       for (int x = 0; x < kGridSize; ++x) {
         if (map[y][x] != '.' && map[y][x] != 'S') continue;
@@ -200,6 +227,116 @@ TEST(Dataset, OptionsMatchTheBruteForceEnumerator) {
         EXPECT_EQ(counts.terminal, brute.terminal);
         EXPECT_EQ(counts.lava, brute.lava);
         EXPECT_EQ(counts.goal, brute.goal);
+      }
+    }
+  }
+}
+
+// ---- the whole table, row by row ---------------------------------------------
+
+// A layout with its reward settings: v0, v1 and a map file (the room of
+// docs/figures, with a step penalty so that its rewards are not all zero).
+struct TableCase {
+  std::string name;
+  GridWorldConfig env;
+};
+
+std::vector<TableCase> table_cases() {
+  std::vector<TableCase> cases;
+  for (const char* name : {"v0", "v1"}) cases.push_back(TableCase{name, make_env(name)});
+  TableCase file{std::string(MAORL_SOURCE_DIR) + "/docs/figures/room.txt", GridWorldConfig{}};
+  EXPECT_TRUE(load_layout(file.name.c_str(), &file.env.layout).is_ok()) << file.name;
+  file.env.reward = default_reward_config(file.name.c_str());
+  file.env.reward.step_penalty = -0.01;
+  cases.push_back(file);
+  return cases;
+}
+
+Brute brute_for(const TableCase& c, const DatasetConfig& cfg) {
+  Brute brute;
+  brute.n_step = cfg.n_step;
+  brute.gamma = cfg.gamma;
+  brute.include_lava = cfg.include_lava_actions;
+  brute.exclude_neighbours = cfg.exclude_lava_neighbours;
+  brute.dedupe = cfg.deduplicate;
+  brute.run(c.env.layout, c.env.reward.step_penalty);
+  return brute;
+}
+
+std::vector<FullRow> rows_of(const Dataset& d) {
+  std::vector<FullRow> rows;
+  for (int64_t i = 0; i < d.count; ++i) {
+    const float* s = d.state + 3 * i;
+    const float* n = d.next_state + 3 * i;
+    rows.push_back(FullRow{(int)s[0] + 10, (int)s[1] + 10, (int)s[2] + 1, d.action[i], d.reward[i], (int)n[0] + 10,
+                           (int)n[1] + 10, (int)n[2] + 1, d.done[i], d.steps[i], (int)d.end_reason[i]});
+  }
+  return rows;
+}
+
+std::string describe(const FullRow& r) {
+  char text[160];
+  std::snprintf(text, sizeof(text), "(%d,%d,%d) a%d -> (%d,%d,%d) r=%.9g done=%d steps=%d end=%d", std::get<0>(r),
+                std::get<1>(r), std::get<2>(r), std::get<3>(r), std::get<5>(r), std::get<6>(r), std::get<7>(r),
+                (double)std::get<4>(r), std::get<8>(r), std::get<9>(r), std::get<10>(r));
+  return text;
+}
+
+// Every floor pose and action of each map: gridworld_transition against the
+// enumerator's own step, field by field.
+TEST(Dataset, TransitionTableMatchesTheEnumeratorRowByRow) {
+  for (const TableCase& c : table_cases()) {
+    Brute brute;
+    brute.read_map(c.env.layout);
+    brute.step_penalty = c.env.reward.step_penalty;
+    int64_t compared = 0, floor_cells = 0;
+    for (int y = 0; y < kGridSize; ++y) {
+      for (int x = 0; x < kGridSize; ++x) {
+        if (brute.map[y][x] != '.' && brute.map[y][x] != 'S') continue;
+        ++floor_cells;
+        for (int d = 0; d < 4; ++d) {
+          for (int a = 0; a < 3; ++a) {
+            int nx = 0, ny = 0, nd = 0;
+            double reward = 0.0;
+            const char arrived = brute.step(x, y, d, a, &nx, &ny, &nd, &reward);
+            const CellTransition t = gridworld_transition(c.env, x, y, d, a);
+            SCOPED_TRACE(testing::Message() << c.name << " (" << x << "," << y << "," << d << ") a" << a);
+            ASSERT_EQ(t.x, nx);
+            ASSERT_EQ(t.y, ny);
+            ASSERT_EQ(t.dir, nd);
+            ASSERT_EQ((float)t.reward, (float)reward);
+            ASSERT_EQ(t.terminal, arrived == 'L' || arrived == 'G');
+            ASSERT_EQ(t.reason, arrived == 'G' ? TerminalReason::Goal : arrived == 'L' ? TerminalReason::Lava : TerminalReason::None);
+            ++compared;
+          }
+        }
+      }
+    }
+    EXPECT_EQ(compared, floor_cells * 12) << c.name;
+    EXPECT_GT(floor_cells, 30) << c.name;
+  }
+}
+
+// The generated datasets of each map, every n_step 1..3 and every option,
+// against the enumerator row by row, in order: state, action, reward (as the
+// float the dataset stores), next state, done, steps and end reason.
+TEST(Dataset, EveryRowMatchesTheEnumerator) {
+  for (const TableCase& c : table_cases()) {
+    for (int n_step = 1; n_step <= 3; ++n_step) {
+      for (int bits = 0; bits < 8; ++bits) {
+        DatasetConfig cfg;
+        cfg.n_step = n_step;
+        cfg.include_lava_actions = bits & 1;
+        cfg.exclude_lava_neighbours = bits & 2;
+        cfg.deduplicate = bits & 4;
+        Generated g(c.env, cfg);
+        const std::vector<FullRow> got = rows_of(g.data);
+        const std::vector<FullRow> want = brute_for(c, cfg).rows;
+        SCOPED_TRACE(testing::Message() << c.name << " n_step=" << n_step << " options=" << bits);
+        ASSERT_EQ(got.size(), want.size());
+        for (size_t i = 0; i < got.size(); ++i) {
+          ASSERT_EQ(got[i], want[i]) << "row " << i << ": generated " << describe(got[i]) << ", enumerated " << describe(want[i]);
+        }
       }
     }
   }
