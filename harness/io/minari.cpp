@@ -5,6 +5,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -17,10 +18,15 @@
 namespace maorl {
 namespace {
 
-// The Minari release whose layout these files follow (docs/dataset_format.md);
-// the attribute is a version specifier, as Minari 0.4 checks it at load.
+// The Minari releases whose layouts these files follow (docs/dataset_format.md).
+// Minari 0.4 reads the root attributes of main_data.hdf5 and checks their
+// version as a specifier; 0.5 reads data/metadata.json and looks its version
+// up in its list of supported ones (0.5.3's holds 0.4.0 to 0.5.3): 0.5.0 is
+// the first release of that layout.
 constexpr const char kMinariVersionSpecifier[] = "~=0.4.0";
+constexpr const char kMinari05Version[] = "0.5.0";
 constexpr const char kMainData[] = "data/main_data.hdf5";
+constexpr const char kMetadataJson[] = "data/metadata.json";
 constexpr hsize_t kCompactBytesMax = 32768;  // HDF5 allows up to 64 KiB per object header
 constexpr unsigned char kHdf5Signature[8] = {0x89, 'H', 'D', 'F', '\r', '\n', 0x1a, '\n'};
 
@@ -153,26 +159,47 @@ std::string space_discrete_json() {
   return json_line(discrete);
 }
 
-// A Gymnasium EnvSpec as JSON (what Minari 0.4 parses with EnvSpec.from_json).
-// There is no Gymnasium entry point for the engine's GridWorld, so
-// recover_environment() cannot build it; the spec records what the data came from.
+// A Gymnasium 1.x EnvSpec as JSON (what Minari parses with EnvSpec.from_json):
+// the maorl.gym environment (harness/python/maorl/gym.py), so Minari's
+// recover_environment() builds it wherever the maorl package is importable.
+// The env truncates episodes itself (max_steps), so the spec adds no TimeLimit.
+// Only fields that Gymnasium 0.29 (Minari 0.4) also knows are written.
 std::string env_spec_json(const MinariMetadata& m) {
   Json spec;
-  spec["id"] = "MAORL-GridWorld-v0";
-  spec["entry_point"] = nullptr;
+  spec["id"] = m.layout == "v1" ? "maorl/GridWorld-v1" : "maorl/GridWorld-v0";
+  spec["entry_point"] = "maorl.gym:GridWorldEnv";
   spec["reward_threshold"] = nullptr;
   spec["nondeterministic"] = false;
-  spec["max_episode_steps"] = m.max_episode_steps;
+  spec["max_episode_steps"] = nullptr;
   spec["order_enforce"] = true;
-  spec["autoreset"] = false;
   spec["disable_env_checker"] = false;
-  spec["apply_api_compatibility"] = false;
   Json kwargs;
   kwargs["layout"] = m.layout;
+  kwargs["max_steps"] = m.max_episode_steps;
   spec["kwargs"] = kwargs;
   spec["additional_wrappers"] = Json::array();
   spec["vector_entry_point"] = nullptr;
   return json_line(spec);
+}
+
+// data/metadata.json, where Minari 0.5 keeps what 0.4 kept as root attributes.
+// Minari turns author lists into sets, so they are lists here, not strings.
+std::string metadata_json(const EpisodeStore& store, const MinariMetadata& m) {
+  Json meta;
+  meta["dataset_id"] = m.dataset_id;
+  meta["total_episodes"] = store.episodes();
+  meta["total_steps"] = store.steps();
+  meta["data_format"] = "hdf5";
+  meta["observation_space"] = space_box_json();
+  meta["action_space"] = space_discrete_json();
+  meta["env_spec"] = env_spec_json(m);
+  meta["minari_version"] = kMinari05Version;
+  meta["algorithm_name"] = m.algorithm_name;
+  meta["author"] = Json::array({"maorl"});
+  meta["maorl_layout"] = m.layout;
+  meta["maorl_step_actions"] = m.step_actions;
+  meta["maorl_gamma"] = m.gamma;
+  return json_text(meta);
 }
 
 Status write_main_data(const char* path, const EpisodeStore& store, const MinariMetadata& m) {
@@ -454,7 +481,8 @@ Status read_episode(hid_t root, int64_t e, const char* file, EpisodeStore* store
   char name[48];
   std::snprintf(name, sizeof(name), "episode_%lld", (long long)e);
   if (H5Lexists(root, name, H5P_DEFAULT) <= 0) {
-    return Status::error("Minari file '%s': group %s is missing (total_episodes says there are more)", file, name);
+    return Status::error("Minari file '%s': group %s is missing (total_episodes, or the root's link count, says there are more)",
+                         file, name);
   }
   Hid group(H5Gopen2(root, name, H5P_DEFAULT), H5Gclose);
   if (!group.ok()) return Status::error("Minari file '%s': %s is not a group", file, name);
@@ -517,6 +545,9 @@ Status minari_write(const char* out_dir, const EpisodeStore& episodes, const Min
   MAORL_TRY(make_dirs(dir));
   const std::string final_path = std::string(out_dir) + "/" + kMainData;
   const std::string temporary = final_path + ".tmp";
+  // The metadata first, so a main_data.hdf5 that Minari 0.5 can find always
+  // has its metadata.json beside it (both are written through temporary files).
+  MAORL_TRY(write_file_atomic(std::string(out_dir) + "/" + kMetadataJson, metadata_json(episodes, metadata)));
   const Status written = write_main_data(temporary.c_str(), episodes, metadata);
   if (!written.is_ok()) {
     std::remove(temporary.c_str());
@@ -594,8 +625,20 @@ Status minari_read_uncached(const std::string& file_path, EpisodeStore* out, Min
   const hid_t root = handle.get();
   int64_t total_episodes = 0;
   int64_t total_steps = 0;
-  MAORL_TRY(read_int_attribute(root, "the root group", "total_episodes", true, &total_episodes, file));
-  MAORL_TRY(read_int_attribute(root, "the root group", "total_steps", true, &total_steps, file));
+  // Minari 0.4 files (and ours) carry the counts as root attributes; Minari
+  // 0.5 writes them to metadata.json only, and its files have no root
+  // attributes at all. Then the episodes are the root's links, which must be
+  // episode_0 .. episode_<n-1> (a missing one is refused below), and the
+  // step count is theirs.
+  const bool counted = H5Aexists(root, "total_episodes") > 0 || H5Aexists(root, "total_steps") > 0;
+  if (counted) {
+    MAORL_TRY(read_int_attribute(root, "the root group", "total_episodes", true, &total_episodes, file));
+    MAORL_TRY(read_int_attribute(root, "the root group", "total_steps", true, &total_steps, file));
+  } else {
+    H5G_info_t links;
+    if (H5Gget_info(root, &links) < 0) return Status::error("Minari file '%s': cannot list the root group", file);
+    total_episodes = (int64_t)std::min<hsize_t>(links.nlinks, (hsize_t)kMinariStepsMax + 1);
+  }
   if (total_episodes < 0 || total_episodes > kMinariStepsMax || total_steps < 0 || total_steps > kMinariStepsMax) {
     return Status::error("Minari file '%s': total_episodes %lld / total_steps %lld outside 0..%lld", file,
                          (long long)total_episodes, (long long)total_steps, (long long)kMinariStepsMax);
@@ -613,6 +656,7 @@ Status minari_read_uncached(const std::string& file_path, EpisodeStore* out, Min
   MAORL_TRY(read_double_attribute(root, "maorl_gamma", &metadata->gamma, file));
   out->offset.reserve((size_t)total_episodes + 1);
   for (int64_t e = 0; e < total_episodes; ++e) MAORL_TRY(read_episode(root, e, file, out));
+  if (!counted) total_steps = out->steps();
   if (out->steps() != total_steps) {
     return Status::error("Minari file '%s': the root attribute total_steps is %lld, but the episodes hold %lld steps", file,
                          (long long)total_steps, (long long)out->steps());

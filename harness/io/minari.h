@@ -2,12 +2,15 @@
 // file": the engine's CSV or a Minari file, told apart by the HDF5 signature
 // (docs/dataset_format.md "Minari files", docs/decisions.md D52-D54).
 //
-// The layout is the one of Minari 0.4.x (pinned: 0.4.3): DIR/data/main_data.hdf5
-// with one group episode_<i> per episode holding observations (T+1 x 3,
-// float32), actions (T, int64), rewards (T, float64), terminations and
-// truncations (T, bool as h5py writes it), and the dataset attributes on the
-// root group. All HDF5 calls live in minari.cpp (the C API, which has no
-// exceptions); nothing below harness/ includes HDF5.
+// The layout is the one Minari 0.5 reads (checked with 0.5.3) and 0.4 reads
+// too: DIR/data/main_data.hdf5 with one group episode_<i> per episode holding
+// observations (T+1 x 3, float32), actions (T, int64), rewards (T, float64),
+// terminations and truncations (T, bool as h5py writes it), the dataset
+// attributes on its root group (Minari 0.4), and DIR/data/metadata.json with
+// the same metadata (Minari 0.5). The reader takes either: a file without
+// the root counts (Minari 0.5's own) is counted from its episode groups.
+// All HDF5 calls live in minari.cpp (the C API, which has no exceptions);
+// nothing below harness/ includes HDF5.
 #pragma once
 
 #include <cstdint>
@@ -42,7 +45,7 @@ void episodes_from_rows(const Dataset& dataset, EpisodeStore* out);
 
 // What a file says about itself beyond the episodes.
 struct MinariMetadata {
-  std::string dataset_id;      // Minari 0.4 syntax (env_name-)dataset_name-v(version)
+  std::string dataset_id;      // Minari syntax (namespace/)dataset_name-v(version)
   std::string algorithm_name;  // the behaviour policy, or "exhaustive"
   std::string layout = "v0";   // the GridWorld map (maorl_layout)
   int64_t step_actions = 1;    // actions one stored step spans (maorl_step_actions)
