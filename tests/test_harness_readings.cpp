@@ -58,16 +58,41 @@ TEST(Readings, HaltInPlaceNeverEndsAnEpisodeAndKeepsThePose) {
 }
 
 // The report's terminal HALT (§4.1), one key away from the default (D76).
+// With halt_ends_episode every HALT ends its episode with reason Halt on the
+// step that made it (no step of that episode follows it), an episode holds at
+// most that one HALT, and no episode ends as Halt without one.
 TEST(Readings, HaltEndsTheEpisodeWhenSet) {
-  RunConfig config = reading_config("gradalign", "learned", 10);
-  config.sngp.halt_ends_episode = true;
-  auto engine = testing::make_engine(config);
-  EpisodeMetrics m{};
-  int halt_endings = 0;
-  while (!engine_finished(*engine)) {
-    if (engine_step(*engine, &m)) halt_endings += m.train_reason == TerminalReason::Halt ? 1 : 0;
+  for (const char* mdp : {"learned", "true"}) {
+    RunConfig config = reading_config("gradalign", mdp, 10);
+    config.sngp.halt_ends_episode = true;
+    auto engine = testing::make_engine(config);
+    EpisodeMetrics m{};
+    int64_t halts_seen = 0, halt_endings = 0;
+    bool new_episode = true;
+    while (!engine_finished(*engine)) {
+      const int64_t halts = halts_total(*engine);
+      const bool ended = engine_step(*engine, &m);
+      ASSERT_TRUE(engine->fault.is_ok()) << engine->fault.message();
+      if (new_episode) {
+        EXPECT_EQ(engine->run.episode_steps[0], 1) << mdp << ": the step after an episode's end is a new episode's first";
+      }
+      const int64_t new_halts = halts_total(*engine) - halts;
+      ASSERT_LE(new_halts, 1) << mdp;
+      if (new_halts == 1) {
+        ++halts_seen;
+        ASSERT_TRUE(ended) << mdp << ": a HALT at global step " << engine->run.global_step[0] << " did not end its episode";
+        EXPECT_EQ(m.train_reason, TerminalReason::Halt) << mdp << " episode " << m.episode;
+      }
+      if (ended) {
+        EXPECT_EQ(m.train_reason == TerminalReason::Halt, new_halts == 1) << mdp << " episode " << m.episode;
+        EXPECT_EQ(m.diagnostics.halts, new_halts) << mdp << " episode " << m.episode;
+        halt_endings += m.train_reason == TerminalReason::Halt ? 1 : 0;
+      }
+      new_episode = ended;
+    }
+    EXPECT_EQ(halt_endings, halts_seen) << mdp;
+    EXPECT_GT(halts_seen, 2) << mdp << ": the test needs HALTs to mean anything";
   }
-  EXPECT_GT(halt_endings, 0);
 }
 
 // The first OOD row and its linear term b_z right after the HALT that made it.
@@ -169,28 +194,110 @@ TEST(Readings, EveryReadingResumesBitExactly) {
   }
 }
 
+// Whether two engines of configurations that differ in one reading are still
+// the same run: the same weights, rollout pose and aligner priorities (their
+// config hashes differ, so the state hash cannot say).
+bool same_run_so_far(Engine& a, Engine& b) {
+  const size_t weights = (size_t)a.dqn.online_count * sizeof(float);
+  if (std::memcmp(a.dqn.online, b.dqn.online, weights) != 0) return false;
+  if (std::memcmp(a.run.obs, b.run.obs, sizeof(a.run.obs[0]) * 3) != 0) return false;
+  const Aligner& pa = *maorl_aligner(a);
+  const Aligner& pb = *maorl_aligner(b);
+  const size_t rows = (size_t)aligner_active_rows(pa);
+  return rows == (size_t)aligner_active_rows(pb) &&
+         std::memcmp(pa.state.priorities, pb.state.priorities, rows * sizeof(double)) == 0;
+}
+
+// Each reading reaches the arithmetic it names and nothing before it: the run
+// with the key flipped is the same run up to the first place the key is read,
+// and there it does what the key says.
 TEST(Readings, ReadingsChangeTheRun) {
-  // Each key must reach the arithmetic: the same seed with the key flipped
-  // ends at another state (the config hash is left out by comparing the
-  // DQN weights, not the state hash). halt_unknown_states is covered by
-  // UnknownStateRuleCanBeSwitchedOff: in 1,500 steps this model may never
-  // predict a state outside the data.
-  auto weights_after = [](RunConfig config) {
-    auto engine = testing::make_engine(config);
-    for (int i = 0; i < 1500 && !engine_finished(*engine); ++i) engine_step(*engine, nullptr);
-    return std::vector<float>(engine->dqn.online, engine->dqn.online + engine->dqn.online_count);
-  };
   const RunConfig base = reading_config("gradalign", "learned", 20);
-  const std::vector<float> reference = weights_after(base);
-  RunConfig c = base;
-  c.sngp.halt_ends_episode = !base.sngp.halt_ends_episode;
-  EXPECT_NE(weights_after(c), reference) << "halt_ends_episode";
-  c = base;
-  std::snprintf(c.align.optimizer, sizeof(c.align.optimizer), "%s", std::strcmp(base.align.optimizer, "pgd") == 0 ? "adam" : "pgd");
-  EXPECT_NE(weights_after(c), reference) << "optimizer";
-  c = base;
-  std::snprintf(c.align.rollout_mass, sizeof(c.align.rollout_mass), "match");
-  EXPECT_NE(weights_after(c), reference) << "rollout_mass";
+  // The aligner's keys act the same whatever MDP the rollout runs in; the
+  // true one needs no model fit, which keeps their four engines cheap.
+  const RunConfig aligner_base = reading_config("gradalign", "true", 20);
+  ASSERT_FALSE(base.sngp.halt_ends_episode);
+  ASSERT_STREQ(base.align.optimizer, "pgd");
+  ASSERT_STREQ(base.align.rollout_mass, "ones");
+  EpisodeMetrics ma{}, mb{};
+  {
+    // halt_ends_episode: the same run until the first HALT; there the default
+    // stays where it was and goes on, the flipped one ends the episode.
+    RunConfig flipped = base;
+    flipped.sngp.halt_ends_episode = true;
+    auto a = testing::make_engine(base);
+    auto b = testing::make_engine(flipped);
+    bool halted = false;
+    for (int i = 0; i < 3000 && !halted; ++i) {
+      ASSERT_TRUE(same_run_so_far(*a, *b)) << "halt_ends_episode changed the run before any HALT, step " << i;
+      float before[3];
+      std::memcpy(before, a->run.obs, sizeof(before));
+      const int64_t halts = halts_total(*a);
+      const bool ended_a = engine_step(*a, &ma);
+      const bool ended_b = engine_step(*b, &mb);
+      if (halts_total(*a) == halts) continue;
+      halted = true;
+      ASSERT_EQ(halts_total(*b), halts + 1);
+      EXPECT_EQ(0, std::memcmp(before, a->run.obs, sizeof(before))) << "in place: the pose is kept";
+      if (ended_a) {
+        EXPECT_EQ(ma.train_reason, TerminalReason::Truncated);
+      }
+      ASSERT_TRUE(ended_b);
+      EXPECT_EQ(mb.train_reason, TerminalReason::Halt);
+    }
+    EXPECT_TRUE(halted) << "the test needs a HALT within 3000 steps";
+  }
+  {
+    // optimizer: the same run until the aligner's first step; from there on
+    // pgd never moves Adam's state and adam moves it once per iteration, and
+    // the priorities differ after that first step.
+    RunConfig flipped = aligner_base;
+    std::snprintf(flipped.align.optimizer, sizeof(flipped.align.optimizer), "adam");
+    auto a = testing::make_engine(aligner_base);
+    auto b = testing::make_engine(flipped);
+    const Aligner& pa = *maorl_aligner(*a);
+    const Aligner& pb = *maorl_aligner(*b);
+    while (pb.state.align_steps[0] == 0) {
+      ASSERT_TRUE(same_run_so_far(*a, *b)) << "optimizer changed the run before the first align step";
+      engine_step(*a, &ma);
+      engine_step(*b, &mb);
+    }
+    ASSERT_EQ(pa.state.align_steps[0], 1);
+    EXPECT_FALSE(same_run_so_far(*a, *b)) << "pgd and adam gave the same priorities";
+    for (int i = 0; i < 300; ++i) {
+      engine_step(*a, &ma);
+      engine_step(*b, &mb);
+    }
+    const int64_t rows = aligner_active_rows(pa);
+    EXPECT_EQ(pa.state.adam_step[0], 0);
+    for (int64_t i = 0; i < rows; ++i) ASSERT_EQ(pa.state.adam_first_moment[i], 0.0) << "pgd touched Adam's moment " << i;
+    EXPECT_GT(pb.state.iterations_total[0], 300);
+    EXPECT_EQ(pb.state.adam_step[0], pb.state.iterations_total[0]);
+  }
+  {
+    // rollout_mass: the same run until the aligner's first step; ones leaves
+    // p_pi alone (scale exactly 1), match scales it to carry the mass C.
+    RunConfig flipped = aligner_base;
+    std::snprintf(flipped.align.rollout_mass, sizeof(flipped.align.rollout_mass), "match");
+    auto a = testing::make_engine(aligner_base);
+    auto b = testing::make_engine(flipped);
+    const Aligner& pa = *maorl_aligner(*a);
+    const Aligner& pb = *maorl_aligner(*b);
+    while (pb.state.align_steps[0] == 0) {
+      ASSERT_TRUE(same_run_so_far(*a, *b)) << "rollout_mass changed the run before the first align step";
+      engine_step(*a, &ma);
+      engine_step(*b, &mb);
+    }
+    EXPECT_FALSE(same_run_so_far(*a, *b)) << "ones and match gave the same priorities";
+    for (int i = 0; i < 300; ++i) {
+      engine_step(*a, &ma);
+      engine_step(*b, &mb);
+      ASSERT_EQ(aligner_rollout_mass_scale(pa), 1.0);
+      const double carried = aligner_rollout_mass_scale(pb) * aligner_rollout_weight_sum(pb);
+      ASSERT_NEAR(carried, aligner_capacity_sum(pb), 1e-9 * aligner_capacity_sum(pb)) << "step " << i;
+    }
+    EXPECT_NE(aligner_rollout_weight_sum(pb), aligner_capacity_sum(pb)) << "match must have had something to scale";
+  }
 }
 
 TEST(Readings, AFullOodStoreStopsTheRunWithTheKeyToRaise) {
