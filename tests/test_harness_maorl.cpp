@@ -2,10 +2,14 @@
 // step, and the align / profile command contracts.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
+#include <vector>
 
 #include "alloc/heap_counter/heap_counter.h"
+#include "heap_check.h"
 #include "harness_test_util.h"
 
 namespace maorl {
@@ -31,7 +35,7 @@ TEST(MaorlAgents, StepLoopDoesNotAllocate) {
     HeapCounterScope scope;
     int episodes = 0;
     for (int i = 0; i < 3000; ++i) episodes += engine_step(*engine, &m) ? 1 : 0;
-    EXPECT_EQ(scope.allocations(), 0) << c.agent << " " << c.mdp;
+    EXPECT_NO_HEAP_ALLOCATIONS(scope) << c.agent << " " << c.mdp;
     EXPECT_GE(episodes, 1) << c.agent << " " << c.mdp;
     EXPECT_TRUE(engine->fault.is_ok()) << engine->fault.message();
   }
@@ -53,11 +57,16 @@ TEST(AlignCommand, AlignsPrioritiesTowardsTheRolloutAndLowersTheMmd) {
   std::string rollout = y.substr(0, y.find('\n') + 1);
   size_t start = rollout.size();
   std::string corner;
+  std::vector<int> region;  // per dataset row: 1 in the corner, -1 far from it (beyond the kernel's reach), 0 between
   while (start < y.size()) {
     const size_t end = y.find('\n', start);
     const std::string line = y.substr(start, end - start);
     float s0 = 0, s1 = 0;
-    if (std::sscanf(line.c_str(), "%f,%f", &s0, &s1) == 2 && s0 < -5 && s1 < -5) corner += line + "\n";
+    if (std::sscanf(line.c_str(), "%f,%f", &s0, &s1) == 2) {
+      const bool in_corner = s0 < -5 && s1 < -5;
+      if (in_corner) corner += line + "\n";
+      region.push_back(in_corner ? 1 : (s0 > -2 || s1 > -2) ? -1 : 0);
+    }
     start = end + 1;
   }
   for (int i = 0; i < 20; ++i) rollout += corner;
@@ -74,6 +83,33 @@ TEST(AlignCommand, AlignsPrioritiesTowardsTheRolloutAndLowersTheMmd) {
   const std::string priorities = testing::read_text(dir + "/p.csv");
   EXPECT_EQ(priorities.rfind("priority\n", 0), 0u);
   EXPECT_EQ(std::count(priorities.begin(), priorities.end(), '\n'), std::count(y.begin(), y.end(), '\n'));
+  // The mass moved towards the rollout: the corner rows start with their
+  // uniform share and must end with most of the mass, the rows beyond the
+  // kernel's reach of every rollout row with almost none (measured: corner
+  // 0.973 from 0.049, far 0.023 from 0.810).
+  std::vector<double> p;
+  for (size_t at = priorities.find('\n') + 1; at < priorities.size(); at = priorities.find('\n', at) + 1) {
+    p.push_back(std::strtod(priorities.c_str() + at, nullptr));
+  }
+  ASSERT_EQ(p.size(), region.size());
+  double total = 0.0, near = 0.0, far = 0.0;
+  int64_t near_rows = 0, far_rows = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    ASSERT_GE(p[i], 0.0) << "row " << i;
+    total += p[i];
+    near += region[i] == 1 ? p[i] : 0.0;
+    far += region[i] == -1 ? p[i] : 0.0;
+    near_rows += region[i] == 1 ? 1 : 0;
+    far_rows += region[i] == -1 ? 1 : 0;
+  }
+  ASSERT_GT(near_rows, 0);
+  ASSERT_GT(far_rows, 0);
+  const double uniform_near = (double)near_rows / (double)p.size();
+  const double uniform_far = (double)far_rows / (double)p.size();
+  EXPECT_GT(near / total, 0.9) << "corner share " << near / total << ", uniform " << uniform_near;
+  EXPECT_LT(far / total, 0.05) << "far share " << far / total << ", uniform " << uniform_far;
+  std::printf("align: corner share %.4f (uniform %.4f), far share %.6f (uniform %.4f)\n", near / total, uniform_near,
+              far / total, uniform_far);
   // An existing output is never overwritten.
   const testing::CommandResult again =
       testing::run_maorl("align --dataset " + dir + "/y.csv --rollout " + dir + "/x.csv --out " + dir + "/p.csv");
