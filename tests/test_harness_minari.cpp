@@ -211,22 +211,49 @@ TEST(HarnessMinari, CsvAndMinariRunsHaveTheSameStateHash) {
 }
 
 // gradalign (with the true rollout MDP, so no model is trained here) learns
-// from a behaviour dataset: it plans K_YY over the file's rows and runs.
+// from a behaviour dataset: Y holds the file's rows, its priorities follow
+// its rollouts to the goal and the minibatches follow the priorities.
+// Measured at x86-64-v3 (seed 3, 10 expert episodes): 8 of 10 training
+// episodes reach the goal, the priority mass on goal rows grows from 0.028 in
+// the first episode to 0.166, and from the fifth episode on 13.1% of the
+// drawn rows are goal rows against 6.4% of the file. Without the reward boost
+// of rewarding rollout rows 2 episodes reach the goal and the mass stays near
+// 0.04; with uniform draws the drawn share is the file's. The bounds (5
+// episodes, 3x, 1.5x) leave a margin for the other instruction-set level.
 TEST(HarnessMinari, GradalignTrainsFromABehaviourDataset) {
   const std::string dir = temp_dir("minari_gradalign");
   ASSERT_EQ(run_maorl("dataset collect --policy expert --episodes 10 --seed 1 --format minari --out " + dir + "/e").exit_code, 0);
-  RunConfig config = file_run("gradalign", dir + "/e", 2);
+  RunConfig config = file_run("gradalign", dir + "/e", 10);
   std::snprintf(config.align.rollout_mdp, sizeof(config.align.rollout_mdp), "true");
   std::unique_ptr<Engine> engine = testing::make_engine(config);
   EXPECT_GT(engine->dataset.count, 100);
+  EXPECT_EQ(aligner_active_copies(*maorl_aligner(*engine)), engine->dataset.count) << "Y holds every row of the file";
+  int64_t goal_rows = 0;
+  for (int64_t i = 0; i < engine->dataset.count; ++i) goal_rows += engine->dataset.reward[i] > 0.0f ? 1 : 0;
+  const double uniform_goal_share = (double)goal_rows / (double)engine->dataset.count;
   EpisodeMetrics metrics;
-  int64_t steps = 0;
+  std::vector<double> goal_mass;
+  int64_t training_goals = 0, drawn = 0, drawn_goals = 0;
   while (!engine_finished(*engine)) {
-    engine_step(*engine, &metrics);
-    ++steps;
+    const bool ended = engine_step(*engine, &metrics);
+    if (goal_mass.size() >= 4) {
+      // The rows the minibatch actually drew, from the fifth episode on.
+      for (int32_t i = 0; i < config.dqn.batch_size; ++i) drawn_goals += engine->batch.reward[i] > 0.0f ? 1 : 0;
+      drawn += config.dqn.batch_size;
+    }
+    if (!ended) continue;
+    goal_mass.push_back(metrics.diagnostics.goal_mass);
+    training_goals += metrics.train_reason == TerminalReason::Goal ? 1 : 0;
   }
-  EXPECT_TRUE(engine->fault.is_ok()) << engine->fault.message();
-  EXPECT_GT(steps, 0);
+  ASSERT_TRUE(engine->fault.is_ok()) << engine->fault.message();
+  ASSERT_EQ(goal_mass.size(), 10u);
+  const double drawn_goal_share = (double)drawn_goals / (double)std::max<int64_t>(drawn, 1);
+  std::printf("behaviour gradalign: %lld training goals, goal mass %.4f -> %.4f (max %.4f), drawn goal share %.4f (uniform %.4f)\n",
+              (long long)training_goals, goal_mass.front(), goal_mass.back(),
+              *std::max_element(goal_mass.begin(), goal_mass.end()), drawn_goal_share, uniform_goal_share);
+  EXPECT_GE(training_goals, 5);
+  EXPECT_GT(*std::max_element(goal_mass.begin(), goal_mass.end()), 3.0 * goal_mass.front());
+  EXPECT_GT(drawn_goal_share, 1.5 * uniform_goal_share) << "the draws must follow the priorities";
 }
 
 // Resume on a file dataset continues bit for bit; after the file changed the
@@ -676,23 +703,71 @@ TEST(HarnessBehaviour, RandomActionsAreUniform) {
   }
 }
 
+// The fewest actions to the goal from every pose, worked out here from the
+// one-step transition table that `maorl env transitions` prints (not from the
+// search the expert policy uses): value iteration over the table, where a
+// done row with a positive reward is the goal and any other done row (lava)
+// never leads there. Indexed (y * kGridSize + x) * 4 + dir; -1 unreachable.
+std::vector<int32_t> goal_distances_from_the_table(const std::string& env_name) {
+  const testing::CommandResult table = run_maorl("env transitions --env " + env_name);
+  EXPECT_EQ(table.exit_code, 0) << table.output;
+  struct Row {
+    int32_t pose, next;
+    bool goal, done;
+  };
+  std::vector<Row> rows;
+  size_t at = table.output.find('\n') + 1;  // past the header
+  while (at < table.output.size()) {
+    int x, y, dir, action, nx, ny, ndir, done;
+    float reward;
+    if (std::sscanf(table.output.c_str() + at, "%d,%d,%d,%d,%d,%d,%d,%f,%d", &x, &y, &dir, &action, &nx, &ny, &ndir, &reward,
+                    &done) != 9) {
+      ADD_FAILURE() << "unreadable transition row at byte " << at;
+      break;
+    }
+    rows.push_back(Row{(y * kGridSize + x) * 4 + dir, (ny * kGridSize + nx) * 4 + ndir, done != 0 && reward > 0.0f, done != 0});
+    at = table.output.find('\n', at) + 1;
+    if (at == 0) break;
+  }
+  EXPECT_GT(rows.size(), 1000u);
+  std::vector<int32_t> distance((size_t)kGridCells * kNumDirections, -1);
+  for (bool changed = true; changed;) {
+    changed = false;
+    for (const Row& r : rows) {
+      const int32_t through = r.goal ? 1 : (!r.done && distance[(size_t)r.next] >= 0) ? distance[(size_t)r.next] + 1 : -1;
+      if (through > 0 && (distance[(size_t)r.pose] < 0 || through < distance[(size_t)r.pose])) {
+        distance[(size_t)r.pose] = through;
+        changed = true;
+      }
+    }
+  }
+  return distance;
+}
+
 TEST(HarnessBehaviour, ExpertIsTheShortestPath) {
   GridWorldConfig env = v0_env();
-  std::vector<int32_t> distance((size_t)kGridCells * kNumDirections);
-  shortest_path_distances(env, distance.data());
-  // Greedy (epsilon 0): every episode reaches the goal in exactly the
-  // distance of its start pose, the fewest actions there are.
+  const std::vector<int32_t> distance = goal_distances_from_the_table("v0");
+  // Greedy (epsilon 0): every action of every episode brings the goal one
+  // action closer, so each episode reaches the goal in exactly the distance
+  // of its start pose, the fewest actions there are.
   CollectConfig config;
   config.policy = BehaviourPolicy::Expert;
   config.epsilon = 0.0;
   config.episodes = 12;
   EpisodeStore store;
   ASSERT_TRUE(collect_episodes(env, config, &store).is_ok());
+  ASSERT_EQ(store.episodes(), 12);
   for (int64_t e = 0; e < store.episodes(); ++e) {
     const int64_t length = store.offset[e + 1] - store.offset[e];
     const int32_t start_dir = (int32_t)store.observations[3 * (store.offset[e] + e) + 2] + 1;
     const int32_t shortest = distance[(size_t)((env.layout.start_y * kGridSize + env.layout.start_x) * 4 + start_dir)];
+    ASSERT_GT(shortest, 0);
     EXPECT_EQ(length, shortest) << "episode " << e;
+    for (int64_t t = store.offset[e]; t < store.offset[e + 1]; ++t) {
+      const float* o = store.observations.data() + 3 * (t + e);  // each episode stores one more observation than actions
+      const int32_t here = distance[(size_t)((((int32_t)o[1] + 10) * kGridSize + (int32_t)o[0] + 10) * 4 + (int32_t)o[2] + 1)];
+      EXPECT_EQ(here, (int32_t)(store.offset[e + 1] - t)) << "episode " << e << ", step " << t - store.offset[e];
+    }
     EXPECT_TRUE(store.terminations[store.offset[e + 1] - 1] != 0 && store.rewards[store.offset[e + 1] - 1] > 0.0);
   }
   // The default epsilon 0.1 still reaches the goal in >= 90% of episodes,
