@@ -214,3 +214,64 @@ def test_the_band_is_narrow_enough_to_tell_a_90_percent_interval():
     reference = library.StratifiedBootstrap(values[:, None]).apply(iqm_of, reps=50000)[:, 0]
     low, high = band(reference, 0.025, R_ENGINE, 50000)
     assert not low <= np.quantile(reference, 0.05) <= high
+
+
+def write_fake_run(directory, rng, goal_share):
+    """A run folder as `maorl sweep --aggregate-only` reads it; returns its last-50 (return, success) scores."""
+    directory.mkdir(parents=True)
+    returns, goals = [], []
+    with open(directory / "metrics.csv", "w") as f:
+        f.write("episode,steps,greedy_return,greedy_length,greedy_reason,greedy_distance,explore_return,wall_seconds\n")
+        for episode in range(1, 61):
+            goal = bool(rng.random() < goal_share)
+            value = round(float(rng.uniform(0.5, 3.5)), 6) if goal else -8.82
+            returns.append(value)
+            goals.append(goal)
+            f.write(f"{episode},10,{value:.6f},20,{'goal' if goal else 'truncated'},{0 if goal else 7},0.5,0.1\n")
+    (directory / "summary.json").write_text(
+        '{"state_hash": "0x0123456789abcdef", "final_greedy_return": 0.0, "greedy_success_rate_last50": 0.5, '
+        '"explore_success_rate_last50": 0.5, "train_success_rate_last50": 0.5, "first_greedy_success_episode": 3, '
+        '"wall_seconds": 1.0}\n')
+    return float(np.mean(returns[-50:])), float(np.mean(goals[-50:]))
+
+
+def test_sweep_tables_agree_with_rliable(tmp_path):
+    """The sweep's own table.csv and improvement.csv (7 seeds a cell, printed to 6 decimals)
+    against rliable on the same per-seed last-50 scores: the points to the printed precision,
+    the intervals within the band above widened by that precision."""
+    import csv
+
+    rng = np.random.default_rng(17)
+    scores = {}
+    for agent, share in (("online", 0.7), ("offline", 0.2)):
+        runs = [write_fake_run(tmp_path / "runs" / f"v1-{agent}-seed{seed}", rng, share * (1 + seed % 3) / 2)
+                for seed in range(7)]
+        scores[agent] = {"return": np.array([r for r, _ in runs]), "success": np.array([s for _, s in runs])}
+    subprocess.run([os.environ["MAORL_BIN"], "sweep", "--envs", "v1", "--agents", "online,offline", "--seeds", "0-6",
+                    "--aggregate-only", "--out", str(tmp_path)], check=True, capture_output=True)
+    printed = 5e-7 + 1e-12
+    with open(tmp_path / "table.csv") as f:
+        table = {row["agent"]: row for row in csv.DictReader(f)}
+    for agent, by_score in scores.items():
+        for name, values in by_score.items():
+            row = table[agent]
+            assert abs(float(row[f"iqm_last50_{name}"]) - rliable_iqm(values[:, None])) <= printed
+            np.random.seed(3000)
+            reference = library.StratifiedBootstrap(values[:, None]).apply(iqm_of, reps=50000)[:, 0]
+            for column, q in ((f"iqm_last50_{name}_ci_low", 0.025), (f"iqm_last50_{name}_ci_high", 0.975)):
+                low, high = band(reference, q, R_ENGINE, 50000)
+                assert low - printed <= float(row[column]) <= high + printed, (agent, column)
+    with open(tmp_path / "improvement.csv") as f:
+        improvement = list(csv.DictReader(f))
+    assert improvement
+    for row in improvement:
+        name = row["score"].replace("last50_", "")
+        x, y = scores[row["agent_x"]][name], scores[row["agent_y"]][name]
+        assert abs(float(row["p_improve"]) - metrics.probability_of_improvement(x[:, None], y[:, None])) <= printed
+        if row["agent_x"] != "online":
+            continue  # the reversed pair's interval is 1 minus this one's; rliable's P(X > Y) resamples are slow
+        np.random.seed(4000)
+        reference = library.StratifiedIndependentBootstrap(x[:, None], y[:, None]).apply(improvement_of, reps=10000)[:, 0]
+        for column, q in (("ci_low", 0.025), ("ci_high", 0.975)):
+            low, high = band(reference, q, R_ENGINE, 10000)
+            assert low - printed <= float(row[column]) <= high + printed, (row, column)
