@@ -84,7 +84,22 @@ TEST(RingBuffer, EvictsOldestFirst) {
 // The skip of every zero-allocation check rests on heap_counter_available():
 // in the normal build it must say the counter counts, and asking it inside a
 // scope must not add to the scope's count.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitizerBuild = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(memory_sanitizer) || __has_feature(thread_sanitizer)
+constexpr bool kSanitizerBuild = true;
+#else
+constexpr bool kSanitizerBuild = false;
+#endif
+#else
+constexpr bool kSanitizerBuild = false;
+#endif
+
 TEST(HeapCounter, SaysWhetherItCounts) {
+  // Only a sanitizer build may go without counting; anywhere else a counter
+  // that cannot count would turn every zero-allocation check into a skip.
+  ASSERT_TRUE(kSanitizerBuild || heap_counter_available()) << heap_counter_unavailable_reason();
   if (!heap_counter_available()) {
     EXPECT_STRNE(heap_counter_unavailable_reason(), "");
     HeapCounterScope scope;
