@@ -16,6 +16,7 @@
 #include "env/dataset.h"
 #include "env/gridworld.h"
 #include "harness/cli/behaviour.h"
+#include "harness/cli/dataset_suite.h"
 #include "harness/engine/engine.h"
 #include "harness/io/files.h"
 #include "harness/io/minari.h"
@@ -38,6 +39,7 @@ const char* const kDatasetUsage =
     "                             [--format csv|minari] --out FILE|DIR\n"
     "       maorl dataset import FILE|DIR [--n-step N] [--gamma G] --out FILE.csv\n"
     "       maorl dataset info FILE|DIR [--n-step N] [--gamma G]\n"
+    "       maorl dataset suite [--envs v0,v1] [--names exhaustive,expert,medium,random,mixed,replay] --out DIR\n"
     "\n"
     "--format minari writes DIR/data/main_data.hdf5 (Minari 0.4 layout, docs/dataset_format.md).\n"
     "--policy run:RUN_DIR acts with the online network of a finished run's last snapshot, greedy\n"
@@ -604,18 +606,19 @@ int cmd_env(int argc, char** argv) {
 int cmd_dataset(int argc, char** argv) {
   skip_group_word("dataset", &argc, &argv);
   if (argc < 1) {
-    return cli_error(kExitUsage, Status::error("'maorl dataset' needs a subcommand: export, collect, import or info (see 'maorl dataset --help')"));
+    return cli_error(kExitUsage, Status::error("'maorl dataset' needs a subcommand: export, collect, import, info or suite (see 'maorl dataset --help')"));
   }
   if (std::strcmp(argv[0], "--help") == 0 || std::strcmp(argv[0], "-h") == 0) {
     std::fputs(kDatasetUsage, stdout);
     return 0;
   }
+  if (std::strcmp(argv[0], "suite") == 0) return cmd_dataset_suite(argc, argv);
   const bool do_export = std::strcmp(argv[0], "export") == 0;
   const bool info = std::strcmp(argv[0], "info") == 0;
   const bool import = std::strcmp(argv[0], "import") == 0;
   const bool collect = std::strcmp(argv[0], "collect") == 0;
   if (!do_export && !info && !import && !collect) {
-    return cli_error(kExitUsage, Status::error("'maorl dataset' has no subcommand '%s' (expected export, collect, import or info)",
+    return cli_error(kExitUsage, Status::error("'maorl dataset' has no subcommand '%s' (expected export, collect, import, info or suite)",
                                           argv[0]));
   }
   Options options;

@@ -3,6 +3,7 @@
 #include "harness/io/files.h"
 #include "harness/io/cli.h"
 #include "harness/cli/cmd_model.h"
+#include "harness/cli/dataset_suite.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -288,8 +289,10 @@ int parse_model_train_options(int argc, char** argv, RunCommandLine* command_lin
       return 0;
     }
   }
-  const Status status = parse_run_command_line(argc, argv, "model train", command_line);
+  Status status = parse_run_command_line(argc, argv, "model train", command_line);
   if (!status.is_ok()) return cli_error(kExitUsage, status);
+  status = ensure_named_dataset(command_line->config);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   if (command_line->out_dir[0] == '\0') {
     return cli_error(kExitUsage, Status::error("'maorl model train' needs --out DIR (%s)", kUsage));
   }

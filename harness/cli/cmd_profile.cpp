@@ -5,6 +5,8 @@
 // The phase clock lives here, in the harness: the aligner only calls a hook,
 // so the engine state is the same with and without profiling.
 #include "harness/cli/cmd_profile.h"
+#include "harness/cli/dataset_suite.h"
+#include "harness/io/cli.h"
 
 #include <algorithm>
 #include <chrono>
@@ -290,6 +292,8 @@ int parse_profile_options(int argc, char** argv, RunCommandLine* cl) {
     return 2;
   }
   if (!has_agent) std::snprintf(cl->config.run.agent, sizeof(cl->config.run.agent), "gradalign");
+  const Status dataset = ensure_named_dataset(cl->config);
+  if (!dataset.is_ok()) return cli_error(kExitRuntime, dataset);
   if (std::strcmp(cl->config.run.agent, "gradalign") != 0) {
     std::fprintf(stderr, "maorl: error: 'maorl profile' measures gradient alignment: use --agent gradalign\n");
     return 2;

@@ -5,6 +5,7 @@
 #include "harness/io/files.h"
 #include "harness/io/cli.h"
 #include "harness/cli/cmd_run.h"
+#include "harness/cli/dataset_suite.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -502,6 +503,8 @@ int cmd_run(int argc, char** argv) {
     std::fprintf(stderr, "maorl: error: %s\n", status.message());
     return 2;
   }
+  status = ensure_named_dataset(cl.config);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   RunOutcome outcome;
   RunControl control;
   RunProfile profile;
@@ -747,6 +750,8 @@ int cmd_plan(int argc, char** argv) {
     std::fprintf(stderr, "maorl: error: %s\n", status.message());
     return 2;
   }
+  status = ensure_named_dataset(cl.config);
+  if (!status.is_ok()) return cli_error(kExitRuntime, status);
   MemoryPlan plan;
   status = engine_plan(cl.config, &plan);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);

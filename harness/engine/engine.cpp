@@ -13,6 +13,8 @@
 #include "harness/agents/agents_maorl.h"
 #include "harness/agents/learned_model.h"
 #include "harness/engine/memory_budget.h"
+#include "harness/io/dataset_names.h"
+#include "harness/io/files.h"
 #include "harness/io/minari.h"
 
 namespace maorl {
@@ -58,10 +60,26 @@ const char* terminal_reason_name(TerminalReason reason) {
 
 // ---- configuration -> component configurations ---------------------------------
 
+// A named dataset of the suite is the file in its folder (D85): the run reads
+// it as it would read dataset.path, so a run's config.toml names both.
+static Status resolve_dataset_name(AgentKind agent, RunConfig* config) {
+  DatasetSettings& d = config->dataset;
+  if (!dataset_name_is_file(d.name) || d.path[0] != '\0' || agent == AgentKind::Online) return Status::ok();
+  const std::string folder = dataset_suite_folder(d.suite, config->run.env, d.name);
+  if (folder.size() >= sizeof(d.path)) return Status::error("dataset.suite: the folder '%s' is too long", folder.c_str());
+  if (!path_exists(folder + "/data/main_data.hdf5")) {
+    return Status::error("dataset.name = %s: '%s' holds no dataset; maorl run, plan and sweep write it there, and so does "
+                         "'maorl dataset suite --out %s'", d.name, folder.c_str(), d.suite);
+  }
+  std::snprintf(d.path, sizeof(d.path), "%s", folder.c_str());
+  return Status::ok();
+}
+
 static Status derive_component_configs(const RunConfig& config, Engine* e) {
   MAORL_TRY(run_config_validate(config));
   e->config = config;
   if (!parse_agent(config.run.agent, &e->agent)) return Status::error("run.agent: unknown agent '%s'", config.run.agent);
+  MAORL_TRY(resolve_dataset_name(e->agent, &e->config));
   e->learner = run_learner(config, e->agent);
   e->config_hash = run_config_hash(config);
   MAORL_TRY(load_layout(config.run.env, &e->env_cfg.layout).with_context("--env %s", config.run.env));
@@ -99,12 +117,12 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   e->replay_cfg.capacity = config.dqn.replay_capacity;
   e->uses_learned_mdp = agent_uses_learned_model(config);
   e->dataset_file_rows = -1;
-  if (config.dataset.path[0] != '\0' && e->agent != AgentKind::Online) {
-    MAORL_TRY(dataset_file_count_rows(config.dataset.path, config.dataset.n_step, &e->dataset_file_rows)
+  if (e->config.dataset.path[0] != '\0' && e->agent != AgentKind::Online) {
+    MAORL_TRY(dataset_file_count_rows(e->config.dataset.path, config.dataset.n_step, &e->dataset_file_rows)
                   .with_context("dataset.path"));
   }
   e->model_data_rows = -1;
-  if (e->uses_learned_mdp) MAORL_TRY(learned_model_data_rows(config, e->env_cfg, &e->model_data_rows));
+  if (e->uses_learned_mdp) MAORL_TRY(learned_model_data_rows(e->config, e->env_cfg, &e->model_data_rows));
   return Status::ok();
 }
 
@@ -759,6 +777,10 @@ bool engine_step(Engine& e, EpisodeMetrics* metrics) {
                                         e.config.run.episodes);
   const int32_t action = act(e, epsilon);
   const MdpStep m = step_rollout_mdp(e, action);
+  if (e.step_observer != nullptr) {
+    e.step_observer->observe(e.step_observer->context, r.obs, action, m.step.reward, m.step.next_state, m.step.terminal,
+                             m.truncated);
+  }
   store_transitions(e, action, m);
   train_on_minibatch(e);
   check_rollout_step_finite(e, m.step);

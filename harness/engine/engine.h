@@ -127,6 +127,15 @@ class RunPhaseScope {
   RunPhase phase_;
 };
 
+// Output only (the dataset suite's replay file, harness/cli/dataset_suite.cpp):
+// called by engine_step with every training transition of the rollout MDP as
+// it happened, before it is stored. Nothing flows back into the run.
+struct StepObserver {
+  void (*observe)(void* context, const float* obs, int32_t action, float reward, const float* next_obs, bool terminal,
+                  bool truncated) = nullptr;
+  void* context = nullptr;
+};
+
 struct ArenaSet {
   Arena run;      // run state, minibatch buffers, rollout bookkeeping
   Arena env;      // both environments
@@ -184,6 +193,8 @@ struct Engine {
 
   // Profiling only: set before engine_init to time the init phases too.
   const RunPhaseHook* phase_hook = nullptr;
+  // Output only: every training transition (StepObserver).
+  const StepObserver* step_observer = nullptr;
 
   // Set by engine_step when a number went non-finite (docs/decisions.md D35 numeric
   // faults); the driver stops the run and points at the last good snapshot.

@@ -7,6 +7,7 @@
 #include <getopt.h>
 
 #include "harness/engine/memory_budget.h"
+#include "harness/io/dataset_names.h"
 
 namespace maorl {
 namespace {
@@ -66,6 +67,12 @@ void bind_run_env_dataset(RunConfig* c, Binder& b) {
   b.add("dataset", "bootstrap_last_step", T::Bool, &c->dataset.bootstrap_last_step, 0, 0, nullptr, 0, "n-step rows (n >= 2) that terminate on their last action keep done = 0 (the author's dataset)");
 
   b.add("dataset", "path", T::String, c->dataset.path, 0, 0, nullptr, kPathCapacity, "dataset file (CSV or Minari HDF5/folder) instead of the generated dataset; empty = generate");
+  b.not_hashed();
+  b.add("dataset", "name", T::String, c->dataset.name, 0, 0, nullptr, kNameCapacity,
+        "a dataset of the suite: exhaustive, expert, medium, random, mixed or replay; empty = dataset.path or the generated dataset");
+  b.added_later();
+  b.add("dataset", "suite", T::String, c->dataset.suite, 0, 0, nullptr, kPathCapacity,
+        "folder of the suite's files (written there when missing)");
   b.not_hashed();
 }
 
@@ -384,7 +391,22 @@ Status parse_run_command_line(int argc, char** argv, const char* command, RunCom
   return resolve_run_flags(flags, out->config);
 }
 
+// dataset.name is a name of the suite, and says what dataset.path would
+// otherwise say: a file of the suite may be named by both only as the same
+// folder (a run's own config.toml holds both, D85).
+static Status validate_dataset_name(const DatasetSettings& d, const char* env) {
+  if (d.name[0] == '\0') return Status::ok();
+  if (!dataset_suite_has(d.name)) {
+    return Status::error("dataset.name = \"%s\" is not a dataset of the suite; the names are: %s", d.name,
+                         dataset_suite_name_list().c_str());
+  }
+  if (d.path[0] == '\0') return Status::ok();
+  if (dataset_name_is_file(d.name) && dataset_suite_folder(d.suite, env, d.name) == d.path) return Status::ok();
+  return Status::error("dataset.name = %s and dataset.path = '%s' name two datasets; give one of them", d.name, d.path);
+}
+
 Status run_config_validate(const RunConfig& config) {
+  MAORL_TRY(validate_dataset_name(config.dataset, config.run.env));
   // cql and bcq are offline with their learner (D84): another learner under
   // their name would be another agent than the name says.
   const bool learner_agent = std::strcmp(config.run.agent, "cql") == 0 || std::strcmp(config.run.agent, "bcq") == 0;

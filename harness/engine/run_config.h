@@ -95,6 +95,12 @@ struct DatasetSettings {
   // offline-family agents learn from instead of the generated dataset; empty
   // = generate it (docs/dataset_format.md "Runs on a dataset file").
   char path[kPathCapacity] = "";
+  // A dataset of the named suite (harness/io/dataset_names.h, D85): empty =
+  // dataset.path or the generated dataset; exhaustive = the generated one;
+  // the others are read from <suite>/gridworld-<layout>/<name>-v0, which
+  // maorl run, plan and sweep write there when it is missing.
+  char name[kNameCapacity] = "";
+  char suite[kPathCapacity] = "datasets";
 };
 
 struct DqnSettings {

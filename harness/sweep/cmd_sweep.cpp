@@ -115,6 +115,11 @@ int cmd_sweep(int argc, char** argv) {
   if (!status.is_ok()) return cli_error(kExitUsage, status);
   const std::string binary = self_binary();
   if (binary.empty()) return cli_error(kExitRuntime, Status::error("cannot find this program's own path (/proc/self/exe)"));
+  // The suite's files first, by one process: the runs only read them.
+  if (!options.aggregate_only) {
+    status = write_dataset_suite(options, binary);
+    if (!status.is_ok()) return cli_error(kExitRuntime, status);
+  }
   if (options.emit_slurm) {
     status = emit_slurm(options, runs, binary);
     return status.is_ok() ? 0 : cli_error(kExitRuntime, status);

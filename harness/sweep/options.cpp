@@ -9,6 +9,7 @@
 #include <unistd.h>
 #include <vector>
 
+#include "harness/io/dataset_names.h"
 #include "harness/sweep/sweep_internal.h"
 
 namespace maorl {
@@ -112,7 +113,7 @@ Status check_agent_names(const std::vector<std::string>& agents) {
   return Status::ok();
 }
 
-// The grid: --envs, --agents, --seeds. *known is false when argv[*i] is none
+// The grid: --envs, --agents, --datasets, --seeds. *known is false when argv[*i] is none
 // of them, and then nothing is consumed.
 Status parse_grid_option(int argc, char** argv, int* i, SweepOptions* out, bool* known) {
   const char* value = nullptr;
@@ -125,6 +126,17 @@ Status parse_grid_option(int argc, char** argv, int* i, SweepOptions* out, bool*
     if (value == nullptr) return Status::error("--agents needs a value like offline,gradalign,online");
     MAORL_TRY(parse_name_list("--agents", value, &out->agents));
     return check_agent_names(out->agents);
+  }
+  if (take_value(argc, argv, i, "--datasets", &value)) {
+    if (value == nullptr) return Status::error("--datasets needs a value like expert,medium (%s)", dataset_suite_name_list().c_str());
+    MAORL_TRY(parse_name_list("--datasets", value, &out->datasets));
+    for (const std::string& name : out->datasets) {
+      if (!dataset_suite_has(name.c_str())) {
+        return Status::error("--datasets: '%s' is not a dataset of the suite; the names are: %s", name.c_str(),
+                             dataset_suite_name_list().c_str());
+      }
+    }
+    return Status::ok();
   }
   if (take_value(argc, argv, i, "--seeds", &value)) {
     if (value == nullptr) return Status::error("--seeds needs a value like 0-6, 0,2,5 or 0-2,7");
@@ -200,6 +212,10 @@ Status check_option_combination(SweepOptions* out) {
   if (out->emit_slurm && out->aggregate_only) return Status::error("--emit slurm and --aggregate-only exclude each other");
   if (out->emit_slurm && !out->variants_path.empty()) {
     return Status::error("--emit slurm does not support --variants; emit one array per variant with --out OUT/<variant> and its --set options");
+  }
+  if (out->emit_slurm && !out->datasets.empty()) {
+    return Status::error("--emit slurm does not support --datasets; emit one array per dataset with --out OUT/<dataset> and "
+                         "--set dataset.name=<dataset>");
   }
   if (out->jobs == 0) {
     const long cores = ::sysconf(_SC_NPROCESSORS_ONLN);

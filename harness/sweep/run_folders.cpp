@@ -237,16 +237,26 @@ Status make_sub_sweeps(const SweepOptions& options, std::vector<SubSweep>* subs,
   // With --variants each variant is the sweep `--out OUT/<variant>` with the
   // variant's settings appended to --set: the same run folders, arguments
   // and tables, so a sub-sweep run by hand is picked up and resumed here.
-  if (options.variants_path.empty()) {
-    subs->push_back({"", options, 0, 0});
-  } else {
-    std::vector<SweepVariant> variants;
+  // With --datasets each dataset is likewise `--out OUT/<dataset>` with
+  // dataset.name and the sweep's suite folder set, its variants inside it.
+  std::vector<SweepVariant> variants{{"", {}}};
+  if (!options.variants_path.empty()) {
+    variants.clear();
     MAORL_TRY(load_sweep_variants(options.variants_path, &variants));
+  }
+  const std::vector<std::string> datasets = options.datasets.empty() ? std::vector<std::string>{""} : options.datasets;
+  for (const std::string& dataset : datasets) {
     for (const SweepVariant& variant : variants) {
-      SubSweep sub{variant.name, options, 0, 0};
+      SubSweep sub{dataset, variant.name, options, 0, 0};
       sub.options.variants_path.clear();
+      sub.options.datasets.clear();
+      if (!dataset.empty()) {
+        sub.options.sets.push_back("dataset.name=" + dataset);
+        sub.options.sets.push_back("dataset.suite=" + dataset_suite_dir(options));
+        sub.options.out_dir += "/" + dataset;
+      }
       sub.options.sets.insert(sub.options.sets.end(), variant.sets.begin(), variant.sets.end());
-      sub.options.out_dir = options.out_dir + "/" + variant.name;
+      if (!variant.name.empty()) sub.options.out_dir += "/" + variant.name;
       subs->push_back(sub);
     }
   }
@@ -273,9 +283,11 @@ Status resolve_run_configs(const SweepOptions& options, const std::vector<SubSwe
   Status status = Status::ok();
   for (size_t i = 0; i < runs.size() && status.is_ok(); ++i) {
     status = resolve_run_config(runs[i], &(*configs)[i]);
-    if (!status.is_ok() && !options.variants_path.empty()) {
+    if (!status.is_ok() && (!options.variants_path.empty() || !options.datasets.empty())) {
       for (const SubSweep& sub : subs) {
-        if (i >= sub.first_run && i < sub.first_run + sub.run_count) status.with_context("variant '%s'", sub.variant.c_str());
+        if (i < sub.first_run || i >= sub.first_run + sub.run_count) continue;
+        if (!sub.variant.empty()) status.with_context("variant '%s'", sub.variant.c_str());
+        if (!sub.dataset.empty()) status.with_context("dataset '%s'", sub.dataset.c_str());
       }
     }
   }

@@ -20,6 +20,7 @@
 #include <unistd.h>
 #include <vector>
 
+#include "harness/io/dataset_names.h"
 #include "harness/io/files.h"
 #include "harness/io/progress.h"
 #include "harness/sweep/sweep_internal.h"
@@ -356,6 +357,32 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
 }
 
 int stop_signal() { return (int)g_stop_signal; }
+
+std::string dataset_suite_dir(const SweepOptions& options) { return options.out_dir + "/datasets"; }
+
+Status write_dataset_suite(const SweepOptions& options, const std::string& binary) {
+  std::vector<std::string> names;
+  for (const std::string& name : options.datasets) {
+    if (dataset_name_is_file(name.c_str())) names.push_back(name);
+  }
+  if (names.empty()) return Status::ok();
+  const std::string suite = dataset_suite_dir(options);
+  MAORL_TRY(make_dirs(suite));
+  std::string envs, list;
+  for (const std::string& env : options.envs) envs += (envs.empty() ? "" : ",") + env;
+  for (const std::string& name : names) list += (list.empty() ? "" : ",") + name;
+  const std::string log = suite + "/suite.log";
+  pid_t pid = 0;
+  MAORL_TRY(spawn_run(binary, {"dataset", "suite", "--envs", envs, "--names", list, "--out", suite}, log, &pid));
+  int wait_status = 0;
+  while (::waitpid(pid, &wait_status, 0) < 0) {
+    if (errno != EINTR) return Status::error("waiting for the dataset suite's process: %s", std::strerror(errno));
+  }
+  if (!WIFEXITED(wait_status) || WEXITSTATUS(wait_status) != 0) {
+    return Status::error("writing the dataset suite into '%s' failed; its log is %s", suite.c_str(), log.c_str());
+  }
+  return Status::ok();
+}
 
 }  // namespace sweep
 }  // namespace maorl

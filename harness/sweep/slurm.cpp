@@ -175,6 +175,7 @@ std::string sweep_command_line(const SweepOptions& options, const char* binary, 
                                 join(options.agents, ","),
                                 "--seeds",
                                 seed_list_text(options.seeds)};
+  if (!options.datasets.empty()) args.insert(args.end(), {"--datasets", join(options.datasets, ",")});
   if (!options.episodes.empty()) args.insert(args.end(), {"--episodes", options.episodes});
   if (options.snapshot_every != kDefaultSnapshotEverySteps) {
     args.insert(args.end(), {"--snapshot-every", std::to_string(options.snapshot_every)});

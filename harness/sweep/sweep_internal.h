@@ -49,6 +49,9 @@ struct SweepOptions {
   std::string config_path;
   std::string out_dir;
   std::string variants_path;  // --variants FILE.toml; empty: one sweep
+  // --datasets: names of the dataset suite (harness/io/dataset_names.h);
+  // empty: the configuration's dataset. Each is a sub-sweep OUT/<name>.
+  std::vector<std::string> datasets;
   bool emit_slurm = false;
   bool aggregate_only = false;
 };
@@ -68,6 +71,7 @@ struct RunSpec {
 // options as the equivalent plain sweep would have them, and its runs' range
 // in the sweep's list of runs.
 struct SubSweep {
+  std::string dataset;  // empty without --datasets
   std::string variant;  // empty without --variants
   SweepOptions options;
   size_t first_run;
@@ -170,6 +174,13 @@ size_t execute_runs(const SweepOptions& options, const std::vector<RunSpec>& run
 
 // The SIGINT/SIGTERM that stopped execute_runs, or 0.
 int stop_signal();
+
+// With --datasets: the suite's files of every --envs layout in
+// OUT/datasets, written by one `maorl dataset suite` process before any run
+// starts (its log: OUT/datasets/suite.log), so parallel runs never write one.
+Status write_dataset_suite(const SweepOptions& options, const std::string& binary);
+// Where a --datasets sweep keeps the suite's files.
+std::string dataset_suite_dir(const SweepOptions& options);
 
 // ---------------------------------------------------------------------------
 // table.cpp

@@ -78,9 +78,10 @@ struct CellStatistics {
   stats::Interval iqm_last50_success_ci{kUndefined, kUndefined};
 };
 
-// One row of a table: a cell of the grid, and the variant it belongs to
-// (empty in a sweep without --variants).
+// One row of a table: a cell of the grid, and the dataset and variant it
+// belongs to (empty in a sweep without --datasets, --variants).
 struct TableCell {
+  std::string dataset;
   std::string variant;
   std::string env;  // the env label
   std::string agent;
@@ -159,7 +160,9 @@ std::string md_estimate(double point, const stats::Interval& interval, int decim
   return md_number(point, decimals) + " [" + md_number(interval.low, decimals) + ", " + md_number(interval.high, decimals) + "]";
 }
 
-const ReportNumber* report_number(const std::string& env, const std::string& agent) {
+// The report's numbers are for its exhaustive dataset: none on another.
+const ReportNumber* report_number(const std::string& env, const std::string& agent, const std::string& dataset) {
+  if (!dataset.empty() && dataset != "exhaustive") return nullptr;
   for (const ReportNumber& r : kReportNumbers) {
     if (env == r.env && agent == r.agent) return &r;
   }
@@ -180,7 +183,7 @@ std::vector<TableCell> aggregate_cells(const SweepOptions& options, const std::v
         if (!problem.empty()) std::fprintf(stderr, "maorl sweep: warning: %s; run left out of the table\n", problem.c_str());
         if (!results.back().present) ++*missing_runs;
       }
-      cells.push_back({"", env_label(env), agent, cell_statistics(results)});
+      cells.push_back({"", "", env_label(env), agent, cell_statistics(results)});
     }
   }
   return cells;
@@ -194,7 +197,7 @@ const char* kCsvColumns =
 
 std::string csv_row(const TableCell& row) {
   const CellStatistics& cell = row.stats;
-  const ReportNumber* report = report_number(row.env, row.agent);
+  const ReportNumber* report = report_number(row.env, row.agent, row.dataset);
   const double report_value = report != nullptr ? report->final_return_mean : kUndefined;
   return row.env + "," + row.agent + "," + std::to_string(cell.seeds) + "," + csv_number(cell.final_return_mean, 6) + "," +
          csv_number(cell.final_return_std, 6) + "," + csv_number(cell.success_rate, 4) + "," +
@@ -216,14 +219,14 @@ const char* kMdRule = "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|
 
 std::string md_row(const TableCell& row) {
   const CellStatistics& cell = row.stats;
-  const ReportNumber* report = report_number(row.env, row.agent);
+  const ReportNumber* report = report_number(row.env, row.agent, row.dataset);
   const double report_value = report != nullptr ? report->final_return_mean : kUndefined;
   const std::string spread = std::isnan(cell.final_return_std) ? "" : " ± " + md_number(cell.final_return_std, 3);
   const std::string first = cell.first_success_seeds == 0
                                 ? "none"
                                 : md_number(cell.episodes_to_first_success_mean, 1) + " (" + std::to_string(cell.first_success_seeds) +
                                       " of " + std::to_string(cell.seeds) + " seeds)";
-  return "| " + (row.variant.empty() ? "" : row.variant + " | ") + row.env + " | " + row.agent + " | " + std::to_string(cell.seeds) +
+  return "| " + (row.dataset.empty() ? "" : row.dataset + " | ") + (row.variant.empty() ? "" : row.variant + " | ") + row.env + " | " + row.agent + " | " + std::to_string(cell.seeds) +
          "/" + std::to_string(cell.seeds_expected) + " | " + md_number(cell.final_return_mean, 3) + spread + " | " +
          md_number(report_value, 3) + " | " + md_number(cell.success_rate, 2) + " | " + md_number(cell.explore_success_rate, 2) +
          " | " + md_number(cell.train_success_rate, 2) + " | " + first + " | " + md_number(cell.final_explore_return_mean, 3) +
@@ -264,19 +267,21 @@ struct Comparison {
   stats::Interval ci;
 };
 
-// Every ordered pair of rows in the same env, greedy success first, then
-// return; env by env in the rows' order.
+// Every ordered pair of rows in the same env and dataset (scores on two
+// datasets are two experiments), greedy success first, then return; group
+// by group in the rows' order.
 std::vector<Comparison> compare_rows(const std::vector<TableCell>& rows) {
   std::vector<Comparison> comparisons;
-  std::vector<std::string> envs;
+  std::vector<std::pair<std::string, std::string>> groups;
   for (const TableCell& row : rows) {
-    if (std::find(envs.begin(), envs.end(), row.env) == envs.end()) envs.push_back(row.env);
+    const std::pair<std::string, std::string> group{row.env, row.dataset};
+    if (std::find(groups.begin(), groups.end(), group) == groups.end()) groups.push_back(group);
   }
-  for (const std::string& env : envs) {
+  for (const auto& [env, dataset] : groups) {
     for (const ImprovementScore& score : kImprovementScores) {
       for (const TableCell& x : rows) {
         for (const TableCell& y : rows) {
-          if (&x == &y || x.env != env || y.env != env) continue;
+          if (&x == &y || x.env != env || y.env != env || x.dataset != dataset || y.dataset != dataset) continue;
           const std::vector<double>& xs = x.stats.*score.values;
           const std::vector<double>& ys = y.stats.*score.values;
           comparisons.push_back({&x, &y, &score, stats::probability_of_improvement(xs, ys),
@@ -289,14 +294,16 @@ std::vector<Comparison> compare_rows(const std::vector<TableCell>& rows) {
   return comparisons;
 }
 
-// improvement.csv; with variants the rows carry theirs in variant_x and variant_y.
-std::string improvement_csv(const std::vector<Comparison>& comparisons, bool with_variant) {
-  std::string csv = with_variant ? "env,variant_x,agent_x,variant_y,agent_y,p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n"
-                                 : "env,agent_x,agent_y,p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n";
+// improvement.csv; with datasets the rows carry theirs after the env, with
+// variants theirs in variant_x and variant_y.
+std::string improvement_csv(const std::vector<Comparison>& comparisons, bool with_dataset, bool with_variant) {
+  std::string csv = std::string(with_dataset ? "env,dataset," : "env,") +
+                    (with_variant ? "variant_x,agent_x,variant_y,agent_y" : "agent_x,agent_y") +
+                    ",p_improve,ci_low,ci_high,score,seeds_x,seeds_y\n";
   for (const Comparison& c : comparisons) {
     const TableCell& x = *c.x;
     const TableCell& y = *c.y;
-    csv += x.env + "," + (with_variant ? x.variant + "," + x.agent + "," + y.variant + "," + y.agent : x.agent + "," + y.agent) + "," +
+    csv += x.env + "," + (with_dataset ? x.dataset + "," : "") + (with_variant ? x.variant + "," + x.agent + "," + y.variant + "," + y.agent : x.agent + "," + y.agent) + "," +
            csv_number(c.p, 6) + "," + csv_number(c.ci.low, 6) + "," + csv_number(c.ci.high, 6) + "," + c.score->name + "," +
            std::to_string((x.stats.*c.score->values).size()) + "," + std::to_string((y.stats.*c.score->values).size()) + "\n";
   }
@@ -305,13 +312,16 @@ std::string improvement_csv(const std::vector<Comparison>& comparisons, bool wit
 
 // table.md's list of P(X > Y) in greedy success for the pairs `admit` lets through.
 template <typename Admit>
-std::string improvement_md(const std::vector<Comparison>& comparisons, bool with_variant, Admit admit) {
-  std::string md = "\n## Probability of improvement, last-50 greedy success\n\n| env | X | Y | P(X > Y) [95% CI] |\n|---|---|---|---|\n";
+std::string improvement_md(const std::vector<Comparison>& comparisons, bool with_dataset, bool with_variant, Admit admit) {
+  std::string md = std::string("\n## Probability of improvement, last-50 greedy success\n\n| env | ") +
+                   (with_dataset ? "dataset | " : "") + "X | Y | P(X > Y) [95% CI] |\n|---|---|---|---|" +
+                   (with_dataset ? "---|" : "") + "\n";
   for (const Comparison& c : comparisons) {
     if (c.score != &kImprovementScores[0] || !admit(*c.x, *c.y)) continue;
     const std::string x_name = with_variant ? c.x->agent + " (" + c.x->variant + ")" : c.x->agent;
     const std::string y_name = with_variant ? c.y->agent + " (" + c.y->variant + ")" : c.y->agent;
-    md += "| " + c.x->env + " | " + x_name + " | " + y_name + " | " + md_estimate(c.p, c.ci, 2) + " |\n";
+    md += "| " + c.x->env + " | " + (with_dataset ? c.x->dataset + " | " : "") + x_name + " | " + y_name + " | " +
+          md_estimate(c.p, c.ci, 2) + " |\n";
   }
   return md;
 }
@@ -327,28 +337,35 @@ Status write_tables(const SweepOptions& options, const std::vector<TableCell>& c
   }
   md += kMdFootnote;
   const std::vector<Comparison> comparisons = compare_rows(cells);
-  md += improvement_md(comparisons, false, [](const TableCell&, const TableCell&) { return true; });
-  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement_csv(comparisons, false), 0644));
+  md += improvement_md(comparisons, false, false, [](const TableCell&, const TableCell&) { return true; });
+  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement_csv(comparisons, false, false), 0644));
   MAORL_TRY(write_text_file(options.out_dir + "/table.csv", csv, 0644));
   return write_text_file(options.out_dir + "/table.md", md, 0644);
 }
 
-// The top-level tables of a --variants sweep: every variant's rows with a
-// variant column, and improvement.csv over every (agent, variant) pair of an
-// env. table.md lists only the ablation pairs (one agent, two variants).
-Status write_variant_tables(const SweepOptions& options, const std::vector<TableCell>& cells) {
-  std::string csv = std::string("variant,") + kCsvColumns + "\n";
-  std::string md = "# Final performance by variant\n\nGenerated by `" + sweep_command_line(options, "maorl", false) +
-                   "`; each variant's own table is in its folder.\n\n";
-  md += std::string("| variant | ") + kMdColumns + "|---" + kMdRule;
+// The top-level tables of a --variants or --datasets sweep: every sub-sweep's
+// rows with a dataset and/or variant column, and improvement.csv over every
+// (agent, variant) pair of an env and dataset. table.md lists the ablation
+// pairs (one agent, two variants) with variants, every pair without.
+Status write_grid_tables(const SweepOptions& options, const std::vector<TableCell>& cells) {
+  const bool with_dataset = !options.datasets.empty();
+  const bool with_variant = !options.variants_path.empty();
+  const std::string prefix_csv = std::string(with_dataset ? "dataset," : "") + (with_variant ? "variant," : "");
+  const std::string prefix_md = std::string(with_dataset ? "dataset | " : "") + (with_variant ? "variant | " : "");
+  const std::string rule = std::string(with_dataset ? "|---" : "") + (with_variant ? "|---" : "");
+  std::string csv = prefix_csv + kCsvColumns + "\n";
+  std::string md = std::string("# Final performance by ") + (with_dataset ? (with_variant ? "dataset and variant" : "dataset") : "variant") +
+                   "\n\nGenerated by `" + sweep_command_line(options, "maorl", false) + "`; each " + (with_dataset ? "sub-sweep" : "variant") + "'s own table is in its folder.\n\n";
+  md += "| " + prefix_md + kMdColumns + rule + kMdRule;
   for (const TableCell& cell : cells) {
-    csv += cell.variant + "," + csv_row(cell);
+    csv += (with_dataset ? cell.dataset + "," : "") + (with_variant ? cell.variant + "," : "") + csv_row(cell);
     md += md_row(cell);
   }
   md += kMdFootnote;
   const std::vector<Comparison> comparisons = compare_rows(cells);
-  md += improvement_md(comparisons, true, [](const TableCell& x, const TableCell& y) { return x.agent == y.agent; });
-  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement_csv(comparisons, true), 0644));
+  md += improvement_md(comparisons, with_dataset, with_variant,
+                       [&](const TableCell& x, const TableCell& y) { return !with_variant || x.agent == y.agent; });
+  MAORL_TRY(write_text_file(options.out_dir + "/improvement.csv", improvement_csv(comparisons, with_dataset, with_variant), 0644));
   MAORL_TRY(write_text_file(options.out_dir + "/table.csv", csv, 0644));
   return write_text_file(options.out_dir + "/table.md", md, 0644);
 }
@@ -364,10 +381,13 @@ Status write_sweep_tables(const SweepOptions& options, const std::vector<SubSwee
     const std::vector<RunSpec> sub_runs(runs.begin() + (long)sub.first_run, runs.begin() + (long)(sub.first_run + sub.run_count));
     std::vector<TableCell> cells = aggregate_cells(sub.options, sub_runs, missing_runs);
     status = write_tables(sub.options, cells);
-    for (TableCell& cell : cells) cell.variant = sub.variant;
+    for (TableCell& cell : cells) {
+      cell.dataset = sub.dataset;
+      cell.variant = sub.variant;
+    }
     all_cells.insert(all_cells.end(), cells.begin(), cells.end());
   }
-  if (status.is_ok() && !options.variants_path.empty()) status = write_variant_tables(options, all_cells);
+  if (status.is_ok() && (!options.variants_path.empty() || !options.datasets.empty())) status = write_grid_tables(options, all_cells);
   return status;
 }
 
