@@ -158,9 +158,10 @@ def band(reference, q, r_engine, r_reference):
     return np.quantile(reference, max(q - d, 0.0)), np.quantile(reference, min(q + d, 1.0))
 
 
-def check_interval(ours_low, ours_high, reference, r_reference, rliable_interval):
-    # rliable's interval is the percentile interval of the very estimates drawn here (same numpy seed).
-    assert np.allclose(rliable_interval, np.percentile(reference, [2.5, 97.5]), rtol=0, atol=1e-12)
+def check_interval(ours_low, ours_high, reference, r_reference, rliable_interval=None):
+    if rliable_interval is not None:
+        # rliable's interval is the percentile interval of the very estimates drawn here (same numpy seed).
+        assert np.allclose(rliable_interval, np.percentile(reference, [2.5, 97.5]), rtol=0, atol=1e-12)
     for value, q in ((ours_low, 0.025), (ours_high, 0.975)):
         low, high = band(reference, q, R_ENGINE, r_reference)
         assert low <= value <= high, (q, value, low, high, rliable_interval)
@@ -197,13 +198,13 @@ def test_improvement_interval_agrees_with_rliable_independent_bootstrap(index):
     _, ours_low, ours_high = engine_bootstrap("boot-improve", R_ENGINE, ",".join(numbers(x)), ",".join(numbers(y)))
     # rliable's P(X > Y) runs scipy's Mann-Whitney test per resample (about 1 ms), so fewer
     # resamples than for the IQM; the band widens accordingly (d = 0.0121 at q = 0.025).
+    # The resamples are those of get_interval_estimates({"xy": (x, y)}, ...), whose interval is their
+    # percentile interval (test_iqm_interval_* checks that for the IQM); drawing them once halves the time.
     r_reference = 10000
-    np.random.seed(2000 + index)
-    _, intervals = library.get_interval_estimates({"xy": (x[:, None], y[:, None])}, improvement_of, reps=r_reference)
     np.random.seed(2000 + index)
     reference = library.StratifiedIndependentBootstrap(x[:, None], y[:, None]).apply(improvement_of,
                                                                                      reps=r_reference)[:, 0]
-    check_interval(ours_low, ours_high, reference, r_reference, intervals["xy"][:, 0])
+    check_interval(ours_low, ours_high, reference, r_reference)
 
 
 def test_the_band_is_narrow_enough_to_tell_a_90_percent_interval():
