@@ -4,7 +4,7 @@
 // machine's level) and is set with a margin for the other instruction-set
 // level, whose float rounding moves every run; a broken replay or aligner
 // sampler, a wrong Double-DQN target or a dropped reward boost falls outside
-// it. Together they take about 15 s.
+// it. Together they take about 8 s (11 s on a loaded machine).
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -45,7 +45,7 @@ struct Outcome {
 
 RunConfig room_config(const char* agent, int64_t seed, int32_t episodes) {
   RunConfig config = testing::make_config(kRoom.c_str(), agent, seed, episodes);
-  config.sngp.epochs = 100;  // enough for the room's 45 floor cells; the default fits v0's 333
+  config.sngp.epochs = 100;  // a shorter fit keeps gradalign cheap; the bounds below were measured with it
   return config;
 }
 
