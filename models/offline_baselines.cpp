@@ -43,29 +43,34 @@ void row_softmax(const float* x, int32_t actions, RowSoftmax* r) {
 // ---- CQL ------------------------------------------------------------------------------
 
 float cql_regulariser(const float* q, const int32_t* action, int32_t batch, int32_t actions, float scale,
-                      float* grad_q) {
+                      float* grad_q, const float* row_weight) {
   double sum = 0.0;
   for (int32_t i = 0; i < batch; ++i) {
     const float* row = q + (int64_t)i * actions;
     const int32_t data_action = action[i];
     MAORL_ASSERT(data_action >= 0 && data_action < actions);
+    // A row of weight 0 adds exact zeros; without weights no product is taken.
+    const float weight = row_weight != nullptr ? row_weight[i] : 1.0f;
+    if (weight == 0.0f) continue;
     RowSoftmax soft;
     row_softmax(row, actions, &soft);
-    sum += soft.log_sum_exp() - (double)row[data_action];
+    const double term = soft.log_sum_exp() - (double)row[data_action];
+    sum += row_weight != nullptr ? (double)weight * term : term;
     if (grad_q == nullptr) continue;
     // d/dq_a [logsumexp q - q_{a_i}] = softmax(q)_a - [a == a_i]; the 1/B of
     // the batch mean and alpha are in `scale`.
     float* grad_row = grad_q + (int64_t)i * actions;
+    const float row_scale = row_weight != nullptr ? scale * weight : scale;
     for (int32_t a = 0; a < actions; ++a) {
       const double d = soft.probability(a) - (a == data_action ? 1.0 : 0.0);
-      grad_row[a] += scale * (float)d;
+      grad_row[a] += row_scale * (float)d;
     }
   }
   return (float)(sum / (double)batch);
 }
 
 float cql_loss_gradient(const DqnConfig& cfg, float alpha, const DqnState& state, DqnWorkspace& workspace,
-                        const DqnBatch& batch, float* grad_params, CqlStepParts* parts) {
+                        const DqnBatch& batch, float* grad_params, CqlStepParts* parts, const float* row_weight) {
   dqn_targets(cfg, state, workspace, batch, workspace.targets);
   const float squared_error = dqn_squared_error_grad_q(cfg, state, workspace, batch);
   // The regulariser acts on the same forward of s that the Bellman error used
@@ -73,15 +78,15 @@ float cql_loss_gradient(const DqnConfig& cfg, float alpha, const DqnState& state
   // its discrete form, as d3rlpy's DiscreteCQL computes it).
   const float scale = alpha / (float)batch.size;
   const float regulariser = cql_regulariser(workspace.q, batch.action, batch.size, cfg.net.output, scale,
-                                            workspace.grad_q);
+                                            workspace.grad_q, row_weight);
   mlp_backward(cfg.net, state.online, batch.size, workspace.train, workspace.grad_q, grad_params);
   if (parts != nullptr) *parts = CqlStepParts{squared_error, regulariser};
   return squared_error + alpha * regulariser;
 }
 
 DqnStepStats cql_train_step(const DqnConfig& cfg, float alpha, DqnState& state, DqnWorkspace& workspace,
-                            const DqnBatch& batch) {
-  const float loss = cql_loss_gradient(cfg, alpha, state, workspace, batch, workspace.grads, nullptr);
+                            const DqnBatch& batch, const float* row_weight) {
+  const float loss = cql_loss_gradient(cfg, alpha, state, workspace, batch, workspace.grads, nullptr, row_weight);
   DqnStepStats stats = dqn_apply_gradient(cfg, state, workspace);
   stats.loss = loss;
   return stats;

@@ -35,12 +35,14 @@ namespace maorl {
 
 // ---- CQL ------------------------------------------------------------------------------
 
-// The regulariser R = (1/B) sum_i [logsumexp_a q_i(a) - q_i(a_i)] of a batch of
-// Q-values (batch x actions, row-major), and, when grad_q is not null,
-// grad_q += scale * dR/dq. The log-sum-exp is taken in double around the row's
-// maximum (no overflow for any finite q) and rounded to float once.
+// The regulariser R = (1/B) sum_i w_i [logsumexp_a q_i(a) - q_i(a_i)] of a
+// batch of Q-values (batch x actions, row-major), and, when grad_q is not
+// null, grad_q += scale * dR/dq. w_i = row_weight[i], or 1 for every row when
+// row_weight is null (d3rlpy's DiscreteCQL; the bits do not depend on which).
+// The log-sum-exp is taken in double around the row's maximum (no overflow
+// for any finite q) and rounded to float once.
 float cql_regulariser(const float* q, const int32_t* action, int32_t batch, int32_t actions, float scale,
-                      float* grad_q);
+                      float* grad_q, const float* row_weight = nullptr);
 
 struct CqlStepParts {
   float squared_error;  // L_DQN before the update
@@ -50,12 +52,13 @@ struct CqlStepParts {
 // L = L_DQN + alpha * R and dL/dtheta into grad_params (unclipped). With
 // alpha = 0 every added term is an exact zero, so the gradient and the loss
 // are the bits of dqn_loss_gradient.
+// row_weight as in cql_regulariser (docs/decisions.md D86: cql.states).
 float cql_loss_gradient(const DqnConfig& cfg, float alpha, const DqnState& state, DqnWorkspace& workspace,
-                        const DqnBatch& batch, float* grad_params, CqlStepParts* parts);
+                        const DqnBatch& batch, float* grad_params, CqlStepParts* parts, const float* row_weight = nullptr);
 
 // cql_loss_gradient, then clipping, Adam and the target sync of dqn_train_step.
 DqnStepStats cql_train_step(const DqnConfig& cfg, float alpha, DqnState& state, DqnWorkspace& workspace,
-                            const DqnBatch& batch);
+                            const DqnBatch& batch, const float* row_weight = nullptr);
 
 // ---- BCQ: the behaviour-cloning network --------------------------------------------
 

@@ -106,6 +106,31 @@ TEST(Learners, ContradictingCqlOrBcqIsRefused) {
   EXPECT_NE(r.output.find("contradicts agent cql"), std::string::npos) << r.output;
 }
 
+// cql.states = missing_actions (D86): on the offline agents' exhaustive
+// dataset every pose has all three actions, so the regulariser acts on no
+// row and cql is offline table for table; on a behaviour dataset (the
+// expert's few actions per state) it acts, and differs from offline.
+TEST(Learners, CqlOnMissingActionsOnlyIsOfflineWhereTheDatasetHoldsEveryAction) {
+  RunConfig cql = make_config("v1", "cql", 3, 3);
+  std::snprintf(cql.cql.states, sizeof(cql.cql.states), "missing_actions");
+  const Trace offline = run_trace(make_config("v1", "offline", 3, 3));
+  EXPECT_EQ(run_trace(cql).tables, offline.tables);
+  EXPECT_NE(run_trace(make_config("v1", "cql", 3, 3)).tables, offline.tables);
+
+  const std::string dir = testing::temp_dir("learners_expert");
+  const testing::CommandResult r =
+      testing::run_maorl("dataset collect --env v1 --policy expert --episodes 30 --seed 0 --format minari --out " + dir + "/expert");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::snprintf(cql.dataset.path, sizeof(cql.dataset.path), "%s/expert", dir.c_str());
+  RunConfig offline_expert = make_config("v1", "offline", 3, 3);
+  std::snprintf(offline_expert.dataset.path, sizeof(offline_expert.dataset.path), "%s/expert", dir.c_str());
+  RunConfig cql_all = make_config("v1", "cql", 3, 3);
+  std::snprintf(cql_all.dataset.path, sizeof(cql_all.dataset.path), "%s/expert", dir.c_str());
+  const Trace missing = run_trace(cql);
+  EXPECT_NE(missing.tables, run_trace(offline_expert).tables);
+  EXPECT_NE(missing.tables, run_trace(cql_all).tables);
+}
+
 // gradalign's aligned minibatches trained with the cql and bcq steps: the
 // learner's gradient step is used (the run differs from gradalign's and from
 // the offline baseline's), bcq's behaviour network sits after the aligner's
@@ -114,16 +139,24 @@ class AlignedLearner : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(AlignedLearner, DiffersFromGradalignAndResumesBitExactly) {
   const bool bcq = std::string(GetParam()) == "bcq";
+  // cql_missing_actions: the cql learner with cql.states = missing_actions,
+  // whose pose table is rebuilt from the dataset when the run resumes.
+  const bool missing = std::string(GetParam()) == "cql_missing_actions";
+  const char* learner = bcq ? "bcq" : "cql";
   RunConfig gradalign = short_run("gradalign", 5, 3);
-  RunConfig baseline = short_run(GetParam(), 5, 3);
+  RunConfig baseline = short_run(learner, 5, 3);
+  if (missing) std::snprintf(gradalign.cql.states, sizeof(gradalign.cql.states), "missing_actions");
   // A threshold that binds early, so that bcq's Q step differs from the
   // Double DQN's within these few episodes (at 0.3 it does only once the
   // behaviour model has peaked).
   gradalign.bcq.threshold = baseline.bcq.threshold = 0.9;
-  const RunConfig config = with_learner(gradalign, GetParam());
+  const RunConfig config = with_learner(gradalign, learner);
   const Trace reference = run_trace(config);
   ASSERT_EQ(reference.tables.size(), 3u);
   EXPECT_NE(reference.losses, run_trace(gradalign).losses);
+  if (missing) {
+    EXPECT_NE(reference.losses, run_trace(with_learner(short_run("gradalign", 5, 3), "cql")).losses);
+  }
   EXPECT_NE(reference.losses, run_trace(baseline).losses);
   {
     auto engine = make_engine(config);
@@ -145,7 +178,7 @@ TEST_P(AlignedLearner, DiffersFromGradalignAndResumesBitExactly) {
     engine.reset();
     RunConfig restored_config;
     ASSERT_TRUE(snapshot_read_config(path.c_str(), &restored_config).is_ok());
-    EXPECT_STREQ(restored_config.run.learner, GetParam());
+    EXPECT_STREQ(restored_config.run.learner, learner);
     std::unique_ptr<Engine> resumed(new Engine());
     ASSERT_TRUE(engine_init(restored_config, false, resumed.get()).is_ok());
     const Status status = engine_restore_snapshot(*resumed, path.c_str());
@@ -157,7 +190,7 @@ TEST_P(AlignedLearner, DiffersFromGradalignAndResumesBitExactly) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Learners, AlignedLearner, ::testing::Values("cql", "bcq"));
+INSTANTIATE_TEST_SUITE_P(Learners, AlignedLearner, ::testing::Values("cql", "bcq", "cql_missing_actions"));
 
 }  // namespace
 }  // namespace maorl

@@ -16,6 +16,11 @@ namespace maorl {
 
 struct BaselineExtras {
   float cql_alpha = 0.0f;
+  // cql.states = missing_actions (D86): per pose (cell * 4 + direction), 1
+  // when the dataset holds fewer than all actions there (derived from the
+  // dataset at init, so not state); and the minibatch's row weights (scratch).
+  uint8_t* pose_missing = nullptr;
+  float* row_weight = nullptr;
   // bcq only
   bool has_bc = false;
   BcConfig bc_cfg;
@@ -47,10 +52,39 @@ static int64_t bc_bytes(const Engine& e) {
          align_up((int64_t)cfg.net.output * (int64_t)sizeof(float), kArenaAlignment);
 }
 
+static bool cql_missing_actions_only(const Engine& e) {
+  return e.learner == Learner::Cql && std::strcmp(e.config.cql.states, "missing_actions") == 0;
+}
+
+// The pose table and row weights of cql.states = missing_actions, in
+// allocation order; the plan calls it with a null arena (D48).
+static Status carve_cql_weights(const Engine& e, Arena* arena, BaselineExtras* x, int64_t* bytes) {
+  MAORL_TRY(carve(arena, (int64_t)kGridCells * kNumDirections, &x->pose_missing, bytes));
+  return carve(arena, e.dqn_cfg.batch_size, &x->row_weight, bytes);
+}
+
+// Which poses the dataset holds with fewer than all actions: a bit per
+// (pose, action) seen, then a pose is missing unless all are.
+static void fill_pose_missing(const Dataset& d, uint8_t* pose_missing) {
+  const int64_t poses = (int64_t)kGridCells * kNumDirections;
+  std::memset(pose_missing, 0, (size_t)poses);
+  for (int64_t i = 0; i < d.count; ++i) {
+    const int32_t cell = state_cell_index(d.state + 3 * i);
+    if (cell < 0) continue;
+    const int32_t dir = (int32_t)std::lround((double)d.state[3 * i + 2]) + 1;
+    pose_missing[(int64_t)cell * kNumDirections + dir] |= (uint8_t)(1u << d.action[i]);
+  }
+  const uint8_t all = (uint8_t)((1u << kNumActions) - 1);
+  for (int64_t p = 0; p < poses; ++p) pose_missing[p] = pose_missing[p] == all ? 0 : 1;
+}
+
 Status baselines_plan(const Engine& e, MemoryPlan* plan) {
   // bcq's behaviour model lives in the model arena (it is one), after a learned
-  // dynamics model when the agent has one; cql adds no memory.
-  plan->add("model", e.learner == Learner::Bcq ? bc_bytes(e) : 0);
+  // dynamics model when the agent has one; cql adds only its row weights.
+  int64_t cql_bytes = 0;
+  BaselineExtras layout;
+  if (cql_missing_actions_only(e)) MAORL_TRY(carve_cql_weights(e, nullptr, &layout, &cql_bytes));
+  plan->add("model", e.learner == Learner::Bcq ? bc_bytes(e) : cql_bytes);
   return Status::ok();
 }
 
@@ -59,6 +93,11 @@ Status baselines_init(Engine& e, bool fresh) {
   if (x == nullptr) return Status::error("out of memory building the agent");
   e.extras.baselines = x;
   x->cql_alpha = (float)e.config.cql.alpha;
+  if (cql_missing_actions_only(e)) {
+    int64_t bytes = 0;
+    MAORL_TRY(carve_cql_weights(e, &e.arenas.model, x, &bytes));
+    fill_pose_missing(e.dataset, x->pose_missing);
+  }
   if (e.learner != Learner::Bcq) return Status::ok();
   x->bc_cfg = baselines_bc_config(e.config, e.dqn_cfg);
   MAORL_TRY(bc_validate(x->bc_cfg));
@@ -97,9 +136,25 @@ Status baselines_check_finite(const Engine& e) {
   return Status::ok();
 }
 
+// cql.states = missing_actions (D86): weight 1 on a row whose state the
+// dataset holds with fewer than all actions (or not at all), 0 otherwise.
+static void fill_row_weights(const BaselineExtras& x, const DqnBatch& batch) {
+  for (int32_t i = 0; i < batch.size; ++i) {
+    const float* s = batch.state + 3 * i;
+    const int32_t cell = state_cell_index(s);
+    const int32_t dir = (int32_t)std::lround((double)s[2]) + 1;
+    const bool known = cell >= 0 && dir >= 0 && dir < kNumDirections;
+    x.row_weight[i] = !known || x.pose_missing[(int64_t)cell * kNumDirections + dir] != 0 ? 1.0f : 0.0f;
+  }
+}
+
 DqnStepStats baselines_train_step(Engine& e, const DqnBatch& batch) {
   BaselineExtras& x = *e.extras.baselines;
-  if (e.learner == Learner::Cql) return cql_train_step(e.dqn_cfg, x.cql_alpha, e.dqn, e.dqn_ws, batch);
+  if (e.learner == Learner::Cql) {
+    if (x.row_weight == nullptr) return cql_train_step(e.dqn_cfg, x.cql_alpha, e.dqn, e.dqn_ws, batch);
+    fill_row_weights(x, batch);
+    return cql_train_step(e.dqn_cfg, x.cql_alpha, e.dqn, e.dqn_ws, batch, x.row_weight);
+  }
   // A non-finite BC weight is found by the once-per-episode scan (baselines_check_finite).
   return bcq_train_step(e.dqn_cfg, e.dqn, e.dqn_ws, x.bc_cfg, x.bc, x.bc_ws, x.log_threshold, batch, nullptr);
 }

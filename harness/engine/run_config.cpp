@@ -16,6 +16,7 @@ const char* const kRewardModes[] = {"small", "large", nullptr};
 const char* const kRolloutMdps[] = {"learned", "true", nullptr};
 const char* const kOptimizers[] = {"adam", "pgd", "solve", nullptr};
 const char* const kRolloutMasses[] = {"ones", "match", nullptr};
+const char* const kCqlStates[] = {"all", "missing_actions", nullptr};
 
 constexpr double kHuge = 1e18;
 
@@ -139,6 +140,9 @@ void bind_nsa_baselines(RunConfig* c, Binder& b) {
   b.add("nsa", "queue_capacity", T::Int64, &c->nsa.queue_capacity, 1, 1e8, nullptr, 0, "FIFO queue capacity");
 
   b.add("cql", "alpha", T::Double, &c->cql.alpha, 0, 1e6, nullptr, 0, "weight of the CQL regulariser logsumexp_a Q(s,a) - Q(s,a_data); 0 = naive offline DQN");
+  b.added_later();
+  b.add("cql", "states", T::Choice, c->cql.states, 0, 0, kCqlStates, kNameCapacity,
+        "rows the regulariser acts on: all, or missing_actions (states the dataset holds with fewer than all actions)");
   b.added_later();
   b.add("bcq", "threshold", T::Double, &c->bcq.threshold, 0, 0.99, nullptr, 0, "tau: only actions with G(a|s) / max G(.|s) > tau are greedy or target actions; 0 = no constraint");
   b.added_later();

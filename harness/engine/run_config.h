@@ -179,6 +179,10 @@ struct NsaSettings {
 // The offline baselines (models/offline_baselines.h, docs/baselines.md).
 struct CqlSettings {
   double alpha = 1.0;  // weight of the CQL regulariser (d3rlpy's default)
+  // The minibatch rows the regulariser acts on (docs/decisions.md D86): all
+  // (d3rlpy's DiscreteCQL), or missing_actions, the rows whose state the
+  // dataset holds with fewer than all actions.
+  char states[kNameCapacity] = "all";
 };
 
 struct BcqSettings {
