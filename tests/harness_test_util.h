@@ -8,6 +8,7 @@
 #include <string>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <vector>
 
 #include "harness/engine/engine.h"
 #include "harness/engine/run_config.h"
@@ -83,6 +84,36 @@ inline std::string metrics_without_wall_time(const std::string& text) {
     start = end + 1;
   }
   return out;
+}
+
+// The state hash of every episode's metrics row, and the last state hash,
+// of the run `config` cut at step `cut`: snapshot there, build a new engine
+// from the snapshot's configuration, restore and run to the end. Empty when
+// the run ends before the cut (nothing to resume).
+inline std::vector<uint64_t> hashes_resumed_at(const RunConfig& config, int64_t cut, const std::string& snapshot_path) {
+  auto engine = make_engine(config);
+  std::vector<uint64_t> hashes;
+  EpisodeMetrics m{};
+  while (!engine_finished(*engine) && engine->run.global_step[0] < cut) {
+    if (engine_step(*engine, &m)) hashes.push_back(m.state_hash);
+  }
+  if (engine_finished(*engine)) return {};
+  if (!engine_write_snapshot(*engine, snapshot_path.c_str()).is_ok()) std::abort();
+  engine.reset();
+  RunConfig restored_config;
+  if (!snapshot_read_config(snapshot_path.c_str(), &restored_config).is_ok()) std::abort();
+  std::unique_ptr<Engine> resumed(new Engine());
+  Status status = engine_init(restored_config, false, resumed.get());
+  if (status.is_ok()) status = engine_restore_snapshot(*resumed, snapshot_path.c_str());
+  if (!status.is_ok()) {
+    std::fprintf(stderr, "resume failed: %s\n", status.message());
+    std::abort();
+  }
+  while (!engine_finished(*resumed)) {
+    if (engine_step(*resumed, &m)) hashes.push_back(m.state_hash);
+  }
+  hashes.push_back(engine_state_hash(*resumed));
+  return hashes;
 }
 
 }  // namespace maorl::testing

@@ -45,27 +45,8 @@ TEST_P(Determinism, ResumeAtArbitraryStepsIsBitExact) {
   Rng rng = Rng::from_seed(99);
   for (int i = 0; i < 4; ++i) cut_steps.push_back(1 + (int64_t)rng.uniform_u64(3000));
   for (int64_t cut : cut_steps) {
-    auto engine = make_engine(config);
-    std::vector<uint64_t> hashes;
-    EpisodeMetrics m{};
-    while (!engine_finished(*engine) && engine->run.global_step[0] < cut) {
-      if (engine_step(*engine, &m)) hashes.push_back(m.state_hash);
-    }
-    if (engine_finished(*engine)) continue;
-    const std::string path = dir + "/cut.snap";
-    ASSERT_TRUE(engine_write_snapshot(*engine, path.c_str()).is_ok());
-    engine.reset();
-
-    RunConfig restored_config;
-    ASSERT_TRUE(snapshot_read_config(path.c_str(), &restored_config).is_ok());
-    std::unique_ptr<Engine> resumed(new Engine());
-    ASSERT_TRUE(engine_init(restored_config, false, resumed.get()).is_ok());
-    Status status = engine_restore_snapshot(*resumed, path.c_str());
-    ASSERT_TRUE(status.is_ok()) << status.message();
-    while (!engine_finished(*resumed)) {
-      if (engine_step(*resumed, &m)) hashes.push_back(m.state_hash);
-    }
-    hashes.push_back(engine_state_hash(*resumed));
+    const std::vector<uint64_t> hashes = testing::hashes_resumed_at(config, cut, dir + "/cut.snap");
+    if (hashes.empty()) continue;  // the run ended before the cut
     EXPECT_EQ(hashes, reference) << "diverged after resuming at step " << cut;
   }
 }

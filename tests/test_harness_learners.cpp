@@ -165,29 +165,15 @@ TEST_P(AlignedLearner, DiffersFromGradalignAndResumesBitExactly) {
     EXPECT_EQ(baselines_bc_state(*engine) != nullptr, bcq);
   }
   const std::string dir = testing::temp_dir("aligned_learner");
+  RunConfig snapshot_config;
   for (int64_t cut : {1, 450}) {
-    auto engine = make_engine(config);
-    std::vector<uint64_t> hashes;
-    EpisodeMetrics m{};
-    while (!engine_finished(*engine) && engine->run.global_step[0] < cut) {
-      if (engine_step(*engine, &m)) hashes.push_back(m.state_hash);
-    }
-    if (engine_finished(*engine)) continue;
-    const std::string path = dir + "/cut.snap";
-    ASSERT_TRUE(engine_write_snapshot(*engine, path.c_str()).is_ok());
-    engine.reset();
-    RunConfig restored_config;
-    ASSERT_TRUE(snapshot_read_config(path.c_str(), &restored_config).is_ok());
-    EXPECT_STREQ(restored_config.run.learner, learner);
-    std::unique_ptr<Engine> resumed(new Engine());
-    ASSERT_TRUE(engine_init(restored_config, false, resumed.get()).is_ok());
-    const Status status = engine_restore_snapshot(*resumed, path.c_str());
-    ASSERT_TRUE(status.is_ok()) << status.message();
-    while (!engine_finished(*resumed)) {
-      if (engine_step(*resumed, &m)) hashes.push_back(m.state_hash);
-    }
+    std::vector<uint64_t> hashes = testing::hashes_resumed_at(config, cut, dir + "/cut.snap");
+    ASSERT_FALSE(hashes.empty()) << "the run ended before step " << cut;
+    hashes.pop_back();  // the final state hash; the reference holds the rows' only
     EXPECT_EQ(hashes, reference.state_hashes) << "diverged after resuming at step " << cut;
   }
+  ASSERT_TRUE(snapshot_read_config((dir + "/cut.snap").c_str(), &snapshot_config).is_ok());
+  EXPECT_STREQ(snapshot_config.run.learner, learner);
 }
 
 INSTANTIATE_TEST_SUITE_P(Learners, AlignedLearner, ::testing::Values("cql", "bcq", "cql_missing_actions"));

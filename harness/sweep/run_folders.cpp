@@ -14,6 +14,7 @@
 #include "harness/io/files.h"
 #include "harness/io/json_io.h"
 #include "harness/report/run_scores.h"
+#include "harness/io/dataset_names.h"
 #include "harness/sweep/sweep_internal.h"
 #include "harness/sweep/sweep_variants.h"
 
@@ -21,15 +22,9 @@ namespace maorl {
 namespace sweep {
 
 // A built-in layout keeps its name; a map file is named by its file name
-// without folder and extension, so the run folder name stays a plain word.
-std::string env_label(const std::string& env) {
-  std::string label = env;
-  const size_t slash = label.find_last_of('/');
-  if (slash != std::string::npos) label = label.substr(slash + 1);
-  const size_t dot = label.find_last_of('.');
-  if (dot != std::string::npos && dot > 0) label = label.substr(0, dot);
-  return label;
-}
+// without folder and extension, so the run folder name stays a plain word
+// (the rule the dataset suite names a layout by, too).
+std::string env_label(const std::string& env) { return dataset_suite_layout_label(env.c_str()); }
 
 // The flags every run of the sweep shares, in the order `maorl run` is given them.
 std::vector<std::string> common_run_flags(const SweepOptions& options) {
