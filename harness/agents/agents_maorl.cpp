@@ -416,8 +416,11 @@ bool maorl_sample_minibatch(Engine& e) {
   if (x.has_aligner) {
     Aligner& a = x.aligner;
     // Algorithm 4: realign p by projected gradient descent (warm-started
-    // from the previous optimum), then draw from Categorical(p).
-    if (a.state.ring_size[0] > 0) aligner_step(a);
+    // from the previous optimum), then draw from Categorical(p); with
+    // align.every = k only on every k-th step of the run (D87: the rollout
+    // rows still enter at every step, only the optimisation waits).
+    const bool realign = e.config.align.every == 1 || e.run.global_step[0] % e.config.align.every == 0;
+    if (a.state.ring_size[0] > 0 && realign) aligner_step(a);
     const double mix = e.config.align.uniform_mix;
     // Indices below are of the uncollapsed Y: dataset rows, then OOD rows
     // (with copies collapsed, D77, a distinct row reports its first copy).

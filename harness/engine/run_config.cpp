@@ -130,6 +130,9 @@ void bind_align(RunConfig* c, Binder& b) {
   b.add("align", "solve_iterations_max", T::Int32, &c->align.solve_iterations_max, 1, 100000, nullptr, 0, "most FISTA iterations per step (optimizer = solve)");
   b.add("align", "rollout_mass", T::Choice, c->align.rollout_mass, 0, 0, kRolloutMasses, kNameCapacity, "ones: p_pi = 1 per rollout row; match: p_pi scaled to sum C");
   b.add("align", "ood_initial_credit", T::Bool, &c->align.ood_initial_credit, 0, 0, nullptr, 0, "the HALT's own rollout row credits its new OOD row");
+  b.add("align", "every", T::Int32, &c->align.every, 1, 1000000, nullptr, 0,
+        "realign the priorities every this many steps, drawing from the last ones in between; 1 = every step");
+  b.added_later();
 }
 
 // [nsa] (Algorithm 3) and the offline baselines [cql], [bcq] (docs/baselines.md).

@@ -168,6 +168,9 @@ struct AlignSettings {
   // The HALT's own rollout row enters X after its OOD row enters Y, so it
   // credits b_z at once (Algorithm 5 leaves the order open).
   bool ood_initial_credit = false;
+  // Realign every this many steps (docs/decisions.md D87); in between the
+  // minibatches are drawn from the last priorities. 1 = every step (Algorithm 4).
+  int32_t every = 1;
 };
 
 struct NsaSettings {
