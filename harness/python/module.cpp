@@ -34,6 +34,8 @@
 #include "harness/cli/cmd_run.h"
 #include "harness/engine/engine.h"
 #include "harness/engine/run_config.h"
+#include "models/mlp.h"
+#include "models/offline_baselines.h"
 
 namespace py = pybind11;
 using namespace maorl;
@@ -446,6 +448,336 @@ py::tuple align_py(const py::object& dataset, const py::object& rollout, double 
   info["nonzero_priorities"] = result.nonzero_priorities;
   info["capacity_sum"] = result.capacity_sum;
   return py::make_tuple(priorities, info);
+}
+
+// ---- the offline baselines' losses (models/offline_baselines.h) ------------------------------
+
+// Float32 C-contiguous arrays as the engine reads them (one conversion unless
+// the argument already is one).
+using FloatArray = py::array_t<float, py::array::c_style | py::array::forcecast>;
+
+std::string shape_text(const py::array& array) {
+  std::string shape = "(";
+  for (py::ssize_t i = 0; i < array.ndim(); ++i) {
+    if (i > 0) shape += ", ";
+    shape += std::to_string(array.shape(i));
+  }
+  shape += array.ndim() == 1 ? ",)" : ")";
+  return shape;
+}
+
+// A float array of the given shape (a -1 entry matches any length); a
+// non-float dtype, another shape or a non-finite value is a ValueError naming
+// the argument, since a NaN would only come back as a NaN loss.
+FloatArray float_argument(const py::object& value, const char* name, const std::vector<py::ssize_t>& shape) {
+  py::array array = py::reinterpret_borrow<py::array>(py::module_::import("numpy").attr("asarray")(value));
+  if (array.dtype().kind() != 'f') {
+    raise_value_error(std::string(name) + " must be a float array (float32 or float64), got dtype " +
+                      py::str(array.dtype()).cast<std::string>());
+  }
+  bool matches = array.ndim() == (py::ssize_t)shape.size();
+  for (size_t i = 0; matches && i < shape.size(); ++i) matches = shape[i] < 0 || array.shape((py::ssize_t)i) == shape[i];
+  if (!matches) {
+    std::string expected = "(";
+    for (size_t i = 0; i < shape.size(); ++i) {
+      if (i > 0) expected += ", ";
+      expected += shape[i] < 0 ? std::string("N") : std::to_string(shape[i]);
+    }
+    expected += shape.size() == 1 ? ",)" : ")";
+    raise_value_error(std::string(name) + " must have shape " + expected + ", got " + shape_text(array));
+  }
+  FloatArray out = FloatArray::ensure(array);
+  if (!out) raise_value_error(std::string(name) + " could not be converted to float32");
+  const float* data = out.data();
+  for (py::ssize_t i = 0; i < out.size(); ++i) {
+    if (!std::isfinite(data[i])) raise_value_error(std::string(name) + " holds a non-finite value at flat index " + std::to_string(i));
+  }
+  return out;
+}
+
+// The network of `hidden` (one width or a sequence of up to four) between
+// `inputs` and `actions`, checked by the engine's mlp_validate.
+MlpConfig mlp_config_argument(const py::object& hidden, int64_t inputs, int64_t actions, const char* name) {
+  std::vector<int64_t> widths;
+  if (PyIndex_Check(hidden.ptr())) {
+    widths.push_back(as_int(hidden, name));
+  } else if (py::isinstance<py::sequence>(hidden) && !py::isinstance<py::str>(hidden)) {
+    for (const py::handle item : hidden.cast<py::sequence>()) widths.push_back(as_int(item, name));
+  } else {
+    raise_value_error(std::string(name) + " must be an integer or a sequence of integers, got " + py::repr(hidden).cast<std::string>());
+  }
+  if (widths.empty() || widths.size() > (size_t)kMlpMaxHiddenLayers) {
+    raise_value_error(std::string(name) + " must give 1 to " + std::to_string(kMlpMaxHiddenLayers) + " hidden widths");
+  }
+  // Widths beyond this only make an arena too large to be useful here.
+  constexpr int64_t kMaxWidth = 4096;
+  auto in_range = [&](int64_t v, const std::string& what) {
+    if (v < 1 || v > kMaxWidth) raise_value_error(what + " is " + std::to_string(v) + "; it must be in [1, " + std::to_string(kMaxWidth) + "]");
+  };
+  in_range(inputs, "the input width");
+  in_range(actions, "actions");
+  MlpConfig cfg;
+  cfg.input = (int32_t)inputs;
+  cfg.output = (int32_t)actions;
+  cfg.hidden_layers = (int32_t)widths.size();
+  for (int32_t l = 0; l < kMlpMaxHiddenLayers; ++l) cfg.hidden[l] = 0;
+  for (size_t l = 0; l < widths.size(); ++l) {
+    in_range(widths[l], std::string(name) + "[" + std::to_string(l) + "]");
+    cfg.hidden[l] = (int32_t)widths[l];
+  }
+  check(mlp_validate(cfg));
+  return cfg;
+}
+
+FloatArray params_argument(const py::object& value, const char* name, const MlpConfig& net) {
+  return float_argument(value, name, {(py::ssize_t)mlp_param_count(net)});
+}
+
+// A minibatch of n-step rows as DqnBatch reads them, converted once and kept
+// alive with the view.
+struct BatchArguments {
+  FloatArray state, reward, next_state, discount;
+  py::array_t<int32_t> action;
+  py::array_t<uint8_t> done;
+  DqnBatch view;
+};
+
+constexpr int64_t kMaxBatchRows = 1 << 20;
+
+py::array_t<int32_t> action_argument(const py::object& value, const char* name, py::ssize_t rows, int64_t actions) {
+  py::array array = py::reinterpret_borrow<py::array>(py::module_::import("numpy").attr("asarray")(value));
+  if (array.dtype().kind() != 'i' && array.dtype().kind() != 'u') {
+    raise_value_error(std::string(name) + " must be an integer array, got dtype " + py::str(array.dtype()).cast<std::string>());
+  }
+  if (array.ndim() != 1 || array.shape(0) != rows) {
+    raise_value_error(std::string(name) + " must have shape (" + std::to_string(rows) + ",), got " + shape_text(array));
+  }
+  py::array_t<int64_t> wide = py::array_t<int64_t, py::array::c_style | py::array::forcecast>::ensure(array);
+  py::array_t<int32_t> out(rows);
+  for (py::ssize_t i = 0; i < rows; ++i) {
+    const int64_t a = wide.data()[i];
+    // The engine asserts on an action outside the network's outputs.
+    if (a < 0 || a >= actions) {
+      raise_value_error(std::string(name) + "[" + std::to_string(i) + "] is " + std::to_string(a) + "; actions are 0.." +
+                        std::to_string(actions - 1));
+    }
+    out.mutable_data()[i] = (int32_t)a;
+  }
+  return out;
+}
+
+BatchArguments batch_arguments(const py::object& state, const py::object& action, const py::object& reward,
+                               const py::object& next_state, const py::object& done, const py::object& discount,
+                               const MlpConfig& net) {
+  BatchArguments b;
+  b.state = float_argument(state, "state", {-1, net.input});
+  const py::ssize_t rows = b.state.shape(0);
+  if (rows < 1 || rows > kMaxBatchRows) {
+    raise_value_error("the batch has " + std::to_string(rows) + " rows; it must have 1 to " + std::to_string(kMaxBatchRows));
+  }
+  b.action = action_argument(action, "action", rows, net.output);
+  b.reward = float_argument(reward, "reward", {rows});
+  b.next_state = float_argument(next_state, "next_state", {rows, net.input});
+  b.discount = float_argument(discount, "discount", {rows});
+  py::array d = py::reinterpret_borrow<py::array>(py::module_::import("numpy").attr("asarray")(done));
+  const char kind = d.dtype().kind();
+  if ((kind != 'b' && kind != 'i' && kind != 'u') || d.ndim() != 1 || d.shape(0) != rows) {
+    raise_value_error("done must be a bool or integer array of shape (" + std::to_string(rows) + ",), got dtype " +
+                      py::str(d.dtype()).cast<std::string>() + " and shape " + shape_text(d));
+  }
+  py::array_t<int64_t> wide = py::array_t<int64_t, py::array::c_style | py::array::forcecast>::ensure(d);
+  b.done = py::array_t<uint8_t>(rows);
+  for (py::ssize_t i = 0; i < rows; ++i) b.done.mutable_data()[i] = wide.data()[i] != 0 ? 1 : 0;
+  b.view = DqnBatch{b.state.data(), b.action.data(), b.reward.data(), b.next_state.data(),
+                    b.done.data(),  b.discount.data(), (int32_t)rows};
+  return b;
+}
+
+// The Double DQN's state and workspace for one call, sized for the batch:
+// the online network holds `params`, the target network `target_params`
+// (the online weights when None, as right after a target sync).
+struct QCall {
+  DqnConfig cfg;
+  Arena arena;
+  DqnState state;
+  DqnWorkspace workspace;
+};
+
+std::unique_ptr<QCall> q_call(const MlpConfig& net, int32_t batch, const FloatArray& params, const py::object& target_params,
+                              int64_t extra_bytes = 0) {
+  auto call = std::make_unique<QCall>();
+  call->cfg.net = net;
+  call->cfg.batch_size = batch;
+  check(dqn_validate(call->cfg));
+  check(call->arena.init("python baselines",
+                         DqnState::plan_bytes(call->cfg) + dqn_workspace_bytes(call->cfg) + extra_bytes + 8 * kArenaAlignment));
+  check(call->state.allocate(call->arena, call->cfg));
+  check(dqn_workspace_init(call->cfg, call->arena, &call->workspace));
+  const int64_t count = mlp_param_count(net);
+  std::memcpy(call->state.online, params.data(), sizeof(float) * (size_t)count);
+  if (target_params.is_none()) {
+    std::memcpy(call->state.target, params.data(), sizeof(float) * (size_t)count);
+  } else {
+    const FloatArray target = params_argument(target_params, "target_params", net);
+    std::memcpy(call->state.target, target.data(), sizeof(float) * (size_t)count);
+  }
+  return call;
+}
+
+// The behaviour-cloning network of BCQ for one call, in the same arena layout as the engine's.
+struct BcCall {
+  BcConfig cfg;
+  BcState state;
+  BcWorkspace workspace;
+};
+
+BcConfig bc_config(const MlpConfig& net, int32_t batch, double beta) {
+  BcConfig cfg;
+  cfg.net = net;
+  cfg.batch_size = batch;
+  cfg.beta = (float)beta;
+  check(bc_validate(cfg));
+  return cfg;
+}
+
+void bc_call_init(BcCall* call, Arena& arena, const FloatArray& params) {
+  check(call->state.allocate(arena, call->cfg));
+  check(bc_workspace_init(call->cfg, arena, &call->workspace));
+  std::memcpy(call->state.params, params.data(), sizeof(float) * (size_t)mlp_param_count(call->cfg.net));
+}
+
+py::array_t<float> float_vector(const float* data, int64_t count) {
+  py::array_t<float> out((py::ssize_t)count);
+  std::memcpy(out.mutable_data(), data, sizeof(float) * (size_t)count);
+  return out;
+}
+
+py::list mlp_layout_py(const py::object& hidden, int64_t inputs, int64_t actions) {
+  const MlpConfig net = mlp_config_argument(hidden, inputs, actions, "hidden");
+  py::list layout;
+  for (int32_t l = 0; l < mlp_layer_count(net); ++l) {
+    const int32_t in = mlp_layer_in(net, l), out = mlp_layer_out(net, l);
+    layout.append(py::make_tuple("W" + std::to_string(l), mlp_weight_offset(net, l), py::make_tuple(out, in)));
+    layout.append(py::make_tuple("b" + std::to_string(l), mlp_bias_offset(net, l), py::make_tuple(out)));
+  }
+  return layout;
+}
+
+py::array_t<float> mlp_forward_py(const py::object& params_object, const py::object& inputs_object, const py::object& hidden,
+                                  int64_t actions) {
+  const py::array probe = py::reinterpret_borrow<py::array>(py::module_::import("numpy").attr("asarray")(inputs_object));
+  const int64_t width = probe.ndim() == 2 ? (int64_t)probe.shape(1) : 3;
+  const MlpConfig net = mlp_config_argument(hidden, width, actions, "hidden");
+  const FloatArray params = params_argument(params_object, "params", net);
+  const FloatArray inputs = float_argument(inputs_object, "inputs", {-1, net.input});
+  const py::ssize_t rows = inputs.shape(0);
+  if (rows < 1 || rows > kMaxBatchRows) {
+    raise_value_error("inputs has " + std::to_string(rows) + " rows; it must have 1 to " + std::to_string(kMaxBatchRows));
+  }
+  Arena arena;
+  check(arena.init("python mlp_forward", mlp_workspace_bytes(net, (int32_t)rows) + 8 * kArenaAlignment));
+  MlpWorkspace workspace;
+  check(mlp_workspace_init(net, (int32_t)rows, arena, &workspace));
+  py::array_t<float> out({rows, (py::ssize_t)net.output});
+  mlp_forward(net, params.data(), inputs.data(), (int32_t)rows, workspace, out.mutable_data());
+  return out;
+}
+
+int64_t batch_width(const py::object& state) {
+  const py::array probe = py::reinterpret_borrow<py::array>(py::module_::import("numpy").attr("asarray")(state));
+  return probe.ndim() == 2 ? (int64_t)probe.shape(1) : 3;
+}
+
+py::array_t<float> dqn_targets_py(const py::object& params_object, const py::object& state, const py::object& action,
+                                  const py::object& reward, const py::object& next_state, const py::object& done,
+                                  const py::object& discount, const py::object& target_params, const py::object& hidden,
+                                  int64_t actions) {
+  const MlpConfig net = mlp_config_argument(hidden, batch_width(state), actions, "hidden");
+  const FloatArray params = params_argument(params_object, "params", net);
+  const BatchArguments batch = batch_arguments(state, action, reward, next_state, done, discount, net);
+  auto call = q_call(net, batch.view.size, params, target_params);
+  py::array_t<float> targets(batch.view.size);
+  dqn_targets(call->cfg, call->state, call->workspace, batch.view, targets.mutable_data());
+  return targets;
+}
+
+py::tuple cql_loss_py(const py::object& params_object, const py::object& state, const py::object& action,
+                      const py::object& reward, const py::object& next_state, const py::object& done,
+                      const py::object& discount, const py::object& target_params, double alpha, const py::object& hidden,
+                      int64_t actions, const py::object& row_weight) {
+  const MlpConfig net = mlp_config_argument(hidden, batch_width(state), actions, "hidden");
+  const FloatArray params = params_argument(params_object, "params", net);
+  const BatchArguments batch = batch_arguments(state, action, reward, next_state, done, discount, net);
+  if (!(alpha >= 0.0 && alpha <= 1e6)) raise_value_error("alpha must be in [0, 1e6] (cql.alpha's range)");
+  FloatArray weights;
+  if (!row_weight.is_none()) weights = float_argument(row_weight, "row_weight", {(py::ssize_t)batch.view.size});
+  auto call = q_call(net, batch.view.size, params, target_params);
+  CqlStepParts parts{};
+  const float loss = cql_loss_gradient(call->cfg, (float)alpha, call->state, call->workspace, batch.view, call->workspace.grads,
+                                       &parts, row_weight.is_none() ? nullptr : weights.data());
+  return py::make_tuple(loss, parts.squared_error, parts.regulariser, float_vector(call->workspace.grads, mlp_param_count(net)));
+}
+
+double threshold_argument(double threshold) {
+  if (!(threshold >= 0.0 && threshold <= 0.99)) raise_value_error("threshold must be in [0, 0.99] (bcq.threshold's range)");
+  return threshold;
+}
+
+py::array_t<int32_t> bcq_actions_py(const py::object& q_object, const py::object& logits_object, double threshold) {
+  const FloatArray q = float_argument(q_object, "q", {-1, -1});
+  const FloatArray logits = float_argument(logits_object, "logits", {q.shape(0), q.shape(1)});
+  const py::ssize_t rows = q.shape(0), actions = q.shape(1);
+  if (actions < 1) raise_value_error("q must have at least one action column");
+  const float log_threshold = bcq_log_threshold(threshold_argument(threshold));
+  py::array_t<int32_t> out(rows);
+  for (py::ssize_t i = 0; i < rows; ++i) {
+    out.mutable_data()[i] = bcq_constrained_argmax(q.data() + i * actions, logits.data() + i * actions, (int32_t)actions, log_threshold);
+  }
+  return out;
+}
+
+py::tuple bc_loss_py(const py::object& bc_params_object, const py::object& state_object, const py::object& action_object,
+                     double beta, const py::object& hidden, int64_t actions) {
+  const MlpConfig net = mlp_config_argument(hidden, batch_width(state_object), actions, "hidden");
+  const FloatArray params = params_argument(bc_params_object, "bc_params", net);
+  const FloatArray state = float_argument(state_object, "state", {-1, net.input});
+  const py::ssize_t rows = state.shape(0);
+  if (rows < 1 || rows > kMaxBatchRows) {
+    raise_value_error("the batch has " + std::to_string(rows) + " rows; it must have 1 to " + std::to_string(kMaxBatchRows));
+  }
+  const py::array_t<int32_t> action = action_argument(action_object, "action", rows, net.output);
+  BcCall call;
+  call.cfg = bc_config(net, (int32_t)rows, beta);
+  Arena arena;
+  check(arena.init("python bc_loss", BcState::plan_bytes(call.cfg) + bc_workspace_bytes(call.cfg) + 8 * kArenaAlignment));
+  bc_call_init(&call, arena, params);
+  const float loss = bc_loss_gradient(call.cfg, call.state, call.workspace, state.data(), action.data(), (int32_t)rows,
+                                      call.workspace.grads);
+  return py::make_tuple(loss, float_vector(call.workspace.grads, mlp_param_count(net)));
+}
+
+py::tuple bcq_q_loss_py(const py::object& params_object, const py::object& bc_params_object, const py::object& state,
+                        const py::object& action, const py::object& reward, const py::object& next_state,
+                        const py::object& done, const py::object& discount, const py::object& target_params,
+                        double threshold, const py::object& hidden, const py::object& bc_hidden, int64_t actions) {
+  const int64_t width = batch_width(state);
+  const MlpConfig net = mlp_config_argument(hidden, width, actions, "hidden");
+  const MlpConfig bc_net = mlp_config_argument(bc_hidden, width, actions, "bc_hidden");
+  const FloatArray params = params_argument(params_object, "params", net);
+  const FloatArray bc_params = params_argument(bc_params_object, "bc_params", bc_net);
+  const BatchArguments batch = batch_arguments(state, action, reward, next_state, done, discount, net);
+  const float log_threshold = bcq_log_threshold(threshold_argument(threshold));
+  BcCall bc;
+  bc.cfg = bc_config(bc_net, batch.view.size, 0.5);
+  auto call = q_call(net, batch.view.size, params, target_params, BcState::plan_bytes(bc.cfg) + bc_workspace_bytes(bc.cfg));
+  bc_call_init(&bc, call->arena, bc_params);
+  // The Q half of bcq_train_step, without its clip, Adam step and BC update.
+  bcq_targets(call->cfg, call->state, call->workspace, bc.cfg, bc.state, bc.workspace, log_threshold, batch.view,
+              call->workspace.targets);
+  const float loss = dqn_squared_error_grad_q(call->cfg, call->state, call->workspace, batch.view);
+  mlp_backward(net, call->state.online, batch.view.size, call->workspace.train, call->workspace.grad_q, call->workspace.grads);
+  return py::make_tuple(loss, float_vector(call->workspace.targets, batch.view.size),
+                        float_vector(call->workspace.grads, mlp_param_count(net)));
 }
 
 // ---- runs ----------------------------------------------------------------------------------
@@ -896,6 +1228,76 @@ of the file's bytes (no copy, read-only); they are not always aligned to their e
 (D, D) symmetric matrix unpacked from the packed triangle.)doc");
 }
 
+// maorl.mlp_layout, mlp_forward, dqn_targets, cql_loss, bc_loss, bcq_actions and
+// bcq_q_loss: the value learners' pieces on arrays (the d3rlpy parity test's needs).
+void def_baselines(py::module_& m) {
+  m.def("mlp_layout", &mlp_layout_py, py::arg("hidden") = 32, py::arg("inputs") = 3, py::arg("actions") = 3,
+        R"doc(mlp_layout(hidden=32, inputs=3, actions=3) -> list of (name, offset, shape)
+
+The engine's flat parameter layout of an MLP (models/mlp.h), the Q network's and the BC network's:
+for each linear layer l, W_l (out x in, row-major: torch.nn.Linear.weight element for element) at
+`offset`, then b_l (out). For the default 3-32-3 network: [('W0', 0, (32, 3)), ('b0', 96, (32,)),
+('W1', 128, (3, 32)), ('b1', 224, (3,))], 227 floats. Hidden layers apply ReLU, the last is linear.
+hidden: one width or a sequence of up to four.)doc");
+
+  m.def("mlp_forward", &mlp_forward_py, py::arg("params"), py::arg("inputs"), py::kw_only(), py::arg("hidden") = 32,
+        py::arg("actions") = 3,
+        R"doc(mlp_forward(params, inputs, *, hidden=32, actions=3) -> (N, actions) float32
+
+The network's outputs (Q-values of a Q network, logits of a BC network) for inputs (N, 3), by the
+engine's mlp_forward. params: the flat float32 parameters in mlp_layout's order.)doc");
+
+  m.def("dqn_targets", &dqn_targets_py, py::arg("params"), py::arg("state"), py::arg("action"), py::arg("reward"),
+        py::arg("next_state"), py::arg("done"), py::arg("discount"), py::kw_only(), py::arg("target_params") = py::none(),
+        py::arg("hidden") = 32, py::arg("actions") = 3,
+        R"doc(dqn_targets(params, state, action, reward, next_state, done, discount, *, target_params=None,
+            hidden=32, actions=3) -> (N,) float32
+
+The Double-DQN targets y_i = r_i + discount_i (1 - done_i) Q'(s'_i, argmax_a Q(s'_i, a)) of models/dqn.h:
+the online network (params) selects, the target network (target_params; params when None) evaluates.
+The batch: state (N, 3), action (N,) integers, reward (N,) the discounted k-step reward, next_state
+(N, 3), done (N,) bool, discount (N,) gamma^k per row.)doc");
+
+  m.def("cql_loss", &cql_loss_py, py::arg("params"), py::arg("state"), py::arg("action"), py::arg("reward"),
+        py::arg("next_state"), py::arg("done"), py::arg("discount"), py::kw_only(), py::arg("target_params") = py::none(),
+        py::arg("alpha") = 1.0, py::arg("hidden") = 32, py::arg("actions") = 3, py::arg("row_weight") = py::none(),
+        R"doc(cql_loss(params, state, action, reward, next_state, done, discount, *, target_params=None, alpha=1.0,
+         hidden=32, actions=3, row_weight=None) -> (loss, squared_error, regulariser, gradient)
+
+The CQL loss of one minibatch by the engine's cql_loss_gradient (docs/baselines.md "CQL"):
+loss = squared_error + alpha * regulariser, squared_error = mean_i (Q(s_i, a_i) - y_i)^2 with the
+Double-DQN targets of dqn_targets, regulariser = mean_i w_i [logsumexp_a Q(s_i, a) - Q(s_i, a_i)]
+(w_i = row_weight, 1 when None), and gradient = dloss/dparams (float32, mlp_layout's order,
+unclipped). The batch arguments are dqn_targets'.)doc");
+
+  m.def("bc_loss", &bc_loss_py, py::arg("bc_params"), py::arg("state"), py::arg("action"), py::kw_only(), py::arg("beta") = 0.5,
+        py::arg("hidden") = 32, py::arg("actions") = 3,
+        R"doc(bc_loss(bc_params, state, action, *, beta=0.5, hidden=32, actions=3) -> (loss, gradient)
+
+BCQ's behaviour-cloning loss by the engine's bc_loss_gradient (docs/baselines.md "BCQ"):
+mean_i [-log softmax(l(s_i))_{a_i}] + beta * mean_{i,a} l_a(s_i)^2, l the BC network's logits, and its
+gradient with respect to bc_params (float32, mlp_layout's order, unclipped).)doc");
+
+  m.def("bcq_actions", &bcq_actions_py, py::arg("q"), py::arg("logits"), py::arg("threshold") = 0.3,
+        R"doc(bcq_actions(q, logits, threshold=0.3) -> (N,) int32
+
+BCQ's constrained greedy action per row by the engine's bcq_constrained_argmax: the argmax of
+q (N, A) over the actions a with G(a|s) / max G(.|s) > threshold, G = softmax(logits) (N, A);
+the lowest index on ties. threshold in [0, 0.99] (0 allows every action).)doc");
+
+  m.def("bcq_q_loss", &bcq_q_loss_py, py::arg("params"), py::arg("bc_params"), py::arg("state"), py::arg("action"),
+        py::arg("reward"), py::arg("next_state"), py::arg("done"), py::arg("discount"), py::kw_only(),
+        py::arg("target_params") = py::none(), py::arg("threshold") = 0.3, py::arg("hidden") = 32, py::arg("bc_hidden") = 32,
+        py::arg("actions") = 3,
+        R"doc(bcq_q_loss(params, bc_params, state, action, reward, next_state, done, discount, *, target_params=None,
+           threshold=0.3, hidden=32, bc_hidden=32, actions=3) -> (loss, targets, gradient)
+
+The Q half of one BCQ step (bcq_train_step before its clip, Adam step and BC update): the targets
+y_i = r_i + discount_i (1 - done_i) Q'(s'_i, a*_i), a*_i the constrained argmax of Q(s'_i, .) under
+the BC network's logits at s'_i (engine's bcq_targets), the squared Bellman error mean_i (Q(s_i, a_i) - y_i)^2
+and its gradient with respect to params. The batch arguments are dqn_targets'.)doc");
+}
+
 }  // namespace
 
 // The compiled half of the package maorl (harness/python/maorl/__init__.py
@@ -919,6 +1321,7 @@ one-line message. See docs/python.md.)doc";
   def_dataset_and_align(m);
   def_runs(m);
   def_snapshots(m);
+  def_baselines(m);
 
   m.attr("read_metrics") = helpers["read_metrics"];
   m.attr("transition_rows") = helpers["transition_rows"];
