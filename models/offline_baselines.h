@@ -11,7 +11,8 @@
 // BCQ, discrete (Fujimoto, Conti, Ghavamzadeh and Pineau 2019, "Benchmarking
 // batch deep RL"; d3rlpy DiscreteBCQ): a behaviour-cloning network G(a|s)
 // (softmax of its logits l(s)) trained by cross-entropy on the dataset's
-// (s, a), plus d3rlpy's logit penalty beta * mean(l^2). Actions are limited
+// (s, a), plus a penalty beta * mean(l^2) on the raw logits (d3rlpy squares the
+// normalised ones, log G: docs/baselines.md "d3rlpy parity"). Actions are limited
 // to the set A_tau(s) = {a : G(a|s) / max_a' G(a'|s) > tau}; since the
 // softmax normaliser cancels, a is allowed iff l_a(s) - max_a' l_a'(s) > log tau.
 //   greedy action:  argmax over A_tau(s) of Q_online(s, a)
@@ -66,7 +67,7 @@ struct BcConfig {
   MlpConfig net;  // input: the state; output: one logit per action
   AdamConfig adam;
   int32_t batch_size = 32;
-  float beta = 0.5f;            // d3rlpy's logit penalty beta * mean(l^2)
+  float beta = 0.5f;            // penalty beta * mean(l^2) on the raw logits
   float grad_clip_norm = 1.0f;  // global-norm clip of the BC gradient; <= 0 disables it
 };
 

@@ -6,6 +6,8 @@
 // bcq is refused.
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -129,6 +131,49 @@ TEST(Learners, CqlOnMissingActionsOnlyIsOfflineWhereTheDatasetHoldsEveryAction) 
   const Trace missing = run_trace(cql);
   EXPECT_NE(missing.tables, run_trace(offline_expert).tables);
   EXPECT_NE(missing.tables, run_trace(cql_all).tables);
+}
+
+// cql.states = action_entropy (D86): a pose's weight is 1 - H / log 3 of the
+// dataset's actions there, recomputed here from the rows; on the offline
+// agents' exhaustive dataset (every action at every pose) it is near 0
+// everywhere, on an expert file 1 wherever the expert took one action.
+TEST(Learners, CqlActionEntropyWeightsFollowTheDatasetsActions) {
+  const std::string dir = testing::temp_dir("learners_entropy");
+  const testing::CommandResult r =
+      testing::run_maorl("dataset collect --env v1 --policy expert --episodes 30 --seed 0 --format minari --out " + dir + "/expert");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const bool expert : {false, true}) {
+    RunConfig config = make_config("v1", "cql", 1, 1);
+    std::snprintf(config.cql.states, sizeof(config.cql.states), "action_entropy");
+    if (expert) std::snprintf(config.dataset.path, sizeof(config.dataset.path), "%s/expert", dir.c_str());
+    auto engine = make_engine(config);
+    const float* weight = baselines_cql_pose_weights(*engine);
+    ASSERT_NE(weight, nullptr);
+    std::vector<std::array<int64_t, kNumActions>> counts((size_t)kGridCells * kNumDirections);
+    for (int64_t i = 0; i < engine->dataset.count; ++i) {
+      const float* s = engine->dataset.state + 3 * i;
+      const int64_t pose = (int64_t)state_cell_index(s) * kNumDirections + (int64_t)std::lround(s[2]) + 1;
+      counts[(size_t)pose][(size_t)engine->dataset.action[i]] += 1;
+    }
+    int64_t single_action_poses = 0;
+    double largest = 0.0;
+    for (size_t pose = 0; pose < counts.size(); ++pose) {
+      int64_t total = 0;
+      for (int64_t c : counts[pose]) total += c;
+      double h = 0.0;
+      for (int64_t c : counts[pose]) h -= c > 0 ? (double)c / (double)total * std::log((double)c / (double)total) : 0.0;
+      const double expected = total == 0 ? 1.0 : 1.0 - h / std::log(3.0);
+      EXPECT_NEAR(weight[pose], expected, 1e-6) << "pose " << pose;
+      if (total > 0) largest = std::max(largest, expected);
+      single_action_poses += total > 0 && h == 0.0 ? 1 : 0;
+    }
+    if (expert) {
+      EXPECT_GT(single_action_poses, 10);
+    } else {
+      // De-duplication leaves some poses with unequal counts: at most 0.086 measured on v1.
+      EXPECT_LT(largest, 0.1) << "the exhaustive dataset holds every action about equally often";
+    }
+  }
 }
 
 // gradalign's aligned minibatches trained with the cql and bcq steps: the

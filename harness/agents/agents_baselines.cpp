@@ -11,15 +11,17 @@
 #include <cmath>
 #include <cstring>
 #include <new>
+#include <vector>
+#include <algorithm>
 
 namespace maorl {
 
 struct BaselineExtras {
   float cql_alpha = 0.0f;
-  // cql.states = missing_actions (D86): per pose (cell * 4 + direction), 1
-  // when the dataset holds fewer than all actions there (derived from the
+  // cql.states other than all (D86): per pose (cell * 4 + direction), the
+  // weight of the regulariser on a row starting there (derived from the
   // dataset at init, so not state); and the minibatch's row weights (scratch).
-  uint8_t* pose_missing = nullptr;
+  float* pose_weight = nullptr;
   float* row_weight = nullptr;
   // bcq only
   bool has_bc = false;
@@ -52,30 +54,49 @@ static int64_t bc_bytes(const Engine& e) {
          align_up((int64_t)cfg.net.output * (int64_t)sizeof(float), kArenaAlignment);
 }
 
-static bool cql_missing_actions_only(const Engine& e) {
-  return e.learner == Learner::Cql && std::strcmp(e.config.cql.states, "missing_actions") == 0;
+static bool cql_weighs_rows(const Engine& e) {
+  return e.learner == Learner::Cql && std::strcmp(e.config.cql.states, "all") != 0;
 }
 
-// The pose table and row weights of cql.states = missing_actions, in
-// allocation order; the plan calls it with a null arena (D48).
+// The pose table and row weights of a weighted regulariser, in allocation
+// order; the plan calls it with a null arena (D48).
 static Status carve_cql_weights(const Engine& e, Arena* arena, BaselineExtras* x, int64_t* bytes) {
-  MAORL_TRY(carve(arena, (int64_t)kGridCells * kNumDirections, &x->pose_missing, bytes));
+  MAORL_TRY(carve(arena, (int64_t)kGridCells * kNumDirections, &x->pose_weight, bytes));
   return carve(arena, e.dqn_cfg.batch_size, &x->row_weight, bytes);
 }
 
-// Which poses the dataset holds with fewer than all actions: a bit per
-// (pose, action) seen, then a pose is missing unless all are.
-static void fill_pose_missing(const Dataset& d, uint8_t* pose_missing) {
+// The regulariser's weight per pose from the dataset's actions there (D86):
+// missing_actions, 1 unless the dataset holds every action at the pose;
+// action_entropy, 1 - H(pi_D(.|s)) / log |A|, from 1 where the data always
+// takes one action to 0 where it takes every action equally often. A pose
+// the dataset never starts a row at gets 1 in both.
+static void fill_pose_weights(const Dataset& d, bool entropy, float* pose_weight) {
   const int64_t poses = (int64_t)kGridCells * kNumDirections;
-  std::memset(pose_missing, 0, (size_t)poses);
+  std::vector<int64_t> counts((size_t)(poses * kNumActions), 0);
   for (int64_t i = 0; i < d.count; ++i) {
     const int32_t cell = state_cell_index(d.state + 3 * i);
     if (cell < 0) continue;
     const int32_t dir = (int32_t)std::lround((double)d.state[3 * i + 2]) + 1;
-    pose_missing[(int64_t)cell * kNumDirections + dir] |= (uint8_t)(1u << d.action[i]);
+    counts[(size_t)(((int64_t)cell * kNumDirections + dir) * kNumActions + d.action[i])] += 1;
   }
-  const uint8_t all = (uint8_t)((1u << kNumActions) - 1);
-  for (int64_t p = 0; p < poses; ++p) pose_missing[p] = pose_missing[p] == all ? 0 : 1;
+  for (int64_t p = 0; p < poses; ++p) {
+    const int64_t* c = counts.data() + p * kNumActions;
+    int64_t total = 0, seen = 0;
+    for (int32_t a = 0; a < kNumActions; ++a) {
+      total += c[a];
+      seen += c[a] > 0 ? 1 : 0;
+    }
+    if (!entropy || total == 0) {
+      pose_weight[p] = seen == kNumActions ? 0.0f : 1.0f;
+      continue;
+    }
+    double h = 0.0;
+    for (int32_t a = 0; a < kNumActions; ++a) {
+      const double q = (double)c[a] / (double)total;
+      if (q > 0.0) h -= q * std::log(q);
+    }
+    pose_weight[p] = (float)std::max(0.0, 1.0 - h / std::log((double)kNumActions));
+  }
 }
 
 Status baselines_plan(const Engine& e, MemoryPlan* plan) {
@@ -83,7 +104,7 @@ Status baselines_plan(const Engine& e, MemoryPlan* plan) {
   // dynamics model when the agent has one; cql adds only its row weights.
   int64_t cql_bytes = 0;
   BaselineExtras layout;
-  if (cql_missing_actions_only(e)) MAORL_TRY(carve_cql_weights(e, nullptr, &layout, &cql_bytes));
+  if (cql_weighs_rows(e)) MAORL_TRY(carve_cql_weights(e, nullptr, &layout, &cql_bytes));
   plan->add("model", e.learner == Learner::Bcq ? bc_bytes(e) : cql_bytes);
   return Status::ok();
 }
@@ -93,10 +114,10 @@ Status baselines_init(Engine& e, bool fresh) {
   if (x == nullptr) return Status::error("out of memory building the agent");
   e.extras.baselines = x;
   x->cql_alpha = (float)e.config.cql.alpha;
-  if (cql_missing_actions_only(e)) {
+  if (cql_weighs_rows(e)) {
     int64_t bytes = 0;
     MAORL_TRY(carve_cql_weights(e, &e.arenas.model, x, &bytes));
-    fill_pose_missing(e.dataset, x->pose_missing);
+    fill_pose_weights(e.dataset, std::strcmp(e.config.cql.states, "action_entropy") == 0, x->pose_weight);
   }
   if (e.learner != Learner::Bcq) return Status::ok();
   x->bc_cfg = baselines_bc_config(e.config, e.dqn_cfg);
@@ -136,15 +157,14 @@ Status baselines_check_finite(const Engine& e) {
   return Status::ok();
 }
 
-// cql.states = missing_actions (D86): weight 1 on a row whose state the
-// dataset holds with fewer than all actions (or not at all), 0 otherwise.
+// A row's weight is its pose's (D86); 1 for a state off the grid.
 static void fill_row_weights(const BaselineExtras& x, const DqnBatch& batch) {
   for (int32_t i = 0; i < batch.size; ++i) {
     const float* s = batch.state + 3 * i;
     const int32_t cell = state_cell_index(s);
     const int32_t dir = (int32_t)std::lround((double)s[2]) + 1;
     const bool known = cell >= 0 && dir >= 0 && dir < kNumDirections;
-    x.row_weight[i] = !known || x.pose_missing[(int64_t)cell * kNumDirections + dir] != 0 ? 1.0f : 0.0f;
+    x.row_weight[i] = known ? x.pose_weight[(int64_t)cell * kNumDirections + dir] : 1.0f;
   }
 }
 
@@ -173,6 +193,11 @@ const BcState* baselines_bc_state(const Engine& e) {
 BcWorkspace* baselines_bc_workspace(Engine& e) {
   BaselineExtras* x = e.extras.baselines;
   return x != nullptr && x->has_bc ? &x->bc_ws : nullptr;
+}
+
+const float* baselines_cql_pose_weights(const Engine& e) {
+  const BaselineExtras* x = e.extras.baselines;
+  return x != nullptr ? x->pose_weight : nullptr;
 }
 
 float baselines_bcq_log_threshold(const Engine& e) {

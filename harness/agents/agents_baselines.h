@@ -33,5 +33,8 @@ int32_t baselines_bcq_greedy_action(Engine& e, const float* obs, const float* q)
 const BcState* baselines_bc_state(const Engine& e);
 BcWorkspace* baselines_bc_workspace(Engine& e);
 float baselines_bcq_log_threshold(const Engine& e);
+// Tests: the cql learner's regulariser weight per pose (cell * 4 + direction),
+// nullptr unless cql.states weighs rows (D86).
+const float* baselines_cql_pose_weights(const Engine& e);
 
 }  // namespace maorl

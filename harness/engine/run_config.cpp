@@ -16,7 +16,7 @@ const char* const kRewardModes[] = {"small", "large", nullptr};
 const char* const kRolloutMdps[] = {"learned", "true", nullptr};
 const char* const kOptimizers[] = {"adam", "pgd", "solve", nullptr};
 const char* const kRolloutMasses[] = {"ones", "match", nullptr};
-const char* const kCqlStates[] = {"all", "missing_actions", nullptr};
+const char* const kCqlStates[] = {"all", "missing_actions", "action_entropy", nullptr};
 
 constexpr double kHuge = 1e18;
 
@@ -145,7 +145,8 @@ void bind_nsa_baselines(RunConfig* c, Binder& b) {
   b.add("cql", "alpha", T::Double, &c->cql.alpha, 0, 1e6, nullptr, 0, "weight of the CQL regulariser logsumexp_a Q(s,a) - Q(s,a_data); 0 = naive offline DQN");
   b.added_later();
   b.add("cql", "states", T::Choice, c->cql.states, 0, 0, kCqlStates, kNameCapacity,
-        "rows the regulariser acts on: all, or missing_actions (states the dataset holds with fewer than all actions)");
+        "rows the regulariser acts on: all; missing_actions (states the dataset holds with fewer than all actions); "
+        "action_entropy (weight 1 - H(pi_data(.|s)) / log 3)");
   b.added_later();
   b.add("bcq", "threshold", T::Double, &c->bcq.threshold, 0, 0.99, nullptr, 0, "tau: only actions with G(a|s) / max G(.|s) > tau are greedy or target actions; 0 = no constraint");
   b.added_later();
@@ -153,7 +154,7 @@ void bind_nsa_baselines(RunConfig* c, Binder& b) {
   b.added_later();
   b.add("bcq", "lr", T::Double, &c->bcq.lr, 1e-9, 1, nullptr, 0, "behaviour-cloning network Adam learning rate");
   b.added_later();
-  b.add("bcq", "beta", T::Double, &c->bcq.beta, 0, 1e6, nullptr, 0, "behaviour-cloning logit penalty beta * mean(logit^2)");
+  b.add("bcq", "beta", T::Double, &c->bcq.beta, 0, 1e6, nullptr, 0, "behaviour-cloning penalty beta * mean(raw logit^2) (not d3rlpy's, docs/baselines.md)");
   b.added_later();
 }
 

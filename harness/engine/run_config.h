@@ -183,8 +183,9 @@ struct NsaSettings {
 struct CqlSettings {
   double alpha = 1.0;  // weight of the CQL regulariser (d3rlpy's default)
   // The minibatch rows the regulariser acts on (docs/decisions.md D86): all
-  // (d3rlpy's DiscreteCQL), or missing_actions, the rows whose state the
-  // dataset holds with fewer than all actions.
+  // (d3rlpy's DiscreteCQL); missing_actions, the rows whose state the dataset
+  // holds with fewer than all actions; action_entropy, every row weighted by
+  // how far the data's actions at its state are from uniform.
   char states[kNameCapacity] = "all";
 };
 
@@ -192,7 +193,7 @@ struct BcqSettings {
   double threshold = 0.3;  // tau: a is allowed when G(a|s) / max G > tau (d3rlpy's action_flexibility)
   int32_t hidden = 32;     // BC network width (its depth is dqn.hidden_layers)
   double lr = 1e-3;        // BC network Adam learning rate
-  double beta = 0.5;       // d3rlpy's logit penalty beta * mean(l^2)
+  double beta = 0.5;       // penalty beta * mean(l^2) on the raw logits (d3rlpy's squares log G: docs/baselines.md)
 };
 
 struct RunConfig {
