@@ -307,19 +307,16 @@ int cmd_align(int argc, char** argv) {
   if (parsed >= 0) return parsed;
   struct stat info;
   if (::stat(o.out_path, &info) == 0) {
-    std::fprintf(stderr, "maorl: error: '%s' already exists; choose another --out\n", o.out_path);
-    return 1;
+    return cli_errorf(kExitRuntime, "'%s' already exists; choose another --out", o.out_path);
   }
   std::vector<double> priorities;
   FileAlignment result;
   const Status status = align_files(o, &priorities, &result);
   if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 1;
+    return cli_error(kExitRuntime, status);
   }
   if (!write_priorities(o.out_path, priorities)) {
-    std::fprintf(stderr, "maorl: error: cannot write '%s': %s\n", o.out_path, std::strerror(errno));
-    return 1;
+    return cli_errorf(kExitRuntime, "cannot write '%s': %s", o.out_path, std::strerror(errno));
   }
   std::printf("dataset_rows=%lld\nrollout_rows=%lld\niterations=%d\nnonzero_priorities=%lld\nmmd_before=%.10g\nmmd_after=%.10g\n",
               (long long)result.dataset_rows, (long long)result.rollout_rows, result.rows.iterations_run,

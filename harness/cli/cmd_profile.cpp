@@ -288,15 +288,13 @@ int parse_profile_options(int argc, char** argv, RunCommandLine* cl) {
   for (int i = 1; i < argc; ++i) has_agent = has_agent || std::strcmp(argv[i], "--agent") == 0;
   const Status status = parse_run_command_line(argc, argv, "profile", cl);
   if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 2;
+    return cli_error(kExitUsage, status);
   }
   if (!has_agent) std::snprintf(cl->config.run.agent, sizeof(cl->config.run.agent), "gradalign");
   const Status dataset = ensure_named_dataset(cl->config);
   if (!dataset.is_ok()) return cli_error(kExitRuntime, dataset);
   if (std::strcmp(cl->config.run.agent, "gradalign") != 0) {
-    std::fprintf(stderr, "maorl: error: 'maorl profile' measures gradient alignment: use --agent gradalign\n");
-    return 2;
+    return cli_errorf(kExitUsage, "'maorl profile' measures gradient alignment: use --agent gradalign");
   }
   cl->config.run.episodes = 1000000;  // the profile stops after --steps, never at the episode limit
   return -1;
@@ -478,8 +476,7 @@ int cmd_profile(int argc, char** argv) {
   engine->phase_hook = &rollout_hook;
   Status status = engine_init(cl.config, true, engine.get());
   if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 1;
+    return cli_error(kExitRuntime, status);
   }
   Aligner* aligner = maorl_aligner(*engine);
   MAORL_ASSERT(aligner != nullptr);
@@ -509,15 +506,13 @@ int cmd_profile(int argc, char** argv) {
   if (cl.out_dir[0] != '\0') {
     status = write_warm_start(cl.out_dir, base, rows, rollout);
     if (!status.is_ok()) {
-      std::fprintf(stderr, "maorl: error: %s\n", status.message());
-      return 1;
+      return cli_error(kExitRuntime, status);
     }
   }
   if (recorder.tracing) {
     status = write_trace(cl.trace_path, recorder);
     if (!status.is_ok()) {
-      std::fprintf(stderr, "maorl: error: %s\n", status.message());
-      return 1;
+      return cli_error(kExitRuntime, status);
     }
   }
   return 0;

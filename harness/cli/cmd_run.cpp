@@ -500,8 +500,7 @@ int cmd_run(int argc, char** argv) {
   RunCommandLine cl;
   Status status = parse_run_command_line(argc, argv, "run", &cl);
   if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 2;
+    return cli_error(kExitUsage, status);
   }
   status = ensure_named_dataset(cl.config);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);
@@ -575,18 +574,15 @@ int cmd_resume(int argc, char** argv) {
     if (std::strcmp(argv[i], "--out") == 0 && i + 1 < argc) {
       out = argv[++i];
     } else if (argv[i][0] == '-') {
-      std::fprintf(stderr, "maorl: error: 'maorl resume' does not know the option '%s'\n", argv[i]);
-      return 2;
+      return cli_errorf(kExitUsage, "'maorl resume' does not know the option '%s'", argv[i]);
     } else if (snapshot == nullptr) {
       snapshot = argv[i];
     } else {
-      std::fprintf(stderr, "maorl: error: 'maorl resume' takes one snapshot, got also '%s'\n", argv[i]);
-      return 2;
+      return cli_errorf(kExitUsage, "'maorl resume' takes one snapshot, got also '%s'", argv[i]);
     }
   }
   if (snapshot == nullptr) {
-    std::fprintf(stderr, "maorl: error: usage: maorl resume SNAPSHOT [--out DIR]\n");
-    return 2;
+    return cli_errorf(kExitUsage, "usage: maorl resume SNAPSHOT [--out DIR]");
   }
   RunOutcome outcome;
   const Status status = resume_from_snapshot(snapshot, out, RunControl(), &outcome);
@@ -713,8 +709,7 @@ Status verify_run_folder(const std::string& dir, FILE* echo, std::vector<std::st
 
 int cmd_verify(int argc, char** argv) {
   if (argc != 2 || argv[1][0] == '-') {
-    std::fprintf(stderr, "maorl: error: usage: maorl verify RUN_DIR\n");
-    return 2;
+    return cli_errorf(kExitUsage, "usage: maorl verify RUN_DIR");
   }
   std::vector<std::string> lines;
   int verified = 0, mismatches = 0;
@@ -729,8 +724,7 @@ int cmd_config(int argc, char** argv) {
   const bool reference = argc > 1 && std::strcmp(argv[1], "--reference") == 0;
   Status status = parse_run_command_line(reference ? argc - 1 : argc, reference ? argv + 1 : argv, "config", &cl);
   if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 2;
+    return cli_error(kExitUsage, status);
   }
   if (reference) {
     print_config_reference(cl.config, stdout);
@@ -747,8 +741,7 @@ int cmd_plan(int argc, char** argv) {
   RunCommandLine cl;
   Status status = parse_run_command_line(argc, argv, "plan", &cl);
   if (!status.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", status.message());
-    return 2;
+    return cli_error(kExitUsage, status);
   }
   status = ensure_named_dataset(cl.config);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);

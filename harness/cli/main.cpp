@@ -9,6 +9,7 @@
 
 #include "core/determinism.h"
 #include "harness/cli/commands.h"
+#include "harness/io/cli.h"
 
 namespace {
 
@@ -60,13 +61,11 @@ static bool follow_sweep_parent() {
 
 int main(int argc, char** argv) {
   if (!follow_sweep_parent()) {
-    std::fprintf(stderr, "maorl: error: the sweep that started this run has already exited\n");
-    return 1;
+    return maorl::cli_errorf(maorl::kExitRuntime, "the sweep that started this run has already exited");
   }
   const maorl::Status isa = maorl::check_cpu_supports_build_isa();
   if (!isa.is_ok()) {
-    std::fprintf(stderr, "maorl: error: %s\n", isa.message());
-    return 2;
+    return maorl::cli_error(maorl::kExitUsage, isa);
   }
   if (argc < 2) {
     // No arguments: the embedded default experiment (README quick start).
@@ -82,6 +81,5 @@ int main(int argc, char** argv) {
   for (const maorl::Command& c : maorl::kCommands) {
     if (c.name != nullptr && std::strcmp(c.name, command) == 0) return c.run(argc - 1, argv + 1);
   }
-  std::fprintf(stderr, "maorl: error: unknown command '%s' (try 'maorl help')\n", command);
-  return 2;
+  return maorl::cli_errorf(maorl::kExitUsage, "unknown command '%s' (try 'maorl help')", command);
 }

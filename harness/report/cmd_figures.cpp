@@ -743,16 +743,14 @@ int parse_figures_options(int argc, char** argv, FiguresOptions* o) {
       return 0;
     } else if (option("--format", &value)) {
       if (!parse_formats(value, &o->formats)) {
-        std::fprintf(stderr, "maorl: error: --format takes svg, png or svg,png (got '%s')\n", value);
-        return 2;
+        return cli_errorf(kExitUsage, "--format takes svg, png or svg,png (got '%s')", value);
       }
     } else if (option("--out", &value)) {
       o->out_dir = value;
     } else if (option("--smooth", &value)) {
       long long n = 0;
       if (!parse_int(value, 1, 100000, &n)) {
-        std::fprintf(stderr, "maorl: error: --smooth takes a window of 1 or more episodes (1 = raw; got '%s')\n", value);
-        return 2;
+        return cli_errorf(kExitUsage, "--smooth takes a window of 1 or more episodes (1 = raw; got '%s')", value);
       }
       o->window = (int)n;
     } else if (option("--band", &value)) {
@@ -761,29 +759,24 @@ int parse_figures_options(int argc, char** argv, FiguresOptions* o) {
       } else if (std::strcmp(value, "iqr") == 0) {
         o->band = BandKind::kInterquartile;
       } else {
-        std::fprintf(stderr, "maorl: error: --band takes ci (95%% bootstrap interval of the IQM) or iqr (got '%s')\n", value);
-        return 2;
+        return cli_errorf(kExitUsage, "--band takes ci (95%% bootstrap interval of the IQM) or iqr (got '%s')", value);
       }
     } else if (option("--heatmap-episodes", &value)) {
       if (!parse_episode_list(value, &o->heatmap_episodes)) {
-        std::fprintf(stderr, "maorl: error: --heatmap-episodes takes episode numbers separated by commas (got '%s')\n", value);
-        return 2;
+        return cli_errorf(kExitUsage, "--heatmap-episodes takes episode numbers separated by commas (got '%s')", value);
       }
     } else if (!arg.empty() && arg[0] != '-') {
       o->roots.push_back(arg);
     } else {
-      std::fprintf(stderr, "maorl: error: unexpected argument '%s'; %s\n", arg.c_str(), kFiguresUsage);
-      return 2;
+      return cli_errorf(kExitUsage, "unexpected argument '%s'; %s", arg.c_str(), kFiguresUsage);
     }
   }
   if (o->roots.empty()) {
-    std::fprintf(stderr, "maorl: error: %s\n", kFiguresUsage);
-    return 2;
+    return cli_errorf(kExitUsage, "%s", kFiguresUsage);
   }
   if (o->out_dir.empty()) {
     if (o->roots.size() > 1) {
-      std::fprintf(stderr, "maorl: error: figures from several folders need --out OUT (where to write them)\n");
-      return 2;
+      return cli_errorf(kExitUsage, "figures from several folders need --out OUT (where to write them)");
     }
     o->out_dir = o->roots[0] + "/figures";
   }
