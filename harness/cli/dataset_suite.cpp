@@ -62,14 +62,7 @@ Status exhaustive_rows(const char* env, const GridWorldConfig& env_cfg, Arena& a
   RunConfig run;
   std::snprintf(run.run.env, sizeof(run.run.env), "%s", env);
   apply_layout_defaults(&run);
-  DatasetConfig cfg;
-  cfg.n_step = run.dataset.n_step;
-  cfg.deduplicate = run.dataset.deduplicate;
-  cfg.exclude_lava_neighbours = run.dataset.exclude_lava_neighbours;
-  cfg.goal_start_rows = run.dataset.goal_start_rows;
-  cfg.bootstrap_last_step = run.dataset.bootstrap_last_step;
-  cfg.gamma = run.dqn.gamma;
-  cfg.include_lava_actions = true;
+  const DatasetConfig cfg = dataset_config_from(run, true);
   MAORL_TRY(arena.init("suite exhaustive", dataset_plan_bytes(env_cfg.layout, cfg)));
   return generate_dataset(env_cfg, cfg, arena, out);
 }

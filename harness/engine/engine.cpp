@@ -60,6 +60,18 @@ const char* terminal_reason_name(TerminalReason reason) {
 
 // ---- configuration -> component configurations ---------------------------------
 
+DatasetConfig dataset_config_from(const RunConfig& config, bool include_lava_actions) {
+  DatasetConfig d;
+  d.n_step = config.dataset.n_step;
+  d.deduplicate = config.dataset.deduplicate;
+  d.exclude_lava_neighbours = config.dataset.exclude_lava_neighbours;
+  d.gamma = config.dqn.gamma;
+  d.goal_start_rows = config.dataset.goal_start_rows;
+  d.bootstrap_last_step = config.dataset.bootstrap_last_step;
+  d.include_lava_actions = include_lava_actions;
+  return d;
+}
+
 // A named dataset of the suite is the file in its folder (D85): the run reads
 // it as it would read dataset.path, so a run's config.toml names both.
 static Status resolve_dataset_name(AgentKind agent, RunConfig* config) {
@@ -88,16 +100,7 @@ static Status derive_component_configs(const RunConfig& config, Engine* e) {
   e->env_cfg.reward.wall_penalty = config.env.wall_penalty;
   e->env_cfg.max_steps = config.env.max_steps;
 
-  e->dataset_cfg.n_step = config.dataset.n_step;
-  e->dataset_cfg.deduplicate = config.dataset.deduplicate;
-  e->dataset_cfg.exclude_lava_neighbours = config.dataset.exclude_lava_neighbours;
-  e->dataset_cfg.gamma = config.dqn.gamma;
-  e->dataset_cfg.goal_start_rows = config.dataset.goal_start_rows;
-  e->dataset_cfg.bootstrap_last_step = config.dataset.bootstrap_last_step;
-  // The naive offline baseline has the penalised lava transitions (§6.1.1);
-  // the MAORL agents must discover OOD moves themselves (§5.2.2).
-  // cql and bcq learn from the same dataset as the naive offline baseline.
-  e->dataset_cfg.include_lava_actions = agent_learns_offline(e->agent);
+  e->dataset_cfg = dataset_config_from(config, agent_learns_offline(e->agent));
 
   DqnConfig& d = e->dqn_cfg;
   d.net.input = kStateDim;

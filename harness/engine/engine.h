@@ -218,6 +218,12 @@ struct Engine {
 // learned model (Engine::model_data_rows): `maorl plan` prints it beside the
 // model arena, which it sizes.
 Status engine_model_data_rows(const RunConfig& config, int64_t* rows);
+
+// The generated dataset's configuration. The naive offline baseline (and
+// cql, bcq: the same dataset) has the penalised lava transitions (§6.1.1,
+// include_lava_actions); the MAORL agents must discover OOD moves
+// themselves (§5.2.2).
+DatasetConfig dataset_config_from(const RunConfig& config, bool include_lava_actions);
 Status engine_plan(const RunConfig& config, MemoryPlan* plan);
 
 // Builds the engine: arenas, layout, dataset, networks. When `fresh` is true
