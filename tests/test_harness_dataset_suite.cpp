@@ -31,13 +31,15 @@ std::string without_last_column(const std::string& csv) {
   return out;
 }
 
-// The suite of v1 written once for the whole file (about 10 s, the online
-// run of the replay dataset most of it).
+// The suite of v1 but its replay dataset, written once per test process
+// (CTest runs each test in its own, so the replay dataset, whose online run
+// of 300 episodes is most of the suite's cost, is written only by its test).
 class DatasetSuite : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new std::string(testing::temp_dir("dataset_suite"));
-    const testing::CommandResult r = run_maorl("dataset suite --envs v1 --out " + *dir_ + "/suite");
+    const testing::CommandResult r =
+        run_maorl("dataset suite --envs v1 --names exhaustive,expert,medium,random,mixed --out " + *dir_ + "/suite");
     ASSERT_EQ(r.exit_code, 0) << r.output;
   }
   static void TearDownTestSuite() { delete dir_; }
@@ -81,7 +83,9 @@ TEST_F(DatasetSuite, ExhaustiveIsTheOfflineAgentsGeneratedDataset) {
 }
 
 TEST_F(DatasetSuite, ReplayIsTheOnlineRunsLastReplayCapacitySteps) {
-  // v1's replay capacity is 8000 (docs/decisions.md D9); info counts 2-step rows.
+  const testing::CommandResult r = run_maorl("dataset suite --envs v1 --names replay --out " + *dir_ + "/suite");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  // v1's replay capacity is 8000 (docs/decisions.md D9), counted in single steps.
   const testing::CommandResult info = run_maorl("dataset info " + folder("replay") + " --n-step 1");
   ASSERT_EQ(info.exit_code, 0) << info.output;
   EXPECT_NE(info.output.find("transitions=8000\n"), std::string::npos) << info.output;
