@@ -8,11 +8,11 @@
 //   bcq: one Q step with targets over A_tau(s'), one BC step on (s, a)
 #include "harness/agents/agents_baselines.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <new>
 #include <vector>
-#include <algorithm>
 
 namespace maorl {
 
@@ -65,6 +65,14 @@ static Status carve_cql_weights(const Engine& e, Arena* arena, BaselineExtras* x
   return carve(arena, e.dqn_cfg.batch_size, &x->row_weight, bytes);
 }
 
+// The pose (cell * 4 + direction) a state stands at; -1 off the grid.
+static int64_t pose_of(const float* state) {
+  const int32_t cell = state_cell_index(state);
+  const int32_t dir = (int32_t)std::lround((double)state[2]) + 1;
+  if (cell < 0 || dir < 0 || dir >= kNumDirections) return -1;
+  return (int64_t)cell * kNumDirections + dir;
+}
+
 // The regulariser's weight per pose from the dataset's actions there (D86):
 // missing_actions, 1 unless the dataset holds every action at the pose;
 // action_entropy, 1 - H(pi_D(.|s)) / log |A|, from 1 where the data always
@@ -74,10 +82,8 @@ static void fill_pose_weights(const Dataset& d, bool entropy, float* pose_weight
   const int64_t poses = (int64_t)kGridCells * kNumDirections;
   std::vector<int64_t> counts((size_t)(poses * kNumActions), 0);
   for (int64_t i = 0; i < d.count; ++i) {
-    const int32_t cell = state_cell_index(d.state + 3 * i);
-    if (cell < 0) continue;
-    const int32_t dir = (int32_t)std::lround((double)d.state[3 * i + 2]) + 1;
-    counts[(size_t)(((int64_t)cell * kNumDirections + dir) * kNumActions + d.action[i])] += 1;
+    const int64_t pose = pose_of(d.state + 3 * i);
+    if (pose >= 0) counts[(size_t)(pose * kNumActions + d.action[i])] += 1;
   }
   for (int64_t p = 0; p < poses; ++p) {
     const int64_t* c = counts.data() + p * kNumActions;
@@ -160,11 +166,8 @@ Status baselines_check_finite(const Engine& e) {
 // A row's weight is its pose's (D86); 1 for a state off the grid.
 static void fill_row_weights(const BaselineExtras& x, const DqnBatch& batch) {
   for (int32_t i = 0; i < batch.size; ++i) {
-    const float* s = batch.state + 3 * i;
-    const int32_t cell = state_cell_index(s);
-    const int32_t dir = (int32_t)std::lround((double)s[2]) + 1;
-    const bool known = cell >= 0 && dir >= 0 && dir < kNumDirections;
-    x.row_weight[i] = known ? x.pose_weight[(int64_t)cell * kNumDirections + dir] : 1.0f;
+    const int64_t pose = pose_of(batch.state + 3 * i);
+    x.row_weight[i] = pose >= 0 ? x.pose_weight[pose] : 1.0f;
   }
 }
 

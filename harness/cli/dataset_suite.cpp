@@ -2,7 +2,6 @@
 
 #include <getopt.h>
 
-#include <algorithm>
 #include <cinttypes>
 #include <cstdio>
 #include <cstring>
@@ -57,12 +56,14 @@ void append_episodes(const EpisodeStore& from, EpisodeStore* to) {
 }
 
 // The generated dataset of the offline agents (the penalised lava moves
-// included, D5-D8), at the run defaults of the layout.
-Status exhaustive_rows(const char* env, const GridWorldConfig& env_cfg, Arena& arena, Dataset* out) {
+// included, D5-D8), at the run defaults of the layout; *step_actions is the
+// actions a row spans (dataset.n_step), as `maorl dataset export` records it.
+Status exhaustive_rows(const char* env, const GridWorldConfig& env_cfg, Arena& arena, Dataset* out, int64_t* step_actions) {
   RunConfig run;
   std::snprintf(run.run.env, sizeof(run.run.env), "%s", env);
   apply_layout_defaults(&run);
   const DatasetConfig cfg = dataset_config_from(run, true);
+  *step_actions = cfg.n_step;
   MAORL_TRY(arena.init("suite exhaustive", dataset_plan_bytes(env_cfg.layout, cfg)));
   return generate_dataset(env_cfg, cfg, arena, out);
 }
@@ -175,10 +176,8 @@ Status suite_episodes(const char* env, const char* name, const GridWorldConfig& 
   MAORL_ASSERT(std::strcmp(name, "exhaustive") == 0);
   Arena arena;
   Dataset rows;
-  MAORL_TRY(exhaustive_rows(env, env_cfg, arena, &rows));
+  MAORL_TRY(exhaustive_rows(env, env_cfg, arena, &rows, step_actions));
   episodes_from_rows(rows, out);
-  *step_actions = rows.count > 0 ? rows.steps[0] : 1;
-  for (int64_t i = 0; i < rows.count; ++i) *step_actions = std::max<int64_t>(*step_actions, rows.steps[i]);
   return Status::ok();
 }
 

@@ -25,12 +25,8 @@ const char* agent_name(AgentKind kind) {
   return kAgentNames[index];
 }
 
-const char* learner_name(Learner learner) {
-  // kLearnerChoices[0] is "auto"; the learners follow in MAORL_LEARNERS order.
-  return kLearnerChoices[1 + (int)learner];
-}
-
 Learner run_learner(const RunConfig& config, AgentKind agent) {
+  // kLearnerChoices[0] is "auto"; the learners follow in MAORL_LEARNERS order.
   for (int i = 1; kLearnerChoices[i] != nullptr; ++i) {
     if (std::strcmp(config.run.learner, kLearnerChoices[i]) == 0) return (Learner)(i - 1);
   }

@@ -48,7 +48,6 @@ inline Learner agent_own_learner(AgentKind kind) { return kAgentLearners[(int)ki
 // static dataset, uniformly (docs/decisions.md D15, docs/baselines.md).
 inline bool agent_learns_offline(AgentKind kind) { return agent_buffer(kind) == AgentBuffer::Dataset; }
 const char* agent_name(AgentKind kind);
-const char* learner_name(Learner learner);
 // The learner of a run: run.learner, or the agent's own for auto
 // (run_config_validate refuses a learner that contradicts cql or bcq).
 Learner run_learner(const RunConfig& config, AgentKind agent);
