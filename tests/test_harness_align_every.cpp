@@ -34,7 +34,6 @@ TEST(AlignEvery, RealignsOnEveryKthStepOnly) {
     int64_t realigned = 0;
     for (int step = 0; step < 400; ++step) {
       const int64_t before = aligner->state.align_steps[0];
-      const int64_t rows_before = aligner->state.rollout_rows_seen[0];
       engine_step(*engine, nullptr);
       const int64_t global_step = engine->run.global_step[0];
       const bool stepped = aligner->state.align_steps[0] != before;
@@ -46,8 +45,11 @@ TEST(AlignEvery, RealignsOnEveryKthStepOnly) {
       if (!stepped && every == 1 && aligner->state.ring_size[0] > 0) {
         ADD_FAILURE() << "step " << global_step << " skipped";
       }
-      // Rows enter the rollout window at every step, whatever k is.
-      EXPECT_GE(aligner->state.rollout_rows_seen[0], rows_before) << global_step;
+      // Rows enter the rollout window at every step, whatever k is: every
+      // step but the current episode's last n_step - 1 has begun its row
+      // (measured: 399 rows after 400 steps of one episode, both k).
+      EXPECT_GE(aligner->state.rollout_rows_seen[0], global_step - (engine->config.dataset.n_step - 1))
+          << "every " << every << " step " << global_step;
     }
     const double expected = every == 1 ? 399.0 : 100.0;  // the first step has no rollout row yet
     EXPECT_NEAR((double)realigned, expected, 2.0) << "every " << every;
