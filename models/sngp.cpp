@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "models/adam.h"
 
@@ -420,6 +421,25 @@ int64_t sngp_covariance_count(const SngpConfig& cfg) { return (int64_t)cfg.featu
 int64_t sngp_power_u_count(const SngpConfig& cfg) { return (int64_t)normalised_weight_count(cfg) * cfg.hidden; }
 int64_t sngp_power_v_count(const SngpConfig& cfg) {
   return (cfg.normalise_input_layer ? cfg.input_dim : 0) + (int64_t)cfg.residual_layers * cfg.hidden;
+}
+
+// A field added to SngpConfig changes its size; this fails until the field
+// joins the text below, so the model cache cannot key two different fits
+// alike.
+static_assert(sizeof(SngpConfig) == 88, "every SngpConfig field must be in sngp_config_text");
+
+int sngp_config_text(const SngpConfig& c, char* out, size_t capacity) {
+  const int n = std::snprintf(
+      out, capacity,
+      "input_dim = %d\noutput_dim = %d\nhidden = %d\nresidual_layers = %d\nfeatures = %d\nspectral_c = %a\n"
+      "power_iterations = %d\ninit_power_iterations = %d\nnormalise_input_layer = %d\ntrain_input_layer = %d\n"
+      "lr = %a\nbatch_size = %d\nepochs = %d\nridge = %a\nbeta_prior_weight = %a\nbeta_prior_sum = %d\n"
+      "input_scale = %a\nvariance_normaliser_quantile = %a\nrefit_beta = %d\n",
+      c.input_dim, c.output_dim, c.hidden, c.residual_layers, c.features, (double)c.spectral_c, c.power_iterations,
+      c.init_power_iterations, (int)c.normalise_input_layer, (int)c.train_input_layer, (double)c.lr, c.batch_size,
+      c.epochs, c.ridge, (double)c.beta_prior_weight, (int)c.beta_prior_sum, (double)c.input_scale,
+      c.variance_normaliser_quantile, (int)c.refit_beta);
+  return n < 0 || (size_t)n >= capacity ? -1 : n;
 }
 
 Status sngp_validate_config(const SngpConfig& cfg) {

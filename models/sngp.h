@@ -137,6 +137,10 @@ Status sngp_workspace_init(const SngpConfig& cfg, int64_t max_train_rows, Arena&
 
 // Checks sizes and ranges; every other function assumes a valid config.
 Status sngp_validate_config(const SngpConfig& cfg);
+// Every field of cfg as "name = value" lines, floats exact (%a): the part
+// of a fit's identity that is its configuration (the model cache keys on
+// it, docs/decisions.md D88). Returns the length, or -1 if it does not fit.
+int sngp_config_text(const SngpConfig& cfg, char* out, size_t capacity);
 
 // Backbone like torch.nn.Linear (U(-1/sqrt(fan_in), 1/sqrt(fan_in)) for
 // weights and biases), W_rff ~ N(0, 1), b_rff ~ U(0, 2 pi), beta = 0, random

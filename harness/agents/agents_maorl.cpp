@@ -268,10 +268,15 @@ Status maorl_agents_init(Engine& e, bool fresh) {
   if (e.uses_learned_mdp) {
     const bool reward_model = e.agent == AgentKind::Mborl;
     const bool load = e.config.sngp.model_path[0] != '\0';
+    // A model file, when named, wins over the cache (it is the run's identity: sngp.model_path is hashed).
+    const bool cached = !load && e.config.sngp.model_cache[0] != '\0';
     {
       RunPhaseScope phase(e.phase_hook, RunPhase::kSngpFit);
-      MAORL_TRY(learned_model_init(e.config, e.env_cfg, e.model_data_rows, reward_model, fresh && !load, e.arenas.model, &x->model));
+      MAORL_TRY(learned_model_init(e.config, e.env_cfg, e.model_data_rows, reward_model, fresh && !load && !cached,
+                                   e.arenas.model, &x->model));
       if (fresh && load) MAORL_TRY(learned_model_load(x->model, e.config, e.config.sngp.model_path));
+      if (fresh && cached) MAORL_TRY(learned_model_fit_cached(e.config, e.config.sngp.model_cache, &x->model));
+      if (!fresh) x->model.source = ModelSource::Snapshot;
     }
     if (fresh) {
       // A resumed engine builds it in maorl_agents_after_restore, from the restored model.
@@ -482,6 +487,11 @@ Aligner* maorl_aligner(Engine& e) {
 }
 
 LearnedModel* maorl_learned_model(Engine& e) {
+  if (e.extras.maorl == nullptr || !e.extras.maorl->has_model) return nullptr;
+  return &e.extras.maorl->model;
+}
+
+const LearnedModel* maorl_learned_model(const Engine& e) {
   if (e.extras.maorl == nullptr || !e.extras.maorl->has_model) return nullptr;
   return &e.extras.maorl->model;
 }

@@ -37,6 +37,7 @@ Aligner* maorl_aligner(Engine& e);
 // The learned MDP of an engine that has one, or nullptr (tests, model maps).
 struct LearnedModel;
 LearnedModel* maorl_learned_model(Engine& e);
+const LearnedModel* maorl_learned_model(const Engine& e);
 // HALTs since the start of the run (0 for agents without a HALT rule).
 int64_t maorl_halts_total(const Engine& e);
 void maorl_nsa_buffer_rows(const Engine& e, MmdProbe& probe);

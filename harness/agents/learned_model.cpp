@@ -1,5 +1,6 @@
 #include "harness/agents/learned_model.h"
 
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -7,8 +8,14 @@
 #include <algorithm>
 #include <string_view>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include "core/determinism.h"
 #include "core/hash.h"
 #include "core/snapshot.h"
+#include "harness/io/files.h"
 #include "harness/io/minari.h"
 
 namespace maorl {
@@ -207,6 +214,12 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, i
     }
   }
   if (!train) return Status::ok();
+  return learned_model_train(config, m, progress);
+}
+
+Status learned_model_train(const RunConfig& config, LearnedModel* m, const SngpEpochHook* progress) {
+  const bool with_reward_model = m->has_reward_model;
+  const int64_t rows = m->one_step.count;
   const uint64_t seed = (uint64_t)config.run.seed;
   const int32_t total_epochs = m->dynamics_cfg.epochs + (with_reward_model ? m->reward_cfg.epochs : 0);
   FitCounter counter{progress, 0, total_epochs};
@@ -221,6 +234,7 @@ Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, i
     MAORL_TRY(sngp_fit(m->reward_cfg, m->reward, m->reward_ws, m->inputs, m->reward_targets, rows, seed ^ 0x5eed, fit_hook)
                   .with_context("training the SNGP reward model"));
   }
+  m->source = ModelSource::Fit;
   return Status::ok();
 }
 
@@ -424,7 +438,138 @@ Status learned_model_load(LearnedModel& m, const RunConfig& config, const char* 
                   .with_context("model '%s' has no reward model (train it with --agent mborl)", path));
   }
   if (m.dynamics.trained[0] == 0) return Status::error("model '%s' was never finalised", path);
+  m.source = ModelSource::File;
   return Status::ok();
+}
+
+const char* model_source_name(ModelSource source) {
+  switch (source) {
+    case ModelSource::None: return "none";
+    case ModelSource::Fit: return "fit";
+    case ModelSource::Cache: return "cache";
+    case ModelSource::File: return "model_path";
+    case ModelSource::Snapshot: return "snapshot";
+  }
+  return "none";
+}
+
+// The entry format's version. A change to the fit's arithmetic (one that
+// moves a learned-model agent's golden hashes) must raise it, so that no
+// entry of the old arithmetic is read as a fit of the new one.
+static constexpr int kModelCacheFormat = 1;
+
+// What a fit is a function of (D88): the training rows as the fit reads them
+// (inputs and targets), the SngpConfig of each fitted model (every field,
+// sngp_config_text), the seed, and the instruction-set level the
+// arithmetic ran at. The key is its
+// hash; the entry carries the whole text, compared byte for byte on reading.
+static int cache_identity_text(const RunConfig& config, const LearnedModel& m, char* text, size_t capacity) {
+  const int64_t rows = m.one_step.count;
+  Hasher data;
+  data.update(m.inputs, sizeof(float) * 4 * (size_t)rows);
+  data.update(m.delta_targets, sizeof(float) * 3 * (size_t)rows);
+  if (m.has_reward_model) data.update(m.reward_targets, sizeof(float) * (size_t)rows);
+  const int head = std::snprintf(text, capacity,
+                                 "maorl model cache %d\nisa = %s\nseed = %lld\nreward_model = %s\nrows = %lld\n"
+                                 "training_data = %016llx\n",
+                                 kModelCacheFormat, build_isa_name(), (long long)config.run.seed,
+                                 m.has_reward_model ? "true" : "false", (long long)rows,
+                                 (unsigned long long)data.digest());
+  if (head < 0 || (size_t)head >= capacity) return -1;
+  int length = head;
+  const int dynamics = sngp_config_text(m.dynamics_cfg, text + length, capacity - (size_t)length);
+  if (dynamics < 0) return -1;
+  length += dynamics;
+  if (m.has_reward_model) {
+    const int reward = sngp_config_text(m.reward_cfg, text + length, capacity - (size_t)length);
+    if (reward < 0) return -1;
+    length += reward;
+  }
+  return length;
+}
+
+static std::string cache_entry_path(const char* dir, uint64_t key, const char* suffix) {
+  char name[64];
+  std::snprintf(name, sizeof(name), "/%016llx%s", (unsigned long long)key, suffix);
+  return std::string(dir) + name;
+}
+
+std::string learned_model_cache_path(const RunConfig& config, const char* dir, const LearnedModel& m) {
+  char text[1 << 14];
+  const int len = cache_identity_text(config, m, text, sizeof(text));
+  return cache_entry_path(dir, len < 0 ? 0 : hash_bytes(text, (size_t)len), ".model");
+}
+
+// Reads an entry whose identity text is `text`; any fault is an error that
+// says why, and leaves the model untouched up to the state sections (whose
+// checksums the reader has verified before the first byte is copied).
+static Status read_cache_entry(const std::string& path, const char* text, int len, uint64_t key, LearnedModel& m) {
+  SnapshotReader reader;
+  MAORL_TRY(reader.open(path.c_str()));
+  const SnapshotSectionView* view = nullptr;
+  MAORL_TRY(reader.find_section("cache_identity", &view).with_context("not a model cache entry"));
+  if (reader.config_hash() != key || view->payload_bytes != (uint64_t)len || std::memcmp(view->payload, text, (size_t)len) != 0) {
+    return Status::error("it holds the fit of other data, sngp.* keys, seed or build");
+  }
+  MAORL_TRY(read_state_section(reader, m.dynamics, "SngpDynamics"));
+  if (m.has_reward_model) MAORL_TRY(read_state_section(reader, m.reward, "SngpReward"));
+  if (m.dynamics.trained[0] == 0) return Status::error("its model was never finalised");
+  return Status::ok();
+}
+
+static Status write_cache_entry(const std::string& path, const char* text, int len, uint64_t key, const LearnedModel& m) {
+  SnapshotWriter writer;
+  MAORL_TRY(writer.open(path.c_str(), m.has_reward_model ? 3u : 2u, key, 0, 0));
+  MAORL_TRY(writer.begin_section("cache_identity", (uint64_t)len));
+  MAORL_TRY(writer.write(text, (uint64_t)len));
+  MAORL_TRY(writer.end_section());
+  MAORL_TRY(write_state_section(writer, m.dynamics, "SngpDynamics"));
+  if (m.has_reward_model) MAORL_TRY(write_state_section(writer, m.reward, "SngpReward"));
+  return writer.commit();
+}
+
+Status learned_model_fit_cached(const RunConfig& config, const char* dir, LearnedModel* m, const SngpEpochHook* progress) {
+  char text[1 << 14];
+  const int len = cache_identity_text(config, *m, text, sizeof(text));
+  if (len < 0) return Status::error("sngp.model_cache: the model's identity text does not fit its buffer");
+  const uint64_t key = hash_bytes(text, (size_t)len);
+  m->cache_key = key;
+  MAORL_TRY(make_dirs(dir).with_context("sngp.model_cache"));
+  const std::string entry = cache_entry_path(dir, key, ".model");
+  const std::string lock_path = cache_entry_path(dir, key, ".lock");
+  // The lock makes a second run of the same key wait for the first one's fit
+  // and then read it; it is released when the descriptor closes.
+  const int lock = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock < 0) return Status::error("sngp.model_cache: cannot open '%s': %s", lock_path.c_str(), std::strerror(errno));
+  while (::flock(lock, LOCK_EX) != 0) {
+    if (errno != EINTR) {
+      const int error = errno;
+      ::close(lock);
+      return Status::error("sngp.model_cache: cannot lock '%s': %s", lock_path.c_str(), std::strerror(error));
+    }
+  }
+  Status status = Status::ok();
+  if (path_exists(entry)) {
+    const Status read = read_cache_entry(entry, text, len, key, *m);
+    if (read.is_ok()) {
+      m->source = ModelSource::Cache;
+      ::close(lock);
+      return Status::ok();
+    }
+    std::fprintf(stderr, "maorl: note: model cache entry '%s' not used (%s); fitting the model again\n", entry.c_str(),
+                 read.message());
+  }
+  status = learned_model_train(config, m, progress);
+  if (status.is_ok()) {
+    // The run has its fit either way: an entry that cannot be written (a full
+    // disk, a read-only folder) costs the next run a fit, not this one.
+    const Status written = write_cache_entry(entry, text, len, key, *m);
+    if (!written.is_ok()) {
+      std::fprintf(stderr, "maorl: note: model cache entry '%s' not written (%s)\n", entry.c_str(), written.message());
+    }
+  }
+  ::close(lock);
+  return status;
 }
 
 }  // namespace maorl

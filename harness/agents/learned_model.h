@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 
 #include "env/dataset.h"
 #include "env/gridworld.h"
@@ -39,6 +40,11 @@ struct ModelStep {
   TerminalReason reason;
   double normalised_variance;
 };
+
+// How a run got its SNGP state: fitted at init, read from the model cache,
+// loaded from sngp.model_path, or restored from a snapshot.
+enum class ModelSource : uint8_t { None, Fit, Cache, File, Snapshot };
+const char* model_source_name(ModelSource source);
 
 struct LearnedModel {
   SngpConfig dynamics_cfg;
@@ -83,6 +89,11 @@ struct LearnedModel {
   // Diagnostics for maorl run --profile; not state (neither snapshotted nor hashed).
   int64_t table_hits = 0;    // steps answered from the lattice table
   int64_t live_queries = 0;  // steps that queried the SNGP
+
+  // Where the SNGP state came from and the model cache's key for it
+  // (summary.json's "model"); not state either.
+  ModelSource source = ModelSource::None;
+  uint64_t cache_key = 0;
 };
 
 int32_t lattice_index(const float state[3]);  // -1 when off the grid
@@ -104,6 +115,23 @@ int64_t learned_model_plan_bytes(const RunConfig& config, int64_t rows, bool wit
 // progress line).
 Status learned_model_init(const RunConfig& config, const GridWorldConfig& env, int64_t rows, bool with_reward_model,
                           bool train, Arena& arena, LearnedModel* model, const SngpEpochHook* progress = nullptr);
+
+// Fits the SNGP state (and the reward model's) of a model that
+// learned_model_init built with train = false; learned_model_init(train =
+// true) is the two calls in a row.
+Status learned_model_train(const RunConfig& config, LearnedModel* model, const SngpEpochHook* progress = nullptr);
+
+// The model cache (docs/decisions.md D88): the fit is a pure function of its
+// training rows, the [sngp] keys, the seed and the instruction-set level, so
+// an entry `<dir>/<key>.model` named by the hash of those is that fit. Reads
+// the entry when it is whole and its identity text equals this run's, else
+// fits (saying on stderr why an existing entry was not used) and writes the
+// entry atomically. An exclusive lock on `<dir>/<key>.lock` makes concurrent
+// runs of one key fit it once. Sets model->source and model->cache_key.
+Status learned_model_fit_cached(const RunConfig& config, const char* dir, LearnedModel* model,
+                                const SngpEpochHook* progress = nullptr);
+// The entry's path for this model and run, for messages and tests.
+std::string learned_model_cache_path(const RunConfig& config, const char* dir, const LearnedModel& model);
 
 // One step of the learned MDP: a table read at a lattice state once the
 // table is built, else the live SNGP query (learned_model_step_live).

@@ -58,7 +58,7 @@ constexpr double kTableThresholds[] = {0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 
 constexpr double kFalseHaltBudget = 0.05;
 
 const char* const kUsage =
-    "usage: maorl model train --env v0|v1|FILE [--seed N] [--agent mborl] [--config FILE] "
+    "usage: maorl model train --env v0|v1|FILE [--seed N] [--agent mborl] [--config FILE] [--model-cache DIR] "
     "[--set table.key=value ...] --out DIR";
 
 
@@ -317,7 +317,10 @@ Status fit_model(const RunConfig& config, const GridWorldConfig& env, bool with_
   SngpEpochHook hook;
   hook.on_epoch = report_fit_epoch;
   hook.context = &fit_progress;
-  const Status status = learned_model_init(config, env, rows, with_reward_model, true, arena, model, &hook);
+  // With --model-cache the fit is read from the cache or written into it (D88).
+  const bool cached = config.sngp.model_cache[0] != '\0';
+  Status status = learned_model_init(config, env, rows, with_reward_model, !cached, arena, model, &hook);
+  if (status.is_ok() && cached) status = learned_model_fit_cached(config, config.sngp.model_cache, model, &hook);
   MAORL_ASSERT(!status.is_ok() || arena.peak_is_budget());
   fit_progress.reporter.finish();
   *fit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
@@ -356,6 +359,10 @@ void print_train_summary(const RunConfig& config, const LearnedModel& model, boo
   std::printf("model train: env %s, seed %" PRId64 ", %" PRId64 " training rows%s, %d epochs, fit %.1f s\n",
               config.run.env, config.run.seed, model.one_step.count, with_reward_model ? " (with reward model)" : "",
               model.dynamics_cfg.epochs, fit_seconds);
+  if (model.cache_key != 0) {
+    std::printf("model cache: %s entry %s\n", model.source == ModelSource::Cache ? "read" : "wrote",
+                learned_model_cache_path(config, config.sngp.model_cache, model).c_str());
+  }
   std::printf("wrote %s, halt_metrics.json, halt_map.svg, variance_map.svg, halt_figure.svg%s\n", model_path.c_str(), png_note);
   std::printf("HALT at threshold %.3g: %" PRId64 "/%" PRId64 " lava moves (recall %.4f), %" PRId64 "/%" PRId64
               " in-distribution moves (false-HALT %.4f), precision %.4f, accuracy %.4f\n",

@@ -290,6 +290,17 @@ Status write_summary(const std::string& dir, const Engine& engine, double wall_s
   summary["first_greedy_success_episode"] = totals.first_success_episode;
   summary["metrics_rows"] = rows;
   summary["wall_seconds"] = json_fixed(wall_seconds, 3);
+  if (const LearnedModel* model = maorl_learned_model(engine)) {
+    // Where the SNGP state came from, and the model cache's key of the fit when the cache was used (D88).
+    Json source = Json::object();
+    source["source"] = std::string(model_source_name(model->source));
+    if (model->cache_key != 0) {
+      char key[32];
+      std::snprintf(key, sizeof(key), "%016" PRIx64, model->cache_key);
+      source["cache_key"] = std::string(key);
+    }
+    summary["model"] = source;
+  }
   return write_file_atomic(dir + "/summary.json", json_text(summary));
 }
 

@@ -108,6 +108,9 @@ void bind_dqn_sngp(RunConfig* c, Binder& b) {
   b.add("sngp", "spectral_c", T::Double, &c->sngp.spectral_c, 1e-3, 1e3, nullptr, 0, "spectral norm bound c of the backbone weights");
   b.add("sngp", "train_input_layer", T::Bool, &c->sngp.train_input_layer, 0, 0, nullptr, 0, "train the input layer (false: fixed c-scaled isometry)");
   b.add("sngp", "model_path", T::String, c->sngp.model_path, 0, 0, nullptr, kPathCapacity, "trained model file; empty = train at init");
+  b.add("sngp", "model_cache", T::String, c->sngp.model_cache, 0, 0, nullptr, kPathCapacity,
+        "folder of the model cache: a fit of the same data, sngp.* keys and seed is read from it, a new one written; empty = none");
+  b.not_hashed();
   b.add("sngp", "halt_unknown_states", T::Bool, &c->sngp.halt_unknown_states, 0, 0, nullptr, 0, "HALT when the predicted state starts no dataset row (false: SNGP variance only)");
   b.add("sngp", "halt_ends_episode", T::Bool, &c->sngp.halt_ends_episode, 0, 0, nullptr, 0, "a HALT ends the episode (false: Algorithm 2 literally, stay at s_cur)");
 }
@@ -274,6 +277,7 @@ struct RunFlags {
   const char* episodes = nullptr;
   const char* snapshot_every = nullptr;
   const char* rollout_mdp = nullptr;
+  const char* model_cache = nullptr;
   static constexpr int kSetsMax = 2 * kMaxRunBindings;
   const char* sets[kSetsMax];
   int set_count = 0;
@@ -282,7 +286,7 @@ struct RunFlags {
 // First pass: collect the flags; the layout defaults must be applied before
 // the config file and the overrides, and the layout may come from either.
 Status collect_run_flags(int argc, char** argv, const char* command, RunFlags* f, RunCommandLine* out) {
-  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile, kMemoryLimit, kLearner };
+  enum { kEnv = 1000, kAgent, kSeed, kEpisodes, kConfig, kOut, kSnapshotEvery, kSet, kSteps, kTrace, kRolloutMdp, kProfile, kMemoryLimit, kLearner, kModelCache };
   static const option kOptions[] = {
       {"env", required_argument, nullptr, kEnv},           {"agent", required_argument, nullptr, kAgent},
       {"seed", required_argument, nullptr, kSeed},         {"episodes", required_argument, nullptr, kEpisodes},
@@ -293,6 +297,7 @@ Status collect_run_flags(int argc, char** argv, const char* command, RunFlags* f
       {"profile", no_argument, nullptr, kProfile},
       {"memory-limit", required_argument, nullptr, kMemoryLimit},
       {"learner", required_argument, nullptr, kLearner},
+      {"model-cache", required_argument, nullptr, kModelCache},
       {nullptr, 0, nullptr, 0}};
   opterr = 0;
   optind = 1;
@@ -303,6 +308,7 @@ Status collect_run_flags(int argc, char** argv, const char* command, RunFlags* f
       case kEnv: f->env = optarg; break;
       case kAgent: f->agent = optarg; break;
       case kLearner: f->learner = optarg; break;
+      case kModelCache: f->model_cache = optarg; break;
       case kSeed: f->seed = optarg; break;
       case kEpisodes: f->episodes = optarg; break;
       case kConfig: f->config_path = optarg; break;
@@ -378,6 +384,7 @@ Status resolve_run_flags(const RunFlags& f, RunConfig& config) {
   if (f.env != nullptr) MAORL_TRY(set("run", "env", f.env));
   if (f.agent != nullptr) MAORL_TRY(set("run", "agent", f.agent).with_context("--agent"));
   if (f.learner != nullptr) MAORL_TRY(set("run", "learner", f.learner).with_context("--learner"));
+  if (f.model_cache != nullptr) MAORL_TRY(set("sngp", "model_cache", f.model_cache).with_context("--model-cache"));
   if (f.seed != nullptr) MAORL_TRY(set("run", "seed", f.seed).with_context("--seed"));
   if (f.episodes != nullptr) MAORL_TRY(set("run", "episodes", f.episodes).with_context("--episodes"));
   if (f.snapshot_every != nullptr) {

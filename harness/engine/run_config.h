@@ -138,6 +138,9 @@ struct SngpSettings {
   double spectral_c = 0.9;
   bool train_input_layer = false;
   char model_path[kPathCapacity] = "";  // empty: train at init from the run seed
+  // Folder of the content-addressed model cache (docs/decisions.md D88);
+  // empty: no cache. Not hashed: a cached fit is the fit, bit for bit.
+  char model_cache[kPathCapacity] = "";
   // A predicted state that no dataset row starts from HALTs (our rule on top
   // of Eq. 5.3); false leaves the SNGP variance as the only detector.
   bool halt_unknown_states = true;

@@ -42,6 +42,7 @@ std::string absolute_path(const std::string& path) {
 void make_paths_absolute(SweepOptions* options) {
   options->out_dir = absolute_path(options->out_dir);
   if (!options->config_path.empty()) options->config_path = absolute_path(options->config_path);
+  if (options->model_cache != "none") options->model_cache = absolute_path(options->model_cache);
   for (std::string& env : options->envs) {
     if (is_regular_file(env)) env = absolute_path(env);
   }
@@ -78,16 +79,50 @@ Status run_grid(const SweepOptions& options, const std::vector<SubSweep>& subs, 
   return Status::ok();
 }
 
+// How the sweep's finished runs got their learned model (D88): fitted, read
+// from the model cache, or otherwise (a model file, or restored from a
+// snapshot by a resumed run, which does not say how its first part got it).
+struct ModelSources {
+  size_t fits = 0;
+  size_t cache_reads = 0;
+  size_t other = 0;
+};
+
+ModelSources count_model_sources(const std::vector<RunSpec>& runs) {
+  ModelSources counts;
+  for (const RunSpec& run : runs) {
+    std::string problem;
+    const RunResult result = read_run_result(run, &problem);
+    if (result.model_source == "fit") {
+      ++counts.fits;
+    } else if (result.model_source == "cache") {
+      ++counts.cache_reads;
+    } else if (!result.model_source.empty()) {
+      ++counts.other;
+    }
+  }
+  return counts;
+}
+
 // The closing lines: where the tables are (stderr) and the key=value lines a
 // script reads (stdout); the exit status says whether every run finished.
-int report_tables(const SweepOptions& options, size_t run_count, size_t missing, size_t failed) {
+int report_tables(const SweepOptions& options, const std::vector<RunSpec>& runs, size_t missing, size_t failed) {
+  const size_t run_count = runs.size();
+  const ModelSources models = count_model_sources(runs);
+  if (models.fits + models.cache_reads + models.other > 0) {
+    std::fprintf(stderr, "maorl sweep: learned models: %zu fitted, %zu read from the model cache%s, %zu otherwise (model file or snapshot)\n",
+                 models.fits, models.cache_reads,
+                 options.model_cache == "none" ? "" : (" " + options.model_cache).c_str(), models.other);
+  }
   std::fprintf(stderr, "maorl sweep: table of %zu of %zu runs in %s/table.md and %s/table.csv\n", run_count - missing, run_count,
                options.out_dir.c_str(), options.out_dir.c_str());
   if (missing > 0 && options.aggregate_only) {
     std::fprintf(stderr, "maorl sweep: warning: %zu runs have no summary.json yet; their cells count fewer seeds\n", missing);
   }
-  std::printf("table_csv=%s/table.csv\ntable_md=%s/table.md\nimprovement_csv=%s/improvement.csv\nruns=%zu\nfailed=%zu\n",
-              options.out_dir.c_str(), options.out_dir.c_str(), options.out_dir.c_str(), run_count, failed);
+  std::printf("table_csv=%s/table.csv\ntable_md=%s/table.md\nimprovement_csv=%s/improvement.csv\nruns=%zu\nfailed=%zu\n"
+              "model_fits=%zu\nmodel_cache_reads=%zu\n",
+              options.out_dir.c_str(), options.out_dir.c_str(), options.out_dir.c_str(), run_count, failed, models.fits,
+              models.cache_reads);
   if (stop_signal() != 0) return 128 + stop_signal();  // the shell's convention for "stopped by a signal"
   return failed == 0 ? 0 : 1;
 }
@@ -132,7 +167,7 @@ int cmd_sweep(int argc, char** argv) {
   size_t missing = 0;
   if (status.is_ok()) status = write_sweep_tables(options, subs, runs, &missing);
   if (!status.is_ok()) return cli_error(kExitRuntime, status);
-  return report_tables(options, runs.size(), missing, failed);
+  return report_tables(options, runs, missing, failed);
 }
 
 }  // namespace maorl

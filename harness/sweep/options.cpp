@@ -192,6 +192,9 @@ Status parse_setting_option(int argc, char** argv, int* i, SweepOptions* out, bo
     if (value == nullptr || *value == '\0') return Status::error("--out needs a folder");
     out->out_dir = value;
     while (out->out_dir.size() > 1 && out->out_dir.back() == '/') out->out_dir.pop_back();
+  } else if (take_value(argc, argv, i, "--model-cache", &value)) {
+    if (value == nullptr || *value == '\0') return Status::error("--model-cache needs a folder, or none");
+    out->model_cache = value;
   } else if (take_value(argc, argv, i, "--variants", &value)) {
     if (value == nullptr || *value == '\0') return Status::error("--variants needs a TOML file of [variant.NAME] tables");
     out->variants_path = value;
@@ -217,6 +220,9 @@ Status check_option_combination(SweepOptions* out) {
     return Status::error("--emit slurm does not support --datasets; emit one array per dataset with --out OUT/<dataset> and "
                          "--set dataset.name=<dataset>");
   }
+  // One cache for the whole sweep, whatever its variants and datasets, so
+  // every run of a seed and model configuration reads the first one's fit.
+  if (out->model_cache.empty()) out->model_cache = out->out_dir + "/model-cache";
   if (out->jobs == 0) {
     const long cores = ::sysconf(_SC_NPROCESSORS_ONLN);
     out->jobs = cores > 0 ? cores : 1;

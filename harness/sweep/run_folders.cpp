@@ -33,6 +33,7 @@ std::vector<std::string> common_run_flags(const SweepOptions& options) {
   if (!options.episodes.empty()) flags.insert(flags.end(), {"--episodes", options.episodes});
   flags.insert(flags.end(), {"--snapshot-every", std::to_string(options.snapshot_every)});
   for (const std::string& set : options.sets) flags.insert(flags.end(), {"--set", set});
+  if (!options.model_cache.empty() && options.model_cache != "none") flags.insert(flags.end(), {"--model-cache", options.model_cache});
   return flags;
 }
 
@@ -210,6 +211,7 @@ RunResult read_run_result(const RunSpec& run, std::string* problem) {
     return result;
   }
   result.first_success_episode = (int64_t)first_success;
+  if (summary.contains("model") && summary["model"].is_object()) json_get_string(summary["model"], "source", &result.model_source);
   // The epsilon-0.05 return and the greedy distance to the goal of the last
   // episode are not in summary.json; the last metrics.csv row has them
   // (columns documented in cmd_run.cpp's header line).

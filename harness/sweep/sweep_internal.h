@@ -52,6 +52,9 @@ struct SweepOptions {
   // --datasets: names of the dataset suite (harness/io/dataset_names.h);
   // empty: the configuration's dataset. Each is a sub-sweep OUT/<name>.
   std::vector<std::string> datasets;
+  // --model-cache DIR|none: the runs' sngp.model_cache (D88); empty until
+  // the options are checked, then OUT/model-cache unless given.
+  std::string model_cache;
   bool emit_slurm = false;
   bool aggregate_only = false;
 };
@@ -109,6 +112,9 @@ struct RunResult {
   // goal, over the last kLastEvaluations episodes (all, in shorter runs).
   double last50_return = 0.0;
   double last50_success = 0.0;
+  // summary.json's model.source: fit, cache, model_path, snapshot; empty
+  // for an agent without a learned model.
+  std::string model_source;
 };
 
 // ---------------------------------------------------------------------------
