@@ -504,6 +504,9 @@ static Status check_align_config(const AlignConfig& config, const float* dataset
     return Status::error("align: truncation must be in [0, 1), got %g", config.truncation);
   }
   if (config.iterations < 1) return Status::error("align: iterations must be >= 1, got %d", config.iterations);
+  if (!(config.priority_floor >= 0.0 && config.priority_floor < 1.0)) {
+    return Status::error("align: priority_floor must be in [0, 1), got %g", config.priority_floor);
+  }
   if (config.solve_iterations_max < 1) {
     return Status::error("align: solve_iterations_max must be >= 1, got %d", config.solve_iterations_max);
   }
@@ -1577,7 +1580,18 @@ void fixed_step_update(Aligner& a, double step, double scale) {
 void project_priorities(Aligner& a, const double* in) {
   AlignState& s = a.state;
   const int64_t active = aligner_active_rows(a);
-  const double total = aligner_capacity_sum(a);
+  double total = aligner_capacity_sum(a);
+  // With a floor l (D89) the projection onto {p >= l, sum c_i p_i = C} is
+  // l plus the projection of in - l onto the simplex of total C - l W,
+  // W = sum c_i; its threshold is that of `in` itself at that total, so only
+  // the total changes and l is added back below.
+  double floor = 0.0;
+  if (a.config.priority_floor > 0.0) {
+    double weight = 0.0;
+    for (int64_t i = 0; i < active; ++i) weight += aligner_row_weight(a, i);
+    floor = a.config.priority_floor * total / weight;
+    total -= floor * weight;
+  }
   double tau = 0.0;
   if (a.row_weight != nullptr) {
     // Onto {p >= 0, sum c_i p_i = C}, the uncollapsed simplex (D77); the
@@ -1613,6 +1627,14 @@ void project_priorities(Aligner& a, const double* in) {
     }
   }
   s.support_size[0] = count;
+  if (floor > 0.0) {
+    // Every row now has mass: the support is all of them.
+    for (int64_t i = 0; i < active; ++i) {
+      p[i] += floor;
+      support[i] = (int32_t)i;
+    }
+    s.support_size[0] = active;
+  }
 }
 
 // Over the uncollapsed vector (D77): row i counts c_i times in both norms.

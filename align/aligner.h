@@ -84,6 +84,12 @@ struct AlignConfig {
   // p_pi = 1 per rollout row (false, the report's Eq. 4.1), or scaled by
   // C / sum(p_pi) so both sides of the MMD carry the same mass (true).
   bool rollout_mass_match = false;
+  // A lower bound inside the projection (issue 27; docs/decisions.md D89):
+  // p is projected onto {p_i >= l, sum c_i p_i = C} with l = priority_floor
+  // * C / sum c_i, so at least this share of the sampling mass is uniform
+  // over the rows and the MMD is minimised for the distribution actually
+  // sampled. 0, the report's Eq. 4.4, keeps every bit.
+  double priority_floor = 0.0;
   double adam_beta1 = 0.9;
   double adam_beta2 = 0.999;
   double adam_epsilon = 1e-8;

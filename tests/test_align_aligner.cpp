@@ -342,6 +342,71 @@ TEST(Aligner, SamplingMatchesPriorities) {
   EXPECT_EQ(draws, repeat);
 }
 
+// The floor inside the projection (D89) against a brute-force solution of
+// the floored problem: p = max(in - t, l) with sum c_i p_i = C, t found by
+// bisection, for random inputs, several floors, and row counts.
+void expect_floored_projection(const std::vector<int32_t>* counts, double floor_share) {
+  AlignConfig config;
+  config.ring_capacity = 20;
+  config.priority_floor = floor_share;
+  config.projection = SimplexProjection::kMichelot;
+  if (counts != nullptr) config.row_counts = counts->data();
+  auto f = make(config, small_rows());
+  Aligner& a = f->aligner;
+  const int64_t m = a.dataset_count;
+  Rng rng = Rng::from_seed(11);
+  std::vector<double> in((size_t)m);
+  for (int64_t i = 0; i < m; ++i) {
+    // Most rows far below the threshold, some far above: the floor binds on many.
+    in[(size_t)i] = rng.uniform_double() < 0.2 ? 5.0 * rng.uniform_double() : -3.0 * rng.uniform_double();
+    a.state.priorities[i] = in[(size_t)i];
+  }
+  aligner_project(a);
+  double weight = 0.0;
+  for (int64_t i = 0; i < m; ++i) weight += aligner_row_weight(a, i);
+  const double total = aligner_capacity_sum(a);
+  const double l = floor_share * total / weight;
+  auto mass_at = [&](double t) {
+    double sum = 0.0;
+    for (int64_t i = 0; i < m; ++i) sum += aligner_row_weight(a, i) * std::max(in[(size_t)i] - t, l);
+    return sum;
+  };
+  double lo = -10.0, hi = 10.0;  // mass_at decreases in t
+  for (int k = 0; k < 200; ++k) {
+    const double mid = 0.5 * (lo + hi);
+    (mass_at(mid) > total ? lo : hi) = mid;
+  }
+  double sum = 0.0;
+  for (int64_t i = 0; i < m; ++i) {
+    const double expected = std::max(in[(size_t)i] - 0.5 * (lo + hi), l);
+    EXPECT_NEAR(a.state.priorities[i], expected, 1e-9 * total) << "row " << i << " floor " << floor_share;
+    EXPECT_GE(a.state.priorities[i], l * (1.0 - 1e-12)) << "row " << i;
+    sum += aligner_row_weight(a, i) * a.state.priorities[i];
+  }
+  EXPECT_NEAR(sum, total, 1e-9 * total);
+  EXPECT_EQ(a.state.support_size[0], m);  // every row has mass
+}
+
+TEST(Aligner, PriorityFloorIsTheProjectionOntoTheFlooredSimplex) {
+  for (double share : {0.1, 0.5, 0.9}) expect_floored_projection(nullptr, share);
+  std::vector<int32_t> counts(300);
+  for (size_t i = 0; i < counts.size(); ++i) counts[i] = 1 + (int32_t)(i % 4);
+  for (double share : {0.1, 0.5}) expect_floored_projection(&counts, share);
+}
+
+TEST(Aligner, PriorityFloorOutsideItsRangeIsRefused) {
+  for (double bad : {-0.1, 1.0, std::nan("")}) {
+    AlignConfig config;
+    config.dataset_rows = 300;
+    config.priority_floor = bad;
+    AlignPlan plan;
+    const std::vector<float> rows = small_rows();
+    const Status status = aligner_plan(config, rows.data(), &plan);
+    ASSERT_FALSE(status.is_ok()) << bad;
+    EXPECT_NE(std::string(status.message()).find("priority_floor"), std::string::npos) << status.message();
+  }
+}
+
 TEST(Aligner, NormalisedMmdMatchesEquation37) {
   AlignConfig config;
   config.ring_capacity = 40;

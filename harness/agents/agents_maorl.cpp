@@ -91,6 +91,7 @@ AlignConfig align_config_from(const RunConfig& c, int64_t dataset_rows) {
                                                                 : AlignOptimizer::kAdam;
   a.solve_iterations_max = c.align.solve_iterations_max;
   a.rollout_mass_match = std::strcmp(c.align.rollout_mass, "match") == 0;
+  a.priority_floor = c.align.priority_floor;
   return a;
 }
 

@@ -128,6 +128,9 @@ void bind_align(RunConfig* c, Binder& b) {
   b.add("align", "ood_capacity", T::Int64, &c->align.ood_capacity, 0, 1e7, nullptr, 0, "OOD rows that may be appended");
   b.add("align", "ring_capacity", T::Int64, &c->align.ring_capacity, 1, 1e7, nullptr, 0, "rollout window N");
   b.add("align", "uniform_mix", T::Double, &c->align.uniform_mix, 0, 1, nullptr, 0, "probability floor: uniform share of each minibatch draw");
+  b.add("align", "priority_floor", T::Double, &c->align.priority_floor, 0, 0.99, nullptr, 0,
+        "lower bound inside the projection: p_i >= floor * C / M, so this share of the mass is uniform and the MMD sees it; 0 = Eq. 4.4");
+  b.added_later();
   b.add("align", "prefill_ood", T::Bool, &c->align.prefill_ood, 0, 0, nullptr, 0, "insert OOD (HALT) rows before training");
   b.add("align", "optimizer", T::Choice, c->align.optimizer, 0, 0, kOptimizers, kNameCapacity, "adam (projected Adam), pgd (fixed-step Eq. 4.4) or solve (FISTA to tolerance)");
   b.add("align", "solve_iterations_max", T::Int32, &c->align.solve_iterations_max, 1, 100000, nullptr, 0, "most FISTA iterations per step (optimizer = solve)");

@@ -164,6 +164,7 @@ struct AlignSettings {
   int64_t ood_capacity = 4096;
   int64_t ring_capacity = 10000;
   double uniform_mix = 0.0;  // probability floor: sample uniformly with this probability
+  double priority_floor = 0.0;  // lower bound p_i >= priority_floor * C / M inside the projection (D89)
   bool prefill_ood = false;
   char optimizer[kNameCapacity] = "pgd";  // adam | pgd | solve (align/aligner.h); pgd since D76
   int32_t solve_iterations_max = 200;      // cap of the solve optimiser per step
