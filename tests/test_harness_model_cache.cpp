@@ -3,7 +3,8 @@
 // another configuration's fit is refused and refitted, never used; the key
 // follows the data, the [sngp] keys and the seed; a run and a sweep record
 // and count where each model came from; and the cache folder is not part
-// of the run's identity.
+// of the run's identity. `maorl model train` writes and reads the same
+// entries as a run.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -206,6 +207,20 @@ TEST(ModelCacheRuns, ARunReadsTheFitAndEndsOnTheSameStateHash) {
   const std::string summary = read_text(dir + "/second/summary.json");
   EXPECT_NE(summary.find("\"source\": \"cache\""), std::string::npos) << summary;
   EXPECT_NE(summary.find("\"cache_key\": \""), std::string::npos) << summary;
+}
+
+TEST(ModelCacheRuns, ModelTrainWritesTheEntryARunThenReads) {
+  const std::string dir = temp_dir("model_cache_train");
+  const CommandResult train = run_maorl("model train --env v1 --seed 3" SMALL_FIT "--model-cache " + dir + "/cache --out " + dir + "/model");
+  ASSERT_EQ(train.exit_code, 0) << train.output;
+  EXPECT_NE(train.output.find("model cache: wrote entry " + dir + "/cache/"), std::string::npos) << train.output;
+  const CommandResult again = run_maorl("model train --env v1 --seed 3" SMALL_FIT "--model-cache " + dir + "/cache --out " + dir + "/model2");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("model cache: read entry " + dir + "/cache/"), std::string::npos) << again.output;
+  const CommandResult run = run_maorl("run --env v1 --agent gradalign --seed 3 --episodes 1" SMALL_FIT "--model-cache " + dir +
+                                      "/cache --out " + dir + "/run");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(read_text(dir + "/run/summary.json").find("\"source\": \"cache\""), std::string::npos);
 }
 
 TEST(ModelCacheRuns, ASweepFitsEachSeedOnceOverItsVariants) {
