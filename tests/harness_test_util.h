@@ -87,6 +87,19 @@ inline std::string metrics_without_wall_time(const std::string& text) {
 }
 
 // The state hash of every episode's metrics row, and the last state hash,
+// of the run `config` from start to end in one engine.
+inline std::vector<uint64_t> run_hashes(const RunConfig& config) {
+  auto engine = make_engine(config);
+  std::vector<uint64_t> hashes;
+  EpisodeMetrics m{};
+  while (!engine_finished(*engine)) {
+    if (engine_step(*engine, &m)) hashes.push_back(m.state_hash);
+  }
+  hashes.push_back(engine_state_hash(*engine));
+  return hashes;
+}
+
+// The state hash of every episode's metrics row, and the last state hash,
 // of the run `config` cut at step `cut`: snapshot there, build a new engine
 // from the snapshot's configuration, restore and run to the end. Empty when
 // the run ends before the cut (nothing to resume).

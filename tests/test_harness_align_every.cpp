@@ -63,15 +63,7 @@ TEST(AlignEvery, OneIsTheDefaultRunAndFourResumesBitExactly) {
   EXPECT_EQ(run_config_hash(every_one), run_config_hash(defaults));
   const RunConfig config = short_gradalign(4);
   EXPECT_NE(run_config_hash(config), run_config_hash(every_one));
-  std::vector<uint64_t> reference;
-  {
-    auto engine = make_engine(config);
-    EpisodeMetrics m{};
-    while (!engine_finished(*engine)) {
-      if (engine_step(*engine, &m)) reference.push_back(m.state_hash);
-    }
-    reference.push_back(engine_state_hash(*engine));
-  }
+  const std::vector<uint64_t> reference = testing::run_hashes(config);
   const std::string dir = testing::temp_dir("align_every");
   // 301 and 302 lie between two realignments (300 and 304).
   for (int64_t cut : {301, 302}) {

@@ -11,17 +11,7 @@ namespace {
 
 using testing::make_config;
 using testing::make_engine;
-
-std::vector<uint64_t> run_hashes(const RunConfig& config) {
-  auto engine = make_engine(config);
-  std::vector<uint64_t> hashes;
-  EpisodeMetrics m{};
-  while (!engine_finished(*engine)) {
-    if (engine_step(*engine, &m)) hashes.push_back(m.state_hash);
-  }
-  hashes.push_back(engine_state_hash(*engine));
-  return hashes;
-}
+using testing::run_hashes;
 
 class Determinism : public ::testing::TestWithParam<const char*> {};
 

@@ -16,6 +16,7 @@ namespace {
 
 using testing::make_config;
 using testing::make_engine;
+using testing::run_hashes;
 
 RunConfig short_gradalign(double floor_share) {
   RunConfig config = make_config("v1", "gradalign", 2, 2);
@@ -25,17 +26,6 @@ RunConfig short_gradalign(double floor_share) {
   config.env.max_steps = 300;
   config.align.priority_floor = floor_share;
   return config;
-}
-
-std::vector<uint64_t> run_hashes(const RunConfig& config) {
-  auto engine = make_engine(config);
-  std::vector<uint64_t> hashes;
-  EpisodeMetrics m{};
-  while (!engine_finished(*engine)) {
-    if (engine_step(*engine, &m)) hashes.push_back(m.state_hash);
-  }
-  hashes.push_back(engine_state_hash(*engine));
-  return hashes;
 }
 
 TEST(PriorityFloor, ZeroIsTheDefaultConfiguration) {

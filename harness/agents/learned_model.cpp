@@ -363,19 +363,27 @@ static int model_identity_text(const RunConfig& config, bool reward_model, const
   return length;
 }
 
-Status learned_model_save(const LearnedModel& m, const RunConfig& config, const char* path) {
-  char text[1 << 14];
-  int len = model_identity_text(config, m.has_reward_model, m, text, sizeof(text));
-  const uint64_t identity = hash_bytes(text, (size_t)len);
-  len += std::snprintf(text + len, sizeof(text) - (size_t)len, "trained_with_seed = %lld\n", (long long)config.run.seed);
+// A model file and a cache entry are the same container: the identity hash
+// in the header, one text section naming what the model is, then the SNGP
+// state (and the reward model's).
+static Status write_model_container(const char* path, const char* text_section, const char* text, int len,
+                                    uint64_t identity, const LearnedModel& m) {
   SnapshotWriter writer;
   MAORL_TRY(writer.open(path, m.has_reward_model ? 3u : 2u, identity, 0, 0));
-  MAORL_TRY(writer.begin_section("model_config", (uint64_t)len));
+  MAORL_TRY(writer.begin_section(text_section, (uint64_t)len));
   MAORL_TRY(writer.write(text, (uint64_t)len));
   MAORL_TRY(writer.end_section());
   MAORL_TRY(write_state_section(writer, m.dynamics, "SngpDynamics"));
   if (m.has_reward_model) MAORL_TRY(write_state_section(writer, m.reward, "SngpReward"));
   return writer.commit();
+}
+
+Status learned_model_save(const LearnedModel& m, const RunConfig& config, const char* path) {
+  char text[1 << 14];
+  int len = model_identity_text(config, m.has_reward_model, m, text, sizeof(text));
+  const uint64_t identity = hash_bytes(text, (size_t)len);
+  len += std::snprintf(text + len, sizeof(text) - (size_t)len, "trained_with_seed = %lld\n", (long long)config.run.seed);
+  return write_model_container(path, "model_config", text, len, identity, m);
 }
 
 // The value of `key = ...` in a block of "key = value" lines, or an empty
@@ -517,17 +525,6 @@ static Status read_cache_entry(const std::string& path, const char* text, int le
   return Status::ok();
 }
 
-static Status write_cache_entry(const std::string& path, const char* text, int len, uint64_t key, const LearnedModel& m) {
-  SnapshotWriter writer;
-  MAORL_TRY(writer.open(path.c_str(), m.has_reward_model ? 3u : 2u, key, 0, 0));
-  MAORL_TRY(writer.begin_section("cache_identity", (uint64_t)len));
-  MAORL_TRY(writer.write(text, (uint64_t)len));
-  MAORL_TRY(writer.end_section());
-  MAORL_TRY(write_state_section(writer, m.dynamics, "SngpDynamics"));
-  if (m.has_reward_model) MAORL_TRY(write_state_section(writer, m.reward, "SngpReward"));
-  return writer.commit();
-}
-
 Status learned_model_fit_cached(const RunConfig& config, const char* dir, LearnedModel* m, const SngpEpochHook* progress) {
   char text[1 << 14];
   const int len = cache_identity_text(config, *m, text, sizeof(text));
@@ -548,7 +545,6 @@ Status learned_model_fit_cached(const RunConfig& config, const char* dir, Learne
       return Status::error("sngp.model_cache: cannot lock '%s': %s", lock_path.c_str(), std::strerror(error));
     }
   }
-  Status status = Status::ok();
   if (path_exists(entry)) {
     const Status read = read_cache_entry(entry, text, len, key, *m);
     if (read.is_ok()) {
@@ -559,11 +555,11 @@ Status learned_model_fit_cached(const RunConfig& config, const char* dir, Learne
     std::fprintf(stderr, "maorl: note: model cache entry '%s' not used (%s); fitting the model again\n", entry.c_str(),
                  read.message());
   }
-  status = learned_model_train(config, m, progress);
+  const Status status = learned_model_train(config, m, progress);
   if (status.is_ok()) {
     // The run has its fit either way: an entry that cannot be written (a full
     // disk, a read-only folder) costs the next run a fit, not this one.
-    const Status written = write_cache_entry(entry, text, len, key, *m);
+    const Status written = write_model_container(entry.c_str(), "cache_identity", text, len, key, *m);
     if (!written.is_ok()) {
       std::fprintf(stderr, "maorl: note: model cache entry '%s' not written (%s)\n", entry.c_str(), written.message());
     }
