@@ -44,6 +44,17 @@ function(maorl_harness_room out source)
   endif()
 endfunction()
 
+# The model cache of one CTest run (D90): testing::make_config points
+# sngp.model_cache here, so the tests that fit the same model (data, sngp.*
+# keys, seed) fit it once per run and read it after that, bit for bit
+# (ModelCacheRuns). The setup test empties it before every CTest run, so no
+# entry of an earlier build's arithmetic is ever read; the fit itself is
+# still exercised by the first test of each key and by every test that
+# bypasses make_config.
+set(MAORL_TEST_MODEL_CACHE ${PROJECT_BINARY_DIR}/test-model-cache)
+add_test(NAME TestModelCache.EmptiedBeforeTheRun COMMAND ${CMAKE_COMMAND} -E rm -rf ${MAORL_TEST_MODEL_CACHE})
+set_tests_properties(TestModelCache.EmptiedBeforeTheRun PROPERTIES FIXTURES_SETUP test_model_cache)
+
 file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(source ${test_sources})
   get_filename_component(name ${source} NAME_WE)
@@ -54,7 +65,8 @@ foreach(source ${test_sources})
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE ${layer} maorl_heap_counter GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE MAORL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" MAORL_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST PROPERTIES TIMEOUT 900)
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST PROPERTIES TIMEOUT 900 FIXTURES_REQUIRED test_model_cache
+                       ENVIRONMENT "MAORL_TEST_MODEL_CACHE=${MAORL_TEST_MODEL_CACHE}")
 endforeach()
 
 if(MAORL_BUILD_BENCHMARKS)

@@ -22,6 +22,12 @@ inline RunConfig make_config(const char* env, const char* agent, int64_t seed, i
   std::snprintf(config.run.agent, sizeof(config.run.agent), "%s", agent);
   config.run.seed = seed;
   config.run.episodes = episodes;
+  // CTest's run-wide model cache (tests/CMakeLists.txt, D90): a test that
+  // fits the model another test of this run fitted reads that fit instead.
+  // The folder is not part of the run's identity, so no hash moves.
+  if (const char* cache = std::getenv("MAORL_TEST_MODEL_CACHE"); cache != nullptr && cache[0] != '\0') {
+    std::snprintf(config.sngp.model_cache, sizeof(config.sngp.model_cache), "%s", cache);
+  }
   return config;
 }
 
