@@ -98,13 +98,15 @@ TEST_P(TablesPerAgent, EveryListedTableIsHashedAndSnapshotted) {
 
 TEST_P(TablesPerAgent, ArenasHoldExactlyThePlan) {
   auto engine = make_engine(small_config(GetParam()));
-  const ArenaSet& a = engine->arenas;
-  const Arena* arenas[] = {&a.run, &a.env, &a.dataset, &a.dqn, &a.replay, &a.model, &a.align};
-  for (const Arena* arena : arenas) {
+  int arenas = 0;
+  engine->arenas.for_each([&](const char* name, const Arena& arena) {
     // The plan is the budget: the peak, scratch frames included (the last
     // allocation is not padded; the plan counts it padded).
-    EXPECT_EQ(align_up(arena->peak_bytes(), kArenaAlignment), engine->plan.bytes_for(arena->name())) << "arena " << arena->name();
-  }
+    EXPECT_EQ(align_up(arena.peak_bytes(), kArenaAlignment), engine->plan.bytes_for(name)) << "arena " << name;
+    EXPECT_STREQ(arena.name(), name);
+    ++arenas;
+  });
+  EXPECT_EQ(arenas, 7);
 }
 
 INSTANTIATE_TEST_SUITE_P(Agents, TablesPerAgent, ::testing::Values("online", "offline", "gradalign", "nsa", "mborl", "cql", "bcq"),

@@ -270,9 +270,24 @@ struct BufferHooks {
   void (*rows)(const Engine&, MmdProbe&);
 };
 
-constexpr BufferHooks kReplayBuffer{replay_store, sample_replay_uniform, replay_mass, replay_rows};
-constexpr BufferHooks kDatasetBuffer{dataset_store, sample_dataset_uniform, dataset_mass, dataset_rows};
-constexpr BufferHooks kAlignedBuffer{maorl_store_transition, maorl_sample_minibatch, maorl_sampling_mass, aligned_rows};
+constexpr BufferHooks kReplayBuffer{
+    .store = replay_store,
+    .sample = sample_replay_uniform,
+    .sampling_mass = replay_mass,
+    .rows = replay_rows,
+};
+constexpr BufferHooks kDatasetBuffer{
+    .store = dataset_store,
+    .sample = sample_dataset_uniform,
+    .sampling_mass = dataset_mass,
+    .rows = dataset_rows,
+};
+constexpr BufferHooks kAlignedBuffer{
+    .store = maorl_store_transition,
+    .sample = maorl_sample_minibatch,
+    .sampling_mass = maorl_sampling_mass,
+    .rows = aligned_rows,
+};
 
 const BufferHooks& buffer_hooks(const Engine& e) {
   switch (agent_buffer(e.agent)) {

@@ -172,13 +172,16 @@ Status engine_model_data_rows(const RunConfig& config, int64_t* rows) {
   return Status::ok();
 }
 
+// The agents that keep a FIFO replay of their own transitions: online DQN,
+// and mborl's model-generated data (the plan and init both ask here).
+static bool needs_replay(AgentKind agent) { return agent == AgentKind::Online || agent == AgentKind::Mborl; }
+
 Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
   Engine* e = new (std::nothrow) Engine();
   if (e == nullptr) return Status::error("out of memory planning the engine");
   Status status = derive_component_configs(config, e);
   if (status.is_ok()) {
     *plan = MemoryPlan();
-    const bool needs_replay = e->agent == AgentKind::Online || e->agent == AgentKind::Mborl;
     int64_t scratch_bytes = 0;
     (void)carve_run_scratch(e, nullptr, &scratch_bytes);
     plan->add("run", RunState::plan_bytes(e->run_cfg) + scratch_bytes +
@@ -186,7 +189,7 @@ Status engine_plan(const RunConfig& config, MemoryPlan* plan) {
     plan->add("env", 2 * GridWorldState::plan_bytes(e->env_cfg));
     plan->add("dataset", e->agent == AgentKind::Online ? 0 : agents_dataset_plan_bytes(*e));
     plan->add("dqn", DqnState::plan_bytes(e->dqn_cfg) + dqn_workspace_bytes(e->dqn_cfg));
-    plan->add("replay", needs_replay ? ReplayState::plan_bytes(e->replay_cfg) : 0);
+    plan->add("replay", needs_replay(e->agent) ? ReplayState::plan_bytes(e->replay_cfg) : 0);
     status = agents_plan(*e, plan);
   }
   delete e;
@@ -209,13 +212,11 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   // Before the first arena: a plan above the limit allocates nothing.
   MAORL_TRY(check_memory_budget(e->plan));
   ArenaSet& a = e->arenas;
-  MAORL_TRY(init_arena(a.run, "run", e->plan));
-  MAORL_TRY(init_arena(a.env, "env", e->plan));
-  MAORL_TRY(init_arena(a.dataset, "dataset", e->plan));
-  MAORL_TRY(init_arena(a.dqn, "dqn", e->plan));
-  MAORL_TRY(init_arena(a.replay, "replay", e->plan));
-  MAORL_TRY(init_arena(a.model, "model", e->plan));
-  MAORL_TRY(init_arena(a.align, "align", e->plan));
+  Status arenas_made = Status::ok();
+  a.for_each([&](const char* name, Arena& arena) {
+    if (arenas_made.is_ok()) arenas_made = init_arena(arena, name, e->plan);
+  });
+  MAORL_TRY(arenas_made);
 
   MAORL_TRY(e->run.allocate(a.run, e->run_cfg));
   int64_t scratch_bytes = 0;
@@ -228,8 +229,7 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   MAORL_TRY(e->eval_env.allocate(a.env, e->env_cfg));
   MAORL_TRY(e->dqn.allocate(a.dqn, e->dqn_cfg));
   MAORL_TRY(dqn_workspace_init(e->dqn_cfg, a.dqn, &e->dqn_ws));
-  const bool needs_replay = e->agent == AgentKind::Online || e->agent == AgentKind::Mborl;
-  if (needs_replay) MAORL_TRY(e->replay.allocate(a.replay, e->replay_cfg));
+  if (needs_replay(e->agent)) MAORL_TRY(e->replay.allocate(a.replay, e->replay_cfg));
   if (e->agent != AgentKind::Online) {
     RunPhaseScope phase(e->phase_hook, RunPhase::kDataset);
     MAORL_TRY(agents_load_dataset(*e, a.dataset, &e->dataset));
@@ -258,15 +258,14 @@ Status engine_init(const RunConfig& config, bool fresh, Engine* e) {
   MAORL_ASSERT(coverage.allocated_bytes == coverage.listed_bytes);
   // And a plan that over-counts is a programmer error too: every arena's
   // peak (scratch frames included) is exactly what the plan said.
-  const Arena* arenas[] = {&a.run, &a.env, &a.dataset, &a.dqn, &a.replay, &a.model, &a.align};
-  for (const Arena* arena : arenas) {
-    const int64_t planned = e->plan.bytes_for(arena->name());
-    if (align_up(arena->peak_bytes(), kArenaAlignment) != planned) {
-      std::fprintf(stderr, "maorl: arena '%s' peaked at %lld bytes, its plan says %lld\n", arena->name(),
-                   (long long)arena->peak_bytes(), (long long)planned);
+  a.for_each([&](const char* name, const Arena& arena) {
+    const int64_t planned = e->plan.bytes_for(name);
+    if (align_up(arena.peak_bytes(), kArenaAlignment) != planned) {
+      std::fprintf(stderr, "maorl: arena '%s' peaked at %lld bytes, its plan says %lld\n", name,
+                   (long long)arena.peak_bytes(), (long long)planned);
       MAORL_ASSERT(!"an arena's plan differs from what init allocated");
     }
-  }
+  });
   return Status::ok();
 }
 

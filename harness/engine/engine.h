@@ -135,14 +135,35 @@ struct StepObserver {
   void* context = nullptr;
 };
 
+// The run's arenas, one per component, in plan order: X(member, what it
+// holds). Each is named by its member in the memory plan (`maorl plan`), and
+// init, the plan check and the tests iterate this list, never a copy of it.
+#define MAORL_ARENAS(X)                                                        \
+  X(run, "run state, minibatch buffers, rollout bookkeeping")                  \
+  X(env, "both environments")                                                  \
+  X(dataset, "the static dataset")                                             \
+  X(dqn, "networks, Adam moments, workspaces")                                 \
+  X(replay, "FIFO replay / NSA queue")                                         \
+  X(model, "SNGP dynamics (and reward) model; bcq's behaviour-cloning network") \
+  X(align, "the gradient aligner")
+
 struct ArenaSet {
-  Arena run;      // run state, minibatch buffers, rollout bookkeeping
-  Arena env;      // both environments
-  Arena dataset;  // the static dataset
-  Arena dqn;      // networks, Adam moments, workspaces
-  Arena replay;   // FIFO replay / NSA queue
-  Arena model;    // SNGP dynamics (and reward) model; bcq's behaviour-cloning network
-  Arena align;    // the gradient aligner
+#define MAORL_ARENA_MEMBER(member, what) Arena member;
+  MAORL_ARENAS(MAORL_ARENA_MEMBER)
+#undef MAORL_ARENA_MEMBER
+  // Every arena, in the list's order.
+  template <typename F>
+  void for_each(F&& f) const {
+#define MAORL_ARENA_VISIT(member, what) f(#member, member);
+    MAORL_ARENAS(MAORL_ARENA_VISIT)
+#undef MAORL_ARENA_VISIT
+  }
+  template <typename F>
+  void for_each(F&& f) {
+#define MAORL_ARENA_VISIT(member, what) f(#member, member);
+    MAORL_ARENAS(MAORL_ARENA_VISIT)
+#undef MAORL_ARENA_VISIT
+  }
 };
 
 struct Engine {
