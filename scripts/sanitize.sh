@@ -18,7 +18,15 @@ jobs="${MAORL_JOBS:-2}"
 # python3 (the ASan runtime must come first).
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release -DMAORL_SANITIZE=ON -DMAORL_BUILD_BENCHMARKS=OFF -DMAORL_PYTHON=OFF \
   -DCMAKE_CXX_FLAGS="-Wno-error=format-truncation" >/dev/null
-cmake --build build-asan -j"$jobs"
+# MAORL_SANITIZE_TARGETS="maorl test_core_config ..." builds only those
+# programs (the CI's subset, .ci/run); a test whose program is not built is
+# then not registered, so the ctest selection must stay within them.
+if [ -n "${MAORL_SANITIZE_TARGETS:-}" ]; then
+  # shellcheck disable=SC2086 # the list is split into targets on purpose
+  cmake --build build-asan -j"$jobs" --target $MAORL_SANITIZE_TARGETS
+else
+  cmake --build build-asan -j"$jobs"
+fi
 # Any report fails the test that produced it.
 export ASAN_OPTIONS="${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1:check_initialization_order=1}"
 # libhdf5 leaks on some damaged files inside the library (tests/fuzz/lsan_hdf5.supp).
