@@ -65,8 +65,15 @@ foreach(source ${test_sources})
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE ${layer} maorl_heap_counter GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE MAORL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" MAORL_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  # The soak is the longest test under the sanitizers (about 10 minutes
+  # there): a high COST starts it first, so that it overlaps the rest
+  # instead of ending the run alone (a clean build has no timing history).
+  set(cost "")
+  if(name STREQUAL "test_harness_soak")
+    set(cost COST 5000)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST PROPERTIES TIMEOUT 900 FIXTURES_REQUIRED test_model_cache
-                       ENVIRONMENT "MAORL_TEST_MODEL_CACHE=${MAORL_TEST_MODEL_CACHE}")
+                       ENVIRONMENT "MAORL_TEST_MODEL_CACHE=${MAORL_TEST_MODEL_CACHE}" ${cost})
 endforeach()
 
 if(MAORL_BUILD_BENCHMARKS)

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <memory>
 #include <string>
@@ -145,7 +146,11 @@ TEST_F(ModelTrainCommand, WritesModelMetricsAndFigures) {
 TEST(ModelTrainDefaults, FullFitMeetsTheHaltTargetsOnV0AndV1) {
   for (const char* env : {"v0", "v1"}) {
     const std::string dir = temp_dir("model_full") + "/out";
-    const CommandResult result = run_maorl(std::string("model train --env ") + env + " --seed 0 --out " + dir);
+    // The fit the golden rows and the other default-model tests of this
+    // CTest run share (D90); a read fit is the fit bit for bit.
+    const char* cache = std::getenv("MAORL_TEST_MODEL_CACHE");
+    const std::string cache_option = cache != nullptr && cache[0] != '\0' ? std::string(" --model-cache ") + cache : "";
+    const CommandResult result = run_maorl(std::string("model train --env ") + env + " --seed 0 --out " + dir + cache_option);
     ASSERT_EQ(result.exit_code, 0) << result.output;
     const std::string json = read_text(dir + "/halt_metrics.json");
     EXPECT_EQ(json_number(json, "threshold"), 1.0) << env;

@@ -7,7 +7,9 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
+#include <ostream>
 #include <string>
 
 #include "harness_test_util.h"
@@ -38,6 +40,7 @@ int soak(const SoakCase& c, const std::string& dir) {
   for (int cut = 0; cut < c.cuts; ++cut) {
     const int64_t advance = 1 + (int64_t)rng.uniform_u64(400);
     for (int64_t i = 0; i < advance && !engine_finished(*engine); ++i) engine_step(*engine, nullptr);
+    if (engine_finished(*engine)) break;  // a cut after the end would check nothing
     const std::string path = dir + "/" + c.name + ".snap";
     EXPECT_TRUE(engine_write_snapshot(*engine, path.c_str()).is_ok());
     RunConfig restored_config;
@@ -59,23 +62,37 @@ int soak(const SoakCase& c, const std::string& dir) {
   return checked;
 }
 
-TEST(Soak, SnapshotResumeIsBitExactAtManyRandomStepsAcrossAgents) {
-  const SoakCase cases[] = {
-      {"online", "online", nullptr, nullptr, nullptr, 25},
-      {"offline", "offline", nullptr, nullptr, nullptr, 25},
-      {"nsa_true", "nsa", nullptr, nullptr, nullptr, 20},
-      {"gradalign_true", "gradalign", "align", "rollout_mdp", "true", 15},
-      {"gradalign_learned", "gradalign", nullptr, nullptr, nullptr, 10},
-      {"mborl", "mborl", nullptr, nullptr, nullptr, 10},
-  };
+// One test per agent case, so that CTest runs them side by side (the soak
+// is the longest test under the sanitizers): 105 cuts in all.
+const SoakCase kSoakCases[] = {
+    {"online", "online", nullptr, nullptr, nullptr, 25},
+    {"offline", "offline", nullptr, nullptr, nullptr, 25},
+    {"nsa_true", "nsa", nullptr, nullptr, nullptr, 20},
+    {"gradalign_true", "gradalign", "align", "rollout_mdp", "true", 15},
+    {"gradalign_learned", "gradalign", nullptr, nullptr, nullptr, 10},
+    {"mborl", "mborl", nullptr, nullptr, nullptr, 10},
+};
+
+// gtest names and prints each case by its name (the struct's bytes hold addresses).
+void PrintTo(const SoakCase& c, std::ostream* os) { *os << c.name; }
+
+class Soak : public ::testing::TestWithParam<SoakCase> {};
+
+TEST_P(Soak, SnapshotResumeIsBitExactAtManyRandomStepsAcrossAgents) {
+  const SoakCase& c = GetParam();
   const std::string dir = testing::temp_dir("soak");
-  int total = 0;
   const auto start = std::chrono::steady_clock::now();
-  for (const SoakCase& c : cases) total += soak(c, dir);
+  const int checked = soak(c, dir);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::printf("soak: %d snapshot/resume cuts checked in %.1f s\n", total, seconds);
-  EXPECT_GE(total, 100);
+  std::printf("soak %s: %d snapshot/resume cuts checked in %.1f s\n", c.name, checked, seconds);
+  // Every cut lands inside the run (1,000 episodes are far more than the cuts need).
+  EXPECT_EQ(checked, c.cuts);
+  const std::string command = "rm -rf " + dir;
+  EXPECT_EQ(std::system(command.c_str()), 0);
 }
+
+INSTANTIATE_TEST_SUITE_P(Agents, Soak, ::testing::ValuesIn(kSoakCases),
+                         [](const ::testing::TestParamInfo<SoakCase>& row) { return std::string(row.param.name); });
 
 }  // namespace
 }  // namespace maorl
