@@ -108,7 +108,7 @@ if(MAORL_TEST_PYTHON)
   # The Minari exports read with h5py (python3-h5py); exit 77 without it.
   add_test(NAME HarnessMinari.H5pyLayout
            COMMAND ${MAORL_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_harness_minari_h5py.py $<TARGET_FILE:maorl>)
-  set_tests_properties(HarnessMinari.H5pyLayout PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
+  set_tests_properties(HarnessMinari.H5pyLayout PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 COST 3000)
   # No function over 70 lines in core/, alloc/, env/, models/, align/ and
   # harness/ (issue 14, item 6); the self-test runs the checker on made-up
   # files (a multi-line signature, braces in literals, a table, lambdas, the
@@ -150,6 +150,11 @@ if(MAORL_PYTHON)
       ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;MAORL_BIN=$<TARGET_FILE:maorl>;MAORL_STATS_PROBE=$<TARGET_FILE:stats_probe>;PYTHONDONTWRITEBYTECODE=1;MAORL_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
       TIMEOUT 900)
   endforeach()
+  # rliable's bootstrap parity is the longest test of the first stage (2-3
+  # minutes); registered last, it would otherwise start last on a clean build.
+  if(TEST Field.rliable)
+    set_tests_properties(Field.rliable PROPERTIES COST 8000)
+  endif()
 endif()
 
 # The scripts of `maorl sweep --emit slurm` submitted to a real one-node Slurm that
