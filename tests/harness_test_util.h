@@ -15,6 +15,13 @@
 
 namespace maorl::testing {
 
+// CTest's run-wide model cache (tests/CMakeLists.txt, D90), or null when the
+// test runs outside CTest.
+inline const char* test_model_cache() {
+  const char* cache = std::getenv("MAORL_TEST_MODEL_CACHE");
+  return cache != nullptr && cache[0] != '\0' ? cache : nullptr;
+}
+
 inline RunConfig make_config(const char* env, const char* agent, int64_t seed, int32_t episodes) {
   RunConfig config;
   std::snprintf(config.run.env, sizeof(config.run.env), "%s", env);
@@ -25,7 +32,7 @@ inline RunConfig make_config(const char* env, const char* agent, int64_t seed, i
   // CTest's run-wide model cache (tests/CMakeLists.txt, D90): a test that
   // fits the model another test of this run fitted reads that fit instead.
   // The folder is not part of the run's identity, so no hash moves.
-  if (const char* cache = std::getenv("MAORL_TEST_MODEL_CACHE"); cache != nullptr && cache[0] != '\0') {
+  if (const char* cache = test_model_cache(); cache != nullptr) {
     std::snprintf(config.sngp.model_cache, sizeof(config.sngp.model_cache), "%s", cache);
   }
   return config;

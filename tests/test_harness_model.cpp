@@ -5,7 +5,6 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstdlib>
 #include <cstring>
 #include <memory>
 #include <string>
@@ -24,6 +23,7 @@ namespace {
 using testing::CommandResult;
 using testing::read_text;
 using testing::run_maorl;
+using testing::test_model_cache;
 using testing::temp_dir;
 
 // A short fit keeps the program to seconds; the metrics are checked for
@@ -148,8 +148,8 @@ TEST(ModelTrainDefaults, FullFitMeetsTheHaltTargetsOnV0AndV1) {
     const std::string dir = temp_dir("model_full") + "/out";
     // The fit the golden rows and the other default-model tests of this
     // CTest run share (D90); a read fit is the fit bit for bit.
-    const char* cache = std::getenv("MAORL_TEST_MODEL_CACHE");
-    const std::string cache_option = cache != nullptr && cache[0] != '\0' ? std::string(" --model-cache ") + cache : "";
+    const char* cache = test_model_cache();
+    const std::string cache_option = cache != nullptr ? std::string(" --model-cache ") + cache : "";
     const CommandResult result = run_maorl(std::string("model train --env ") + env + " --seed 0 --out " + dir + cache_option);
     ASSERT_EQ(result.exit_code, 0) << result.output;
     const std::string json = read_text(dir + "/halt_metrics.json");
